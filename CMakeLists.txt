@@ -1,0 +1,56 @@
+cmake_minimum_required(VERSION 3.25)
+project(tierflow VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "Dynamically scheduled OpenCL work for scientific visualization")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(TIERFLOW_BUILD_TESTS "Build the doctest suite" ON)
+option(TIERFLOW_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+option(TIERFLOW_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+
+add_compile_options(-Wall -Wextra)
+if(TIERFLOW_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+include(GNUInstallDirs)
+include(cmake/EmbedKernels.cmake)
+
+find_package(OpenCL REQUIRED)
+find_package(glm REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenEXR REQUIRED)
+find_package(PNG REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel IOImage IOXML IOLegacy)
+
+add_subdirectory(cl)
+add_subdirectory(dispatcher)
+add_subdirectory(host)
+add_subdirectory(tools)
+
+if(TIERFLOW_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+# Installed package: headers, libraries and a CMake config so that
+# find_package(tierflow) + target_link_libraries(app tierflow::tierflow) work.
+include(CMakePackageConfigHelpers)
+install(EXPORT tierflowTargets NAMESPACE tierflow::
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tierflow)
+configure_package_config_file(cmake/tierflowConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/tierflowConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tierflow)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/tierflowConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/tierflowConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/tierflowConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tierflow)

@@ -1,0 +1,145 @@
+// Device side of the tierflow dispatcher: prepended to every procedure's source.
+//
+// A procedure kernel starts with TF_PROCEDURE_PARAMS and opens its context with TF_CONTEXT:
+//
+//   __kernel void countdown(TF_PROCEDURE_PARAMS, __global uint *visits) {
+//       TF_CONTEXT(tf);
+//       TF_FOR_EACH_PACKAGE(tf, i) {
+//           Countdown package = *(__global const Countdown *)tf_package(&tf, i);
+//           uint base;
+//           if (package.n > 0 && !tf_reserve(&tf, TF_PROC_countdown, 2, &base)) {
+//               tf_defer(&tf, i);   // the queue is full: run this package again later
+//               continue;
+//           }
+//           ... work with side effects only after the reservation succeeded ...
+//           *(__global Countdown *)tf_slot(&tf, TF_PROC_countdown, base) = child;
+//       }
+//   }
+//
+// Queues. Every procedure owns one region of each queue arena (byte offset, capacity, package
+// size in the layout table); the kernel reads its packages from the input arena and appends
+// packages for any procedure to the output arena. The package count lives in device memory, so
+// the dispatcher can enqueue the next generation before it knows the count.
+//
+// Overflow. A reservation is one atomic_add. If it would pass the capacity it fails, records
+// the smallest failing start (so the slots before it stay a dense prefix) and the demand, and
+// the package defers itself: its record is copied to a deferred buffer sized so that it cannot
+// overflow. The dispatcher then grows the queues and feeds the deferred packages back, so no
+// package is lost or run twice. Rule: reserve before any side effect, and at most one
+// reservation per package and generation (a second one could leave a hole behind a failure).
+//
+// Deferred counters: one uint per procedure, counting records since the dispatcher last merged.
+// Counter block per procedure and arena (4 uints): [0] slots handed out, [1] end of the valid
+// prefix (starts at the capacity), [2] packages that did not fit, [3] unused.
+// Layout block per procedure (4 uints): [0..1] byte offset (lo, hi), [2] capacity, [3] package bytes.
+
+#ifndef TF_PROCEDURE_COUNT
+#define TF_PROCEDURE_COUNT 1
+#endif
+
+#define TF_PROCEDURE_PARAMS                                                                      \
+    __global const uchar *tf_in_arena, __global const uint *tf_in_counters,                      \
+        __global uchar *tf_out_arena, __global volatile uint *tf_out_counters,                   \
+        __global const uint *tf_layout, __global uchar *tf_deferred,                             \
+        __global volatile uint *tf_deferred_count, const uint tf_procedure
+
+typedef struct {
+    __global const uchar *in;  // this procedure's input packages
+    uint count;                // how many of them are valid
+    uint packageBytes;
+    __global uchar *outArena;
+    __global volatile uint *outCounters;
+    __global const uint *layout;
+    __global uchar *deferred;
+    __global volatile uint *deferredCount;
+} tf_context;
+
+inline ulong tf_region_offset(__global const uint *layout, uint procedure) {
+    return (ulong)layout[4 * procedure] | ((ulong)layout[4 * procedure + 1] << 32);
+}
+
+inline tf_context tf_make_context(__global const uchar *inArena, __global const uint *inCounters,
+                                  __global uchar *outArena, __global volatile uint *outCounters,
+                                  __global const uint *layout, __global uchar *deferred,
+                                  __global volatile uint *deferredCount, uint procedure) {
+    tf_context tf;
+    tf.in = inArena + tf_region_offset(layout, procedure);
+    tf.count = min(inCounters[4 * procedure], inCounters[4 * procedure + 1]);
+    tf.packageBytes = layout[4 * procedure + 3];
+    tf.outArena = outArena;
+    tf.outCounters = outCounters;
+    tf.layout = layout;
+    tf.deferred = deferred;
+    tf.deferredCount = deferredCount + procedure;
+    return tf;
+}
+
+#define TF_CONTEXT(tf)                                                                           \
+    tf_context tf = tf_make_context(tf_in_arena, tf_in_counters, tf_out_arena, tf_out_counters,  \
+                                    tf_layout, tf_deferred, tf_deferred_count, tf_procedure)
+
+/// One work-item per package: work-items stride over the packages, whatever the launch size.
+#define TF_FOR_EACH_PACKAGE(tf, i)                                                               \
+    for (uint i = get_global_id(0); i < (tf).count; i += get_global_size(0))
+/// One work-group per package: groups stride over the packages; the trip count is uniform
+/// within a group, so barriers inside the loop are legal.
+#define TF_FOR_EACH_GROUP_PACKAGE(tf, i)                                                         \
+    for (uint i = get_group_id(0); i < (tf).count; i += get_num_groups(0))
+
+inline __global const uchar *tf_package(const tf_context *tf, uint index) {
+    return tf->in + (ulong)index * tf->packageBytes;
+}
+
+/// Reserves `n` consecutive slots in `target`'s output queue; false when they do not fit.
+inline bool tf_reserve(const tf_context *tf, uint target, uint n, uint *base) {
+    *base = 0;
+    if (n == 0) return true;
+    __global volatile uint *counter = tf->outCounters + 4 * target;
+    uint capacity = tf->layout[4 * target + 2];
+    uint start = atomic_add(counter, n);
+    if (start <= capacity && n <= capacity - start) {
+        *base = start;
+        return true;
+    }
+    atomic_min(counter + 1, start);
+    atomic_add(counter + 2, n);
+    return false;
+}
+
+/// The address of a reserved slot; cast it to the target's package type.
+inline __global uchar *tf_slot(const tf_context *tf, uint target, uint index) {
+    return tf->outArena + tf_region_offset(tf->layout, target) + (ulong)index * tf->layout[4 * target + 3];
+}
+
+/// Hands package `index` back to the dispatcher to run again after the queues grew.
+inline void tf_defer(const tf_context *tf, uint index) {
+    uint slot = atomic_inc(tf->deferredCount);
+    __global const uint *from = (__global const uint *)tf_package(tf, index);
+    __global uint *to = (__global uint *)(tf->deferred + (ulong)slot * tf->packageBytes);
+    for (uint word = 0; word < tf->packageBytes / 4; ++word) to[word] = from[word];
+}
+
+/// Work-group forms: every work-item of the group calls them with the same arguments; one
+/// reserves (or defers) for all, so emission is aggregated per group. `scratch` is a
+/// __local uint[2] the kernel declares.
+inline bool tf_reserve_group(const tf_context *tf, uint target, uint n, uint *base, __local uint *scratch) {
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (get_local_id(0) == 0) {
+        uint start;
+        scratch[0] = tf_reserve(tf, target, n, &start) ? 1u : 0u;
+        scratch[1] = start;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    *base = scratch[1];
+    return scratch[0] != 0;
+}
+
+inline void tf_defer_group(const tf_context *tf, uint index, __local uint *scratch) {
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (get_local_id(0) == 0) scratch[0] = atomic_inc(tf->deferredCount);
+    barrier(CLK_LOCAL_MEM_FENCE);
+    __global const uint *from = (__global const uint *)tf_package(tf, index);
+    __global uint *to = (__global uint *)(tf->deferred + (ulong)scratch[0] * tf->packageBytes);
+    for (uint word = get_local_id(0); word < tf->packageBytes / 4; word += get_local_size(0)) to[word] = from[word];
+    barrier(CLK_LOCAL_MEM_FENCE);
+}

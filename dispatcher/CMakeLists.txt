@@ -1,0 +1,25 @@
+# The runtime: OpenCL objects, devices, program cache, queues, packages and the tiers.
+# It depends on OpenCL alone and knows nothing of rendering.
+add_library(tierflow_dispatcher SHARED
+  cl_error.cpp
+  device.cpp
+  program_cache.cpp
+  device_context.cpp
+  graph.cpp
+  event.cpp
+  generation_engine.cpp
+  executor.cpp
+  run_report.cpp)
+add_dependencies(tierflow_dispatcher tierflow_dispatcher_kernels)
+set_target_properties(tierflow_dispatcher PROPERTIES EXPORT_NAME dispatcher OUTPUT_NAME tierflow_dispatcher
+                      VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+target_compile_definitions(tierflow_dispatcher PUBLIC CL_TARGET_OPENCL_VERSION=120)
+target_include_directories(tierflow_dispatcher
+  PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/tierflow>
+  PRIVATE ${PROJECT_BINARY_DIR}/generated)
+target_link_libraries(tierflow_dispatcher PUBLIC OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json)
+
+install(TARGETS tierflow_dispatcher EXPORT tierflowTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/dispatcher
+        FILES_MATCHING PATTERN "*.h")

@@ -1,0 +1,121 @@
+#pragma once
+// Move-only owners of OpenCL objects (the clpp11 pattern): one class per cl_* type, the
+// release call in the destructor, which only logs (never throws) when the release fails.
+
+#include <CL/cl.h>
+
+#include <cstdio>
+#include <string>
+#include <utility>
+
+#include "dispatcher/cl_error.h"
+
+namespace tierflow {
+
+template <typename Handle, cl_int(CL_API_CALL *Release)(Handle), cl_int(CL_API_CALL *Retain)(Handle)>
+class ClHandle {
+  public:
+    ClHandle() = default;
+    /// Takes ownership of a handle created by a clCreate* call.
+    explicit ClHandle(Handle handle) : handle_(handle) {}
+    /// Shares a handle someone else owns (for example one passed in by an application).
+    static ClHandle retain(Handle handle) {
+        if (handle) TF_CHECK_CL(Retain(handle));
+        return ClHandle(handle);
+    }
+    ClHandle(const ClHandle &) = delete;
+    ClHandle &operator=(const ClHandle &) = delete;
+    ClHandle(ClHandle &&other) noexcept : handle_(std::exchange(other.handle_, nullptr)) {}
+    ClHandle &operator=(ClHandle &&other) noexcept {
+        if (this != &other) {
+            reset();
+            handle_ = std::exchange(other.handle_, nullptr);
+        }
+        return *this;
+    }
+    ~ClHandle() { reset(); }
+
+    Handle get() const { return handle_; }
+    explicit operator bool() const { return handle_ != nullptr; }
+
+    void reset() {
+        if (!handle_) return;
+        cl_int status = Release(handle_);
+        // Destructors must not throw; a failed release is a driver bug worth seeing.
+        if (status != CL_SUCCESS)
+            std::fprintf(stderr, "tierflow: warning: OpenCL release failed with %s\n",
+                         clStatusName(status).c_str());
+        handle_ = nullptr;
+    }
+
+  private:
+    Handle handle_ = nullptr;
+};
+
+using Context = ClHandle<cl_context, clReleaseContext, clRetainContext>;
+using CommandQueue = ClHandle<cl_command_queue, clReleaseCommandQueue, clRetainCommandQueue>;
+using Program = ClHandle<cl_program, clReleaseProgram, clRetainProgram>;
+using Kernel = ClHandle<cl_kernel, clReleaseKernel, clRetainKernel>;
+using ClEvent = ClHandle<cl_event, clReleaseEvent, clRetainEvent>;
+using MemObject = ClHandle<cl_mem, clReleaseMemObject, clRetainMemObject>;
+
+/// A device buffer that remembers its name and size, so errors and statistics can name it.
+class Buffer {
+  public:
+    Buffer() = default;
+    Buffer(MemObject mem, size_t bytes, std::string name)
+        : mem_(std::move(mem)), bytes_(bytes), name_(std::move(name)) {}
+    cl_mem get() const { return mem_.get(); }
+    size_t bytes() const { return bytes_; }
+    const std::string &name() const { return name_; }
+    explicit operator bool() const { return bool(mem_); }
+
+  private:
+    MemObject mem_;
+    size_t bytes_ = 0;
+    std::string name_;
+};
+
+/// A device image (2D or 3D) with its extent.
+class Image {
+  public:
+    Image() = default;
+    Image(MemObject mem, size_t width, size_t height, size_t depth, std::string name)
+        : mem_(std::move(mem)), width_(width), height_(height), depth_(depth), name_(std::move(name)) {}
+    cl_mem get() const { return mem_.get(); }
+    size_t width() const { return width_; }
+    size_t height() const { return height_; }
+    size_t depth() const { return depth_; }
+    const std::string &name() const { return name_; }
+    explicit operator bool() const { return bool(mem_); }
+
+  private:
+    MemObject mem_;
+    size_t width_ = 0, height_ = 0, depth_ = 0;
+    std::string name_;
+};
+
+/// Sets kernel arguments one after another, so call sites read as a list.
+class KernelArgs {
+  public:
+    explicit KernelArgs(cl_kernel kernel, cl_uint first = 0) : kernel_(kernel), index_(first) {}
+    template <typename T>
+    KernelArgs &add(const T &value) {
+        TF_CHECK_CL(clSetKernelArg(kernel_, index_++, sizeof(T), &value));
+        return *this;
+    }
+    KernelArgs &add(const Buffer &buffer) { return add(buffer.get()); }
+    KernelArgs &add(const Image &image) { return add(image.get()); }
+    /// A __local array of the given size in bytes.
+    KernelArgs &addLocal(size_t bytes) {
+        TF_CHECK_CL(clSetKernelArg(kernel_, index_++, bytes, nullptr));
+        return *this;
+    }
+    cl_uint next() const { return index_; }
+
+  private:
+    cl_kernel kernel_;
+    cl_uint index_;
+};
+
+}  // namespace tierflow

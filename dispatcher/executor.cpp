@@ -1,0 +1,211 @@
+#include "dispatcher/executor.h"
+
+#include <algorithm>
+#include <fstream>
+#include <numeric>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "dispatcher/generation_engine.h"
+
+namespace tierflow {
+
+/// Tier one's decision for one event: which device runs which initial packages.
+struct Executor::Placement {
+    const Event *event = nullptr;
+    size_t eventIndex = 0;
+    size_t device = 0;
+    std::vector<InitialSlice> slices;
+};
+
+Executor::Executor(const std::vector<Device> &devices, ExecutorOptions options) : options_(options) {
+    if (devices.empty()) throw std::runtime_error("no OpenCL device selected");
+    for (size_t i = 0; i < devices.size(); ++i)
+        runtimes_.push_back(std::make_unique<DeviceRuntime>(devices[i], i, options_));
+}
+
+Executor::~Executor() = default;
+
+size_t Executor::deviceCount() const { return runtimes_.size(); }
+DeviceContext &Executor::device(size_t index) { return runtimes_.at(index)->context(); }
+
+void Executor::observe(std::function<void(const GenerationRecord &)> observer) { observer_ = std::move(observer); }
+
+std::vector<double> Executor::throughput() const {
+    std::vector<double> rates;
+    for (const auto &runtime : runtimes_) rates.push_back(runtime->throughput());
+    return rates;
+}
+
+std::vector<Executor::Placement> Executor::place(const std::vector<const Event *> &events) const {
+    const size_t devices = runtimes_.size();
+    std::vector<double> rate = throughput();
+    std::vector<double> load(devices, 0.0);  // seconds of work already placed on each device
+
+    std::vector<size_t> order(events.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](size_t a, size_t b) { return events[a]->priority() > events[b]->priority(); });
+
+    std::vector<Placement> placements;
+    for (size_t e : order) {
+        const Event &event = *events[e];
+        size_t total = 0;
+        for (const auto &initial : event.initial()) total += initial.count;
+
+        if (event.isSplittable() && devices > 1 && total > 1) {
+            // Split every procedure's packages in proportion to each device's throughput.
+            double rateSum = std::accumulate(rate.begin(), rate.end(), 0.0);
+            std::vector<Placement> parts(devices);
+            for (size_t d = 0; d < devices; ++d) parts[d] = {&event, e, d, {}};
+            for (const auto &initial : event.initial()) {
+                size_t bytes = initial.records.size() / std::max<size_t>(initial.count, 1);
+                size_t first = 0;
+                double share = 0.0;
+                for (size_t d = 0; d < devices; ++d) {
+                    share += rate[d] / rateSum;
+                    size_t end = d + 1 == devices ? initial.count : size_t(share * double(initial.count) + 0.5);
+                    end = std::clamp(end, first, initial.count);
+                    if (end > first)
+                        parts[d].slices.push_back({initial.procedure, initial.records.data() + first * bytes, first,
+                                                   end - first});
+                    first = end;
+                }
+            }
+            for (size_t d = 0; d < devices; ++d) {
+                load[d] += event.cost() * (rate[d] / rateSum) / rate[d];
+                if (!parts[d].slices.empty()) placements.push_back(std::move(parts[d]));
+            }
+            continue;
+        }
+
+        // Earliest estimated finish wins; data resident elsewhere costs as much as the work again
+        // (a transfer of the event's inputs is assumed to take about as long as running it).
+        size_t best = 0;
+        double bestFinish = 0.0;
+        for (size_t d = 0; d < devices; ++d) {
+            double seconds = event.cost() / rate[d];
+            if (event.resident() && *event.resident() != d) seconds *= 2.0;
+            double finish = load[d] + seconds;
+            if (d == 0 || finish < bestFinish) {
+                best = d;
+                bestFinish = finish;
+            }
+        }
+        if (event.resident() && *event.resident() >= devices)
+            throw std::invalid_argument("event '" + event.name() + "' is resident on device " +
+                                        std::to_string(*event.resident()) + ", but the executor has " +
+                                        std::to_string(devices));
+        load[best] = bestFinish;
+        Placement placement{&event, e, best, {}};
+        for (const auto &initial : event.initial())
+            placement.slices.push_back({initial.procedure, initial.records.data(), 0, initial.count});
+        placements.push_back(std::move(placement));
+    }
+    return placements;
+}
+
+static void mergeInto(RunReport &total, const RunReport &part, bool first) {
+    if (first) {
+        total = part;
+        return;
+    }
+    total.generations = std::max(total.generations, part.generations);
+    total.queueGrowths += part.queueGrowths;
+    total.wallSeconds = std::max(total.wallSeconds, part.wallSeconds);
+    total.deviceSeconds += part.deviceSeconds;
+    if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
+    for (size_t p = 0; p < total.procedures.size(); ++p) {
+        total.procedures[p].packages += part.procedures[p].packages;
+        total.procedures[p].launches += part.procedures[p].launches;
+        total.procedures[p].deferred += part.procedures[p].deferred;
+        total.procedures[p].dropped += part.procedures[p].dropped;
+        total.procedures[p].deviceSeconds += part.procedures[p].deviceSeconds;
+    }
+    total.devices.insert(total.devices.end(), part.devices.begin(), part.devices.end());
+    total.placement.insert(total.placement.end(), part.placement.begin(), part.placement.end());
+    double overhead = 0.0;
+    size_t generations = 0;
+    for (const auto &device : total.devices) {
+        overhead += std::max(0.0, device.wallSeconds - device.deviceSeconds);
+        generations += device.generations;
+    }
+    total.overheadSecondsPerGeneration = generations ? overhead / double(generations) : 0.0;
+}
+
+RunReport Executor::run(const Event &event) { return run(std::vector<const Event *>{&event}).front(); }
+
+std::vector<RunReport> Executor::run(const std::vector<const Event *> &events) {
+    std::vector<Placement> placements = place(events);
+    std::vector<std::vector<const Placement *>> perDevice(runtimes_.size());
+    for (const Placement &placement : placements) perDevice[placement.device].push_back(&placement);
+
+    std::vector<RunReport> partReports(placements.size());
+    std::vector<std::exception_ptr> failures(runtimes_.size());
+    auto work = [&](size_t device) {
+        try {
+            for (const Placement *placement : perDevice[device]) {
+                size_t slot = size_t(placement - placements.data());
+                partReports[slot] = runtimes_[device]->run(*placement->event, placement->slices, observer_);
+            }
+        } catch (...) {
+            failures[device] = std::current_exception();
+        }
+    };
+    size_t busy = std::count_if(perDevice.begin(), perDevice.end(), [](const auto &list) { return !list.empty(); });
+    if (busy <= 1) {
+        for (size_t d = 0; d < runtimes_.size(); ++d)
+            if (!perDevice[d].empty()) work(d);
+    } else {
+        std::vector<std::thread> workers;
+        for (size_t d = 0; d < runtimes_.size(); ++d)
+            if (!perDevice[d].empty()) workers.emplace_back(work, d);
+        for (auto &worker : workers) worker.join();
+    }
+    for (auto &failure : failures)
+        if (failure) std::rethrow_exception(failure);
+
+    std::vector<RunReport> reports(events.size());
+    std::vector<bool> seen(events.size(), false);
+    for (size_t i = 0; i < placements.size(); ++i) {
+        size_t e = placements[i].eventIndex;
+        mergeInto(reports[e], partReports[i], !seen[e]);
+        seen[e] = true;
+    }
+    for (size_t e = 0; e < events.size(); ++e)
+        if (!seen[e]) {  // an event without packages drains at once
+            reports[e].event = events[e]->name();
+            for (size_t p = 0; p < events[e]->graph().size(); ++p)
+                reports[e].procedures.push_back({events[e]->graph().procedure(p).name()});
+        }
+    return reports;
+}
+
+std::string Executor::traceJson() const {
+    nlohmann::json trace;
+    trace["displayTimeUnit"] = "ms";
+    auto &rows = trace["traceEvents"] = nlohmann::json::array();
+    for (const auto &runtime : runtimes_) {
+        rows.push_back({{"name", "thread_name"}, {"ph", "M"}, {"pid", 0}, {"tid", runtime->index()},
+                        {"args", {{"name", runtime->context().caps().name}}}});
+        for (const TraceSlice &slice : runtime->traceSlices())
+            rows.push_back({{"name", slice.name}, {"cat", "kernel"}, {"ph", "X"}, {"pid", 0},
+                            {"tid", runtime->index()}, {"ts", slice.startMicroseconds},
+                            {"dur", slice.durationMicroseconds}, {"args", {{"generation", slice.generation}}}});
+    }
+    return trace.dump();
+}
+
+void Executor::writeTrace(const std::filesystem::path &file) const {
+    std::filesystem::path temporary = file;
+    temporary += ".tmp";
+    {
+        std::ofstream stream(temporary);
+        stream << traceJson();
+        if (!stream) throw std::runtime_error(file.string() + ": cannot write the trace");
+    }
+    std::filesystem::rename(temporary, file);
+}
+
+}  // namespace tierflow

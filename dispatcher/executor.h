@@ -1,0 +1,106 @@
+#pragma once
+// The executor runs events over the selected devices.
+//
+// Generations. On a device, the executor launches every procedure that has (or may have)
+// queued work and is not held back by an edge, resets the output counters, swaps input and
+// output queues, and repeats until a generation emits nothing. Kernels read their package
+// count from device memory, so without priorities the executor keeps `pipelineDepth`
+// generations enqueued ahead and reads the counts back asynchronously: a round trip is needed
+// only to decide termination, edges and placement.
+//
+// Tier two. When a graph has priorities (different static priorities, or a priority
+// function), the executor orders work at every generation: it evaluates the priority keys on
+// the device, runs only the packages of the highest queued priority and carries the rest over,
+// so a lower-priority package never runs while a higher one is queued on that device. A
+// deadline or cancel stops an event between generations; the report says what ran and what
+// was dropped.
+//
+// Tier one. Events are placed over devices by priority (higher first), estimated cost divided
+// by each device's measured throughput, the load already placed there and residency (data
+// already on a device); a splittable event's initial packages are split over devices in
+// proportion to their throughput. Results do not depend on the placement as long as the
+// kernels are deterministic.
+//
+// Example (the countdown tree of tests/test_dispatcher.cpp):
+//
+//   struct Countdown { cl_uint n; };
+//   tierflow::Graph graph;
+//   auto countdown = graph.add(tierflow::Procedure("countdown", source, "countdown", sizeof(Countdown))
+//                                  .bind([&](tierflow::DeviceContext &device, tierflow::KernelArgs &args) {
+//                                      args.add(visitsOn(device));
+//                                  }));
+//   tierflow::Executor executor(tierflow::selectDevices("cpu"));
+//   std::vector<Countdown> roots{{10}};
+//   tierflow::RunReport report = executor.run(tierflow::Event(graph, "tree").add(countdown, roots));
+//   // report.procedures[0].packages == 2^11 - 1
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "dispatcher/device.h"
+#include "dispatcher/device_context.h"
+#include "dispatcher/event.h"
+#include "dispatcher/graph.h"
+#include "dispatcher/run_report.h"
+
+namespace tierflow {
+
+struct ExecutorOptions {
+    /// Generations kept enqueued ahead of the count readback (fast path without priorities).
+    size_t pipelineDepth = 4;
+    /// Queue capacity for procedures that give no hint.
+    size_t initialQueueCapacity = 1024;
+    /// A run stops with RunOutcome::GenerationLimit after this many generations.
+    size_t maxGenerations = 1u << 22;
+    /// Record kernel intervals for traceJson().
+    bool trace = false;
+};
+
+/// Observer hook: called on the device's worker thread after each generation's counts arrive.
+struct GenerationRecord {
+    size_t device;
+    size_t generation;
+    std::vector<size_t> queued;  ///< packages per procedure waiting for the next generation
+};
+
+class DeviceRuntime;
+
+class Executor {
+  public:
+    explicit Executor(const std::vector<Device> &devices, ExecutorOptions options = {});
+    ~Executor();
+    Executor(const Executor &) = delete;
+    Executor &operator=(const Executor &) = delete;
+
+    size_t deviceCount() const;
+    DeviceContext &device(size_t index);
+
+    /// Runs one event to completion (or deadline/cancel); tier one picks the device(s).
+    RunReport run(const Event &event);
+    /// Runs several events concurrently over the devices; reports in the order given.
+    std::vector<RunReport> run(const std::vector<const Event *> &events);
+
+    void observe(std::function<void(const GenerationRecord &)> observer);
+
+    /// Chrome-trace JSON (chrome://tracing, Perfetto): one row per device queue, one slice per
+    /// kernel launch of all runs so far. Needs ExecutorOptions::trace.
+    std::string traceJson() const;
+    void writeTrace(const std::filesystem::path &file) const;
+
+    /// Work units per second each device achieved so far (tier one's cost model).
+    std::vector<double> throughput() const;
+
+  private:
+    struct Placement;
+    std::vector<Placement> place(const std::vector<const Event *> &events) const;
+
+    ExecutorOptions options_;
+    std::vector<std::unique_ptr<DeviceRuntime>> runtimes_;
+    std::function<void(const GenerationRecord &)> observer_;
+    mutable std::mutex mutex_;
+};
+
+}  // namespace tierflow

@@ -1,0 +1,615 @@
+#include "dispatcher/generation_engine.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <climits>
+#include <deque>
+#include <numeric>
+#include <optional>
+#include <stdexcept>
+
+#include "tierflow/cl/dispatcher_order.cl.h"
+#include "tierflow/cl/dispatcher_priority.cl.h"
+#include "tierflow/cl/dispatcher_queue.cl.h"
+
+namespace tierflow {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr size_t kCounterWords = 4;        // per procedure: handed out, valid end, demand, unused
+constexpr size_t kRegionAlignment = 256;   // queue regions start on this byte boundary (float4/double4 records)
+constexpr cl_uint kPrefixArguments = 8;    // TF_PROCEDURE_PARAMS
+constexpr size_t kMaxCapacity = size_t(1) << 31;
+
+size_t roundUp(size_t value, size_t multiple) { return (value + multiple - 1) / multiple * multiple; }
+
+size_t nextPowerOfTwo(size_t value) {
+    size_t power = 1;
+    while (power < value) power <<= 1;
+    return power;
+}
+
+double secondsSince(Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+std::optional<std::pair<cl_ulong, cl_ulong>> kernelInterval(cl_event event) {
+    cl_ulong start = 0, end = 0;
+    if (clGetEventProfilingInfo(event, CL_PROFILING_COMMAND_START, sizeof start, &start, nullptr) != CL_SUCCESS ||
+        clGetEventProfilingInfo(event, CL_PROFILING_COMMAND_END, sizeof end, &end, nullptr) != CL_SUCCESS)
+        return std::nullopt;
+    return std::make_pair(start, end);
+}
+
+}  // namespace
+
+/// Per-device state of one graph: kernels and queue memory, kept across events so repeated
+/// frames reuse them.
+struct DeviceRuntime::GraphState {
+    size_t procedures = 0;
+    std::vector<Kernel> kernels;
+    std::vector<Kernel> keyKernels;  // only for procedures with a priority function
+    std::vector<size_t> localSize;
+    std::vector<size_t> packageBytes;
+    std::vector<size_t> capacity;    // packages per queue region
+    std::vector<cl_uint> layout;     // per procedure: offset lo, offset hi, capacity, package bytes
+    Buffer layoutBuffer;
+    Buffer arenas[3];                // two ping-pong queue arenas and the priority selection
+    Buffer counters[3];
+    std::vector<Buffer> deferred;    // per procedure: pipelineDepth x capacity records
+    Buffer deferredCounts;           // per procedure: records deferred since the last merge
+    std::vector<Buffer> keys;        // per procedure with a priority function
+    Buffer maxKeys;
+    bool ordered = false;            // tier two orders work at every generation
+};
+
+/// One enqueued generation and where its counts will land.
+struct DeviceRuntime::Generation {
+    size_t number = 0;
+    std::vector<size_t> launched;
+    std::vector<bool> fromSelection;
+    std::vector<ClEvent> kernelEvents;
+    std::vector<size_t> inputCounts;    // known only in ordered mode at enqueue time
+    std::vector<cl_uint> outCounters;
+    std::vector<cl_uint> selectedCounters;
+    std::vector<cl_uint> deferredCounts;
+    ClEvent countsRead;
+};
+
+DeviceRuntime::DeviceRuntime(const Device &device, size_t index, const ExecutorOptions &options)
+    : device_(device), index_(index), options_(options), context_(device) {
+    const std::string source(cl_source::dispatcher_order);
+    resetKernel_ = context_.programs().createKernel(source, "", "tf_reset_counters");
+    carryKernel_ = context_.programs().createKernel(source, "", "tf_carry_all");
+    partitionKernel_ = context_.programs().createKernel(source, "", "tf_partition");
+}
+
+DeviceRuntime::~DeviceRuntime() = default;
+
+double DeviceRuntime::throughput() const {
+    std::lock_guard lock(statsMutex_);
+    if (measuredThroughput_ > 0.0) return measuredThroughput_;
+    // A first guess until something was measured: compute units times clock.
+    return std::max(1.0, double(device_.caps.computeUnits) * std::max<cl_uint>(device_.caps.clockMHz, 1));
+}
+
+std::vector<TraceSlice> DeviceRuntime::traceSlices() const {
+    std::lock_guard lock(statsMutex_);
+    return trace_;
+}
+
+DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
+    auto found = graphs_.find(graph.id());
+    if (found != graphs_.end() && found->second->procedures == graph.size()) return *found->second;
+
+    auto state = std::make_unique<GraphState>();
+    state->procedures = graph.size();
+    const std::string defines = graph.sharedDefines();
+    for (size_t p = 0; p < graph.size(); ++p) {
+        const Procedure &procedure = graph.procedure(p);
+        std::string source = std::string(cl_source::dispatcher_queue) + "\n" + procedure.source();
+        std::string options = defines + " " + procedure.options();
+        if (!procedure.priorityFunctionName().empty()) {
+            source += "\n" + std::string(cl_source::dispatcher_priority);
+            options += " -DTF_PRIORITY_FUNCTION=" + procedure.priorityFunctionName();
+        }
+        try {
+            state->kernels.push_back(context_.programs().createKernel(source, options, procedure.kernelName()));
+            state->keyKernels.push_back(procedure.priorityFunctionName().empty()
+                                            ? Kernel()
+                                            : context_.programs().createKernel(source, options, "tf_priority_keys"));
+        } catch (const ClError &error) {
+            throw ClError(error.status(), error.call(),
+                          "procedure '" + procedure.name() + "' on " + device_.caps.name + ": " + error.what(),
+                          error.where());
+        }
+        size_t kernelLimit = 0;
+        TF_CHECK_CL(clGetKernelWorkGroupInfo(state->kernels.back().get(), device_.id, CL_KERNEL_WORK_GROUP_SIZE,
+                                             sizeof kernelLimit, &kernelLimit, nullptr));
+        size_t local = procedure.workItems();
+        if (procedure.mapping() == PackageMapping::WorkGroupPerPackage) {
+            if (local > kernelLimit)
+                throw std::runtime_error("procedure '" + procedure.name() + "' needs work-groups of " +
+                                         std::to_string(local) + " but " + device_.caps.name + " allows " +
+                                         std::to_string(kernelLimit) + " for this kernel");
+        } else {
+            if (local == 0) local = std::min<size_t>(64, kernelLimit);
+            local = std::min(local, kernelLimit);
+        }
+        state->localSize.push_back(std::max<size_t>(local, 1));
+        state->packageBytes.push_back(procedure.packageBytes());
+        state->capacity.push_back(0);
+        if (procedure.staticPriority() != graph.procedure(0).staticPriority() ||
+            !procedure.priorityFunctionName().empty())
+            state->ordered = true;
+    }
+    const size_t counterBytes = graph.size() * kCounterWords * sizeof(cl_uint);
+    for (int arena = 0; arena < 3; ++arena)
+        state->counters[arena] = context_.createBuffer("queue counters", counterBytes);
+    state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
+    state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
+    state->deferred.resize(graph.size());
+    state->keys.resize(graph.size());
+    auto &slot = graphs_[graph.id()];
+    slot = std::move(state);
+    return *slot;
+}
+
+namespace {
+
+/// Lays out queue regions for `capacity`; returns the arena size in bytes.
+size_t computeLayout(const std::vector<size_t> &capacity, const std::vector<size_t> &packageBytes,
+                     std::vector<cl_uint> &layout) {
+    layout.assign(capacity.size() * 4, 0);
+    size_t offset = 0;
+    for (size_t p = 0; p < capacity.size(); ++p) {
+        layout[4 * p] = cl_uint(offset & 0xffffffffu);
+        layout[4 * p + 1] = cl_uint(uint64_t(offset) >> 32);
+        layout[4 * p + 2] = cl_uint(capacity[p]);
+        layout[4 * p + 3] = cl_uint(packageBytes[p]);
+        offset = roundUp(offset + capacity[p] * packageBytes[p], kRegionAlignment);
+    }
+    return offset;
+}
+
+size_t regionOffset(const std::vector<cl_uint> &layout, size_t p) {
+    return size_t(layout[4 * p]) | (size_t(layout[4 * p + 1]) << 32);
+}
+
+}  // namespace
+
+RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice> &slices,
+                             const std::function<void(const GenerationRecord &)> &observer) {
+    const Clock::time_point wallStart = Clock::now();
+    const Graph &graph = event.graph();
+    GraphState &s = stateFor(graph);
+    const size_t P = graph.size();
+    cl_command_queue queue = context_.queue();
+    const size_t depth = s.ordered ? 1 : std::max<size_t>(1, options_.pipelineDepth);
+
+    RunReport report;
+    report.event = event.name();
+    for (size_t p = 0; p < P; ++p) report.procedures.push_back({graph.procedure(p).name()});
+
+    // --- queue memory --------------------------------------------------------------------------
+    // Grows the regions to `wanted` packages; keeps `valid` packages of arena `keep` (or none) and
+    // appends `deferredRecords` packages from the old deferred buffers behind them.
+    auto resize = [&](const std::vector<size_t> &wanted, int keep, const std::vector<size_t> &valid,
+                      const std::vector<size_t> &deferredRecords) {
+        std::vector<size_t> capacity(P);
+        bool grew = false;
+        for (size_t p = 0; p < P; ++p) {
+            capacity[p] = std::max(s.capacity[p], wanted[p]);
+            if (capacity[p] > kMaxCapacity)
+                throw DeviceMemoryError("queue of procedure '" + graph.procedure(p).name() + "' would need " +
+                                        std::to_string(capacity[p]) + " packages, more than a queue can hold");
+            grew = grew || capacity[p] != s.capacity[p] || !s.arenas[0];
+        }
+        std::vector<cl_uint> layout;
+        const size_t arenaBytes = computeLayout(capacity, s.packageBytes, layout);
+        if (grew) {
+            Buffer fresh[3];
+            const char *names[3] = {"queue arena A", "queue arena B", "priority selection arena"};
+            for (int arena = 0; arena < 3; ++arena) {
+                if (arena == 2 && !s.ordered) continue;  // the selection is only used by tier two
+                fresh[arena] = context_.createBuffer(names[arena], arenaBytes);
+            }
+            if (keep >= 0)
+                for (size_t p = 0; p < P; ++p)
+                    if (valid[p] > 0)
+                        TF_CHECK_CL(clEnqueueCopyBuffer(queue, s.arenas[keep].get(), fresh[keep].get(),
+                                                        regionOffset(s.layout, p), regionOffset(layout, p),
+                                                        valid[p] * s.packageBytes[p], 0, nullptr, nullptr));
+            for (int arena = 0; arena < 3; ++arena) s.arenas[arena] = std::move(fresh[arena]);
+            if (!s.layoutBuffer || s.layoutBuffer.bytes() < layout.size() * sizeof(cl_uint))
+                s.layoutBuffer = context_.createBuffer("queue layout", layout.size() * sizeof(cl_uint));
+            context_.write(s.layoutBuffer, layout.data(), layout.size() * sizeof(cl_uint));
+        }
+        for (size_t p = 0; p < P; ++p)
+            if (keep >= 0 && deferredRecords[p] > 0)
+                TF_CHECK_CL(clEnqueueCopyBuffer(queue, s.deferred[p].get(), s.arenas[keep].get(), 0,
+                                                regionOffset(layout, p) + valid[p] * s.packageBytes[p],
+                                                deferredRecords[p] * s.packageBytes[p], 0, nullptr, nullptr));
+        for (size_t p = 0; p < P; ++p) {
+            // A generation defers at most its input, and at most `depth` generations run
+            // between two merges, so this buffer cannot overflow.
+            size_t deferredBytes = depth * capacity[p] * s.packageBytes[p];
+            if (!s.deferred[p] || s.deferred[p].bytes() < deferredBytes) {
+                context_.finish();  // the old buffer may still feed a copy
+                s.deferred[p] = context_.createBuffer("deferred packages of " + graph.procedure(p).name(),
+                                                      deferredBytes);
+            }
+            if (!graph.procedure(p).priorityFunctionName().empty() &&
+                (!s.keys[p] || s.keys[p].bytes() < capacity[p] * sizeof(cl_int)))
+                s.keys[p] = context_.createBuffer("priority keys of " + graph.procedure(p).name(),
+                                                  capacity[p] * sizeof(cl_int));
+        }
+        s.capacity = capacity;
+        s.layout = layout;
+        return grew;
+    };
+
+    auto writeCounters = [&](int arena, const std::vector<size_t> &counts) {
+        std::vector<cl_uint> words(P * kCounterWords, 0);
+        for (size_t p = 0; p < P; ++p) {
+            words[4 * p] = cl_uint(counts[p]);
+            words[4 * p + 1] = cl_uint(s.capacity[p]);
+        }
+        context_.write(s.counters[arena], words.data(), words.size() * sizeof(cl_uint));
+    };
+
+    // --- initial packages ------------------------------------------------------------------------
+    std::vector<size_t> initialCount(P, 0);
+    for (const InitialSlice &slice : slices) initialCount[slice.procedure] += slice.count;
+    {
+        std::vector<size_t> wanted(P);
+        for (size_t p = 0; p < P; ++p) {
+            size_t hint = graph.procedure(p).capacityHint() ? graph.procedure(p).capacityHint()
+                                                            : options_.initialQueueCapacity;
+            wanted[p] = s.capacity[p] ? std::max(s.capacity[p], nextPowerOfTwo(initialCount[p]))
+                                      : std::max(hint, nextPowerOfTwo(initialCount[p]));
+        }
+        resize(wanted, -1, {}, {});
+    }
+    int in = 0, out = 1;
+    {
+        std::vector<size_t> filled(P, 0);
+        for (const InitialSlice &slice : slices) {
+            size_t p = slice.procedure;
+            TF_CHECK_CL(clEnqueueWriteBuffer(queue, s.arenas[in].get(), CL_TRUE,
+                                             regionOffset(s.layout, p) + filled[p] * s.packageBytes[p],
+                                             slice.count * s.packageBytes[p], slice.records, 0, nullptr, nullptr));
+            filled[p] += slice.count;
+        }
+    }
+    writeCounters(in, initialCount);
+    const cl_uint zero = 0;
+    context_.fill(s.deferredCounts, &zero, sizeof zero, 0, P * sizeof(cl_uint));
+    for (size_t p = 0; p < P; ++p)
+        if (const ArgumentBinder &binder = graph.procedure(p).binder()) {
+            KernelArgs args(s.kernels[p].get(), kPrefixArguments);
+            binder(context_, args);
+        }
+
+    // --- bookkeeping ---------------------------------------------------------------------------
+    std::vector<size_t> counts = initialCount;     // packages queued for the next generation (latest readback)
+    std::vector<size_t> previousCounts = counts;
+    std::vector<size_t> deferredSinceMerge(P, 0);  // cumulative, as the device counts it
+    std::vector<size_t> demandSinceMerge(P, 0);
+    std::vector<double> deviceSeconds(P, 0.0);
+    bool mustMerge = false;
+    size_t generationsWithWork = 0;
+    size_t enqueued = 0;
+    double busySeconds = 0.0;
+    std::deque<Generation> inflight;
+
+    auto ancestorsDrained = [&](size_t p, const std::vector<size_t> &queued) {
+        for (size_t a : graph.ancestors(p))
+            if (queued[a] > 0) return false;
+        return true;
+    };
+
+    // Reads what a generation did, once its counts have arrived.
+    auto absorb = [&](Generation &g) {
+        cl_event done = g.countsRead.get();
+        TF_CHECK_CL(clWaitForEvents(1, &done));
+        bool hadWork = false;
+        for (size_t j = 0; j < g.launched.size(); ++j) {
+            size_t p = g.launched[j];
+            size_t input = g.fromSelection[j] ? std::min(g.selectedCounters[4 * p], g.selectedCounters[4 * p + 1])
+                                              : counts[p];
+            size_t newlyDeferred = g.deferredCounts[p] - deferredSinceMerge[p];
+            ProcedureStatistics &stats = report.procedures[p];
+            stats.packages += input - std::min(input, newlyDeferred);
+            stats.launches += 1;
+            hadWork = hadWork || input > 0;
+            if (auto interval = kernelInterval(g.kernelEvents[j].get())) {
+                double seconds = double(interval->second - interval->first) * 1e-9;
+                stats.deviceSeconds += seconds;
+                busySeconds += seconds;
+                if (options_.trace) {
+                    std::lock_guard lock(statsMutex_);
+                    if (traceOriginMicroseconds_ < 0.0) {
+                        traceDeviceOrigin_ = interval->first;
+                        traceOriginMicroseconds_ = 0.0;
+                    }
+                    trace_.push_back({graph.procedure(p).name(), g.number,
+                                      double(interval->first - traceDeviceOrigin_) * 1e-3,
+                                      double(interval->second - interval->first) * 1e-3});
+                }
+            }
+        }
+        if (hadWork) ++generationsWithWork;
+        previousCounts = counts;
+        for (size_t p = 0; p < P; ++p) {
+            counts[p] = std::min(g.outCounters[4 * p], g.outCounters[4 * p + 1]);
+            demandSinceMerge[p] = std::max<size_t>(demandSinceMerge[p], g.outCounters[4 * p + 2]);
+            deferredSinceMerge[p] = g.deferredCounts[p];
+            if (deferredSinceMerge[p] > 0) mustMerge = true;
+        }
+        if (observer) observer({index_, g.number, counts});
+    };
+
+    auto drain = [&] {
+        while (!inflight.empty()) {
+            absorb(inflight.front());
+            inflight.pop_front();
+        }
+    };
+
+    // Feeds deferred packages back after growing the queues (the pipeline is drained).
+    auto merge = [&] {
+        std::vector<size_t> wanted(P);
+        for (size_t p = 0; p < P; ++p) {
+            size_t needed = counts[p] + deferredSinceMerge[p] + demandSinceMerge[p];
+            wanted[p] = needed * 2 > s.capacity[p] ? nextPowerOfTwo(needed * 2) : s.capacity[p];
+        }
+        if (resize(wanted, in, counts, deferredSinceMerge)) ++report.queueGrowths;
+        for (size_t p = 0; p < P; ++p) {
+            report.procedures[p].deferred += deferredSinceMerge[p];
+            counts[p] += deferredSinceMerge[p];
+            deferredSinceMerge[p] = 0;
+            demandSinceMerge[p] = 0;
+        }
+        writeCounters(in, counts);
+        context_.fill(s.deferredCounts, &zero, sizeof zero, 0, P * sizeof(cl_uint));
+        mustMerge = false;
+    };
+
+    auto launch = [&](Generation &g, size_t p, int inputArena, size_t sizeHint) {
+        cl_kernel kernel = s.kernels[p].get();
+        KernelArgs(kernel)
+            .add(s.arenas[inputArena])
+            .add(s.counters[inputArena])
+            .add(s.arenas[out])
+            .add(s.counters[out])
+            .add(s.layoutBuffer)
+            .add(s.deferred[p])
+            .add(s.deferredCounts)
+            .add(cl_uint(p));
+        const size_t local = s.localSize[p];
+        const size_t units = std::max<size_t>(1, device_.caps.computeUnits);
+        size_t global;
+        if (graph.procedure(p).mapping() == PackageMapping::WorkGroupPerPackage) {
+            // Enough groups to fill the device a few times over; groups stride over the rest.
+            global = std::clamp<size_t>(sizeHint, 1, units * 64) * local;
+        } else {
+            global = roundUp(std::clamp<size_t>(sizeHint, 1, units * local * 256), local);
+        }
+        cl_event done = nullptr;
+        TF_CHECK_CL(clEnqueueNDRangeKernel(queue, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
+        g.launched.push_back(p);
+        g.fromSelection.push_back(inputArena == 2);
+        g.kernelEvents.emplace_back(done);
+    };
+
+    auto enqueueSmall = [&](cl_kernel kernel, size_t items) {
+        size_t global = roundUp(std::max<size_t>(items, 1), 64), local = 64;
+        if (local > device_.caps.maxWorkGroupSize) local = 1;
+        TF_CHECK_CL(clEnqueueNDRangeKernel(queue, kernel, 1, nullptr, &global, &local, 0, nullptr, nullptr));
+    };
+
+    auto resetCounters = [&](int arena) {
+        KernelArgs(resetKernel_.get()).add(s.counters[arena]).add(s.layoutBuffer).add(cl_uint(P));
+        enqueueSmall(resetKernel_.get(), P);
+    };
+
+    auto carry = [&](size_t p, size_t count) {
+        KernelArgs(carryKernel_.get())
+            .add(s.arenas[in]).add(s.counters[in]).add(s.arenas[out]).add(s.counters[out])
+            .add(s.layoutBuffer).add(cl_uint(p));
+        enqueueSmall(carryKernel_.get(), std::min<size_t>(std::max<size_t>(count, 1), 1u << 16));
+    };
+
+    auto readCounts = [&](Generation &g, bool withSelection) {
+        g.outCounters.assign(P * kCounterWords, 0);
+        g.deferredCounts.assign(P, 0);
+        if (withSelection) {
+            g.selectedCounters.assign(P * kCounterWords, 0);
+            TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[2].get(), CL_FALSE, 0,
+                                            g.selectedCounters.size() * sizeof(cl_uint), g.selectedCounters.data(),
+                                            0, nullptr, nullptr));
+        }
+        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[out].get(), CL_FALSE, 0,
+                                        g.outCounters.size() * sizeof(cl_uint), g.outCounters.data(), 0, nullptr,
+                                        nullptr));
+        cl_event done = nullptr;
+        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.deferredCounts.get(), CL_FALSE, 0, P * sizeof(cl_uint),
+                                        g.deferredCounts.data(), 0, nullptr, &done));
+        g.countsRead = ClEvent(done);
+        TF_CHECK_CL(clFlush(queue));
+    };
+
+    std::optional<Clock::time_point> deadline = event.deadline();
+    if (event.timeLimit()) {
+        Clock::time_point limit = Clock::now() + *event.timeLimit();
+        deadline = deadline ? std::min(*deadline, limit) : limit;
+    }
+    auto stopReason = [&]() -> std::optional<RunOutcome> {
+        if (event.cancelToken().cancelled()) return RunOutcome::Cancelled;
+        if (deadline && Clock::now() >= *deadline) return RunOutcome::DeadlineExceeded;
+        if (enqueued >= options_.maxGenerations) return RunOutcome::GenerationLimit;
+        return std::nullopt;
+    };
+
+    auto allEmpty = [&] {
+        return std::all_of(counts.begin(), counts.end(), [](size_t c) { return c == 0; });
+    };
+
+    RunOutcome outcome = RunOutcome::Drained;
+    if (!s.ordered) {
+        // Fast path: keep `depth` generations enqueued, read counts asynchronously.
+        std::vector<bool> runnable(P);
+        auto updateRunnable = [&] {
+            for (size_t p = 0; p < P; ++p) runnable[p] = ancestorsDrained(p, counts);
+        };
+        updateRunnable();
+        while (true) {
+            if (mustMerge) {
+                drain();
+                merge();
+                updateRunnable();
+            }
+            if (allEmpty() && inflight.empty()) break;
+            if (auto reason = stopReason()) {
+                drain();
+                if (mustMerge) merge();
+                if (!allEmpty()) outcome = *reason;
+                break;
+            }
+            while (inflight.size() < depth && enqueued < options_.maxGenerations) {
+                Generation &g = inflight.emplace_back();
+                g.number = enqueued++;
+                resetCounters(out);
+                for (size_t p = 0; p < P; ++p)
+                    if (!runnable[p]) carry(p, counts[p]);
+                for (size_t p = 0; p < P; ++p) {
+                    if (!runnable[p]) continue;
+                    // The count is known only for the generation before those in flight; extrapolate
+                    // its growth so that a growing tree gets a launch of about the right size.
+                    double growth = previousCounts[p] > 0
+                                        ? std::clamp(double(counts[p]) / double(previousCounts[p]), 1.0, 8.0)
+                                        : 2.0;
+                    size_t hint = size_t(double(std::max<size_t>(counts[p], 1)) *
+                                         std::pow(growth, double(inflight.size() - 1)));
+                    launch(g, p, in, hint);
+                }
+                readCounts(g, false);
+                std::swap(in, out);
+            }
+            if (inflight.empty()) {
+                outcome = RunOutcome::GenerationLimit;
+                break;
+            }
+            absorb(inflight.front());
+            inflight.pop_front();
+            if (mustMerge) continue;
+            if (allEmpty()) {
+                drain();  // the rest ran on empty queues
+                if (!mustMerge && allEmpty()) break;
+                continue;
+            }
+            bool unblocks = false;
+            for (size_t p = 0; p < P; ++p) unblocks = unblocks || (!runnable[p] && ancestorsDrained(p, counts));
+            bool reblocks = false;
+            for (size_t p = 0; p < P; ++p) reblocks = reblocks || (runnable[p] && !ancestorsDrained(p, counts));
+            if (unblocks || reblocks) {
+                // Only an exact count (nothing in flight) may release an edge.
+                drain();
+                if (!mustMerge) updateRunnable();
+            }
+        }
+    } else {
+        // Tier two: order work at every generation; only the highest queued priority runs.
+        const cl_int lowest = INT_MIN;
+        while (true) {
+            if (mustMerge) merge();
+            if (allEmpty()) break;
+            if (auto reason = stopReason()) {
+                outcome = *reason;
+                break;
+            }
+            std::vector<bool> ready(P);
+            std::vector<cl_int> level(P, lowest);
+            bool anyKeys = false;
+            for (size_t p = 0; p < P; ++p) {
+                ready[p] = counts[p] > 0 && ancestorsDrained(p, counts);
+                if (!ready[p]) continue;
+                if (s.keyKernels[p]) {
+                    anyKeys = true;
+                    context_.fill(s.maxKeys, &lowest, sizeof lowest, p * sizeof(cl_int), sizeof(cl_int));
+                    KernelArgs(s.keyKernels[p].get())
+                        .add(s.arenas[in]).add(s.counters[in]).add(s.layoutBuffer).add(cl_uint(p))
+                        .add(s.keys[p]).add(s.maxKeys);
+                    enqueueSmall(s.keyKernels[p].get(), counts[p]);
+                } else {
+                    level[p] = graph.procedure(p).staticPriority();
+                }
+            }
+            if (anyKeys) {
+                std::vector<cl_int> maxima(P);
+                context_.read(s.maxKeys, maxima.data(), P * sizeof(cl_int));
+                for (size_t p = 0; p < P; ++p)
+                    if (ready[p] && s.keyKernels[p]) level[p] = maxima[p];
+            }
+            cl_int top = lowest;
+            for (size_t p = 0; p < P; ++p)
+                if (ready[p]) top = std::max(top, level[p]);
+
+            Generation &g = inflight.emplace_back();
+            g.number = enqueued++;
+            resetCounters(out);
+            bool selection = false;
+            for (size_t p = 0; p < P; ++p)
+                if (ready[p] && level[p] == top && s.keyKernels[p]) selection = true;
+            if (selection) resetCounters(2);
+            // Moves first (carry lands at slot 0), launches after.
+            for (size_t p = 0; p < P; ++p) {
+                if (counts[p] == 0) continue;
+                bool runs = ready[p] && level[p] == top;
+                if (runs && s.keyKernels[p]) {
+                    KernelArgs(partitionKernel_.get())
+                        .add(s.arenas[in]).add(s.counters[in]).add(s.keys[p]).add(cl_int(top))
+                        .add(s.arenas[2]).add(s.counters[2]).add(s.arenas[out]).add(s.counters[out])
+                        .add(s.layoutBuffer).add(cl_uint(p));
+                    enqueueSmall(partitionKernel_.get(), counts[p]);
+                } else if (!runs) {
+                    carry(p, counts[p]);
+                }
+            }
+            for (size_t p = 0; p < P; ++p)
+                if (counts[p] > 0 && ready[p] && level[p] == top)
+                    launch(g, p, s.keyKernels[p] ? 2 : in, counts[p]);
+            readCounts(g, selection);
+            std::swap(in, out);
+            drain();
+        }
+    }
+
+    // Whatever is still queued was dropped by the deadline or cancel.
+    drain();
+    if (outcome != RunOutcome::Drained)
+        for (size_t p = 0; p < P; ++p) report.procedures[p].dropped = counts[p] + deferredSinceMerge[p];
+    context_.finish();
+
+    report.outcome = outcome;
+    report.generations = generationsWithWork;
+    report.wallSeconds = secondsSince(wallStart);
+    report.deviceSeconds = busySeconds;
+    report.overheadSecondsPerGeneration =
+        generationsWithWork ? std::max(0.0, report.wallSeconds - busySeconds) / double(generationsWithWork) : 0.0;
+    report.devices.push_back({index_, device_.caps.name, generationsWithWork, busySeconds, report.wallSeconds});
+    for (const InitialSlice &slice : slices)
+        report.placement.push_back({index_, slice.procedure, slice.firstPackage, slice.count});
+    {
+        std::lock_guard lock(statsMutex_);
+        double rate = event.cost() / std::max(report.wallSeconds, 1e-6);
+        measuredThroughput_ = measuredThroughput_ > 0.0 ? 0.5 * (measuredThroughput_ + rate) : rate;
+    }
+    return report;
+}
+
+}  // namespace tierflow

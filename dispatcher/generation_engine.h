@@ -1,0 +1,72 @@
+#pragma once
+// Internal: one device's side of the executor. Runs parts of events (initial packages for
+// some procedures) generation after generation, owns the per-graph queue arenas on that device,
+// and measures what it does. The public API is executor.h.
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "dispatcher/cl_handle.h"
+#include "dispatcher/device_context.h"
+#include "dispatcher/event.h"
+#include "dispatcher/executor.h"
+#include "dispatcher/run_report.h"
+
+namespace tierflow {
+
+/// A contiguous run of one procedure's initial packages of an event.
+struct InitialSlice {
+    size_t procedure = 0;
+    const std::byte *records = nullptr;
+    size_t firstPackage = 0;
+    size_t count = 0;
+};
+
+/// One kernel execution interval, for the Chrome trace.
+struct TraceSlice {
+    std::string name;
+    size_t generation = 0;
+    double startMicroseconds = 0.0;
+    double durationMicroseconds = 0.0;
+};
+
+class DeviceRuntime {
+  public:
+    DeviceRuntime(const Device &device, size_t index, const ExecutorOptions &options);
+    ~DeviceRuntime();
+
+    DeviceContext &context() { return context_; }
+    size_t index() const { return index_; }
+
+    /// Runs `slices` of `event` on this device to completion, deadline or cancel.
+    RunReport run(const Event &event, const std::vector<InitialSlice> &slices,
+                  const std::function<void(const GenerationRecord &)> &observer);
+
+    /// Cost units per second measured so far (or a first guess from the device's size).
+    double throughput() const;
+    std::vector<TraceSlice> traceSlices() const;
+
+  private:
+    struct GraphState;
+    struct Generation;
+    GraphState &stateFor(const Graph &graph);
+
+    Device device_;
+    size_t index_;
+    ExecutorOptions options_;
+    DeviceContext context_;
+    Kernel resetKernel_, carryKernel_, partitionKernel_;
+    std::map<uint64_t, std::unique_ptr<GraphState>> graphs_;
+    mutable std::mutex statsMutex_;
+    double measuredThroughput_ = 0.0;
+    std::vector<TraceSlice> trace_;
+    double traceOriginMicroseconds_ = -1.0;
+    cl_ulong traceDeviceOrigin_ = 0;
+};
+
+}  // namespace tierflow

@@ -1,0 +1,56 @@
+#pragma once
+// What one event's run did: the statistics record of a run, written as JSON.
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace tierflow {
+
+enum class RunOutcome { Drained, DeadlineExceeded, Cancelled, GenerationLimit };
+std::string to_string(RunOutcome outcome);
+
+struct ProcedureStatistics {
+    std::string name;
+    size_t packages = 0;   ///< packages run to completion (deferred ones count once, when they ran)
+    size_t launches = 0;   ///< kernel launches
+    size_t deferred = 0;   ///< packages that hit a full queue and ran again later
+    size_t dropped = 0;    ///< packages still queued when a deadline or cancel stopped the event
+    double deviceSeconds = 0.0;
+};
+
+struct DeviceStatistics {
+    size_t device = 0;     ///< executor index
+    std::string name;
+    size_t generations = 0;
+    double deviceSeconds = 0.0;   ///< kernel time from profiling events
+    double wallSeconds = 0.0;     ///< host time from first upload to the last result
+};
+
+/// Which device ran which initial packages (tier one's placement of package batches).
+struct PlacementRecord {
+    size_t device = 0;
+    size_t procedure = 0;
+    size_t firstPackage = 0;
+    size_t packageCount = 0;
+};
+
+struct RunReport {
+    std::string event;
+    RunOutcome outcome = RunOutcome::Drained;
+    size_t generations = 0;       ///< the most any device ran
+    size_t queueGrowths = 0;      ///< times a queue overflowed and grew
+    double wallSeconds = 0.0;
+    double deviceSeconds = 0.0;   ///< kernel time summed over devices
+    /// Host-side cost of dispatching: wall time not covered by kernel execution, per generation.
+    double overheadSecondsPerGeneration = 0.0;
+    std::vector<ProcedureStatistics> procedures;
+    std::vector<DeviceStatistics> devices;
+    std::vector<PlacementRecord> placement;
+
+    size_t packagesRun() const;
+    size_t packagesDropped() const;
+    std::string toJson() const;
+};
+
+}  // namespace tierflow

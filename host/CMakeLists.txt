@@ -1,0 +1,27 @@
+# The algorithms' host side: volumes, transfer functions, cameras, images, scenes, and the
+# drivers that run the kernels in cl/ through the dispatcher.
+add_library(tierflow_lib SHARED
+  volume.cpp
+  volume_io.cpp
+  procedural_volume.cpp
+  transfer_function.cpp
+  camera.cpp
+  image_io.cpp
+  scene.cpp
+  raycaster.cpp
+  raycast_reference.cpp)
+add_dependencies(tierflow_lib tierflow_host_kernels)
+set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
+                      VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+target_include_directories(tierflow_lib
+  PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/tierflow>
+  PRIVATE ${PROJECT_BINARY_DIR}/generated)
+target_link_libraries(tierflow_lib
+  PUBLIC tierflow_dispatcher glm::glm
+  PRIVATE nlohmann_json::nlohmann_json OpenEXR::OpenEXR PNG::PNG
+          VTK::CommonCore VTK::CommonDataModel VTK::IOImage VTK::IOXML VTK::IOLegacy)
+
+install(TARGETS tierflow_lib EXPORT tierflowTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/host
+        FILES_MATCHING PATTERN "*.h")

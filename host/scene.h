@@ -1,0 +1,72 @@
+#pragma once
+// A scene file (JSON) for the renderer. Every key is documented in README.md ("Scene files").
+// Unknown keys are an InputError naming the key and the file; relative paths resolve against
+// the scene file's folder. `--set key=value` overrides use dotted paths into the same JSON
+// ("camera.eye=[0,0,4]", "step=0.25", "shading.specular=0").
+
+#include <glm/glm.hpp>
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "host/camera.h"
+#include "host/transfer_function.h"
+#include "host/volume.h"
+
+namespace tierflow {
+
+struct DirectionalLight {
+    glm::dvec3 direction{0.0, 0.0, -1.0};  ///< direction the light travels (towards the scene), normalised on load
+    glm::dvec3 color{1.0};
+    double intensity = 1.0;
+};
+
+struct Shading {
+    bool enabled = true;
+    double ambient = 0.2;
+    double diffuse = 0.7;
+    double specular = 0.3;
+    double shininess = 32.0;
+};
+
+/// Where the volume comes from: a file (with a raw layout for raw files) or a procedural generator.
+struct VolumeSource {
+    std::filesystem::path file;              ///< empty for procedural
+    std::optional<RawLayout> raw;            ///< "raw": {...} for headerless files
+    std::string procedural;                  ///< "marschner-lobb", "sphere", "box", "constant"
+    int proceduralSize = 64;                 ///< "size" for procedural volumes (n^3)
+};
+
+enum class PackageLayout { Tiles, Rays };
+std::string to_string(PackageLayout layout);
+
+struct Scene {
+    std::filesystem::path file;  ///< the scene file itself, for messages
+    VolumeSource volume;
+    std::filesystem::path transferFunctionFile;  ///< "transfer_function"
+    std::optional<double> opacityUnitDistance;   ///< "opacity_unit_distance" overrides the TF's (world units)
+    Camera camera;
+    int width = 512, height = 512;               ///< "image": {"width", "height"}
+    glm::dvec4 background{0.0, 0.0, 0.0, 0.0};   ///< straight RGBA
+    double stepVoxels = 0.5;                     ///< "step": sampling distance in units of the smallest spacing
+    double earlyTermination = 0.99;              ///< "early_termination": stop once alpha reaches it (1 = never)
+    Shading shading;
+    std::vector<DirectionalLight> lights;        ///< empty: a headlight along the view direction
+    std::string illumination = "local";          ///< "local" only, for now
+    PackageLayout packages = PackageLayout::Tiles;  ///< "packages": "tiles" | "rays"
+    int tileSize = 8;                            ///< "tile_size": tile edge in pixels
+};
+
+/// Parses and validates a scene; `overrides` are "key=value" strings applied before validation
+/// (value is JSON, or a bare string). Throws InputError naming the file, key or override.
+Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides = {});
+Scene parseScene(const std::string &json, const std::filesystem::path &origin,
+                 const std::vector<std::string> &overrides = {});
+
+/// Loads the scene's volume and transfer function.
+Volume loadSceneVolume(const Scene &scene);
+TransferFunction loadSceneTransferFunction(const Scene &scene);
+
+}  // namespace tierflow

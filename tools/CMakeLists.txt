@@ -1,0 +1,15 @@
+# The command-line tool `tierflow` (devices, render) and the libFuzzer targets.
+add_executable(tierflow_cli tierflow_main.cpp)
+set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
+target_link_libraries(tierflow_cli PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
+install(TARGETS tierflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+if(TIERFLOW_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "TIERFLOW_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
+  endif()
+  add_executable(fuzz_volume_headers fuzz_volume_headers.cpp)
+  target_compile_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_volume_headers PRIVATE tierflow_lib)
+endif()
