@@ -155,7 +155,7 @@ std::vector<Device> selectDevices(std::string_view specification) {
     }
 
     std::vector<Device> chosen;
-    auto take = [&](const Device &device) {
+    auto takeOnce = [&](const Device &device) {
         for (const Device &have : chosen)
             if (have.index == device.index) return;
         chosen.push_back(device);
@@ -165,7 +165,11 @@ std::vector<Device> selectDevices(std::string_view specification) {
         part = trim(part);
         if (part.empty()) continue;
         std::string key = lower(part);
-        size_t before = chosen.size();
+        bool matched = false;
+        auto take = [&](const Device &device) {
+            matched = true;
+            takeOnce(device);
+        };
         bool numeric = std::all_of(key.begin(), key.end(), [](unsigned char c) { return std::isdigit(c); });
         if (key == "all") {
             for (const Device &device : all) take(device);
@@ -184,7 +188,7 @@ std::vector<Device> selectDevices(std::string_view specification) {
                     lower(device.caps.platformName).find(key) != std::string::npos)
                     take(device);
         }
-        if (chosen.size() == before)
+        if (!matched)
             throw std::runtime_error("--device " + part + ": no OpenCL device matches (see `tierflow devices`)");
     }
     return chosen;

@@ -192,7 +192,7 @@ std::string Executor::traceJson() const {
         for (const TraceSlice &slice : runtime->traceSlices())
             rows.push_back({{"name", slice.name}, {"cat", "kernel"}, {"ph", "X"}, {"pid", 0},
                             {"tid", runtime->index()}, {"ts", slice.startMicroseconds},
-                            {"dur", slice.durationMicroseconds}, {"args", {{"generation", slice.generation}}}});
+                            {"dur", slice.durationMicroseconds}, {"args", {{"generation", slice.generation}, {"packages", slice.packages}}}});
     }
     return trace.dump();
 }

@@ -336,7 +336,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                         traceDeviceOrigin_ = interval->first;
                         traceOriginMicroseconds_ = 0.0;
                     }
-                    trace_.push_back({graph.procedure(p).name(), g.number,
+                    trace_.push_back({graph.procedure(p).name(), g.number, input,
                                       double(interval->first - traceDeviceOrigin_) * 1e-3,
                                       double(interval->second - interval->first) * 1e-3});
                 }

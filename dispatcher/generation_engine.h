@@ -31,6 +31,7 @@ struct InitialSlice {
 struct TraceSlice {
     std::string name;
     size_t generation = 0;
+    size_t packages = 0;  ///< input packages of the launch (speculative launches run on none)
     double startMicroseconds = 0.0;
     double durationMicroseconds = 0.0;
 };

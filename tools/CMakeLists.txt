@@ -13,3 +13,7 @@ if(TIERFLOW_FUZZ)
   target_link_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(fuzz_volume_headers PRIVATE tierflow_lib)
 endif()
+
+# Dispatcher microbenchmark: cost of a generation and packages per second.
+add_executable(tierflow_bench_dispatcher bench_dispatcher.cpp)
+target_link_libraries(tierflow_bench_dispatcher PRIVATE tierflow_dispatcher)
