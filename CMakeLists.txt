@@ -21,6 +21,8 @@ if(TIERFLOW_SANITIZE)
 endif()
 
 include(GNUInstallDirs)
+# Installed binaries find the installed libraries wherever the prefix is.
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR};$ORIGIN")
 include(cmake/EmbedKernels.cmake)
 
 find_package(OpenCL REQUIRED)

@@ -1,0 +1,125 @@
+// Shared device code for the renderers: feature defaults, vector helpers, volume sampling,
+// transfer-function lookup and opacity correction.
+//
+// Feature defines (each has a default so this file compiles alone; the host passes the values a
+// scene needs, so a variant compiles only what it uses):
+//   TF_SAMPLE_IMAGE       1: the volume is an image3d_t sampled with hardware trilinear
+//                         filtering; 0: a float buffer with manual trilinear interpolation.
+//   TF_SHADING            1: Blinn-Phong local illumination from the gradient; 0: emission-absorption only.
+//   TF_LIGHT_COUNT        directional lights in the light table; 0 means a headlight along the ray.
+//   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
+//
+// Conventions shared with the host reference (host/raycast_reference.cpp), which must do the
+// same arithmetic in double precision:
+//   - voxel (i, j, k) sits at world origin + (i, j, k) * spacing; voxel coordinates are
+//     (p - origin) / spacing, so voxel centres are at integer coordinates;
+//   - sampling clamps to the edge: coordinates are clamped to [0, dims - 1] before interpolation;
+//   - a NaN voxel makes every interpolated value that touches it NaN (0 * NaN is NaN), and the
+//     renderers treat a NaN sample as empty space.
+
+#ifndef TF_SAMPLE_IMAGE
+#define TF_SAMPLE_IMAGE 0
+#endif
+#ifndef TF_SHADING
+#define TF_SHADING 1
+#endif
+#ifndef TF_LIGHT_COUNT
+#define TF_LIGHT_COUNT 1
+#endif
+#ifndef TF_EARLY_TERMINATION
+#define TF_EARLY_TERMINATION 1
+#endif
+
+// Both package layouts of a renderer call the same helpers from different kernels; without
+// contraction the compiler cannot fuse a multiply-add in one inlined copy and not in the other,
+// so the layouts produce bit-identical images. The cost is small next to the memory traffic.
+#pragma OPENCL FP_CONTRACT OFF
+
+inline float3 tf_xyz(float4 v) { return (float3)(v.x, v.y, v.z); }
+
+/// Unit vector, or zero for a zero or non-finite input (the caller decides what that means).
+inline float3 tf_safe_normalize(float3 v) {
+    float lengthSquared = dot(v, v);
+    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return (float3)(0.0f);
+    return v / sqrt(lengthSquared);
+}
+
+/// Slab ray-box intersection. A zero direction component never divides (0 * inf would be NaN
+/// for an origin on a face): the ray is inside that slab (faces included) or misses. tNear is
+/// clamped to 0 so a camera inside the box starts at the eye.
+inline bool tf_intersect_box(float3 origin, float3 direction, float3 boxMin, float3 boxMax,
+                             float *tNear, float *tFar) {
+    float entry = -INFINITY, exit = INFINITY;
+    float o[3] = {origin.x, origin.y, origin.z};
+    float d[3] = {direction.x, direction.y, direction.z};
+    float lo[3] = {boxMin.x, boxMin.y, boxMin.z};
+    float hi[3] = {boxMax.x, boxMax.y, boxMax.z};
+    for (int axis = 0; axis < 3; ++axis) {
+        if (d[axis] == 0.0f) {
+            if (o[axis] < lo[axis] || o[axis] > hi[axis]) return false;
+            continue;
+        }
+        float t0 = (lo[axis] - o[axis]) / d[axis];
+        float t1 = (hi[axis] - o[axis]) / d[axis];
+        entry = fmax(entry, fmin(t0, t1));
+        exit = fmin(exit, fmax(t0, t1));
+    }
+    if (entry > exit || exit < 0.0f || isinf(entry)) return false;
+    *tNear = fmax(entry, 0.0f);
+    *tFar = exit;
+    return true;
+}
+
+/// Trilinear interpolation in a float buffer (x fastest) at voxel coordinates `v`, clamped to
+/// the edge. A dimension of one voxel gives that layer's value everywhere along its axis.
+inline float tf_sample_buffer(__global const float *volume, int4 dims, float3 v) {
+    float3 upper = (float3)((float)(dims.x - 1), (float)(dims.y - 1), (float)(dims.z - 1));
+    v = clamp(v, (float3)(0.0f), upper);
+    float3 base = floor(v);
+    float3 f = v - base;
+    int x0 = (int)base.x, y0 = (int)base.y, z0 = (int)base.z;
+    int x1 = min(x0 + 1, dims.x - 1), y1 = min(y0 + 1, dims.y - 1), z1 = min(z0 + 1, dims.z - 1);
+    size_t row = (size_t)dims.x, slice = (size_t)dims.x * (size_t)dims.y;
+    size_t z0Offset = (size_t)z0 * slice, z1Offset = (size_t)z1 * slice;
+    size_t y0Offset = (size_t)y0 * row, y1Offset = (size_t)y1 * row;
+    float c000 = volume[z0Offset + y0Offset + x0], c100 = volume[z0Offset + y0Offset + x1];
+    float c010 = volume[z0Offset + y1Offset + x0], c110 = volume[z0Offset + y1Offset + x1];
+    float c001 = volume[z1Offset + y0Offset + x0], c101 = volume[z1Offset + y0Offset + x1];
+    float c011 = volume[z1Offset + y1Offset + x0], c111 = volume[z1Offset + y1Offset + x1];
+    // a + (b - a) * f rather than mix(): mix() may be a native approximation, and the host
+    // reference spells out the same expression.
+    float c00 = c000 + (c100 - c000) * f.x, c10 = c010 + (c110 - c010) * f.x;
+    float c01 = c001 + (c101 - c001) * f.x, c11 = c011 + (c111 - c011) * f.x;
+    float c0 = c00 + (c10 - c00) * f.y, c1 = c01 + (c11 - c01) * f.y;
+    return c0 + (c1 - c0) * f.z;
+}
+
+/// The same through the texture unit: with unnormalised coordinates a texel centre is at +0.5,
+/// and CLK_ADDRESS_CLAMP_TO_EDGE with linear filtering is the clamped trilinear interpolation
+/// above (up to the hardware's reduced-precision weights on GPUs).
+inline float tf_sample_image(__read_only image3d_t volume, float3 v) {
+    const sampler_t linearClamp = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
+    return read_imagef(volume, linearClamp, (float4)(v.x + 0.5f, v.y + 0.5f, v.z + 0.5f, 0.0f)).x;
+}
+
+/// Linear interpolation in a table of `entries` RGBA values spread evenly over the scalar range
+/// starting at `lo`, with `scale` = (entries - 1) / (hi - lo) (0 for an empty range); scalars
+/// outside the range take the end entries, like TransferFunction::evaluate.
+inline float4 tf_lookup_table(__global const float4 *table, uint entries, float lo, float scale, float s) {
+    float u = clamp((s - lo) * scale, 0.0f, (float)(entries - 1));
+    float base = floor(u);
+    uint i0 = (uint)base;
+    uint i1 = min(i0 + 1, entries - 1);
+    float f = u - base;
+    float4 a = table[i0], b = table[i1];
+    return a + (b - a) * f;
+}
+
+/// Opacity of one step from an opacity per unit distance: 1 - (1 - a)^ratio with
+/// ratio = step / unitDistance. The ends are explicit: log2(0) is -inf, and 0 * -inf would be
+/// NaN for a zero ratio.
+inline float tf_correct_opacity(float alphaPerUnit, float ratio) {
+    if (!(alphaPerUnit > 0.0f)) return 0.0f;
+    if (alphaPerUnit >= 1.0f) return 1.0f;
+    return 1.0f - exp2(ratio * log2(1.0f - alphaPerUnit));
+}

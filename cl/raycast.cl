@@ -1,0 +1,250 @@
+// Volume ray casting with local Blinn-Phong illumination (thesis sections 3.1 and 3.2), as
+// two dispatcher procedures that produce the same image:
+//
+//   raycast_tiles  one work-group of tileSize^2 work-items per tile package; each work-item
+//                  marches its pixel's whole ray. Simple, but rays of one group diverge in
+//                  length (early termination, box clipping).
+//   raycast_rays   one work-item per ray package carrying the ray's state; a package takes at
+//                  most samplesPerPackage steps and re-emits the rest of its ray into its own
+//                  queue, so every generation runs short, convergent work.
+//
+// Needs cl/common.cl before it (and the dispatcher prepends cl/dispatcher_queue.cl). The host
+// side is host/raycaster.cpp; host/raycast_reference.cpp evaluates the same discrete sum in
+// double precision, so any change to the arithmetic here must be mirrored there.
+//
+// The discrete sum. A ray through pixel centre (x + 0.5, y + 0.5) is clipped to the volume's
+// box [tNear, tFar] (tNear >= 0). Sample k sits at the midpoint t_k = tNear + (k + 0.5) * step
+// and is taken while t_k < tFar, so a box of depth d holds round(d / step) samples and a
+// homogeneous slab whose depth is a multiple of the step is integrated exactly. Each sample:
+//   s = trilinear(volume, (p - origin) / spacing)      NaN: empty space, skipped
+//   (c, alphaPerUnit) = table(s);  a = 1 - (1 - alphaPerUnit)^(step / unitDistance)
+//   c = shade(c) when TF_SHADING (see rc_shade)
+//   C += (1 - A) * a * c;  A += (1 - A) * a             front to back, premultiplied (eqs 3.4/3.5)
+//   stop once A >= earlyTermination (TF_EARLY_TERMINATION)
+// and the pixel is C + (1 - A) * background, background premultiplied.
+
+#if TF_SAMPLE_IMAGE
+#define RC_VOLUME_PARAM __read_only image3d_t
+#define rc_sample(volume, scene, v) tf_sample_image(volume, v)
+#else
+#define RC_VOLUME_PARAM __global const float *
+#define rc_sample(volume, scene, v) tf_sample_buffer(volume, (scene)->dims, v)
+#endif
+
+// Host layout: RaycastTilePackage and RaycastRayPackage in host/raycaster.cpp (static_asserts).
+typedef struct {
+    uint tileX, tileY;  // in tiles
+    uint unused0, unused1;
+} RaycastTilePackage;
+
+typedef struct {
+    uint pixel;   // y * width + x
+    uint sample;  // index k of the next sample; 0: the ray is not set up yet
+    float tNear;  // box entry, so t_k is computed exactly as in raycast_tiles
+    float tFar;   // box exit
+    float4 rgba;  // accumulated premultiplied colour and opacity
+} RaycastRayPackage;
+
+// The arguments both kernels take after TF_PROCEDURE_PARAMS (host: Raycaster's binder).
+//   eye, topLeft, pixelDx, pixelDy  host/camera.h's ViewPlane (xyz)
+//   boxMin, boxMax                  the world box rays are clipped to
+//   volumeOrigin, volumeSpacing     world placement of voxel (0, 0, 0) and the voxel size
+//   transferTable                   tableEntries RGBA entries over [tableLo, tableLo + (entries - 1) / tableScale]
+//   step                            world distance between samples
+//   opacityRatio                    step / TransferFunction::unitDistance
+//   background                      premultiplied RGBA
+//   shading                         (ambient, diffuse, specular, shininess)
+//   lights                          per light: (direction towards the light), (colour * intensity)
+#define RC_SCENE_PARAMS                                                                          \
+    __global float4 *output, const uint width, const uint height, const float4 eye,             \
+        const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
+        const float4 boxMax, const float4 volumeOrigin, const float4 volumeSpacing,              \
+        const int4 volumeDims, RC_VOLUME_PARAM volume, __global const float4 *transferTable,     \
+        const uint tableEntries, const float tableLo, const float tableScale, const float step,  \
+        const float opacityRatio, const float earlyTermination, const float4 background,         \
+        const float4 shading, __global const float4 *lights
+
+// Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
+typedef struct {
+    float3 eye, topLeft, pixelDx, pixelDy, boxMin, boxMax, origin, spacing;
+    int4 dims;
+    __global const float4 *table;
+    uint tableEntries;
+    float tableLo, tableScale, step, opacityRatio, earlyTermination;
+    float4 background, shading;
+    __global const float4 *lights;
+} rc_scene;
+
+#define RC_SCENE(scene)                                                                          \
+    rc_scene scene;                                                                              \
+    scene.eye = tf_xyz(eye);                                                                     \
+    scene.topLeft = tf_xyz(topLeft);                                                             \
+    scene.pixelDx = tf_xyz(pixelDx);                                                             \
+    scene.pixelDy = tf_xyz(pixelDy);                                                             \
+    scene.boxMin = tf_xyz(boxMin);                                                               \
+    scene.boxMax = tf_xyz(boxMax);                                                               \
+    scene.origin = tf_xyz(volumeOrigin);                                                         \
+    scene.spacing = tf_xyz(volumeSpacing);                                                       \
+    scene.dims = volumeDims;                                                                     \
+    scene.table = transferTable;                                                                 \
+    scene.tableEntries = tableEntries;                                                           \
+    scene.tableLo = tableLo;                                                                     \
+    scene.tableScale = tableScale;                                                               \
+    scene.step = step;                                                                           \
+    scene.opacityRatio = opacityRatio;                                                           \
+    scene.earlyTermination = earlyTermination;                                                   \
+    scene.background = background;                                                               \
+    scene.shading = shading;                                                                     \
+    scene.lights = lights
+
+/// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
+inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
+    float3 onPlane = scene->topLeft + scene->pixelDx * ((float)x + 0.5f) + scene->pixelDy * ((float)y + 0.5f);
+    float3 d = onPlane - scene->eye;
+    return d / sqrt(dot(d, d));
+}
+
+#if TF_SHADING
+/// One Blinn-Phong term for a light of `radiance` (colour * intensity) arriving from `toLight`.
+inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLight, float3 toViewer,
+                             float3 color, float3 radiance) {
+    float3 halfway = tf_safe_normalize(toLight + toViewer);  // zero when the light faces the viewer
+    float diffuse = scene->shading.y * fmax(dot(normal, toLight), 0.0f);
+    float specular = scene->shading.z * pow(fmax(dot(normal, halfway), 0.0f), scene->shading.w);
+    return diffuse * color * radiance + specular * radiance;
+}
+
+/// The colour of a sample lit by the directional lights (or a headlight along the ray).
+///
+/// The gradient is a central difference of the interpolated field one voxel either side along
+/// each axis, divided by the world distance, so anisotropic spacing gives the world gradient.
+/// The normal points against the gradient and is flipped towards the viewer (two-sided
+/// lighting: an iso-surface is lit from whichever side it is seen).
+/// No usable normal (a zero gradient in a homogeneous region, or a NaN or infinite one next to
+/// missing data) leaves the colour unshaded: such a sample has no surface to light, and
+/// darkening it to the ambient term would make homogeneous material look black.
+inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 color, float3 toViewer) {
+    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
+    float3 gradient;
+    gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
+    gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
+    gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
+    float lengthSquared = dot(gradient, gradient);
+    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return color;
+    float3 normal = -gradient / sqrt(lengthSquared);
+    if (dot(normal, toViewer) < 0.0f) normal = -normal;
+
+    float3 lit = scene->shading.x * color;
+#if TF_LIGHT_COUNT == 0
+    lit += rc_blinn_phong(scene, normal, toViewer, toViewer, color, (float3)(1.0f));
+#else
+    for (int light = 0; light < TF_LIGHT_COUNT; ++light)
+        lit += rc_blinn_phong(scene, normal, tf_xyz(scene->lights[2 * light]), toViewer, color,
+                              tf_xyz(scene->lights[2 * light + 1]));
+#endif
+    return lit;
+}
+#endif
+
+/// Takes the samples k = *sample, ... of one ray, at most `maxSamples` of them, compositing into
+/// *rgba; leaves *sample at the next sample to take. Returns true when the ray is finished: its
+/// next sample would lie at or past tFar, or its opacity reached the early-termination threshold.
+inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direction, float tNear, float tFar,
+                     uint *sample, uint maxSamples, float4 *rgba) {
+    float4 accumulated = *rgba;
+    float3 toViewer = -direction;
+    uint k = *sample;
+    bool finished = false;
+    for (uint taken = 0; taken < maxSamples; ++taken, ++k) {
+        float t = tNear + ((float)k + 0.5f) * scene->step;
+        if (!(t < tFar)) {
+            finished = true;
+            break;
+        }
+        float3 v = (scene->eye + direction * t - scene->origin) / scene->spacing;
+        float s = rc_sample(volume, scene, v);
+        if (isnan(s)) continue;  // missing data is empty space
+        float4 classified = tf_lookup_table(scene->table, scene->tableEntries, scene->tableLo, scene->tableScale, s);
+        float alpha = tf_correct_opacity(classified.w, scene->opacityRatio);
+        if (!(alpha > 0.0f)) continue;  // contributes nothing: skip the gradient
+        float3 color = tf_xyz(classified);
+#if TF_SHADING
+        color = rc_shade(volume, scene, v, color, toViewer);
+#endif
+        float weight = (1.0f - accumulated.w) * alpha;
+        accumulated.x += weight * color.x;
+        accumulated.y += weight * color.y;
+        accumulated.z += weight * color.z;
+        accumulated.w += weight;
+#if TF_EARLY_TERMINATION
+        if (accumulated.w >= scene->earlyTermination) {
+            ++k;
+            finished = true;
+            break;
+        }
+#endif
+    }
+    // Out of budget exactly at the end of the ray: finished now rather than re-emitted empty.
+    if (!finished) finished = !(tNear + ((float)k + 0.5f) * scene->step < tFar);
+    *sample = k;
+    *rgba = accumulated;
+    return finished;
+}
+
+inline float4 rc_over_background(const rc_scene *scene, float4 rgba) {
+    return rgba + (1.0f - rgba.w) * scene->background;
+}
+
+__kernel void raycast_tiles(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint tileSize) {
+    TF_CONTEXT(tf);
+    RC_SCENE(scene);
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        RaycastTilePackage tile = *(__global const RaycastTilePackage *)tf_package(&tf, i);
+        uint x = tile.tileX * tileSize + (uint)get_local_id(0) % tileSize;
+        uint y = tile.tileY * tileSize + (uint)get_local_id(0) / tileSize;
+        if (x >= width || y >= height) continue;  // a partial tile at the image's right or bottom edge
+
+        float3 direction = rc_ray_direction(&scene, x, y);
+        float tNear, tFar;
+        float4 rgba = (float4)(0.0f);
+        if (tf_intersect_box(scene.eye, direction, scene.boxMin, scene.boxMax, &tNear, &tFar)) {
+            uint sample = 0;
+            rc_march(volume, &scene, direction, tNear, tFar, &sample, UINT_MAX, &rgba);
+        }
+        output[(size_t)y * width + x] = rc_over_background(&scene, rgba);
+    }
+}
+
+// The rays layout emits into its own queue, so it exists only in a graph that names a
+// procedure raycast_rays (the dispatcher defines TF_PROC_<name> for every procedure).
+#ifdef TF_PROC_raycast_rays
+__kernel void raycast_rays(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint samplesPerPackage) {
+    TF_CONTEXT(tf);
+    RC_SCENE(scene);
+    TF_FOR_EACH_PACKAGE(tf, i) {
+        RaycastRayPackage ray = *(__global const RaycastRayPackage *)tf_package(&tf, i);
+        uint x = ray.pixel % width, y = ray.pixel / width;
+        float3 direction = rc_ray_direction(&scene, x, y);
+        if (ray.sample == 0) {
+            // The box is clipped on the device, in the same float arithmetic as raycast_tiles.
+            ray.rgba = (float4)(0.0f);
+            if (!tf_intersect_box(scene.eye, direction, scene.boxMin, scene.boxMax, &ray.tNear, &ray.tFar)) {
+                output[ray.pixel] = scene.background;
+                continue;
+            }
+        }
+        bool finished = rc_march(volume, &scene, direction, ray.tNear, ray.tFar, &ray.sample, samplesPerPackage,
+                                 &ray.rgba);
+        if (finished) {
+            output[ray.pixel] = rc_over_background(&scene, ray.rgba);
+            continue;
+        }
+        uint base;
+        if (!tf_reserve(&tf, TF_PROC_raycast_rays, 1, &base)) {
+            tf_defer(&tf, i);  // the input record is untouched, so it reruns from the same state
+            continue;
+        }
+        *(__global RaycastRayPackage *)tf_slot(&tf, TF_PROC_raycast_rays, base) = ray;
+    }
+}
+#endif

@@ -1,0 +1,452 @@
+#include "host/raycaster.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <string>
+
+#include "host/camera.h"
+#include "host/input_error.h"
+#include "tierflow/cl/common.cl.h"
+#include "tierflow/cl/raycast.cl.h"
+
+namespace tierflow {
+
+namespace raycast_detail {
+
+// Shared with host/raycast_reference.cpp, which declares these itself: the reference must
+// derive the box, step, table and lights exactly as the kernels' host side does, and raycaster.h
+// is the public API, so they are not declared there.
+
+/// Transfer-function table size. The table spans the volume's finite value range, where every
+/// interpolated sample lies, so no entry is wasted on scalars the data never reaches; 1024
+/// entries keep the piecewise-linear error far below the 8-bit display resolution.
+constexpr int kTableEntries = 1024;
+
+/// The world box rays are clipped to: [worldMin, worldMax] (the voxel centres), except that an
+/// axis with a single voxel layer is taken as one voxel thick, centred on the layer. A slice
+/// volume (dims x*y*1) then renders as a slab of thickness spacing.z instead of vanishing: a
+/// zero-thickness box would hold no samples for any ray that is not exactly in its plane.
+std::array<glm::dvec3, 2> clippingBox(const Volume &volume) {
+    glm::dvec3 lo = volume.worldMin(), hi = volume.worldMax();
+    for (int axis = 0; axis < 3; ++axis)
+        if (volume.dims[axis] == 1) {
+            lo[axis] -= 0.5 * volume.spacing[axis];
+            hi[axis] += 0.5 * volume.spacing[axis];
+        }
+    return {lo, hi};
+}
+
+/// World distance between samples: stepVoxels in units of the smallest spacing.
+double sampleStep(const Volume &volume, double stepVoxels) {
+    return stepVoxels * std::min({volume.spacing.x, volume.spacing.y, volume.spacing.z});
+}
+
+/// The baked table and the scalar range [lo, hi] its entries span (inclusive ends).
+std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &transferFunction,
+                                 std::array<double, 2> &range) {
+    const std::array<float, 2> values = volume.range();
+    range = {double(values[0]), double(values[1])};
+    return transferFunction.bake(kTableEntries, range[0], range[1]);
+}
+
+/// Entries per scalar unit for the linear lookup; 0 for an empty range (a constant volume),
+/// which maps every scalar to entry 0 = evaluate(lo).
+double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range) {
+    return range[1] > range[0] ? double(table.size() - 1) / (range[1] - range[0]) : 0.0;
+}
+
+/// Per light: the unit direction towards the light and its radiance (colour * intensity).
+/// Empty means the headlight (or shading disabled).
+std::vector<std::array<glm::dvec3, 2>> shadingLights(const RaycastSettings &settings) {
+    std::vector<std::array<glm::dvec3, 2>> lights;
+    if (!settings.shading.enabled) return lights;
+    for (size_t i = 0; i < settings.lights.size(); ++i) {
+        const DirectionalLight &light = settings.lights[i];
+        const double length = glm::length(light.direction);
+        if (!(length > 0.0) || !std::isfinite(length))
+            throw InputError("lights[" + std::to_string(i) + "].direction must be finite and non-zero");
+        lights.push_back({-light.direction / length, light.color * light.intensity});
+    }
+    return lights;
+}
+
+glm::dvec4 premultiplied(glm::dvec4 straight) { return glm::dvec4(glm::dvec3(straight) * straight.a, straight.a); }
+
+/// Rejects settings the kernels cannot honour, naming the setting.
+void validate(const RaycastSettings &settings) {
+    if (!(settings.stepVoxels > 0.0) || !std::isfinite(settings.stepVoxels))
+        throw InputError("step: " + std::to_string(settings.stepVoxels) + " must be finite and > 0");
+    if (std::isnan(settings.earlyTermination))
+        throw InputError("early_termination must be a number");
+    if (settings.tileSize < 1 || settings.tileSize > 64)
+        throw InputError("tile_size: " + std::to_string(settings.tileSize) + " is not in [1, 64]");
+    if (settings.samplesPerPackage < 1)
+        throw InputError("samplesPerPackage: " + std::to_string(settings.samplesPerPackage) + " must be >= 1");
+    // The kernels index pixels with 32-bit integers.
+    if (double(settings.width) * double(settings.height) >= 4294967296.0)
+        throw InputError("image: " + std::to_string(settings.width) + "x" + std::to_string(settings.height) +
+                         " has too many pixels");
+}
+
+}  // namespace raycast_detail
+
+namespace {
+
+using namespace raycast_detail;
+
+// Device layouts in cl/raycast.cl; both are multiples of 16 bytes so float4 members stay aligned
+// in the queue arenas.
+struct RaycastTilePackage {
+    cl_uint tileX, tileY;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(RaycastTilePackage) == 16);
+
+struct RaycastRayPackage {
+    cl_uint pixel;
+    cl_uint sample;  // 0: the kernel sets the ray up (box clipping in device arithmetic)
+    cl_float tNear, tFar;
+    cl_float4 rgba;
+};
+static_assert(sizeof(RaycastRayPackage) == 32);
+static_assert(offsetof(RaycastRayPackage, rgba) == 16);
+static_assert(sizeof(glm::vec4) == sizeof(cl_float4), "the output buffer is read straight into RgbaImage");
+
+cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
+    cl_float4 out;
+    out.s[0] = float(v.x);
+    out.s[1] = float(v.y);
+    out.s[2] = float(v.z);
+    out.s[3] = float(w);
+    return out;
+}
+
+cl_float4 float4Of(glm::dvec4 v) { return float4Of(glm::dvec3(v), v.w); }
+
+/// One device's copies of the volume, table and per-frame buffers, kept across renders.
+struct DeviceResources {
+    Buffer volumeBuffer;
+    Image volumeImage;
+    Buffer table;
+    Buffer lights;
+    Buffer output;
+};
+
+/// Everything a render passes to the kernels besides the per-device buffers.
+struct FrameArguments {
+    cl_uint width = 0, height = 0;
+    cl_float4 eye{}, topLeft{}, pixelDx{}, pixelDy{}, boxMin{}, boxMax{}, origin{}, spacing{};
+    cl_int4 dims{};
+    float step = 0.0f, opacityRatio = 0.0f, earlyTermination = 1.0f;
+    cl_float4 background{}, shading{};
+    std::vector<cl_float4> lights;  // two per light: direction towards it, radiance
+    bool sampleImage = false;
+    PackageLayout layout = PackageLayout::Tiles;
+    cl_uint tileSize = 8, samplesPerPackage = 64;
+};
+
+/// Rectangles of the output that one initial package covers, for reading back results of
+/// several devices.
+struct PixelRange {
+    int x0, y0, x1, y1;  // half-open
+};
+
+void accumulate(RunReport &total, const RunReport &band, bool first) {
+    if (first) {
+        total = band;
+        return;
+    }
+    total.outcome = band.outcome == RunOutcome::Drained ? total.outcome : band.outcome;
+    total.generations += band.generations;
+    total.queueGrowths += band.queueGrowths;
+    total.wallSeconds += band.wallSeconds;
+    total.deviceSeconds += band.deviceSeconds;
+    for (size_t p = 0; p < total.procedures.size() && p < band.procedures.size(); ++p) {
+        total.procedures[p].packages += band.procedures[p].packages;
+        total.procedures[p].launches += band.procedures[p].launches;
+        total.procedures[p].deferred += band.procedures[p].deferred;
+        total.procedures[p].dropped += band.procedures[p].dropped;
+        total.procedures[p].deviceSeconds += band.procedures[p].deviceSeconds;
+    }
+    for (const DeviceStatistics &device : band.devices) {
+        auto found = std::find_if(total.devices.begin(), total.devices.end(),
+                                  [&](const DeviceStatistics &d) { return d.device == device.device; });
+        if (found == total.devices.end()) {
+            total.devices.push_back(device);
+        } else {
+            found->generations += device.generations;
+            found->deviceSeconds += device.deviceSeconds;
+            found->wallSeconds += device.wallSeconds;
+        }
+    }
+    total.overheadSecondsPerGeneration =
+        total.generations ? std::max(0.0, total.wallSeconds - total.deviceSeconds) / double(total.generations) : 0.0;
+}
+
+}  // namespace
+
+RaycastSettings RaycastSettings::fromScene(const Scene &scene) {
+    RaycastSettings settings;
+    settings.camera = scene.camera;
+    settings.width = scene.width;
+    settings.height = scene.height;
+    settings.background = scene.background;
+    settings.stepVoxels = scene.stepVoxels;
+    settings.earlyTermination = scene.earlyTermination;
+    settings.shading = scene.shading;
+    settings.lights = scene.lights;
+    settings.layout = scene.packages;
+    settings.tileSize = scene.tileSize;
+    return settings;
+}
+
+struct Raycaster::Impl {
+    Executor &executor;
+    // Copies: uploads happen lazily, per device, on the first render that uses it, so the
+    // caller's objects need not outlive the constructor.
+    Volume volume;
+    TransferFunction transferFunction;
+    std::vector<glm::vec4> table;
+    std::array<double, 2> tableRange{0.0, 0.0};
+
+    std::mutex mutex;  // binders of several devices run on several threads at once
+    std::map<DeviceContext *, DeviceResources> resources;
+    /// One graph per kernel variant (layout and build options): the dispatcher keeps queues and
+    /// kernels per graph, so reusing the graph reuses them across frames.
+    std::map<std::string, std::unique_ptr<Graph>> graphs;
+    FrameArguments frame;  // the render in progress; binders read it
+
+    Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+        : executor(executor), volume(volume), transferFunction(transferFunction) {
+        table = bakeTable(this->volume, this->transferFunction, tableRange);
+    }
+
+    DeviceResources &resourcesFor(DeviceContext &device) {
+        DeviceResources &r = resources[&device];
+        if (frame.sampleImage && !r.volumeImage)
+            r.volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]),
+                                                 size_t(volume.dims[1]), size_t(volume.dims[2]),
+                                                 volume.values.data());
+        if (!frame.sampleImage && !r.volumeBuffer)
+            r.volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
+                                                 CL_MEM_READ_ONLY, volume.values.data());
+        if (!r.table)
+            r.table = device.createBuffer("transfer-function table", table.size() * sizeof(glm::vec4),
+                                          CL_MEM_READ_ONLY, table.data());
+        const size_t lightBytes = std::max<size_t>(frame.lights.size(), 2) * sizeof(cl_float4);
+        if (!r.lights || r.lights.bytes() < lightBytes)
+            r.lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
+        if (!frame.lights.empty()) device.write(r.lights, frame.lights.data(), frame.lights.size() * sizeof(cl_float4));
+        const size_t outputBytes = size_t(frame.width) * frame.height * sizeof(cl_float4);
+        if (!r.output || r.output.bytes() != outputBytes)
+            r.output = device.createBuffer("raycast image", outputBytes, CL_MEM_WRITE_ONLY);
+        return r;
+    }
+
+    void bind(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const FrameArguments &f = frame;
+        args.add(r.output).add(f.width).add(f.height);
+        args.add(f.eye).add(f.topLeft).add(f.pixelDx).add(f.pixelDy);
+        args.add(f.boxMin).add(f.boxMax).add(f.origin).add(f.spacing).add(f.dims);
+        if (f.sampleImage)
+            args.add(r.volumeImage);
+        else
+            args.add(r.volumeBuffer);
+        const float tableLo = float(tableRange[0]), scale = float(tableScale(table, tableRange));
+        args.add(r.table).add(cl_uint(table.size())).add(tableLo).add(scale);
+        args.add(f.step).add(f.opacityRatio).add(f.earlyTermination);
+        args.add(f.background).add(f.shading).add(r.lights);
+        args.add(f.layout == PackageLayout::Tiles ? f.tileSize : f.samplesPerPackage);
+    }
+
+    /// Image sampling for every device or for none: the variant is chosen per graph (build
+    /// option), so with devices of mixed kinds Auto takes images only if all are GPUs with images.
+    bool useImages(VolumeSampling sampling) const {
+        bool allImages = true, allGpuImages = true;
+        for (size_t d = 0; d < executor.deviceCount(); ++d) {
+            const DeviceCapabilities &caps = executor.device(d).caps();
+            const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
+                                volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
+            allImages = allImages && images;
+            allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
+        }
+        switch (sampling) {
+        case VolumeSampling::Buffer:
+            return false;
+        case VolumeSampling::Image:
+            if (!allImages)
+                throw InputError("sampling: 3D images were requested but a selected device has no image support "
+                                 "or the volume exceeds its 3D image size");
+            return true;
+        case VolumeSampling::Auto:
+            break;
+        }
+        return allGpuImages;
+    }
+
+    Task taskFor(const RaycastSettings &settings, const std::string &options, Graph *&graphOut) {
+        const bool tiles = settings.layout == PackageLayout::Tiles;
+        const std::string key = to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" + options;
+        auto &graph = graphs[key];
+        if (!graph) {
+            graph = std::make_unique<Graph>();
+            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast);
+            Procedure procedure = tiles ? Procedure("raycast_tiles", source, "raycast_tiles", sizeof(RaycastTilePackage))
+                                        : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
+            if (tiles)
+                procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
+            else
+                procedure.workItemPerPackage();
+            procedure.buildOptions(options).bind(
+                [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
+            graph->add(std::move(procedure));
+        }
+        graphOut = graph.get();
+        return graph->task(tiles ? "raycast_tiles" : "raycast_rays");
+    }
+};
+
+Raycaster::Raycaster(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+    : impl_(std::make_unique<Impl>(executor, volume, transferFunction)) {
+    if (volume.voxelCount() == 0 || volume.values.size() != volume.voxelCount())
+        throw InputError("raycaster: volume " + volume.source + " has no samples or the wrong number of them");
+}
+
+Raycaster::~Raycaster() = default;
+
+RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) {
+    validate(settings);
+    Impl &impl = *impl_;
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = clippingBox(impl.volume);
+    const double step = sampleStep(impl.volume, settings.stepVoxels);
+    const auto lights = shadingLights(settings);
+    const bool shading = settings.shading.enabled;
+    const bool earlyTermination = settings.earlyTermination < 1.0;
+
+    FrameArguments &f = impl.frame;
+    f.width = cl_uint(settings.width);
+    f.height = cl_uint(settings.height);
+    f.eye = float4Of(plane.eye);
+    f.topLeft = float4Of(plane.topLeft);
+    f.pixelDx = float4Of(plane.pixelDx);
+    f.pixelDy = float4Of(plane.pixelDy);
+    f.boxMin = float4Of(box[0]);
+    f.boxMax = float4Of(box[1]);
+    f.origin = float4Of(impl.volume.origin);
+    f.spacing = float4Of(impl.volume.spacing, 1.0);
+    f.dims = cl_int4{{impl.volume.dims[0], impl.volume.dims[1], impl.volume.dims[2], 1}};
+    f.step = float(step);
+    f.opacityRatio = float(step / impl.transferFunction.unitDistance);
+    f.earlyTermination = float(settings.earlyTermination);
+    f.background = float4Of(premultiplied(settings.background));
+    f.shading = float4Of(glm::dvec4(settings.shading.ambient, settings.shading.diffuse, settings.shading.specular,
+                                    settings.shading.shininess));
+    f.lights.clear();
+    for (const auto &light : lights) {
+        f.lights.push_back(float4Of(light[0]));
+        f.lights.push_back(float4Of(light[1]));
+    }
+    f.sampleImage = impl.useImages(settings.sampling);
+    f.layout = settings.layout;
+    f.tileSize = cl_uint(settings.tileSize);
+    f.samplesPerPackage = cl_uint(settings.samplesPerPackage);
+
+    const std::string options = "-DTF_SAMPLE_IMAGE=" + std::to_string(int(f.sampleImage)) +
+                                " -DTF_SHADING=" + std::to_string(int(shading)) +
+                                " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) +
+                                " -DTF_EARLY_TERMINATION=" + std::to_string(int(earlyTermination));
+    Graph *graph = nullptr;
+    const Task task = impl.taskFor(settings, options, graph);
+
+    // Bands of rows, one event each, only when someone watches the progress: every event costs a
+    // round trip and a binder call.
+    const bool tiles = settings.layout == PackageLayout::Tiles;
+    const int tileSize = settings.tileSize;
+    const int rowUnit = tiles ? tileSize : 1;  // a band holds whole tile rows
+    const int units = (settings.height + rowUnit - 1) / rowUnit;
+    const int bandCount = settings.progress ? std::min(units, 16) : 1;
+    const int tilesAcross = (settings.width + tileSize - 1) / tileSize;
+
+    std::vector<PixelRange> packagePixels;  // per initial package over all bands, for readback
+    std::vector<size_t> packageDevice;
+    RunReport total;
+    for (int band = 0; band < bandCount; ++band) {
+        const int firstUnit = units * band / bandCount, endUnit = units * (band + 1) / bandCount;
+        const size_t bandStart = packagePixels.size();
+        Event event(*graph, "frame");
+        event.splittable();
+        if (tiles) {
+            std::vector<RaycastTilePackage> packages;
+            for (int ty = firstUnit; ty < endUnit; ++ty)
+                for (int tx = 0; tx < tilesAcross; ++tx) {
+                    packages.push_back({cl_uint(tx), cl_uint(ty)});
+                    packagePixels.push_back({tx * tileSize, ty * tileSize, std::min((tx + 1) * tileSize, settings.width),
+                                             std::min((ty + 1) * tileSize, settings.height)});
+                }
+            event.add(task, packages).cost(double(packages.size()) * tileSize * tileSize);
+        } else {
+            std::vector<RaycastRayPackage> packages;
+            packages.reserve(size_t(endUnit - firstUnit) * settings.width);
+            for (int y = firstUnit; y < endUnit; ++y)
+                for (int x = 0; x < settings.width; ++x) {
+                    packages.push_back({cl_uint(size_t(y) * settings.width + x), 0, 0.0f, 0.0f, {}});
+                    packagePixels.push_back({x, y, x + 1, y + 1});
+                }
+            event.add(task, packages).cost(double(packages.size()));
+        }
+        packageDevice.resize(packagePixels.size(), SIZE_MAX);
+        RunReport bandReport = impl.executor.run(event);
+        // Without a deadline or cancel only the generation limit stops a run early, and then
+        // some pixels were never written.
+        if (bandReport.outcome != RunOutcome::Drained)
+            throw std::runtime_error("raycaster: the dispatcher stopped the frame early (" +
+                                     to_string(bandReport.outcome) + ")");
+        for (const PlacementRecord &placed : bandReport.placement)
+            for (size_t i = 0; i < placed.packageCount; ++i)
+                packageDevice.at(bandStart + placed.firstPackage + i) = placed.device;
+        for (PlacementRecord &placed : bandReport.placement) placed.firstPackage += bandStart;
+        const bool first = band == 0;
+        accumulate(total, bandReport, first);
+        if (!first) total.placement.insert(total.placement.end(), bandReport.placement.begin(), bandReport.placement.end());
+        if (settings.progress) settings.progress(double(band + 1) / double(bandCount));
+    }
+
+    RgbaImage image(settings.width, settings.height);
+    std::set<size_t> devicesUsed(packageDevice.begin(), packageDevice.end());
+    if (devicesUsed.count(SIZE_MAX))
+        throw std::runtime_error("raycaster: the dispatcher's report does not place every package (event '" +
+                                 total.event + "', outcome " + to_string(total.outcome) + ")");
+    const size_t imageBytes = image.pixels.size() * sizeof(glm::vec4);
+    if (devicesUsed.size() == 1) {
+        DeviceContext &device = impl.executor.device(*devicesUsed.begin());
+        device.read(impl.resources.at(&device).output, image.pixels.data(), imageBytes);
+    } else {
+        // Each device wrote only the pixels of its packages: take each package's from its device.
+        std::vector<glm::vec4> deviceImage(image.pixels.size());
+        for (size_t d : devicesUsed) {
+            DeviceContext &device = impl.executor.device(d);
+            device.read(impl.resources.at(&device).output, deviceImage.data(), imageBytes);
+            for (size_t i = 0; i < packagePixels.size(); ++i) {
+                if (packageDevice[i] != d) continue;
+                const PixelRange &r = packagePixels[i];
+                for (int y = r.y0; y < r.y1; ++y)
+                    std::memcpy(&image.at(r.x0, y), &deviceImage[size_t(y) * settings.width + r.x0],
+                                size_t(r.x1 - r.x0) * sizeof(glm::vec4));
+            }
+        }
+    }
+    if (report) *report = std::move(total);
+    return image;
+}
+
+}  // namespace tierflow

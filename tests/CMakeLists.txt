@@ -1,0 +1,33 @@
+# One doctest executable per component, each case registered with ctest.
+find_package(doctest REQUIRED)
+include(doctest)
+
+add_library(tierflow_test_main OBJECT test_main.cpp)
+target_link_libraries(tierflow_test_main PUBLIC doctest::doctest)
+
+function(tierflow_add_test name)
+  add_executable(${name} ${ARGN} $<TARGET_OBJECTS:tierflow_test_main>)
+  target_link_libraries(${name} PRIVATE tierflow_lib doctest::doctest nlohmann_json::nlohmann_json)
+  target_include_directories(${name} PRIVATE ${PROJECT_BINARY_DIR}/generated)
+  # PoCL compiles each kernel variant on first use, which takes seconds on two cores.
+  doctest_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+                         PROPERTIES TIMEOUT 600 ENVIRONMENT "TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
+endfunction()
+
+# Components register their test files below (one line each).
+
+# Installs the tree into a scratch prefix and builds tests/install against it (find_package(tierflow)).
+add_test(NAME install_and_consume COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.cmake)
+set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
+# The tierflow command line, one ctest entry per case of tests/cli/run_cli_tests.sh.
+foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help)
+  add_test(NAME cli.${cli_case} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_cli_tests.sh $<TARGET_FILE:tierflow_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_test ${cli_case})
+  set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
+endforeach()
+tierflow_add_test(test_dispatcher test_dispatcher.cpp)
+tierflow_add_test(test_runtime test_runtime.cpp)
+tierflow_add_test(test_raycast test_raycast.cpp)
+tierflow_add_test(test_transfer_function test_transfer_function.cpp)
+tierflow_add_test(test_camera test_camera.cpp)
+tierflow_add_test(test_image_io test_image_io.cpp)
+tierflow_add_test(test_scene test_scene.cpp)

@@ -1,0 +1,431 @@
+// Scene files: every key, the errors for unknown keys, bad types and ranges, "--set" overrides,
+// and relative paths.
+
+#include "host/input_error.h"
+#include "host/scene.h"
+
+#include <doctest/doctest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <unistd.h>
+
+using namespace tierflow;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path dataDir() {
+    if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA"))
+        return fromEnvironment;
+    return fs::path(__FILE__).parent_path().parent_path() / "data";
+}
+
+// Scenes parsed from text pretend to live here, so relative paths have a known base.
+const fs::path sceneFile = "/scenes/demo/test-scene.json";
+
+const char *minimalScene = R"({"volume": "head.vti", "transfer_function": "head-tf.json"})";
+
+/// Expects the scene (with overrides) to fail with a one-line InputError naming the scene file
+/// and containing every fragment.
+void requireRejected(const std::string &json, std::initializer_list<std::string> fragments,
+                     const std::vector<std::string> &overrides = {}) {
+    try {
+        parseScene(json, sceneFile, overrides);
+        FAIL("accepted a bad scene: " << json);
+    } catch (const InputError &error) {
+        const std::string message = error.what();
+        CAPTURE(message);
+        CHECK(message.find(sceneFile.string()) != std::string::npos);
+        CHECK(message.find('\n') == std::string::npos);
+        for (const std::string &fragment : fragments) {
+            CAPTURE(fragment);
+            CHECK(message.find(fragment) != std::string::npos);
+        }
+    }
+}
+
+/// A scene with one key replaced: `{"volume": ..., "transfer_function": ..., key: value}`.
+std::string withKey(const std::string &key, const std::string &value) {
+    return R"({"volume": "head.vti", "transfer_function": "head-tf.json", ")" + key + "\": " + value + "}";
+}
+
+/// A fresh folder per test case, removed afterwards.
+struct ScratchFolder {
+    fs::path path;
+    explicit ScratchFolder(const std::string &name)
+        : path(fs::temp_directory_path() / ("tierflow-test-scene-" + name + "-" + std::to_string(::getpid()))) {
+        fs::remove_all(path);
+        fs::create_directories(path);
+    }
+    ~ScratchFolder() {
+        std::error_code ignored;
+        fs::remove_all(path, ignored);
+    }
+};
+
+}  // namespace
+
+TEST_CASE("every key is parsed" * doctest::timeout(30)) {
+    const Scene scene = parseScene(R"({
+        "$comment": "all keys",
+        "volume": {"file": "volumes/ct.raw",
+                   "raw": {"size": [30, 20, 10], "type": "int16", "spacing": [0.5, 0.5, 2],
+                           "origin": [-1, 2, 3.5], "endian": "big", "header_bytes": 128}},
+        "transfer_function": "../tf/ct.json",
+        "opacity_unit_distance": 2.5,
+        "camera": {"eye": [1, 2, 3], "target": [4, 5, 7], "up": [0, 0, 1], "fov_y": 42},
+        "image": {"width": 320, "height": 200},
+        "background": [0.1, 0.2, 0.3, 0.4],
+        "step": 0.25,
+        "early_termination": 0.95,
+        "shading": {"enabled": false, "ambient": 0.1, "diffuse": 0.6, "specular": 0.5, "shininess": 8},
+        "lights": [{"direction": [0, 0, -2], "color": [1, 0.5, 0.25], "intensity": 2},
+                   {"direction": [3, 4, 0]}],
+        "illumination": "local",
+        "packages": "rays",
+        "tile_size": 16
+    })",
+                                   sceneFile);
+    CHECK(scene.file == sceneFile);
+    CHECK(scene.volume.file == fs::path("/scenes/demo/volumes/ct.raw"));
+    REQUIRE(scene.volume.raw.has_value());
+    const RawLayout &raw = *scene.volume.raw;
+    CHECK(raw.dims == std::array<int, 3>{30, 20, 10});
+    CHECK(raw.type == ScalarType::Int16);
+    CHECK(raw.spacing == glm::dvec3(0.5, 0.5, 2.0));
+    CHECK(raw.origin == glm::dvec3(-1.0, 2.0, 3.5));
+    CHECK(raw.bigEndian);
+    CHECK(raw.headerBytes == 128);
+    CHECK(scene.volume.procedural.empty());
+    CHECK(scene.transferFunctionFile == fs::path("/scenes/tf/ct.json"));
+    REQUIRE(scene.opacityUnitDistance.has_value());
+    CHECK(*scene.opacityUnitDistance == 2.5);
+    CHECK(scene.camera.eye == glm::dvec3(1, 2, 3));
+    CHECK(scene.camera.target == glm::dvec3(4, 5, 7));
+    CHECK(scene.camera.up == glm::dvec3(0, 0, 1));
+    CHECK(scene.camera.fovYDegrees == 42.0);
+    CHECK(scene.width == 320);
+    CHECK(scene.height == 200);
+    CHECK(scene.background == glm::dvec4(0.1, 0.2, 0.3, 0.4));
+    CHECK(scene.stepVoxels == 0.25);
+    CHECK(scene.earlyTermination == 0.95);
+    CHECK_FALSE(scene.shading.enabled);
+    CHECK(scene.shading.ambient == 0.1);
+    CHECK(scene.shading.diffuse == 0.6);
+    CHECK(scene.shading.specular == 0.5);
+    CHECK(scene.shading.shininess == 8.0);
+    REQUIRE(scene.lights.size() == 2);
+    CHECK(scene.lights[0].direction == glm::dvec3(0, 0, -1));  // normalised
+    CHECK(scene.lights[0].color == glm::dvec3(1, 0.5, 0.25));
+    CHECK(scene.lights[0].intensity == 2.0);
+    CHECK(scene.lights[1].direction.x == doctest::Approx(0.6));
+    CHECK(scene.lights[1].direction.y == doctest::Approx(0.8));
+    CHECK(scene.lights[1].color == glm::dvec3(1.0));  // default
+    CHECK(scene.lights[1].intensity == 1.0);
+    CHECK(scene.illumination == "local");
+    CHECK(scene.packages == PackageLayout::Rays);
+    CHECK(scene.tileSize == 16);
+}
+
+TEST_CASE("absent keys take the documented defaults" * doctest::timeout(30)) {
+    const Scene scene = parseScene(minimalScene, sceneFile);
+    const Scene defaults;
+    const Camera defaultCamera;
+    CHECK(scene.volume.file == fs::path("/scenes/demo/head.vti"));
+    CHECK_FALSE(scene.volume.raw.has_value());
+    CHECK_FALSE(scene.opacityUnitDistance.has_value());
+    CHECK(scene.camera.eye == defaultCamera.eye);
+    CHECK(scene.camera.fovYDegrees == defaultCamera.fovYDegrees);
+    CHECK(scene.width == defaults.width);
+    CHECK(scene.height == defaults.height);
+    CHECK(scene.background == defaults.background);
+    CHECK(scene.stepVoxels == defaults.stepVoxels);
+    CHECK(scene.earlyTermination == defaults.earlyTermination);
+    CHECK(scene.shading.enabled == defaults.shading.enabled);
+    CHECK(scene.shading.specular == defaults.shading.specular);
+    CHECK(scene.lights.empty());
+    CHECK(scene.illumination == "local");
+    CHECK(scene.packages == PackageLayout::Tiles);
+    CHECK(scene.tileSize == defaults.tileSize);
+    CHECK(to_string(PackageLayout::Tiles) == "tiles");
+    CHECK(to_string(PackageLayout::Rays) == "rays");
+}
+
+TEST_CASE("volume sources: a path, a raw file, a generator" * doctest::timeout(30)) {
+    SUBCASE("procedural, with and without a size") {
+        Scene scene = parseScene(withKey("volume", R"({"procedural": "sphere", "size": 17})"), sceneFile);
+        CHECK(scene.volume.procedural == "sphere");
+        CHECK(scene.volume.proceduralSize == 17);
+        CHECK(scene.volume.file.empty());
+        scene = parseScene(withKey("volume", R"({"procedural": "marschner-lobb"})"), sceneFile);
+        CHECK(scene.volume.proceduralSize == 64);
+    }
+    SUBCASE("a raw layout's optional keys default") {
+        const Scene scene =
+            parseScene(withKey("volume", R"({"file": "a.raw", "raw": {"size": [4, 5, 6], "type": "float32"}})"),
+                       sceneFile);
+        REQUIRE(scene.volume.raw.has_value());
+        CHECK(scene.volume.raw->spacing == glm::dvec3(1.0));
+        CHECK(scene.volume.raw->origin == glm::dvec3(0.0));
+        CHECK_FALSE(scene.volume.raw->bigEndian);
+        CHECK(scene.volume.raw->headerBytes == 0);
+        CHECK(scene.volume.raw->type == ScalarType::Float32);
+    }
+    SUBCASE("every raw type name") {
+        const std::pair<const char *, ScalarType> types[] = {
+            {"uint8", ScalarType::UInt8},   {"int8", ScalarType::Int8},       {"uint16", ScalarType::UInt16},
+            {"int16", ScalarType::Int16},   {"uint32", ScalarType::UInt32},   {"int32", ScalarType::Int32},
+            {"float32", ScalarType::Float32}, {"float64", ScalarType::Float64}};
+        for (const auto &[name, type] : types) {
+            CAPTURE(name);
+            const Scene scene = parseScene(
+                withKey("volume", std::string(R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": ")") + name +
+                                      "\"}}"),
+                sceneFile);
+            CHECK(scene.volume.raw->type == type);
+        }
+    }
+    SUBCASE("bad sources") {
+        requireRejected(withKey("volume", R"({"file": "a.vti", "procedural": "sphere"})"), {"exactly one"});
+        requireRejected(withKey("volume", R"({})"), {"exactly one"});
+        requireRejected(withKey("volume", R"({"procedural": "torus"})"), {"'volume.procedural'", "torus"});
+        requireRejected(withKey("volume", R"({"procedural": "sphere", "size": 1})"), {"'volume.size'"});
+        requireRejected(withKey("volume", R"({"procedural": "sphere", "size": 8.5})"), {"'volume.size'"});
+        requireRejected(withKey("volume", R"({"file": "a.vti", "size": 8})"), {"'volume.size'"});
+        requireRejected(withKey("volume", R"("head.raw")"), {"'volume'", ".raw"});
+        requireRejected(withKey("volume", R"({"file": "head.raw"})"), {"'volume.raw'"});
+        requireRejected(withKey("volume", R"({"file": ""})"), {"'volume.file'"});
+        requireRejected(withKey("volume", "17"), {"'volume'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"type": "uint8"}})"), {"'volume.raw.size'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1]}})"),
+                        {"'volume.raw.type'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 0, 1], "type": "uint8"}})"),
+                        {"'volume.raw.size'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1], "type": "uint8"}})"),
+                        {"'volume.raw.size'"});
+        requireRejected(
+            withKey("volume", R"({"file": "a.raw", "raw": {"size": [65536, 65536, 2], "type": "uint8"}})"),
+            {"'volume.raw.size'", "2^31"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": "half"}})"),
+                        {"'volume.raw.type'", "half"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": "uint8",
+                                                                   "spacing": [1, 0, 1]}})"),
+                        {"'volume.raw.spacing'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": "uint8",
+                                                                   "endian": "middle"}})"),
+                        {"'volume.raw.endian'"});
+        requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": "uint8",
+                                                                   "header_bytes": -4}})"),
+                        {"'volume.raw.header_bytes'"});
+        requireRejected(withKey("volume", R"({"procedural": "sphere", "raw": {"size": [1, 1, 1], "type": "uint8"}})"),
+                        {"'volume.raw'"});
+    }
+}
+
+TEST_CASE("unknown keys are errors naming the dotted key and the file" * doctest::timeout(30)) {
+    requireRejected(withKey("colour", "[1, 0, 0]"), {"unknown key 'colour'"});
+    requireRejected(withKey("camera", R"({"eyes": [0, 0, 4]})"), {"unknown key 'camera.eyes'"});
+    requireRejected(withKey("image", R"({"width": 8, "depth": 8})"), {"unknown key 'image.depth'"});
+    requireRejected(withKey("shading", R"({"specularity": 1})"), {"unknown key 'shading.specularity'"});
+    requireRejected(withKey("lights", R"([{"direction": [0, 0, 1]}, {"dir": [0, 0, 1]}])"),
+                    {"unknown key 'lights.1.dir'"});
+    requireRejected(withKey("volume", R"({"file": "a.raw", "raw": {"size": [1, 1, 1], "type": "uint8", "sizes": 1}})"),
+                    {"unknown key 'volume.raw.sizes'"});
+    // "$comment" is for the top level only.
+    requireRejected(withKey("camera", R"({"$comment": "why"})"), {"unknown key 'camera.$comment'"});
+    // The exact text promised to users.
+    CHECK_THROWS_WITH_AS(parseScene(withKey("camera", R"({"eyes": [0, 0, 4]})"), sceneFile),
+                         doctest::Contains((sceneFile.string() + ": unknown key 'camera.eyes'").c_str()), InputError);
+}
+
+TEST_CASE("wrong types and out-of-range values name the key and the file" * doctest::timeout(30)) {
+    requireRejected(withKey("step", R"("fast")"), {"'step'", "\"fast\""});
+    requireRejected(withKey("step", "0"), {"'step'"});
+    requireRejected(withKey("step", "0.0009"), {"'step'"});
+    requireRejected(withKey("step", "101"), {"'step'"});
+    requireRejected(withKey("step", "1e999"), {"invalid JSON", "1e999"});  // nlohmann refuses overflow
+    requireRejected(minimalScene, {"'step'", "\"1e999\""}, {"step=1e999"});  // so the override is a string
+    requireRejected(withKey("step", "true"), {"'step'"});
+    requireRejected(withKey("early_termination", "0"), {"'early_termination'"});
+    requireRejected(withKey("early_termination", "1.01"), {"'early_termination'"});
+    requireRejected(withKey("opacity_unit_distance", "0"), {"'opacity_unit_distance'"});
+    requireRejected(withKey("opacity_unit_distance", "-2"), {"'opacity_unit_distance'"});
+    requireRejected(withKey("camera", R"({"eye": [0, 0]})"), {"'camera.eye'"});
+    requireRejected(withKey("camera", R"({"eye": [0, 0, "4"]})"), {"'camera.eye'"});
+    requireRejected(withKey("camera", R"({"target": "origin"})"), {"'camera.target'"});
+    requireRejected(withKey("camera", R"({"fov_y": 180})"), {"'camera.fov_y'"});
+    requireRejected(withKey("camera", R"({"fov_y": 0})"), {"'camera.fov_y'"});
+    requireRejected(withKey("camera", "[0, 0, 4]"), {"'camera'"});
+    requireRejected(withKey("image", R"({"width": 0})"), {"'image.width'"});
+    requireRejected(withKey("image", R"({"width": 16385})"), {"'image.width'"});
+    requireRejected(withKey("image", R"({"height": 12.5})"), {"'image.height'"});
+    requireRejected(withKey("image", R"({"height": "tall"})"), {"'image.height'"});
+    requireRejected(withKey("background", "[0, 0, 0]"), {"'background'"});
+    requireRejected(withKey("background", "[0, 0, 1.5, 1]"), {"'background'"});
+    requireRejected(withKey("background", "[0, 0, -0.1, 1]"), {"'background'"});
+    requireRejected(withKey("shading", R"("yes")"), {"'shading'"});
+    requireRejected(withKey("shading", R"({"enabled": 1})"), {"'shading.enabled'"});
+    requireRejected(withKey("shading", R"({"specular": -1})"), {"'shading.specular'"});
+    requireRejected(withKey("shading", R"({"shininess": 1e6})"), {"'shading.shininess'"});
+    requireRejected(withKey("lights", R"({"direction": [0, 0, 1]})"), {"'lights'"});
+    requireRejected(withKey("lights", R"([{"direction": [0, 0, 0]}])"), {"'lights.0.direction'", "non-zero"});
+    requireRejected(withKey("lights", R"([{}, {"color": [1, 2, 1]}])"), {"'lights.1.color'"});
+    requireRejected(withKey("lights", R"([{"intensity": -1}])"), {"'lights.0.intensity'"});
+    requireRejected(withKey("lights", R"([3])"), {"'lights.0'"});
+    requireRejected(withKey("illumination", R"("global")"), {"'illumination'", "not implemented"});
+    requireRejected(withKey("illumination", R"("radiosity")"), {"'illumination'"});
+    requireRejected(withKey("packages", R"("pixels")"), {"'packages'", "pixels"});
+    requireRejected(withKey("tile_size", "0"), {"'tile_size'"});
+    requireRejected(withKey("tile_size", "33"), {"'tile_size'"});
+    requireRejected(withKey("transfer_function", "42"), {"'transfer_function'"});
+}
+
+TEST_CASE("structural errors name the file" * doctest::timeout(30)) {
+    requireRejected(R"({"transfer_function": "tf.json"})", {"'volume'"});
+    requireRejected(R"({"volume": "v.vti"})", {"'transfer_function'"});
+    requireRejected(R"({"volume": "v.vti", "transfer_function": "tf.json",})", {"invalid JSON"});
+    requireRejected(R"([1, 2])", {"JSON object"});
+    requireRejected("", {"invalid JSON"});
+    // A camera that cannot form a view plane.
+    requireRejected(withKey("camera", R"({"eye": [1, 1, 1], "target": [1, 1, 1]})"), {"camera.eye"});
+    requireRejected(withKey("camera", R"({"eye": [0, 0, 5], "target": [0, 0, 0], "up": [0, 0, 1]})"),
+                    {"camera.up"});
+}
+
+TEST_CASE("overrides edit the scene before validation" * doctest::timeout(30)) {
+    const std::string scene = withKey("shading", "true");
+    SUBCASE("values are JSON, or strings when they are not") {
+        const Scene result =
+            parseScene(scene, sceneFile,
+                       {"camera.eye=[0,0,4]", "step=0.25", "packages=rays", "image.width=64", "camera.fov_y=60",
+                        "background=[1,1,1,1]", "opacity_unit_distance=0.5", "illumination=local", "tile_size=4"});
+        CHECK(result.camera.eye == glm::dvec3(0, 0, 4));
+        CHECK(result.stepVoxels == 0.25);
+        CHECK(result.packages == PackageLayout::Rays);
+        CHECK(result.width == 64);
+        CHECK(result.height == 512);
+        CHECK(result.camera.fovYDegrees == 60.0);
+        CHECK(result.background == glm::dvec4(1.0));
+        CHECK(*result.opacityUnitDistance == 0.5);
+        CHECK(result.tileSize == 4);
+    }
+    SUBCASE("a key inside a shorthand turns it into its object form") {
+        const Scene result = parseScene(scene, sceneFile, {"shading.specular=0"});
+        CHECK(result.shading.enabled);
+        CHECK(result.shading.specular == 0.0);
+        CHECK(result.shading.diffuse == Shading{}.diffuse);
+        CHECK_FALSE(parseScene(scene, sceneFile, {"shading=false"}).shading.enabled);
+    }
+    SUBCASE("later overrides win") {
+        CHECK(parseScene(scene, sceneFile, {"step=2", "step=3"}).stepVoxels == 3.0);
+    }
+    SUBCASE("lights by index, appending at the end") {
+        const Scene result =
+            parseScene(scene, sceneFile, {"lights.0.intensity=2", "lights.1.direction=[1,0,0]", "lights.0.color=[0,1,0]"});
+        REQUIRE(result.lights.size() == 2);
+        CHECK(result.lights[0].intensity == 2.0);
+        CHECK(result.lights[0].color == glm::dvec3(0, 1, 0));
+        CHECK(result.lights[1].direction == glm::dvec3(1, 0, 0));
+        requireRejected(scene, {"override 'lights.3.intensity=1'", "out of range"}, {"lights.3.intensity=1"});
+    }
+    SUBCASE("a new volume source replaces the old one") {
+        Scene result = parseScene(scene, sceneFile, {"volume.procedural=box", "volume.size=12"});
+        CHECK(result.volume.procedural == "box");
+        CHECK(result.volume.proceduralSize == 12);
+        CHECK(result.volume.file.empty());
+        result = parseScene(withKey("volume", R"({"procedural": "sphere"})"), sceneFile, {"volume.file=/data/a.vti"});
+        CHECK(result.volume.procedural.empty());
+        CHECK(result.volume.file == fs::path("/data/a.vti"));
+        result = parseScene(scene, sceneFile, {"volume.raw.size=[2,3,4]", "volume.raw.type=uint16", "volume.file=/d/x.raw"});
+        REQUIRE(result.volume.raw.has_value());
+        CHECK(result.volume.raw->dims == std::array<int, 3>{2, 3, 4});
+    }
+    SUBCASE("bad overrides name the override") {
+        requireRejected(scene, {"override 'step'", "key=value"}, {"step"});
+        requireRejected(scene, {"override 'camera.eyes=[0,0,4]'", "unknown key 'camera.eyes'"}, {"camera.eyes=[0,0,4]"});
+        requireRejected(scene, {"override 'colour=red'", "unknown key 'colour'"}, {"colour=red"});
+        requireRejected(scene, {"override '=3'"}, {"=3"});
+        requireRejected(scene, {"override 'camera..eye=1'"}, {"camera..eye=1"});
+        requireRejected(scene, {"override 'camera.eye.x=1'", "unknown key"}, {"camera.eye.x=1"});
+        requireRejected(scene, {"override 'lights.#.intensity=1'"}, {"lights.#.intensity=1"});
+        requireRejected(withKey("camera", "5"), {"override 'camera.fov_y=10'", "'camera'"}, {"camera.fov_y=10"});
+    }
+    SUBCASE("an override's bad value is reported like the file's, with the override") {
+        requireRejected(scene, {"'step'", "override 'step=-1'"}, {"step=-1"});
+        requireRejected(scene, {"'packages'", "override 'packages=pixels'"}, {"packages=pixels"});
+        requireRejected(scene, {"'shading.specular'", "override 'shading.specular=shiny'"},
+                        {"shading.specular=shiny"});
+        requireRejected(scene, {"'step'"}, {"step=NaN"});
+        requireRejected(scene, {"unknown key 'camera.eyes'", "override 'camera={\"eyes\":1}'"}, {"camera={\"eyes\":1}"});
+        requireRejected(scene, {"camera.eye"}, {"camera.eye=[0,0,0]"});
+    }
+}
+
+TEST_CASE("relative paths resolve against the scene file's folder" * doctest::timeout(30)) {
+    SUBCASE("parsed from text") {
+        const Scene scene = parseScene(
+            R"({"volume": {"file": "./sub/../volumes/v.vti"}, "transfer_function": "/abs/tf.json"})", sceneFile);
+        CHECK(scene.volume.file == fs::path("/scenes/demo/volumes/v.vti"));
+        CHECK(scene.transferFunctionFile == fs::path("/abs/tf.json"));
+    }
+    SUBCASE("loaded from a file, wherever the current directory is") {
+        ScratchFolder folder("relative");
+        fs::create_directories(folder.path / "scenes");
+        const fs::path file = folder.path / "scenes" / "scene.json";
+        std::ofstream(file) << R"({"volume": "../volumes/v.den", "transfer_function": "tf/t.json"})";
+        const Scene scene = loadScene(file);
+        CHECK(scene.volume.file == (folder.path / "volumes" / "v.den").lexically_normal());
+        CHECK(scene.transferFunctionFile == (folder.path / "scenes" / "tf" / "t.json").lexically_normal());
+        CHECK(scene.volume.file.is_absolute());
+    }
+    SUBCASE("paths given by an override are relative to the current directory") {
+        const Scene scene = parseScene(minimalScene, sceneFile, {"transfer_function=tfs/mine.json", "volume=v.vti"});
+        CHECK(scene.transferFunctionFile == (fs::current_path() / "tfs" / "mine.json").lexically_normal());
+        CHECK(scene.volume.file == (fs::current_path() / "v.vti").lexically_normal());
+    }
+    SUBCASE("a missing scene file is named") {
+        const fs::path missing = "/nonexistent/scene.json";
+        CHECK_THROWS_WITH_AS(loadScene(missing), doctest::Contains(missing.string().c_str()), InputError);
+    }
+}
+
+TEST_CASE("the shipped scenes load, with their transfer functions" * doctest::timeout(30)) {
+    const Scene head = loadScene(dataDir() / "scenes" / "default.json");
+    CHECK(head.volume.file.filename() == "brainsmall.den");
+    CHECK(head.width == 512);
+    CHECK(head.height == 512);
+    CHECK(head.stepVoxels == 0.5);
+    CHECK(head.shading.enabled);
+    CHECK(head.lights.size() == 1);
+    const TransferFunction headFunction = loadSceneTransferFunction(head);
+    CHECK(headFunction.range()[1] == 255.0);
+
+    const Scene lobb = loadScene(dataDir() / "scenes" / "marschner-lobb.json");
+    CHECK(lobb.volume.procedural == "marschner-lobb");
+    const TransferFunction lobbFunction = loadSceneTransferFunction(lobb);
+    CHECK(lobbFunction.range()[1] == 1.0);
+    // opacity_unit_distance replaces the preset's own.
+    const Scene overridden =
+        loadScene(dataDir() / "scenes" / "marschner-lobb.json", {"opacity_unit_distance=0.125"});
+    CHECK(loadSceneTransferFunction(overridden).unitDistance == 0.125);
+    CHECK(lobbFunction.unitDistance != 0.125);
+}
+
+TEST_CASE("loadSceneVolume builds procedural volumes and names missing files" * doctest::timeout(60)) {
+    for (const char *generator : {"marschner-lobb", "sphere", "box", "constant"}) {
+        CAPTURE(generator);
+        const Scene scene = parseScene(minimalScene, sceneFile,
+                                       {std::string("volume.procedural=") + generator, "volume.size=9"});
+        const Volume volume = loadSceneVolume(scene);
+        CHECK(volume.dims == std::array<int, 3>{9, 9, 9});
+        CHECK(volume.values.size() == 729);
+        // All share Marschner-Lobb's frame, [-1, 1]^3.
+        CHECK(volume.worldMin().x == doctest::Approx(-1.0));
+        CHECK(volume.worldMax().z == doctest::Approx(1.0));
+    }
+    const Scene missing = parseScene(withKey("volume", R"("/nonexistent/none.vti")"), sceneFile);
+    CHECK_THROWS_WITH_AS(loadSceneVolume(missing), doctest::Contains("none.vti"), InputError);
+}

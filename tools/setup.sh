@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# tierflow's own set-up on Debian 12: installs what is missing, builds, renders or tests.
+#
+#   tools/setup.sh render    deps + build, then render data/scenes/default.json to out/default.{png,exr}
+#   tools/setup.sh test      deps + build, then ctest on PoCL (TIERFLOW_DEVICE=cpu unless set)
+#   tools/setup.sh deps      install missing Debian packages only (quiet when all are there)
+#   tools/setup.sh build     deps + Release build into build/
+#   tools/setup.sh sanitize  deps + Debug build with -fsanitize=address,undefined into build-asan/, then ctest
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+packages=(
+  cmake g++ make pkg-config
+  ocl-icd-opencl-dev opencl-headers pocl-opencl-icd clinfo
+  libglm-dev libopenexr-dev libvtk9-dev doctest-dev nlohmann-json3-dev libcli11-dev
+  libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
+)
+
+jobs="$(nproc 2>/dev/null || echo 2)"
+
+say() { echo "setup: $*" >&2; }
+die() { echo "setup: error: $*" >&2; exit 1; }
+
+installed() {
+  dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"
+}
+
+deps() {
+  command -v dpkg-query >/dev/null 2>&1 || die "dpkg-query not found: this script expects Debian 12 (install the packages listed in it by hand elsewhere)"
+  local missing=() pkg
+  for pkg in "${packages[@]}"; do
+    installed "$pkg" || missing+=("$pkg")
+  done
+  if [[ ${#missing[@]} -eq 0 ]]; then
+    return 0
+  fi
+
+  local as_root=()
+  if [[ $(id -u) -ne 0 ]]; then
+    command -v sudo >/dev/null 2>&1 ||
+      die "missing packages (${missing[*]}); run as root or install sudo"
+    as_root=(sudo)
+  fi
+  say "installing ${missing[*]}"
+  "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -q
+  "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
+}
+
+# configure_and_build DIR [cmake options...]
+configure_and_build() {
+  local dir="$1"
+  shift
+  cmake -S "$root" -B "$dir" "$@"
+  cmake --build "$dir" -j"$jobs"
+}
+
+build() {
+  configure_and_build build -DCMAKE_BUILD_TYPE=Release
+}
+
+run_ctest() {
+  # The suite runs on PoCL's CPU device; a GPU can be chosen by setting TIERFLOW_DEVICE.
+  export TIERFLOW_DEVICE="${TIERFLOW_DEVICE:-cpu}"
+  ctest --test-dir "$1" --output-on-failure -j"$jobs"
+}
+
+render() {
+  data/fetch-volumes.sh
+  mkdir -p out
+  build/tools/tierflow render data/scenes/default.json -o out/default.png
+  build/tools/tierflow render data/scenes/default.json -o out/default.exr
+}
+
+sanitize() {
+  configure_and_build build-asan -DCMAKE_BUILD_TYPE=Debug -DTIERFLOW_SANITIZE=ON
+  # OpenCL ICD loaders and drivers (PoCL included) keep allocations alive until exit by
+  # design, so LeakSanitizer reports them on every run; address and UB checks stay on.
+  export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0}"
+  export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+  run_ctest build-asan
+}
+
+usage() {
+  sed -n '2,8p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
+  exit "${1:-2}"
+}
+
+[[ $# -eq 1 ]] || usage
+case "$1" in
+  deps) deps ;;
+  build) deps; build ;;
+  render) deps; build; render ;;
+  test) deps; build; run_ctest build ;;
+  sanitize) deps; sanitize ;;
+  -h | --help) usage 0 ;;
+  *) usage ;;
+esac
