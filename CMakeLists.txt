@@ -12,9 +12,14 @@ endif()
 
 option(TIERFLOW_BUILD_TESTS "Build the doctest suite" ON)
 option(TIERFLOW_SANITIZE "Build with -fsanitize=address,undefined" OFF)
-option(TIERFLOW_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+option(TIERFLOW_FUZZ "Build libFuzzer targets (needs clang >= 15)" OFF)
 
 add_compile_options(-Wall -Wextra)
+if(TIERFLOW_FUZZ)
+  # Coverage feedback must come from the parsers in the library, not only from the fuzz driver.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 if(TIERFLOW_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -30,6 +35,7 @@ find_package(glm REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenEXR REQUIRED)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel IOImage IOXML IOLegacy)
 

@@ -18,7 +18,7 @@ target_include_directories(tierflow_lib
   PRIVATE ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(tierflow_lib
   PUBLIC tierflow_dispatcher glm::glm
-  PRIVATE nlohmann_json::nlohmann_json OpenEXR::OpenEXR PNG::PNG
+  PRIVATE nlohmann_json::nlohmann_json OpenEXR::OpenEXR PNG::PNG ZLIB::ZLIB
           VTK::CommonCore VTK::CommonDataModel VTK::IOImage VTK::IOXML VTK::IOLegacy)
 
 install(TARGETS tierflow_lib EXPORT tierflowTargets

@@ -185,7 +185,10 @@ struct Grid {
 /// Dimensions as a header states them (any count up to 3, missing ones are 1).
 std::array<int, 3> checkDims(const fs::path &file, const std::vector<int64_t> &sizes) {
     std::string stated;
-    for (size_t axis = 0; axis < sizes.size(); ++axis) stated += (axis ? "x" : "") + std::to_string(sizes[axis]);
+    for (size_t axis = 0; axis < sizes.size(); ++axis) {
+        if (axis > 0) stated += 'x';
+        stated += std::to_string(sizes[axis]);
+    }
     for (size_t axis = 0; axis < sizes.size(); ++axis)
         if (sizes[axis] < 1)
             fail(file, "header says " + stated + ": dimension " + std::to_string(axis) + " is " +

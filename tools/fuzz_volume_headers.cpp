@@ -26,14 +26,26 @@ namespace {
 // to parse or compressed, so fuzzing them finds problems in VTK or zlib rather than here.
 constexpr std::array<const char *, 6> extensions{".nrrd", ".nhdr", ".mhd", ".den", ".vtk", ".nii"};
 
+/// One directory per process, so that parallel jobs (-jobs=N) never read each other's input;
+/// removed when libFuzzer exits normally.
+class ScratchDirectory {
+  public:
+    ScratchDirectory() : path_(std::filesystem::temp_directory_path() / ("tierflow_fuzz_" + std::to_string(::getpid()))) {
+        std::filesystem::create_directories(path_);
+    }
+    ~ScratchDirectory() {
+        std::error_code ignored;
+        std::filesystem::remove_all(path_, ignored);
+    }
+    const std::filesystem::path &path() const { return path_; }
+
+  private:
+    std::filesystem::path path_;
+};
+
 const std::filesystem::path &scratchDirectory() {
-    // One directory per process, so that parallel jobs (-jobs=N) never read each other's input.
-    static const std::filesystem::path directory = [] {
-        auto path = std::filesystem::temp_directory_path() / ("tierflow_fuzz_" + std::to_string(::getpid()));
-        std::filesystem::create_directories(path);
-        return path;
-    }();
-    return directory;
+    static const ScratchDirectory directory;
+    return directory.path();
 }
 
 }  // namespace
