@@ -23,6 +23,7 @@ constexpr size_t kCounterWords = 4;        // per procedure: handed out, valid e
 constexpr size_t kRegionAlignment = 256;   // queue regions start on this byte boundary (float4/double4 records)
 constexpr cl_uint kPrefixArguments = 8;    // TF_PROCEDURE_PARAMS
 constexpr size_t kMaxCapacity = size_t(1) << 31;
+constexpr size_t kMaxGraphStates = 16;      // per device
 
 size_t roundUp(size_t value, size_t multiple) { return (value + multiple - 1) / multiple * multiple; }
 
@@ -64,6 +65,7 @@ struct DeviceRuntime::GraphState {
     std::vector<Buffer> keys;        // per procedure with a priority function
     Buffer maxKeys;
     bool ordered = false;            // tier two orders work at every generation
+    uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
 };
 
 /// One enqueued generation and where its counts will land.
@@ -102,11 +104,23 @@ std::vector<TraceSlice> DeviceRuntime::traceSlices() const {
 }
 
 DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
+    ++useCounter_;
     auto found = graphs_.find(graph.id());
-    if (found != graphs_.end() && found->second->procedures == graph.size()) return *found->second;
+    if (found != graphs_.end() && found->second->procedures == graph.size()) {
+        found->second->lastUse = useCounter_;
+        return *found->second;
+    }
+    // Graphs built per frame would otherwise pile up queue memory: keep the recently used few.
+    if (graphs_.size() >= kMaxGraphStates) {
+        auto oldest = std::min_element(graphs_.begin(), graphs_.end(), [](const auto &a, const auto &b) {
+            return a.second->lastUse < b.second->lastUse;
+        });
+        graphs_.erase(oldest);
+    }
 
     auto state = std::make_unique<GraphState>();
     state->procedures = graph.size();
+    state->lastUse = useCounter_;
     const std::string defines = graph.sharedDefines();
     for (size_t p = 0; p < graph.size(); ++p) {
         const Procedure &procedure = graph.procedure(p);

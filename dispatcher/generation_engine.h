@@ -63,6 +63,7 @@ class DeviceRuntime {
     DeviceContext context_;
     Kernel resetKernel_, carryKernel_, partitionKernel_;
     std::map<uint64_t, std::unique_ptr<GraphState>> graphs_;
+    uint64_t useCounter_ = 0;
     mutable std::mutex statsMutex_;
     double measuredThroughput_ = 0.0;
     std::vector<TraceSlice> trace_;

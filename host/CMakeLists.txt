@@ -9,7 +9,8 @@ add_library(tierflow_lib SHARED
   image_io.cpp
   scene.cpp
   raycaster.cpp
-  raycast_reference.cpp)
+  raycast_reference.cpp
+  raycast_setup.cpp)
 add_dependencies(tierflow_lib tierflow_host_kernels)
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})

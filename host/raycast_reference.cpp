@@ -9,21 +9,10 @@
 #include <vector>
 
 #include "host/camera.h"
+#include "host/raycast_setup.h"
 #include "host/raycaster.h"
 
 namespace tierflow {
-
-namespace raycast_detail {
-// Defined in host/raycaster.cpp, so that both derive them in one place.
-std::array<glm::dvec3, 2> clippingBox(const Volume &volume);
-double sampleStep(const Volume &volume, double stepVoxels);
-std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &transferFunction,
-                                 std::array<double, 2> &range);
-double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range);
-std::vector<std::array<glm::dvec3, 2>> shadingLights(const RaycastSettings &settings);
-glm::dvec4 premultiplied(glm::dvec4 straight);
-void validate(const RaycastSettings &settings);
-}  // namespace raycast_detail
 
 namespace {
 

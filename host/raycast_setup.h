@@ -1,0 +1,35 @@
+#pragma once
+// Internal to the ray caster: what its host side (raycaster.cpp) and its double-precision
+// reference (raycast_reference.cpp) must derive in exactly one way, so that kernel and
+// reference evaluate the same discrete sum.
+
+#include <glm/glm.hpp>
+
+#include <array>
+#include <vector>
+
+#include "host/raycaster.h"
+
+namespace tierflow::raycast_detail {
+
+/// Transfer-function table size. The table spans the volume's finite value range, where every
+/// interpolated sample lies, so no entry is wasted on scalars the data never reaches; 1024
+/// entries keep the piecewise-linear error far below the 8-bit display resolution.
+constexpr int kTableEntries = 1024;
+
+/// The world box rays are clipped to; an axis with a single voxel layer is one voxel thick.
+std::array<glm::dvec3, 2> clippingBox(const Volume &volume);
+/// World distance between samples: stepVoxels in units of the smallest spacing.
+double sampleStep(const Volume &volume, double stepVoxels);
+/// The baked table and the scalar range [lo, hi] its entries span (inclusive ends).
+std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &transferFunction,
+                                 std::array<double, 2> &range);
+/// Entries per scalar unit for the linear lookup; 0 for an empty range.
+double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range);
+/// Per light: unit direction towards the light and radiance; empty means the headlight.
+std::vector<std::array<glm::dvec3, 2>> shadingLights(const RaycastSettings &settings);
+glm::dvec4 premultiplied(glm::dvec4 straight);
+/// Rejects settings the kernels cannot honour, naming the setting.
+void validate(const RaycastSettings &settings);
+
+}  // namespace tierflow::raycast_detail
