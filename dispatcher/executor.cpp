@@ -114,6 +114,7 @@ static void mergeInto(RunReport &total, const RunReport &part, bool first) {
     total.generations = std::max(total.generations, part.generations);
     total.queueGrowths += part.queueGrowths;
     total.wallSeconds = std::max(total.wallSeconds, part.wallSeconds);
+    total.setupSeconds = std::max(total.setupSeconds, part.setupSeconds);
     total.deviceSeconds += part.deviceSeconds;
     if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
     for (size_t p = 0; p < total.procedures.size(); ++p) {
@@ -128,7 +129,7 @@ static void mergeInto(RunReport &total, const RunReport &part, bool first) {
     double overhead = 0.0;
     size_t generations = 0;
     for (const auto &device : total.devices) {
-        overhead += std::max(0.0, device.wallSeconds - device.deviceSeconds);
+        overhead += std::max(0.0, device.wallSeconds - device.setupSeconds - device.deviceSeconds);
         generations += device.generations;
     }
     total.overheadSecondsPerGeneration = generations ? overhead / double(generations) : 0.0;

@@ -307,6 +307,11 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             KernelArgs args(s.kernels[p].get(), kPrefixArguments);
             binder(context_, args);
         }
+    // Building kernels, uploading packages and binding (which may upload data) is set-up; the
+    // dispatcher's overhead is what the generation loop adds to the kernels' time.
+    context_.finish();
+    const double setupSeconds = secondsSince(wallStart);
+    const Clock::time_point loopStart = Clock::now();
 
     // --- bookkeeping ---------------------------------------------------------------------------
     std::vector<size_t> counts = initialCount;     // packages queued for the next generation (latest readback)
@@ -613,9 +618,12 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
     report.generations = generationsWithWork;
     report.wallSeconds = secondsSince(wallStart);
     report.deviceSeconds = busySeconds;
+    const double loopSeconds = secondsSince(loopStart);
+    report.setupSeconds = setupSeconds;
     report.overheadSecondsPerGeneration =
-        generationsWithWork ? std::max(0.0, report.wallSeconds - busySeconds) / double(generationsWithWork) : 0.0;
-    report.devices.push_back({index_, device_.caps.name, generationsWithWork, busySeconds, report.wallSeconds});
+        generationsWithWork ? std::max(0.0, loopSeconds - busySeconds) / double(generationsWithWork) : 0.0;
+    report.devices.push_back(
+        {index_, device_.caps.name, generationsWithWork, busySeconds, report.wallSeconds, setupSeconds});
     for (const InitialSlice &slice : slices)
         report.placement.push_back({index_, slice.procedure, slice.firstPackage, slice.count});
     {

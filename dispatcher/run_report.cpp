@@ -33,6 +33,7 @@ std::string RunReport::toJson() const {
     json["generations"] = generations;
     json["queue_growths"] = queueGrowths;
     json["wall_seconds"] = wallSeconds;
+    json["setup_seconds"] = setupSeconds;
     json["device_seconds"] = deviceSeconds;
     json["overhead_seconds_per_generation"] = overheadSecondsPerGeneration;
     json["packages_run"] = packagesRun();
@@ -43,7 +44,8 @@ std::string RunReport::toJson() const {
                                       {"device_seconds", p.deviceSeconds}});
     for (const auto &d : devices)
         json["devices"].push_back({{"device", d.device}, {"name", d.name}, {"generations", d.generations},
-                                   {"device_seconds", d.deviceSeconds}, {"wall_seconds", d.wallSeconds}});
+                                   {"device_seconds", d.deviceSeconds}, {"wall_seconds", d.wallSeconds},
+                                   {"setup_seconds", d.setupSeconds}});
     for (const auto &p : placement)
         json["placement"].push_back({{"device", p.device}, {"procedure", p.procedure},
                                      {"first_package", p.firstPackage}, {"package_count", p.packageCount}});

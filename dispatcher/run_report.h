@@ -24,7 +24,8 @@ struct DeviceStatistics {
     std::string name;
     size_t generations = 0;
     double deviceSeconds = 0.0;   ///< kernel time from profiling events
-    double wallSeconds = 0.0;     ///< host time from first upload to the last result
+    double wallSeconds = 0.0;     ///< host time of the whole run on this device
+    double setupSeconds = 0.0;    ///< of which: kernel builds, package upload, argument binding
 };
 
 /// Which device ran which initial packages (tier one's placement of package batches).
@@ -41,8 +42,10 @@ struct RunReport {
     size_t generations = 0;       ///< the most any device ran
     size_t queueGrowths = 0;      ///< times a queue overflowed and grew
     double wallSeconds = 0.0;
+    double setupSeconds = 0.0;    ///< kernel builds, package upload, argument binding (longest device)
     double deviceSeconds = 0.0;   ///< kernel time summed over devices
-    /// Host-side cost of dispatching: wall time not covered by kernel execution, per generation.
+    /// Host-side cost of dispatching: time of the generation loop not covered by kernel
+    /// execution, per generation (set-up excluded).
     double overheadSecondsPerGeneration = 0.0;
     std::vector<ProcedureStatistics> procedures;
     std::vector<DeviceStatistics> devices;
