@@ -499,13 +499,19 @@ TEST_CASE("tier one: two PoCL devices share a split event and the results do not
     for (size_t k = 0; k < count; ++k) REQUIRE(merged[k] == cl_uint(k * k + 1));
 
     // Two unsplittable events of equal cost land on different devices (load), and an event
-    // resident on device 1 runs there.
+    // resident on device 1 runs there. A fresh executor has measured nothing, so both identical
+    // devices start with the same throughput estimate (what the scheduler promises is the
+    // choice under its cost model, not under timing noise).
+    outputs.clear();
+    Executor fresh(devices);
     std::vector<cl_uint> few{1, 2, 3};
     Event first(graph, "first"), second(graph, "second"), resident(graph, "resident");
     first.add(square, few);
     second.add(square, few);
     resident.add(square, few).residentOn(1);
-    auto reports = executor.run({&first, &second});
+    auto reports = fresh.run({&first, &second});
     CHECK(reports[0].devices.at(0).device != reports[1].devices.at(0).device);
-    CHECK(executor.run(resident).devices.at(0).device == 1);
+    Executor another(devices);
+    outputs.clear();
+    CHECK(another.run(resident).devices.at(0).device == 1);
 }
