@@ -28,9 +28,12 @@
 // package is lost or run twice. Rule: reserve before any side effect, and at most one
 // reservation per package and generation (a second one could leave a hole behind a failure).
 //
-// Deferred counters: one uint per procedure, counting records since the dispatcher last merged.
+// Deferred counters: one uint per procedure, the slot index into its deferred-record buffer,
+// counting since the dispatcher last merged.
 // Counter block per procedure and arena (4 uints): [0] slots handed out, [1] end of the valid
-// prefix (starts at the capacity), [2] packages that did not fit, [3] unused.
+// prefix (starts at the capacity), [2] packages that did not fit, [3] packages of this
+// procedure that deferred in the generation writing this arena. One small read of the output
+// blocks tells the dispatcher everything about a generation.
 // Layout block per procedure (4 uints): [0..1] byte offset (lo, hi), [2] capacity, [3] package bytes.
 
 #ifndef TF_PROCEDURE_COUNT
@@ -52,6 +55,7 @@ typedef struct {
     __global const uint *layout;
     __global uchar *deferred;
     __global volatile uint *deferredCount;
+    uint procedure;
 } tf_context;
 
 inline ulong tf_region_offset(__global const uint *layout, uint procedure) {
@@ -71,6 +75,7 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
     tf.layout = layout;
     tf.deferred = deferred;
     tf.deferredCount = deferredCount + procedure;
+    tf.procedure = procedure;
     return tf;
 }
 
@@ -114,6 +119,7 @@ inline __global uchar *tf_slot(const tf_context *tf, uint target, uint index) {
 /// Hands package `index` back to the dispatcher to run again after the queues grew.
 inline void tf_defer(const tf_context *tf, uint index) {
     uint slot = atomic_inc(tf->deferredCount);
+    atomic_inc(tf->outCounters + 4 * tf->procedure + 3);
     __global const uint *from = (__global const uint *)tf_package(tf, index);
     __global uint *to = (__global uint *)(tf->deferred + (ulong)slot * tf->packageBytes);
     for (uint word = 0; word < tf->packageBytes / 4; ++word) to[word] = from[word];
@@ -136,7 +142,10 @@ inline bool tf_reserve_group(const tf_context *tf, uint target, uint n, uint *ba
 
 inline void tf_defer_group(const tf_context *tf, uint index, __local uint *scratch) {
     barrier(CLK_LOCAL_MEM_FENCE);
-    if (get_local_id(0) == 0) scratch[0] = atomic_inc(tf->deferredCount);
+    if (get_local_id(0) == 0) {
+        scratch[0] = atomic_inc(tf->deferredCount);
+        atomic_inc(tf->outCounters + 4 * tf->procedure + 3);
+    }
     barrier(CLK_LOCAL_MEM_FENCE);
     __global const uint *from = (__global const uint *)tf_package(tf, index);
     __global uint *to = (__global uint *)(tf->deferred + (ulong)scratch[0] * tf->packageBytes);

@@ -64,8 +64,19 @@ struct DeviceRuntime::GraphState {
     Buffer deferredCounts;           // per procedure: records deferred since the last merge
     std::vector<Buffer> keys;        // per procedure with a priority function
     Buffer maxKeys;
+    // Counts come back into pinned (mapped) host memory, one slot per generation in flight:
+    // a read into pageable memory is not asynchronous on every driver (NVIDIA stages it).
+    Buffer readback;
+    cl_uint *readbackHost = nullptr;
+    size_t readbackSlots = 0;
+    cl_command_queue queue = nullptr;
     bool ordered = false;            // tier two orders work at every generation
     uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
+
+    cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * 4; }
+    ~GraphState() {
+        if (readbackHost) clEnqueueUnmapMemObject(queue, readback.get(), readbackHost, 0, nullptr, nullptr);
+    }
 };
 
 /// One enqueued generation and where its counts will land.
@@ -74,10 +85,8 @@ struct DeviceRuntime::Generation {
     std::vector<size_t> launched;
     std::vector<bool> fromSelection;
     std::vector<ClEvent> kernelEvents;
-    std::vector<size_t> inputCounts;    // known only in ordered mode at enqueue time
-    std::vector<cl_uint> outCounters;
-    std::vector<cl_uint> selectedCounters;
-    std::vector<cl_uint> deferredCounts;
+    const cl_uint *outCounters = nullptr;       // counter blocks of the output arena
+    const cl_uint *selectedCounters = nullptr;  // and of the priority selection (tier two)
     ClEvent countsRead;
 };
 
@@ -165,6 +174,15 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
         state->counters[arena] = context_.createBuffer("queue counters", counterBytes);
     state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
     state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
+    state->queue = context_.queue();
+    state->readbackSlots = std::max<size_t>(options_.pipelineDepth, 1) + 2;
+    const size_t readbackBytes = std::max<size_t>(state->readbackSlots * 2 * counterBytes, 16);
+    state->readback = context_.createBuffer("count readback", readbackBytes, CL_MEM_ALLOC_HOST_PTR);
+    cl_int status = CL_SUCCESS;
+    state->readbackHost = static_cast<cl_uint *>(clEnqueueMapBuffer(context_.queue(), state->readback.get(), CL_TRUE,
+                                                                    CL_MAP_READ | CL_MAP_WRITE, 0, readbackBytes, 0,
+                                                                    nullptr, nullptr, &status));
+    checkCl(status, "clEnqueueMapBuffer", "count readback");
     state->deferred.resize(graph.size());
     state->keys.resize(graph.size());
     auto &slot = graphs_[graph.id()];
@@ -340,7 +358,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             size_t p = g.launched[j];
             size_t input = g.fromSelection[j] ? std::min(g.selectedCounters[4 * p], g.selectedCounters[4 * p + 1])
                                               : counts[p];
-            size_t newlyDeferred = g.deferredCounts[p] - deferredSinceMerge[p];
+            size_t newlyDeferred = g.outCounters[4 * p + 3];
             ProcedureStatistics &stats = report.procedures[p];
             stats.packages += input - std::min(input, newlyDeferred);
             stats.launches += 1;
@@ -366,7 +384,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         for (size_t p = 0; p < P; ++p) {
             counts[p] = std::min(g.outCounters[4 * p], g.outCounters[4 * p + 1]);
             demandSinceMerge[p] = std::max<size_t>(demandSinceMerge[p], g.outCounters[4 * p + 2]);
-            deferredSinceMerge[p] = g.deferredCounts[p];
+            deferredSinceMerge[p] += g.outCounters[4 * p + 3];
             if (deferredSinceMerge[p] > 0) mustMerge = true;
         }
         if (observer) observer({index_, g.number, counts});
@@ -444,20 +462,16 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
     };
 
     auto readCounts = [&](Generation &g, bool withSelection) {
-        g.outCounters.assign(P * kCounterWords, 0);
-        g.deferredCounts.assign(P, 0);
+        cl_uint *slot = s.slot(g.number);
+        const size_t blockBytes = P * kCounterWords * sizeof(cl_uint);
+        g.outCounters = slot;
         if (withSelection) {
-            g.selectedCounters.assign(P * kCounterWords, 0);
-            TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[2].get(), CL_FALSE, 0,
-                                            g.selectedCounters.size() * sizeof(cl_uint), g.selectedCounters.data(),
-                                            0, nullptr, nullptr));
+            g.selectedCounters = slot + P * kCounterWords;
+            TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[2].get(), CL_FALSE, 0, blockBytes,
+                                            slot + P * kCounterWords, 0, nullptr, nullptr));
         }
-        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[out].get(), CL_FALSE, 0,
-                                        g.outCounters.size() * sizeof(cl_uint), g.outCounters.data(), 0, nullptr,
-                                        nullptr));
         cl_event done = nullptr;
-        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.deferredCounts.get(), CL_FALSE, 0, P * sizeof(cl_uint),
-                                        g.deferredCounts.data(), 0, nullptr, &done));
+        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[out].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr, &done));
         g.countsRead = ClEvent(done);
         TF_CHECK_CL(clFlush(queue));
     };

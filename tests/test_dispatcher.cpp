@@ -454,7 +454,9 @@ TEST_CASE("tier one: two PoCL devices share a split event and the results do not
     // PoCL exposes two CPU devices with POCL_DEVICES; this must happen before the platform loads,
     // which is why ctest runs every case in its own process.
     setenv("POCL_DEVICES", "pthread pthread", 0);
-    std::vector<Device> devices = selectDevices("cpu");
+    std::vector<Device> devices;
+    for (const Device &device : discoverDevices())
+        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped");
         return;

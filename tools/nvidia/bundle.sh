@@ -63,8 +63,12 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$results
 summary=()
 for test in "$here"/bin/test_*; do
   name=$(basename "$test")
-  if "$here/run" "$name" > "$results/$name.log" 2>&1; then status=pass; else status=FAIL; fi
-  summary+=("$name: $status ($(grep -E 'test cases:' "$results/$name.log" | tail -1 | tr -s ' '))")
+  log=$(mktemp)
+  if "$here/run" "$name" > "$log" 2>&1; then status=pass; else status=FAIL; fi
+  summary+=("$name: $status ($(grep -E 'test cases:' "$log" | tail -1 | tr -s ' '))")
+  { echo "=== $name: $status"; cat "$log"; } >> "$results/tests.log"
+  [ "$status" = pass ] || grep -B2 -A8 -E 'ERROR|FATAL' "$log" | head -40
+  rm -f "$log"
 done
 (cd "$here" && ./run tierflow render data/scenes/default.json -o "$results/default.png" --stats "$results/default-stats.json")
 "$here/run" tierflow_bench_dispatcher --generations 5000 --repeats 7 > "$results/bench-dispatcher.txt" 2>&1
