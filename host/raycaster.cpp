@@ -89,6 +89,7 @@ void accumulate(RunReport &total, const RunReport &band, bool first) {
     total.generations += band.generations;
     total.queueGrowths += band.queueGrowths;
     total.wallSeconds += band.wallSeconds;
+    total.setupSeconds += band.setupSeconds;
     total.deviceSeconds += band.deviceSeconds;
     for (size_t p = 0; p < total.procedures.size() && p < band.procedures.size(); ++p) {
         total.procedures[p].packages += band.procedures[p].packages;
@@ -106,10 +107,12 @@ void accumulate(RunReport &total, const RunReport &band, bool first) {
             found->generations += device.generations;
             found->deviceSeconds += device.deviceSeconds;
             found->wallSeconds += device.wallSeconds;
+            found->setupSeconds += device.setupSeconds;
         }
     }
+    const double loopSeconds = total.wallSeconds - total.setupSeconds;
     total.overheadSecondsPerGeneration =
-        total.generations ? std::max(0.0, total.wallSeconds - total.deviceSeconds) / double(total.generations) : 0.0;
+        total.generations ? std::max(0.0, loopSeconds - total.deviceSeconds) / double(total.generations) : 0.0;
 }
 
 }  // namespace
