@@ -1,7 +1,10 @@
 # The command-line tool `tierflow` (devices, render) and the libFuzzer targets.
-add_executable(tierflow_cli tierflow_main.cpp)
+add_executable(tierflow_cli tierflow_main.cpp cli_common.cpp
+  command_devices.cpp
+  command_render.cpp)
 set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
 target_link_libraries(tierflow_cli PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_include_directories(tierflow_cli PRIVATE ${PROJECT_SOURCE_DIR})
 install(TARGETS tierflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 if(TIERFLOW_FUZZ)

@@ -1,0 +1,131 @@
+// `tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
+//                  [--set key=value]...`
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <system_error>
+
+#include "dispatcher/executor.h"
+#include "host/image.h"
+#include "host/input_error.h"
+#include "host/raycaster.h"
+#include "host/scene.h"
+#include "tools/cli_common.h"
+
+namespace tierflow::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct RenderOptions {
+    fs::path scene;
+    fs::path output;
+    std::string device;
+    fs::path stats;
+    fs::path trace;
+    std::vector<std::string> sets;
+};
+
+int render(const RenderOptions &options) {
+    // Check the cheap things before loading data or compiling kernels.
+    std::string extension = lowercase(options.output.extension().string());
+    if (extension != ".png" && extension != ".exr")
+        throw InputError(options.output.string() + ": unknown image format '" + extension +
+                                   "' (use .png or .exr)");
+    std::error_code statusError;
+    if (!fs::is_regular_file(options.scene, statusError))
+        throw InputError(options.scene.string() + ": scene file not found");
+
+    Scene scene = loadScene(options.scene, options.sets);
+    Volume volume = loadSceneVolume(scene);
+    TransferFunction transferFunction = loadSceneTransferFunction(scene);
+
+    ExecutorOptions executorOptions;
+    executorOptions.trace = !options.trace.empty();
+    // An empty specification lets selectDevices() read TIERFLOW_DEVICE.
+    std::vector<Device> devices = selectDevices(options.device);
+    Executor executor(devices, executorOptions);
+    Raycaster raycaster(executor, volume, transferFunction);
+
+    RaycastSettings settings = RaycastSettings::fromScene(scene);
+    ProgressLine progress;
+    // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
+    // a little dispatch overhead per band.
+    if (progress.enabled()) settings.progress = [&progress](double fraction) { progress.update(fraction); };
+
+    RunReport report;
+    Clock::time_point start = Clock::now();
+    RgbaImage image = raycaster.render(settings, &report);
+    double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
+    progress.finish();
+
+    createParentFolder(options.output);
+    writeImage(image, options.output);
+
+    std::vector<std::string> deviceNames, driverVersions;
+    for (size_t i = 0; i < executor.deviceCount(); ++i) {
+        deviceNames.push_back(executor.device(i).caps().name);
+        driverVersions.push_back(executor.device(i).caps().driverVersion);
+    }
+
+    if (!options.stats.empty()) {
+        nlohmann::json stats = {
+            {"scene", options.scene.string()},
+            {"output", options.output.string()},
+            {"device", deviceNames},
+            {"driver", driverVersions},
+            {"image", {{"width", image.width}, {"height", image.height}}},
+            {"render_seconds", renderSeconds},
+            {"dispatcher", nlohmann::json::parse(report.toJson())},
+        };
+        createParentFolder(options.stats);
+        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
+    }
+    if (!options.trace.empty()) {
+        createParentFolder(options.trace);
+        writeTextAtomically(options.trace, executor.traceJson(), "trace");
+    }
+
+    char seconds[32];
+    std::snprintf(seconds, sizeof seconds, "%.2f", renderSeconds);
+    std::cout << "wrote " << options.output.string() << " (" << image.width << "x" << image.height << ") in "
+              << seconds << " s on " << joinNames(deviceNames) << '\n';
+    return 0;
+}
+
+}  // namespace
+
+Command addRenderCommand(CLI::App &app) {
+    auto options = std::make_shared<RenderOptions>();
+    Command command;
+    CLI::App *render = app.add_subcommand("render", "Render a scene file to a PNG or EXR image");
+    render->add_option("scene", options->scene, "Scene file (JSON)")->required();
+    render->add_option("-o,--output", options->output, "Output image: .png (8-bit straight alpha) or "
+                                                       ".exr (half-float premultiplied)")
+        ->required();
+    addDeviceOption(*render, options->device);
+    render->add_option("--stats", options->stats, "Write run statistics as JSON");
+    render->add_option("--trace", options->trace, "Write a Chrome-trace JSON of the kernel launches");
+    render
+        ->add_option("--set", options->sets,
+                     "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")
+        ->allow_extra_args(false)
+        ->check(CLI::Validator(
+            [](std::string &value) -> std::string {
+                size_t equals = value.find('=');
+                if (equals == std::string::npos || equals == 0) return "expected key=value, got '" + value + "'";
+                return {};
+            },
+            "KEY=VALUE"));
+    command.app = render;
+    command.run = [options] { return cli::render(*options); };
+    return command;
+}
+
+}  // namespace tierflow::cli
