@@ -140,6 +140,7 @@ struct Raycaster::Impl {
     TransferFunction transferFunction;
     std::vector<glm::vec4> table;
     std::array<double, 2> tableRange{0.0, 0.0};
+    bool volumeHasNaN = false;
 
     std::mutex mutex;  // binders of several devices run on several threads at once
     std::map<DeviceContext *, DeviceResources> resources;
@@ -151,6 +152,8 @@ struct Raycaster::Impl {
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
         : executor(executor), volume(volume), transferFunction(transferFunction) {
         table = bakeTable(this->volume, this->transferFunction, tableRange);
+        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
+                                   [](float value) { return std::isnan(value); });
     }
 
     DeviceResources &resourcesFor(DeviceContext &device) {
@@ -195,8 +198,13 @@ struct Raycaster::Impl {
 
     /// Image sampling for every device or for none: the variant is chosen per graph (build
     /// option), so with devices of mixed kinds Auto takes images only if all are GPUs with images.
+    /// Auto also keeps buffers for volumes the hardware filter would treat differently from the
+    /// documented model: NaN voxels (a filtered NaN is implementation-defined, where the model
+    /// says any sample touching one is empty) and single-layer axes (some drivers reject 3D
+    /// images of depth 1).
     bool useImages(VolumeSampling sampling) const {
-        bool allImages = true, allGpuImages = true;
+        bool allImages = true, allGpuImages = !volumeHasNaN && volume.dims[0] > 1 && volume.dims[1] > 1 &&
+                                                 volume.dims[2] > 1;
         for (size_t d = 0; d < executor.deviceCount(); ++d) {
             const DeviceCapabilities &caps = executor.device(d).caps();
             const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
