@@ -6,4 +6,6 @@ tierflow_embed_kernels(tierflow_dispatcher_kernels
   dispatcher_priority.cl)
 tierflow_embed_kernels(tierflow_host_kernels
   common.cl
-  raycast.cl)
+  raycast.cl
+  illumination.cl
+  dykstra_project.cl)

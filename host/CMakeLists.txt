@@ -10,7 +10,12 @@ add_library(tierflow_lib SHARED
   scene.cpp
   raycaster.cpp
   raycast_reference.cpp
-  raycast_setup.cpp)
+  raycast_setup.cpp
+  illumination.cpp
+  illumination_reference.cpp
+  illumination_setup.cpp
+  dykstra.cpp
+  npy.cpp)
 add_dependencies(tierflow_lib tierflow_host_kernels)
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})

@@ -35,7 +35,14 @@
 //                           travels, default [0, 0, -1]; "color": [3] each in [0, 1], default [1, 1, 1];
 //                           "intensity": [0, 1000], default 1}, ...]. Absent or empty: one headlight
 //                           along the view direction.
-//   "illumination"          "local" (the default and, for now, the only value; "global" is not implemented yet).
+//   "illumination"          "local" (the default) | "global" (deep shadow map from the first light, see
+//                           host/illumination.h; nothing of it is built or allocated for "local").
+//   "method"                global illumination: "packages" (default; a package per scan-line fragment) |
+//                           "sweep" (one launch per scan-line advance, the baseline); ignored for "local".
+//   "pixels_per_package"    packages method: pixels a package advances before it re-emits, integer in
+//                           [1, 16384]; default 8.
+//   "scattering"            global illumination: share of the shadow map's colour that reaches a
+//                           sample as coloured light, [0, 1]; default 0 (pure shadowing).
 //   "packages"              work package shape: "tiles" (default) | "rays".
 //   "tile_size"             tile edge in pixels, integer in [1, 32]; default 8.
 //
@@ -93,7 +100,7 @@ const std::set<std::string> &knownKeys() {
         "background", "step", "early_termination",
         "shading", "shading.enabled", "shading.ambient", "shading.diffuse", "shading.specular", "shading.shininess",
         "lights", "lights.#", "lights.#.direction", "lights.#.color", "lights.#.intensity",
-        "illumination", "packages", "tile_size",
+        "illumination", "packages", "tile_size", "method", "pixels_per_package", "scattering",
     };
     return keys;
 }
@@ -147,7 +154,8 @@ class SceneReader {
             fail("the scene must be a JSON object, got " + describe(document));
         checkKeys(document, "",
                   {"$comment", "volume", "transfer_function", "opacity_unit_distance", "camera", "image", "background",
-                   "step", "early_termination", "shading", "lights", "illumination", "packages", "tile_size"});
+                   "step", "early_termination", "shading", "lights", "illumination", "packages", "tile_size",
+                   "method", "pixels_per_package", "scattering"});
 
         Scene scene;
         scene.file = file_;
@@ -185,13 +193,25 @@ class SceneReader {
             scene.lights = readLights(document["lights"]);
         if (document.contains("illumination")) {
             const std::string illumination = readString(document["illumination"], "illumination");
-            if (illumination == "global")
-                fail("'illumination': \"global\" is not implemented yet; use \"local\"" + overrideNote("illumination"));
-            if (illumination != "local")
-                fail("'illumination' must be \"local\", got " + describe(document["illumination"]) +
+            if (illumination != "local" && illumination != "global")
+                fail("'illumination' must be \"local\" or \"global\", got " + describe(document["illumination"]) +
                      overrideNote("illumination"));
             scene.illumination = illumination;
         }
+        if (document.contains("method")) {
+            const std::string method = readString(document["method"], "method");
+            if (method == "packages")
+                scene.method = IlluminationMethod::Packages;
+            else if (method == "sweep")
+                scene.method = IlluminationMethod::Sweep;
+            else
+                fail("'method' must be \"packages\" or \"sweep\", got " + describe(document["method"]) +
+                     overrideNote("method"));
+        }
+        if (document.contains("pixels_per_package"))
+            scene.pixelsPerPackage = readInteger(document["pixels_per_package"], "pixels_per_package", 1, 16384);
+        if (document.contains("scattering"))
+            scene.scattering = readNumber(document["scattering"], "scattering", {0.0, 1.0});
         if (document.contains("packages")) {
             const std::string packages = readString(document["packages"], "packages");
             if (packages == "tiles")

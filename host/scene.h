@@ -42,6 +42,11 @@ struct VolumeSource {
 enum class PackageLayout { Tiles, Rays };
 std::string to_string(PackageLayout layout);
 
+/// How "illumination": "global" runs (host/illumination.h): work packages per scan-line
+/// fragment, or one launch per scan-line advance (the baseline).
+enum class IlluminationMethod { Packages, Sweep };
+std::string to_string(IlluminationMethod method);
+
 struct Scene {
     std::filesystem::path file;  ///< the scene file itself, for messages
     VolumeSource volume;
@@ -54,7 +59,10 @@ struct Scene {
     double earlyTermination = 0.99;              ///< "early_termination": stop once alpha reaches it (1 = never)
     Shading shading;
     std::vector<DirectionalLight> lights;        ///< empty: a headlight along the view direction
-    std::string illumination = "local";          ///< "local" only, for now
+    std::string illumination = "local";          ///< "local" | "global"
+    IlluminationMethod method = IlluminationMethod::Packages;  ///< "method": "packages" | "sweep" (global only)
+    int pixelsPerPackage = 8;                    ///< "pixels_per_package": packages method, pixels per emission
+    double scattering = 0.0;                     ///< "scattering": share of shadow colour reaching a sample (global)
     PackageLayout packages = PackageLayout::Tiles;  ///< "packages": "tiles" | "rays"
     int tileSize = 8;                            ///< "tile_size": tile edge in pixels
 };

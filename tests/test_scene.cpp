@@ -275,12 +275,32 @@ TEST_CASE("wrong types and out-of-range values name the key and the file" * doct
     requireRejected(withKey("lights", R"([{}, {"color": [1, 2, 1]}])"), {"'lights.1.color'"});
     requireRejected(withKey("lights", R"([{"intensity": -1}])"), {"'lights.0.intensity'"});
     requireRejected(withKey("lights", R"([3])"), {"'lights.0'"});
-    requireRejected(withKey("illumination", R"("global")"), {"'illumination'", "not implemented"});
     requireRejected(withKey("illumination", R"("radiosity")"), {"'illumination'"});
     requireRejected(withKey("packages", R"("pixels")"), {"'packages'", "pixels"});
+    requireRejected(withKey("method", R"("photon")"), {"'method'", "photon"});
+    requireRejected(withKey("method", "1"), {"'method'"});
+    requireRejected(withKey("pixels_per_package", "0"), {"'pixels_per_package'"});
+    requireRejected(withKey("pixels_per_package", "2.5"), {"'pixels_per_package'"});
+    requireRejected(withKey("scattering", "1.5"), {"'scattering'"});
+    requireRejected(withKey("scattering", "-0.1"), {"'scattering'"});
     requireRejected(withKey("tile_size", "0"), {"'tile_size'"});
     requireRejected(withKey("tile_size", "33"), {"'tile_size'"});
     requireRejected(withKey("transfer_function", "42"), {"'transfer_function'"});
+}
+
+TEST_CASE("global illumination keys" * doctest::timeout(30)) {
+    Scene scene = parseScene(withKey("illumination", R"("global")"), sceneFile);
+    CHECK(scene.illumination == "global");
+    CHECK(scene.method == IlluminationMethod::Packages);
+    CHECK(scene.pixelsPerPackage == 8);
+    CHECK(scene.scattering == 0.0);
+    scene = parseScene(withKey("illumination", R"("global")"), sceneFile,
+                       {"method=sweep", "pixels_per_package=32", "scattering=0.25"});
+    CHECK(scene.method == IlluminationMethod::Sweep);
+    CHECK(scene.pixelsPerPackage == 32);
+    CHECK(scene.scattering == 0.25);
+    CHECK(to_string(IlluminationMethod::Sweep) == "sweep");
+    CHECK(to_string(IlluminationMethod::Packages) == "packages");
 }
 
 TEST_CASE("structural errors name the file" * doctest::timeout(30)) {

@@ -1,7 +1,8 @@
 # The command-line tool `tierflow` (devices, render) and the libFuzzer targets.
 add_executable(tierflow_cli tierflow_main.cpp cli_common.cpp
   command_devices.cpp
-  command_render.cpp)
+  command_render.cpp
+  command_project_k.cpp)
 set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
 target_link_libraries(tierflow_cli PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_cli PRIVATE ${PROJECT_SOURCE_DIR})
@@ -20,3 +21,8 @@ endif()
 # Dispatcher microbenchmark: cost of a generation and packages per second.
 add_executable(tierflow_bench_dispatcher bench_dispatcher.cpp)
 target_link_libraries(tierflow_bench_dispatcher PRIVATE tierflow_dispatcher)
+
+# Global illumination benchmark: packages vs sweep over image sizes (thesis tables 6.1, 6.2).
+add_executable(tierflow_bench_illumination bench_illumination.cpp)
+target_link_libraries(tierflow_bench_illumination PRIVATE tierflow_lib)
+target_include_directories(tierflow_bench_illumination PRIVATE ${PROJECT_SOURCE_DIR})

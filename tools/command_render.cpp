@@ -1,5 +1,5 @@
 // `tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
-//                  [--set key=value]...`
+//                  [--shadow-map MAP.exr] [--set key=value]...`
 
 #include <nlohmann/json.hpp>
 
@@ -11,6 +11,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/image.h"
+#include "host/illumination.h"
 #include "host/input_error.h"
 #include "host/raycaster.h"
 #include "host/scene.h"
@@ -29,6 +30,7 @@ struct RenderOptions {
     std::string device;
     fs::path stats;
     fs::path trace;
+    fs::path shadowMap;
     std::vector<std::string> sets;
 };
 
@@ -43,6 +45,12 @@ int render(const RenderOptions &options) {
         throw InputError(options.scene.string() + ": scene file not found");
 
     Scene scene = loadScene(options.scene, options.sets);
+    const bool global = scene.illumination == "global";
+    if (!options.shadowMap.empty()) {
+        if (!global) throw InputError("--shadow-map needs \"illumination\": \"global\"");
+        if (lowercase(options.shadowMap.extension().string()) != ".exr")
+            throw InputError(options.shadowMap.string() + ": the shadow map is written as .exr");
+    }
     Volume volume = loadSceneVolume(scene);
     TransferFunction transferFunction = loadSceneTransferFunction(scene);
 
@@ -51,8 +59,6 @@ int render(const RenderOptions &options) {
     // An empty specification lets selectDevices() read TIERFLOW_DEVICE.
     std::vector<Device> devices = selectDevices(options.device);
     Executor executor(devices, executorOptions);
-    Raycaster raycaster(executor, volume, transferFunction);
-
     RaycastSettings settings = RaycastSettings::fromScene(scene);
     ProgressLine progress;
     // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
@@ -61,12 +67,30 @@ int render(const RenderOptions &options) {
 
     RunReport report;
     Clock::time_point start = Clock::now();
-    RgbaImage image = raycaster.render(settings, &report);
+    ShadowMapImage shadowMap;
+    RgbaImage image;
+    if (global) {
+        // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
+        GlobalIlluminator illuminator(executor, volume, transferFunction);
+        image = illuminator.render(settings, GlobalIlluminationSettings::fromScene(scene), &report,
+                                   options.shadowMap.empty() ? nullptr : &shadowMap);
+    } else {
+        Raycaster raycaster(executor, volume, transferFunction);
+        image = raycaster.render(settings, &report);
+    }
     double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
     progress.finish();
 
     createParentFolder(options.output);
     writeImage(image, options.output);
+    if (!options.shadowMap.empty()) {
+        // One row per scan-line fragment, one column per depth bin: the colour layer in RGB
+        // (premultiplied, as accumulated from the light), the opacity layer in alpha.
+        RgbaImage map(shadowMap.bins, shadowMap.fragments);
+        map.pixels = shadowMap.entries;
+        createParentFolder(options.shadowMap);
+        writeImage(map, options.shadowMap);
+    }
 
     std::vector<std::string> deviceNames, driverVersions;
     for (size_t i = 0; i < executor.deviceCount(); ++i) {
@@ -112,6 +136,9 @@ Command addRenderCommand(CLI::App &app) {
     addDeviceOption(*render, options->device);
     render->add_option("--stats", options->stats, "Write run statistics as JSON");
     render->add_option("--trace", options->trace, "Write a Chrome-trace JSON of the kernel launches");
+    render->add_option("--shadow-map", options->shadowMap,
+                       "Global illumination: write the final shadow map as .exr (colour in RGB, opacity in A; "
+                       "a row per scan-line fragment, a column per depth bin)");
     render
         ->add_option("--set", options->sets,
                      "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")

@@ -17,6 +17,7 @@
 namespace tierflow::cli {
 Command addDevicesCommand(CLI::App &app);
 Command addRenderCommand(CLI::App &app);
+Command addProjectKCommand(CLI::App &app);
 }  // namespace tierflow::cli
 
 namespace {
@@ -42,6 +43,7 @@ int main(int argc, char **argv) {
     const std::vector<Command> commands = {
         addDevicesCommand(app),
         addRenderCommand(app),
+        addProjectKCommand(app),
     };
 
     try {

@@ -1,0 +1,311 @@
+// Host side of cl/illumination.cl: the sweep geometry, the per-device buffers and the two
+// procedures (packages, sweep).
+
+#include "host/illumination.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+#include "host/camera.h"
+#include "host/illumination_setup.h"
+#include "host/input_error.h"
+#include "host/raycast_setup.h"
+#include "tierflow/cl/common.cl.h"
+#include "tierflow/cl/illumination.cl.h"
+#include "tierflow/cl/raycast.cl.h"
+
+namespace tierflow {
+
+std::string to_string(IlluminationMethod method) {
+    return method == IlluminationMethod::Packages ? "packages" : "sweep";
+}
+
+GlobalIlluminationSettings GlobalIlluminationSettings::fromScene(const Scene &scene) {
+    GlobalIlluminationSettings global;
+    global.method = scene.method;
+    global.pixelsPerPackage = scene.pixelsPerPackage;
+    global.scattering = scene.scattering;
+    return global;
+}
+
+namespace {
+
+using namespace raycast_detail;
+using namespace illumination_detail;
+
+struct IlluminationPackage {
+    cl_uint fragment, step;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(IlluminationPackage) == 16);
+
+struct IlluminationLinePackage {
+    cl_uint chunk, step;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(IlluminationLinePackage) == 16);
+
+/// Work-items per sweep package: a chunk of the scan line.
+constexpr int kSweepChunk = 64;
+/// The shadow buffers (one allocation) may take at most this much, and no more than the device allows.
+constexpr size_t kMaxShadowBytes = size_t(2) << 30;
+
+cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
+    cl_float4 out;
+    out.s[0] = float(v.x);
+    out.s[1] = float(v.y);
+    out.s[2] = float(v.z);
+    out.s[3] = float(w);
+    return out;
+}
+
+struct DeviceResources {
+    Buffer volumeBuffer;
+    Image volumeImage;
+    Buffer table, lights, output, shadow, offsets, sigma;
+};
+
+struct FrameArguments {
+    cl_uint width = 0, height = 0;
+    cl_float4 eye{}, topLeft{}, pixelDx{}, pixelDy{}, boxMin{}, boxMax{}, origin{}, spacing{};
+    cl_int4 dims{};
+    float step = 0.0f, opacityRatio = 0.0f;
+    cl_float4 background{}, shading{};
+    std::vector<cl_float4> lights;
+    bool sampleImage = false;
+    std::vector<cl_int> offsets;
+    std::vector<cl_float> sigma;
+    cl_int4 sweep{}, fragments{};
+    cl_float4 depth{}, forward{};
+    cl_uint pixelsPerPackage = 1;
+};
+
+}  // namespace
+
+struct GlobalIlluminator::Impl {
+    Executor &executor;
+    Volume volume;
+    TransferFunction transferFunction;
+    std::vector<glm::vec4> table;
+    std::array<double, 2> tableRange{0.0, 0.0};
+    std::mutex mutex;
+    std::map<DeviceContext *, DeviceResources> resources;
+    std::map<std::string, std::unique_ptr<Graph>> graphs;
+    FrameArguments frame;
+
+    Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+        : executor(executor), volume(volume), transferFunction(transferFunction) {
+        table = bakeTable(this->volume, this->transferFunction, tableRange);
+    }
+
+    static void ensure(DeviceContext &device, Buffer &buffer, const std::string &name, size_t bytes, cl_mem_flags flags) {
+        if (!buffer || buffer.bytes() != bytes) buffer = device.createBuffer(name, std::max<size_t>(bytes, 16), flags);
+    }
+
+    DeviceResources &resourcesFor(DeviceContext &device) {
+        const FrameArguments &f = frame;
+        DeviceResources &r = resources[&device];
+        if (f.sampleImage && !r.volumeImage)
+            r.volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]),
+                                                 size_t(volume.dims[1]), size_t(volume.dims[2]), volume.values.data());
+        if (!f.sampleImage && !r.volumeBuffer)
+            r.volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
+                                                 CL_MEM_READ_ONLY, volume.values.data());
+        if (!r.table)
+            r.table = device.createBuffer("transfer-function table", table.size() * sizeof(glm::vec4),
+                                          CL_MEM_READ_ONLY, table.data());
+        const size_t lightBytes = std::max<size_t>(f.lights.size(), 2) * sizeof(cl_float4);
+        if (!r.lights || r.lights.bytes() < lightBytes) r.lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
+        if (!f.lights.empty()) device.write(r.lights, f.lights.data(), f.lights.size() * sizeof(cl_float4));
+        ensure(device, r.output, "global illumination image", size_t(f.width) * f.height * sizeof(cl_float4),
+               CL_MEM_WRITE_ONLY);
+        // Never cleared: a fragment's first pixel reads nothing, and every later pixel reads
+        // only bins its predecessor wrote.
+        ensure(device, r.shadow, "shadow arrays",
+               2 * size_t(f.fragments.s[1]) * size_t(f.fragments.s[2]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
+        ensure(device, r.offsets, "scan-line offsets", f.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
+        ensure(device, r.sigma, "scan-line light travel", f.sigma.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
+        device.write(r.offsets, f.offsets.data(), f.offsets.size() * sizeof(cl_int));
+        device.write(r.sigma, f.sigma.data(), f.sigma.size() * sizeof(cl_float));
+        return r;
+    }
+
+    void bind(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const FrameArguments &f = frame;
+        args.add(r.output).add(f.width).add(f.height);
+        args.add(f.eye).add(f.topLeft).add(f.pixelDx).add(f.pixelDy);
+        args.add(f.boxMin).add(f.boxMax).add(f.origin).add(f.spacing).add(f.dims);
+        if (f.sampleImage)
+            args.add(r.volumeImage);
+        else
+            args.add(r.volumeBuffer);
+        const float tableLo = float(tableRange[0]), scale = float(tableScale(table, tableRange));
+        args.add(r.table).add(cl_uint(table.size())).add(tableLo).add(scale);
+        args.add(f.step).add(f.opacityRatio).add(1.0f);  // early termination: off
+        args.add(f.background).add(f.shading).add(r.lights);
+        args.add(r.shadow).add(r.offsets).add(r.sigma).add(f.sweep).add(f.fragments).add(f.depth).add(f.forward);
+        args.add(f.pixelsPerPackage);
+    }
+
+    bool useImages(VolumeSampling sampling) const {
+        bool allImages = true, allGpuImages = true;
+        for (size_t d = 0; d < executor.deviceCount(); ++d) {
+            const DeviceCapabilities &caps = executor.device(d).caps();
+            const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
+                                volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
+            allImages = allImages && images;
+            allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
+        }
+        if (sampling == VolumeSampling::Buffer) return false;
+        if (sampling == VolumeSampling::Image) {
+            if (!allImages) throw InputError("sampling: 3D images were requested but a selected device has none");
+            return true;
+        }
+        return allGpuImages;
+    }
+
+    Task taskFor(IlluminationMethod method, int groupSize, const std::string &options, Graph *&graphOut) {
+        const bool packages = method == IlluminationMethod::Packages;
+        const std::string name = packages ? "illumination_packages" : "illumination_sweep";
+        const std::string key = name + "|" + std::to_string(groupSize) + "|" + options;
+        auto &graph = graphs[key];
+        if (!graph) {
+            graph = std::make_unique<Graph>();
+            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast) +
+                                       "\n" + std::string(cl_source::illumination);
+            Procedure procedure(name, source, name, packages ? sizeof(IlluminationPackage) : sizeof(IlluminationLinePackage));
+            procedure.workGroupPerPackage(size_t(packages ? groupSize : kSweepChunk));
+            procedure.buildOptions(options + " -DIL_GROUP_SIZE=" + std::to_string(groupSize))
+                .bind([this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
+            graph->add(std::move(procedure));
+        }
+        graphOut = graph.get();
+        return graph->task(name);
+    }
+};
+
+GlobalIlluminator::GlobalIlluminator(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+    : impl_(std::make_unique<Impl>(executor, volume, transferFunction)) {
+    if (volume.voxelCount() == 0 || volume.values.size() != volume.voxelCount())
+        throw InputError("global illumination: volume " + volume.source + " has no samples or the wrong number of them");
+}
+
+GlobalIlluminator::~GlobalIlluminator() = default;
+
+RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                    RunReport *report, ShadowMapImage *shadowMap) {
+    validate(settings);
+    if (global.pixelsPerPackage < 1)
+        throw InputError("pixels_per_package: " + std::to_string(global.pixelsPerPackage) + " must be >= 1");
+    if (global.groupSize < 32 || global.groupSize > 1024 || (global.groupSize & (global.groupSize - 1)) != 0)
+        throw InputError("group size: " + std::to_string(global.groupSize) + " must be a power of two in [32, 1024]");
+    if (!(global.scattering >= 0.0 && global.scattering <= 1.0))
+        throw InputError("scattering: " + std::to_string(global.scattering) + " is not in [0, 1]");
+    Impl &impl = *impl_;
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = clippingBox(impl.volume);
+    const double step = sampleStep(impl.volume, settings.stepVoxels);
+    const auto lights = shadingLights(settings);
+
+    size_t maxBytes = kMaxShadowBytes;
+    for (size_t d = 0; d < impl.executor.deviceCount(); ++d)
+        maxBytes = std::min<size_t>(maxBytes, size_t(impl.executor.device(d).caps().maxAllocBytes));  // one buffer
+    const ShadowGeometry g = makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
+                                                impl.transferFunction.unitDistance, maxBytes);
+
+    FrameArguments &f = impl.frame;
+    f.width = cl_uint(settings.width);
+    f.height = cl_uint(settings.height);
+    f.eye = float4Of(plane.eye);
+    f.topLeft = float4Of(plane.topLeft);
+    f.pixelDx = float4Of(plane.pixelDx);
+    f.pixelDy = float4Of(plane.pixelDy);
+    f.boxMin = float4Of(box[0]);
+    f.boxMax = float4Of(box[1]);
+    f.origin = float4Of(impl.volume.origin);
+    f.spacing = float4Of(impl.volume.spacing, 1.0);
+    f.dims = cl_int4{{impl.volume.dims[0], impl.volume.dims[1], impl.volume.dims[2], 1}};
+    f.step = float(step);
+    f.opacityRatio = float(step / impl.transferFunction.unitDistance);
+    f.background = float4Of(glm::dvec3(premultiplied(settings.background)), premultiplied(settings.background).a);
+    f.shading = float4Of(glm::dvec3(settings.shading.ambient, settings.shading.diffuse, settings.shading.specular),
+                         settings.shading.shininess);
+    f.lights.clear();
+    for (const auto &light : lights) {
+        f.lights.push_back(float4Of(light[0]));
+        f.lights.push_back(float4Of(light[1]));
+    }
+    f.sampleImage = impl.useImages(settings.sampling);
+    f.offsets.assign(g.offsets.begin(), g.offsets.end());
+    f.sigma.assign(g.sigma.begin(), g.sigma.end());
+    f.sweep = cl_int4{{g.majorIsX ? 1 : 0, g.majorSign, g.majorSize, g.minorSize}};
+    f.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, 0}};
+    f.depth = cl_float4{{float(g.zNear), float(g.dz), float(g.lightDepth), float(g.inverseUnit)}};
+    f.forward = float4Of(plane.forward, global.scattering);
+    f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);
+
+    std::string options = std::string("-DTF_SAMPLE_IMAGE=") + (f.sampleImage ? "1" : "0") +
+                          " -DTF_SHADING=" + (settings.shading.enabled ? "1" : "0") +
+                          " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) + " -DTF_EARLY_TERMINATION=0";
+    Graph *graph = nullptr;
+    const Task task = impl.taskFor(global.method, global.groupSize, options, graph);
+
+    // One event on one device: the fragments share nothing, but their shadow arrays live in
+    // one device's buffer.
+    Event event(*graph, "global illumination frame");
+    size_t packageCount = 0;
+    if (global.method == IlluminationMethod::Packages) {
+        std::vector<IlluminationPackage> packages;
+        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+            const int first = g.firstStep(fragment);
+            if (first >= 0) packages.push_back({cl_uint(fragment), cl_uint(first)});
+        }
+        packageCount = packages.size();
+        event.add(task, packages);
+    } else {
+        std::vector<IlluminationLinePackage> packages;
+        const int chunks = (g.fragmentCount + kSweepChunk - 1) / kSweepChunk;
+        for (int chunk = 0; chunk < chunks; ++chunk) packages.push_back({cl_uint(chunk), 0u});
+        packageCount = packages.size();
+        event.add(task, packages);
+    }
+    event.cost(double(settings.width) * settings.height * g.bins);
+    RunReport run = impl.executor.run(event);
+    if (run.outcome != RunOutcome::Drained)
+        throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" + to_string(run.outcome) +
+                                 ")");
+    if (packageCount > 0 && run.placement.empty())
+        throw std::runtime_error("global illumination: the dispatcher's report places no package");
+    DeviceContext &device = impl.executor.device(packageCount > 0 ? run.placement.front().device : 0);
+    DeviceResources &r = impl.resources.at(&device);
+    RgbaImage image(settings.width, settings.height);
+    if (packageCount > 0) device.read(r.output, image.pixels.data(), image.pixels.size() * sizeof(glm::vec4));
+    if (shadowMap) {
+        // Each fragment's final array is the one its last in-image step wrote.
+        shadowMap->fragments = g.fragmentCount;
+        shadowMap->bins = g.bins;
+        std::vector<glm::vec4> both(2 * size_t(g.fragmentCount) * g.bins);
+        device.read(r.shadow, both.data(), both.size() * sizeof(glm::vec4));
+        shadowMap->entries.assign(size_t(g.fragmentCount) * g.bins, glm::vec4(0.0f));
+        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+            int last = -1, x = 0, y = 0;
+            for (int s = 0; s < g.majorSize; ++s)
+                if (g.pixel(fragment, s, x, y)) last = s;
+            if (last < 0) continue;
+            const size_t from = (size_t(last & 1) * g.fragmentCount + fragment) * g.bins;
+            std::copy_n(both.begin() + std::ptrdiff_t(from), g.bins,
+                        shadowMap->entries.begin() + std::ptrdiff_t(size_t(fragment) * g.bins));
+        }
+    }
+    if (report) *report = std::move(run);
+    return image;
+}
+
+}  // namespace tierflow

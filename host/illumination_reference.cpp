@@ -1,0 +1,184 @@
+// The double-precision CPU reference of cl/illumination.cl: the same discrete sum (sweep
+// geometry, synchronized depth bins, shadow reads and writes, shading, compositing), evaluated
+// fragment by fragment in sweep order. Kernel and reference differ by float rounding only; any
+// change to the kernel's arithmetic must be mirrored here. The volume sampling, table lookup
+// and Blinn-Phong helpers repeat host/raycast_reference.cpp's (file-local there).
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include "host/camera.h"
+#include "host/illumination.h"
+#include "host/illumination_setup.h"
+#include "host/raycast_setup.h"
+
+namespace tierflow {
+
+namespace {
+
+using namespace raycast_detail;
+using namespace illumination_detail;
+
+double sampleVolume(const Volume &volume, glm::dvec3 v) {
+    const glm::dvec3 upper(volume.dims[0] - 1, volume.dims[1] - 1, volume.dims[2] - 1);
+    v = glm::clamp(v, glm::dvec3(0.0), upper);
+    const glm::dvec3 base = glm::floor(v);
+    const glm::dvec3 f = v - base;
+    const int x0 = int(base.x), y0 = int(base.y), z0 = int(base.z);
+    const int x1 = std::min(x0 + 1, volume.dims[0] - 1), y1 = std::min(y0 + 1, volume.dims[1] - 1),
+              z1 = std::min(z0 + 1, volume.dims[2] - 1);
+    auto at = [&](int x, int y, int z) { return double(volume.at(x, y, z)); };
+    const double c00 = at(x0, y0, z0) + (at(x1, y0, z0) - at(x0, y0, z0)) * f.x;
+    const double c10 = at(x0, y1, z0) + (at(x1, y1, z0) - at(x0, y1, z0)) * f.x;
+    const double c01 = at(x0, y0, z1) + (at(x1, y0, z1) - at(x0, y0, z1)) * f.x;
+    const double c11 = at(x0, y1, z1) + (at(x1, y1, z1) - at(x0, y1, z1)) * f.x;
+    const double c0 = c00 + (c10 - c00) * f.y, c1 = c01 + (c11 - c01) * f.y;
+    return c0 + (c1 - c0) * f.z;
+}
+
+glm::dvec4 lookupTable(const std::vector<glm::vec4> &table, double lo, double scale, double s) {
+    const double u = std::clamp((s - lo) * scale, 0.0, double(table.size() - 1));
+    const double base = std::floor(u);
+    const size_t i0 = size_t(base);
+    const size_t i1 = std::min(i0 + 1, table.size() - 1);
+    const glm::dvec4 a(table[i0]), b(table[i1]);
+    return a + (b - a) * (u - base);
+}
+
+glm::dvec3 safeNormalize(glm::dvec3 v) {
+    const double lengthSquared = glm::dot(v, v);
+    if (!(lengthSquared > 0.0) || std::isinf(lengthSquared)) return glm::dvec3(0.0);
+    return v / std::sqrt(lengthSquared);
+}
+
+glm::dvec3 blinnPhong(const Shading &shading, glm::dvec3 normal, glm::dvec3 toLight, glm::dvec3 toViewer,
+                      glm::dvec3 color, glm::dvec3 radiance) {
+    const glm::dvec3 halfway = safeNormalize(toLight + toViewer);
+    const double diffuse = shading.diffuse * std::max(glm::dot(normal, toLight), 0.0);
+    const double specular = shading.specular * std::pow(std::max(glm::dot(normal, halfway), 0.0), shading.shininess);
+    return diffuse * color * radiance + specular * radiance;
+}
+
+/// tf_correct_opacity with its explicit ends.
+double correct(double alphaPerUnit, double ratio) {
+    if (!(alphaPerUnit > 0.0)) return 0.0;
+    if (alphaPerUnit >= 1.0) return 1.0;
+    return 1.0 - std::pow(1.0 - alphaPerUnit, ratio);
+}
+
+/// il_shade.
+glm::dvec3 shade(const Volume &volume, const RaycastSettings &settings,
+                 const std::vector<std::array<glm::dvec3, 2>> &lights, glm::dvec3 v, glm::dvec3 color,
+                 glm::dvec3 toViewer, glm::dvec3 arriving) {
+    if (!settings.shading.enabled) return color * arriving;
+    glm::dvec3 gradient;
+    for (int axis = 0; axis < 3; ++axis) {
+        glm::dvec3 offset(0.0);
+        offset[axis] = 1.0;
+        gradient[axis] =
+            (sampleVolume(volume, v + offset) - sampleVolume(volume, v - offset)) / (2.0 * volume.spacing[axis]);
+    }
+    const double lengthSquared = glm::dot(gradient, gradient);
+    if (!(lengthSquared > 0.0) || std::isinf(lengthSquared)) return color * arriving;
+    glm::dvec3 normal = -gradient / std::sqrt(lengthSquared);
+    if (glm::dot(normal, toViewer) < 0.0) normal = -normal;
+    const Shading &shading = settings.shading;
+    glm::dvec3 lit = shading.ambient * color;
+    if (lights.empty()) lit += blinnPhong(shading, normal, toViewer, toViewer, color, arriving);
+    for (size_t i = 0; i < lights.size(); ++i)
+        lit += blinnPhong(shading, normal, lights[i][0], toViewer, color, i == 0 ? lights[i][1] * arriving : lights[i][1]);
+    return lit;
+}
+
+glm::dvec4 over(glm::dvec4 front, glm::dvec4 back) { return front + (1.0 - front.a) * back; }
+
+}  // namespace
+
+RgbaImage renderGlobalReference(const Volume &volume, const TransferFunction &transferFunction,
+                                const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                ShadowMapImage *shadowMap) {
+    validate(settings);
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = clippingBox(volume);
+    const double step = sampleStep(volume, settings.stepVoxels);
+    std::array<double, 2> range;
+    const std::vector<glm::vec4> table = bakeTable(volume, transferFunction, range);
+    const double scale = tableScale(table, range);
+    const glm::dvec4 background = premultiplied(settings.background);
+    const auto lights = shadingLights(settings);
+    const ShadowGeometry g = makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
+                                                transferFunction.unitDistance, size_t(1) << 32);
+    const size_t bins = size_t(g.bins);
+    // [parity][fragment][bin], as the kernels' buffer.
+    std::vector<glm::dvec4> shadow(2 * size_t(g.fragmentCount) * bins, glm::dvec4(0.0));
+    auto array = [&](int stepIndex, int fragment) {
+        return shadow.data() + (size_t(stepIndex & 1) * g.fragmentCount + size_t(fragment)) * bins;
+    };
+
+    RgbaImage image(settings.width, settings.height);
+    for (int s = 0; s < g.majorSize; ++s)
+        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+            int x = 0, y = 0, ux = 0, uy = 0;
+            if (!g.pixel(fragment, s, x, y)) continue;
+            const double sigma = g.sigma[size_t(s)];
+            const bool upstream = sigma >= 0.0 && g.pixel(fragment, s - 1, ux, uy);
+            const glm::dvec4 *previous = array(s - 1, fragment);
+            glm::dvec4 *current = array(s, fragment);
+            const glm::dvec3 direction = plane.rayDirection(x + 0.5, y + 0.5);
+            const double cosView = glm::dot(direction, plane.forward);
+            glm::dvec4 accumulated(0.0);
+            for (size_t k = 0; k < bins; ++k) {
+                const double z = g.zNear + (double(k) + 0.5) * g.dz;
+                glm::dvec4 light(0.0);
+                if (upstream) {
+                    const double q = double(k) - z * sigma * g.lightDepth / g.dz;
+                    if (q > -1.0 && q < double(bins)) {
+                        const double base = std::floor(q);
+                        const long i0 = long(base);
+                        const glm::dvec4 a = i0 >= 0 ? previous[i0] : glm::dvec4(0.0);
+                        const glm::dvec4 b = i0 + 1 < long(bins) ? previous[i0 + 1] : glm::dvec4(0.0);
+                        light = a + (b - a) * (q - base);
+                    }
+                }
+                glm::dvec4 written = light, layer(0.0);
+                const glm::dvec3 p = plane.eye + direction * (z / cosView);
+                if (glm::all(glm::greaterThanEqual(p, box[0])) && glm::all(glm::lessThanEqual(p, box[1]))) {
+                    const glm::dvec3 v = (p - volume.origin) / volume.spacing;
+                    const double value = sampleVolume(volume, v);
+                    if (!std::isnan(value)) {
+                        const glm::dvec4 classified = lookupTable(table, range[0], scale, value);
+                        const double alpha = correct(classified.a, g.dz / cosView * g.inverseUnit);
+                        if (alpha > 0.0) {
+                            const glm::dvec3 color(classified);
+                            const glm::dvec3 arriving = glm::dvec3(1.0 - light.a) + global.scattering * glm::dvec3(light);
+                            const glm::dvec3 lit = shade(volume, settings, lights, v, color, -direction, arriving);
+                            layer = glm::dvec4(lit * alpha, alpha);
+                            const double alphaLight = correct(classified.a, z * std::max(sigma, 0.0) * g.inverseUnit);
+                            written = light + (1.0 - light.a) * alphaLight * glm::dvec4(color, 1.0);
+                        }
+                    }
+                }
+                current[k] = written;
+                accumulated = over(accumulated, layer);
+            }
+            image.at(x, y) = glm::vec4(accumulated + (1.0 - accumulated.a) * background);
+        }
+    if (shadowMap) {
+        shadowMap->fragments = g.fragmentCount;
+        shadowMap->bins = g.bins;
+        shadowMap->entries.assign(size_t(g.fragmentCount) * bins, glm::vec4(0.0f));
+        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+            int last = -1, x = 0, y = 0;
+            for (int s = 0; s < g.majorSize; ++s)
+                if (g.pixel(fragment, s, x, y)) last = s;
+            if (last < 0) continue;
+            const glm::dvec4 *from = array(last, fragment);
+            for (size_t k = 0; k < bins; ++k) shadowMap->entries[size_t(fragment) * bins + k] = glm::vec4(from[k]);
+        }
+    }
+    return image;
+}
+
+}  // namespace tierflow

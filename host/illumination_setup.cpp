@@ -1,0 +1,113 @@
+// The sweep geometry of the global illumination renderer (thesis Algorithm 1).
+
+#include "host/illumination_setup.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "host/input_error.h"
+
+namespace tierflow {
+
+namespace illumination_detail {
+
+int ShadowGeometry::firstStep(int fragment) const {
+    int x = 0, y = 0;
+    for (int step = 0; step < majorSize; ++step)
+        if (pixel(fragment, step, x, y)) return step;
+    return -1;
+}
+
+ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height, const std::array<glm::dvec3, 2> &box,
+                                  const RaycastSettings &settings, double step, double unitDistance,
+                                  size_t maxBytes) {
+    ShadowGeometry g;
+    // The shadowing light: the first light, or the headlight (along the view axis).
+    g.light = plane.forward;
+    if (settings.shading.enabled && !settings.lights.empty()) {
+        const glm::dvec3 d = settings.lights.front().direction;
+        const double length = glm::length(d);
+        if (!(length > 0.0) || !std::isfinite(length)) throw InputError("lights[0].direction must be finite and non-zero");
+        g.light = d / length;
+    } else if (!settings.lights.empty()) {
+        g.light = glm::normalize(settings.lights.front().direction);
+    }
+    g.lightDepth = glm::dot(g.light, plane.forward);
+    const glm::dvec3 lateral = g.light - g.lightDepth * plane.forward;  // L projected on the view plane
+
+    // Sweep away from the light: along the light's projection, in pixel units.
+    const glm::dvec2 inPixels(glm::dot(g.light, plane.pixelDx) / glm::dot(plane.pixelDx, plane.pixelDx),
+                              glm::dot(g.light, plane.pixelDy) / glm::dot(plane.pixelDy, plane.pixelDy));
+    const double projected = glm::length(lateral);
+    if (projected < kAlignedProjection || !(glm::length(inPixels) > 0.0)) {
+        g.aligned = true;
+        g.sweep = glm::dvec2(1.0, 0.0);
+    } else {
+        g.sweep = inPixels / glm::length(inPixels);
+    }
+    g.majorIsX = std::abs(g.sweep.x) >= std::abs(g.sweep.y);
+    const double major = g.majorIsX ? g.sweep.x : g.sweep.y, minor = g.majorIsX ? g.sweep.y : g.sweep.x;
+    g.majorSign = major >= 0.0 ? 1 : -1;
+    g.majorSize = g.majorIsX ? width : height;
+    g.minorSize = g.majorIsX ? height : width;
+    const double slope = minor / std::abs(major);  // |slope| <= 1: Bresenham's decision per step
+    g.offsets.resize(size_t(g.majorSize));
+    for (int s = 0; s < g.majorSize; ++s) g.offsets[size_t(s)] = int(std::floor(double(s) * slope + 0.5));
+    const int lastOffset = g.offsets.back();
+    g.fragmentBase = -std::max(0, lastOffset);
+    g.fragmentCount = g.minorSize + std::abs(lastOffset);
+
+    // Shadow-array depth (eqs 3.6, 3.7): view-depth planes through the nearest and farthest box
+    // corners; bins of dz = step * cos(corner angle), so the corner ray, which crosses the
+    // depth range over the longest path, steps exactly `step` (eq 3.8) and every other ray less
+    // (eqs 3.9, 3.10: step_i = dz / <forward, dir_i>): one sample per ray and bin.
+    double zMin = INFINITY, zMax = -INFINITY;
+    for (int corner = 0; corner < 8; ++corner) {
+        const glm::dvec3 p(box[corner & 1].x, box[(corner >> 1) & 1].y, box[(corner >> 2) & 1].z);
+        const double z = glm::dot(p - plane.eye, plane.forward);
+        zMin = std::min(zMin, z);
+        zMax = std::max(zMax, z);
+    }
+    g.zNear = std::max(zMin, 0.0);  // a camera inside the box starts its bins at the eye
+    g.zFar = std::max(zMax, g.zNear);
+    const double cornerCos = glm::dot(plane.forward, glm::normalize(plane.topLeft - plane.eye));
+    g.dz = step * cornerCos;
+    const double binsExact = std::ceil((g.zFar - g.zNear) / g.dz);
+    const double bytes = 2.0 * double(g.fragmentCount) * std::max(binsExact, 1.0) * 16.0;
+    if (!std::isfinite(binsExact) || bytes > double(maxBytes))
+        throw InputError("step: " + std::to_string(settings.stepVoxels) + " voxels needs " +
+                         std::to_string(binsExact) + " shadow bins per fragment (" + std::to_string(bytes / 1048576.0) +
+                         " MiB of shadow buffers); use a larger step or a smaller image");
+    g.bins = std::max(1, int(binsExact));
+    g.inverseUnit = 1.0 / unitDistance;
+
+    // Light travel per unit view depth from one step of a fragment to the next: at view depth z
+    // the two rays are z * advance apart along the scan direction (view plane at distance one),
+    // and the light closes that gap at the speed of its lateral component along the scan
+    // direction, so it travels z * advance / <scan, lateral>. A light (nearly) along the view
+    // axis would travel without bound: the travel is clamped to twice the box diagonal at the
+    // far depth, so every quantity stays finite (no division by zero, no infinity times zero).
+    // At the clamp the read offset z * sigma * |light . forward| / dz already exceeds the depth range
+    // for all but the nearest bins of images a few pixels wide, so the reads fall off the
+    // array, as in the unclamped limit. The fallback (a light along or against the view axis,
+    // `aligned`) marks every step with sigma = -1: no fragment reads its predecessor, so the
+    // image is the unshadowed one (the light then travels along the rays themselves, which
+    // the fragment model does not transport; see cl/illumination.cl).
+    const double diagonal = glm::length(box[1] - box[0]);
+    const double sigmaMax = 2.0 * diagonal / std::max(g.zFar, 1e-30);
+    const glm::dvec3 majorStep = (g.majorIsX ? plane.pixelDx : plane.pixelDy) * double(g.majorSign);
+    // The mean advance along the scan direction per step, the same for every step: the
+    // Bresenham steps alternate between axis and diagonal, and their individual lengths would
+    // make the read depth alternate with them (visible stripes at the Bresenham period).
+    const glm::dvec3 sweepWorld = plane.pixelDx * g.sweep.x + plane.pixelDy * g.sweep.y;
+    const double advance = glm::length(majorStep) / std::abs(g.majorIsX ? g.sweep.x : g.sweep.y);
+    const double along = glm::dot(glm::normalize(sweepWorld), lateral);
+    const double sigma = along > 0.0 ? advance / along : sigmaMax;
+    g.sigma.assign(size_t(g.majorSize), g.aligned ? -1.0 : std::min(sigma, sigmaMax));
+    return g;
+}
+
+}  // namespace illumination_detail
+
+}  // namespace tierflow

@@ -1,0 +1,60 @@
+#pragma once
+// Internal to the global illumination renderer: the sweep geometry that the device side
+// (illumination.cpp) and the double reference (illumination_reference.cpp) must share. The
+// model it parameterises is defined at the top of cl/illumination.cl.
+
+#include <glm/glm.hpp>
+
+#include <array>
+#include <vector>
+
+#include "host/camera.h"
+#include "host/illumination.h"
+
+namespace tierflow::illumination_detail {
+
+/// Below this length of the light's unit direction projected on the view plane the light is
+/// taken as along the view axis and the sweep runs along +x (the documented fallback). Any
+/// such light reads nothing from neighbouring fragments (see cl/illumination.cl), so the rule
+/// only fixes which scan order is used, never the image.
+constexpr double kAlignedProjection = 1e-9;
+
+struct ShadowGeometry {
+    glm::dvec3 light{0.0, 0.0, -1.0};  ///< unit direction the shadowing light travels
+    double lightDepth = 0.0;           ///< light . forward: bins advanced per unit of light travel * dz
+    glm::dvec2 sweep{1.0, 0.0};        ///< unit scan direction in pixel coordinates (x right, y down)
+    bool aligned = false;              ///< the fallback direction was used
+    bool majorIsX = true;              ///< fragments step one pixel along x per scan-line advance
+    int majorSign = 1;                 ///< +1: steps run from pixel 0 upwards along the major axis
+    int majorSize = 1, minorSize = 1;  ///< image extent along the major and minor axis
+    std::vector<int> offsets;          ///< per step: Bresenham minor offset, offsets[0] = 0
+    std::vector<double> sigma;         ///< per step: light travel per unit view depth to reach it
+    int fragmentBase = 0;              ///< minor coordinate of fragment 0 at step 0
+    int fragmentCount = 1;
+    double zNear = 0.0, zFar = 0.0;    ///< view-depth range of the box (eq 3.6's planes)
+    double dz = 1.0;                   ///< depth between shadow bins (eq 3.8's z0)
+    int bins = 1;                      ///< eq 3.7
+    double inverseUnit = 1.0;          ///< 1 / TransferFunction::unitDistance
+
+    /// The pixel of `fragment` at `step`; false when it lies outside the image (or the step
+    /// outside the sweep).
+    bool pixel(int fragment, int step, int &x, int &y) const {
+        if (step < 0 || step >= majorSize) return false;
+        const int major = majorSign > 0 ? step : majorSize - 1 - step;
+        const int minor = fragment + fragmentBase + offsets[size_t(step)];
+        if (minor < 0 || minor >= minorSize) return false;
+        x = majorIsX ? major : minor;
+        y = majorIsX ? minor : major;
+        return true;
+    }
+    /// The first step whose pixel is in the image, or -1.
+    int firstStep(int fragment) const;
+};
+
+/// Fails with an InputError when the shadow buffers (2 * fragments * bins float4) would exceed
+/// `maxBytes`, naming the step.
+ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height, const std::array<glm::dvec3, 2> &box,
+                                  const RaycastSettings &settings, double step, double unitDistance,
+                                  size_t maxBytes);
+
+}  // namespace tierflow::illumination_detail
