@@ -135,7 +135,68 @@ check_help() {
   expect_failure  # no subcommand is a usage error
 }
 
-cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help)
+# write_npy FILE DESCR SHAPE HEXDATA: a NumPy .npy (format 1.0) with the header padded so that
+# the data starts on a 64-byte boundary, as numpy writes it.
+write_npy() {
+  local header="{'descr': '$2', 'fortran_order': False, 'shape': $3, }"
+  local total=$(( (10 + ${#header} + 1 + 63) / 64 * 64 ))
+  local padding=$(( total - 10 - ${#header} - 1 ))
+  local length=$(( total - 10 ))
+  {
+    printf '\x93NUMPY\x01\x00'
+    printf "\\x$(printf %02x $((length & 255)))\\x$(printf %02x $((length >> 8)))"
+    printf '%s%*s\n' "$header" "$padding" ''
+    printf "$(sed 's/../\\x&/g' <<<"$4")"
+  } >"$1"
+}
+
+float32_zero=00000000
+float32_one=0000803f
+float32_half=0000003f
+
+check_project_k() {
+  # Two pixels, two labels. Zeros lie inside K (every constraint holds), so they come back unchanged.
+  local zeros=""
+  for _ in $(seq 12); do zeros+=$float32_zero; done
+  write_npy "$work/zeros.npy" '<f4' '(2, 2, 3)' "$zeros"
+  write_npy "$work/f.npy" '<f4' '(2,)' "$float32_half$float32_half"
+  expect_success project-k "$work/zeros.npy" --data "$work/f.npy" --lambda 1 --nu 0.5 -o "$work/out.npy" \
+    --method cpu --stats "$work/stats.json"
+  cmp <(tail -c 48 "$work/zeros.npy") <(tail -c 48 "$work/out.npy") || fail "a point inside K moved"
+  [[ -s $work/stats.json ]] || fail "no statistics written"
+
+  # px = (1, 0) for both labels sums to 2 > nu: the projection must move it, on the device too.
+  local outside=""
+  for _ in 1 2 3 4; do outside+=$float32_one$float32_zero$float32_zero; done
+  write_npy "$work/outside.npy" '<f4' '(2, 2, 3)' "$outside"
+  expect_success project-k "$work/outside.npy" --data "$work/f.npy" --lambda 1 --nu 0.5 -o "$work/moved.npy"
+  ! cmp -s <(tail -c 48 "$work/outside.npy") <(tail -c 48 "$work/moved.npy") || fail "a point outside K did not move"
+}
+
+check_project_k_bad_input() {
+  write_npy "$work/f.npy" '<f4' '(2,)' "$float32_half$float32_half"
+  local zeros=""
+  for _ in $(seq 12); do zeros+=$float32_zero; done
+  write_npy "$work/zeros.npy" '<f4' '(2, 2, 3)' "$zeros"
+  write_npy "$work/no-labels.npy" '<f4' '(2, 0, 3)' ""
+  expect_failure project-k "$work/no-labels.npy" --data "$work/f.npy" --lambda 1 --nu 1 -o "$work/x.npy"
+  expect_one_line_error_naming no-labels.npy
+  write_npy "$work/nan.npy" '<f4' '(2,)' "${float32_half}0000c07f"
+  expect_failure project-k "$work/zeros.npy" --data "$work/nan.npy" --lambda 1 --nu 1 -o "$work/x.npy"
+  expect_one_line_error_naming nan.npy
+  write_npy "$work/ints.npy" '<i4' '(2,)' "0000000000000000"
+  expect_failure project-k "$work/zeros.npy" --data "$work/ints.npy" --lambda 1 --nu 1 -o "$work/x.npy"
+  expect_one_line_error_naming ints.npy
+  head -c 70 "$work/zeros.npy" >"$work/truncated.npy"
+  expect_failure project-k "$work/truncated.npy" --data "$work/f.npy" --lambda 1 --nu 1 -o "$work/x.npy"
+  expect_one_line_error_naming truncated.npy
+  expect_failure project-k "$work/zeros.npy" --data "$work/f.npy" --lambda 0 --nu 1 -o "$work/x.npy"
+  grep -q -- "lambda" "$work/stderr" || fail "the message does not name --lambda"
+  [[ ! -e $work/x.npy ]] || fail "an output was written for bad input"
+}
+
+cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
+       project_k project_k_bad_input)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0
