@@ -44,7 +44,8 @@
     __global const uchar *tf_in_arena, __global const uint *tf_in_counters,                      \
         __global uchar *tf_out_arena, __global volatile uint *tf_out_counters,                   \
         __global const uint *tf_layout, __global uchar *tf_deferred,                             \
-        __global volatile uint *tf_deferred_count, const uint tf_procedure
+        __global volatile uint *tf_deferred_count, const uint tf_procedure,                      \
+        __global uint *tf_spare_counters, const uint tf_reset_spare
 
 typedef struct {
     __global const uchar *in;  // this procedure's input packages
@@ -79,7 +80,20 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
     return tf;
 }
 
+// One launch per generation also empties the counter set the next generation will write (the
+// set nobody reads or writes now), which spares the dispatcher a reset launch per generation.
+inline void tf_reset_spare_counters(__global uint *spare, __global const uint *layout, uint reset) {
+    if (!reset) return;
+    for (uint p = get_global_id(0); p < TF_PROCEDURE_COUNT; p += get_global_size(0)) {
+        spare[4 * p] = 0;
+        spare[4 * p + 1] = layout[4 * p + 2];
+        spare[4 * p + 2] = 0;
+        spare[4 * p + 3] = 0;
+    }
+}
+
 #define TF_CONTEXT(tf)                                                                           \
+    tf_reset_spare_counters(tf_spare_counters, tf_layout, tf_reset_spare);                       \
     tf_context tf = tf_make_context(tf_in_arena, tf_in_counters, tf_out_arena, tf_out_counters,  \
                                     tf_layout, tf_deferred, tf_deferred_count, tf_procedure)
 

@@ -21,7 +21,8 @@ using Clock = std::chrono::steady_clock;
 
 constexpr size_t kCounterWords = 4;        // per procedure: handed out, valid end, demand, unused
 constexpr size_t kRegionAlignment = 256;   // queue regions start on this byte boundary (float4/double4 records)
-constexpr cl_uint kPrefixArguments = 8;    // TF_PROCEDURE_PARAMS
+constexpr cl_uint kPrefixArguments = 10;   // TF_PROCEDURE_PARAMS
+constexpr int kSelectionSet = 3;           // counter set of the priority selection arena
 constexpr size_t kMaxCapacity = size_t(1) << 31;
 constexpr size_t kMaxGraphStates = 16;      // per device
 
@@ -59,7 +60,10 @@ struct DeviceRuntime::GraphState {
     std::vector<cl_uint> layout;     // per procedure: offset lo, offset hi, capacity, package bytes
     Buffer layoutBuffer;
     Buffer arenas[3];                // two ping-pong queue arenas and the priority selection
-    Buffer counters[3];
+    // Counter sets 0..2 rotate: a generation reads set g % 3, writes set (g + 1) % 3 and resets
+    // the third, which the next generation writes; so no launch is spent on resetting. Set 3
+    // belongs to the selection arena.
+    Buffer counters[4];
     std::vector<Buffer> deferred;    // per procedure: pipelineDepth x capacity records
     Buffer deferredCounts;           // per procedure: records deferred since the last merge
     std::vector<Buffer> keys;        // per procedure with a priority function
@@ -170,8 +174,7 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
             state->ordered = true;
     }
     const size_t counterBytes = graph.size() * kCounterWords * sizeof(cl_uint);
-    for (int arena = 0; arena < 3; ++arena)
-        state->counters[arena] = context_.createBuffer("queue counters", counterBytes);
+    for (int set = 0; set < 4; ++set) state->counters[set] = context_.createBuffer("queue counters", counterBytes);
     state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
     state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
     state->queue = context_.queue();
@@ -284,13 +287,13 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         return grew;
     };
 
-    auto writeCounters = [&](int arena, const std::vector<size_t> &counts) {
+    auto writeCounters = [&](int set, const std::vector<size_t> &counts) {
         std::vector<cl_uint> words(P * kCounterWords, 0);
         for (size_t p = 0; p < P; ++p) {
             words[4 * p] = cl_uint(counts[p]);
             words[4 * p + 1] = cl_uint(s.capacity[p]);
         }
-        context_.write(s.counters[arena], words.data(), words.size() * sizeof(cl_uint));
+        context_.write(s.counters[set], words.data(), words.size() * sizeof(cl_uint));
     };
 
     // --- initial packages ------------------------------------------------------------------------
@@ -306,7 +309,8 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         }
         resize(wanted, -1, {}, {});
     }
-    int in = 0, out = 1;
+    int in = 0, out = 1;                        // queue arenas
+    int inSet = 0, outSet = 1, spareSet = 2;    // counter sets, rotated after every generation
     {
         std::vector<size_t> filled(P, 0);
         for (const InitialSlice &slice : slices) {
@@ -317,7 +321,12 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             filled[p] += slice.count;
         }
     }
-    writeCounters(in, initialCount);
+    const std::vector<size_t> none(P, 0);
+    auto resetAllCounters = [&](const std::vector<size_t> &queued) {  // host side, nothing in flight
+        writeCounters(inSet, queued);
+        writeCounters(outSet, none);
+        writeCounters(spareSet, none);
+    };
     const cl_uint zero = 0;
     context_.fill(s.deferredCounts, &zero, sizeof zero, 0, P * sizeof(cl_uint));
     for (size_t p = 0; p < P; ++p)
@@ -333,6 +342,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
 
     // --- bookkeeping ---------------------------------------------------------------------------
     std::vector<size_t> counts = initialCount;     // packages queued for the next generation (latest readback)
+    resetAllCounters(counts);
     std::vector<size_t> previousCounts = counts;
     std::vector<size_t> deferredSinceMerge(P, 0);  // cumulative, as the device counts it
     std::vector<size_t> demandSinceMerge(P, 0);
@@ -411,22 +421,26 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             deferredSinceMerge[p] = 0;
             demandSinceMerge[p] = 0;
         }
-        writeCounters(in, counts);
+        resetAllCounters(counts);  // the capacities may have grown: every set's valid end follows them
         context_.fill(s.deferredCounts, &zero, sizeof zero, 0, P * sizeof(cl_uint));
         mustMerge = false;
     };
 
-    auto launch = [&](Generation &g, size_t p, int inputArena, size_t sizeHint) {
+    // `resetsSpare`: this launch also resets the spare counter set for the next generation.
+    auto launch = [&](Generation &g, size_t p, int inputArena, size_t sizeHint, bool resetsSpare) {
         cl_kernel kernel = s.kernels[p].get();
+        const bool fromSelection = inputArena == 2;
         KernelArgs(kernel)
             .add(s.arenas[inputArena])
-            .add(s.counters[inputArena])
+            .add(s.counters[fromSelection ? kSelectionSet : inSet])
             .add(s.arenas[out])
-            .add(s.counters[out])
+            .add(s.counters[outSet])
             .add(s.layoutBuffer)
             .add(s.deferred[p])
             .add(s.deferredCounts)
-            .add(cl_uint(p));
+            .add(cl_uint(p))
+            .add(s.counters[spareSet])
+            .add(cl_uint(resetsSpare ? 1 : 0));
         const size_t local = s.localSize[p];
         const size_t units = std::max<size_t>(1, device_.caps.computeUnits);
         size_t global;
@@ -439,7 +453,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         cl_event done = nullptr;
         TF_CHECK_CL(clEnqueueNDRangeKernel(queue, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
         g.launched.push_back(p);
-        g.fromSelection.push_back(inputArena == 2);
+        g.fromSelection.push_back(fromSelection);
         g.kernelEvents.emplace_back(done);
     };
 
@@ -449,14 +463,14 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         TF_CHECK_CL(clEnqueueNDRangeKernel(queue, kernel, 1, nullptr, &global, &local, 0, nullptr, nullptr));
     };
 
-    auto resetCounters = [&](int arena) {
-        KernelArgs(resetKernel_.get()).add(s.counters[arena]).add(s.layoutBuffer).add(cl_uint(P));
+    auto resetCounters = [&](int set) {
+        KernelArgs(resetKernel_.get()).add(s.counters[set]).add(s.layoutBuffer).add(cl_uint(P));
         enqueueSmall(resetKernel_.get(), P);
     };
 
     auto carry = [&](size_t p, size_t count) {
         KernelArgs(carryKernel_.get())
-            .add(s.arenas[in]).add(s.counters[in]).add(s.arenas[out]).add(s.counters[out])
+            .add(s.arenas[in]).add(s.counters[inSet]).add(s.arenas[out]).add(s.counters[outSet])
             .add(s.layoutBuffer).add(cl_uint(p));
         enqueueSmall(carryKernel_.get(), std::min<size_t>(std::max<size_t>(count, 1), 1u << 16));
     };
@@ -467,13 +481,22 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         g.outCounters = slot;
         if (withSelection) {
             g.selectedCounters = slot + P * kCounterWords;
-            TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[2].get(), CL_FALSE, 0, blockBytes,
+            TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[kSelectionSet].get(), CL_FALSE, 0, blockBytes,
                                             slot + P * kCounterWords, 0, nullptr, nullptr));
         }
         cl_event done = nullptr;
-        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[out].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr, &done));
+        TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[outSet].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,
+                                        &done));
         g.countsRead = ClEvent(done);
         TF_CHECK_CL(clFlush(queue));
+    };
+
+    auto rotate = [&] {
+        std::swap(in, out);
+        const int consumed = inSet;
+        inSet = outSet;
+        outSet = spareSet;
+        spareSet = consumed;
     };
 
     std::optional<Clock::time_point> deadline = event.deadline();
@@ -516,9 +539,10 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             while (inflight.size() < depth && enqueued < options_.maxGenerations) {
                 Generation &g = inflight.emplace_back();
                 g.number = enqueued++;
-                resetCounters(out);
+                // This generation's output set was reset by the previous generation (or the host).
                 for (size_t p = 0; p < P; ++p)
                     if (!runnable[p]) carry(p, counts[p]);
+                bool spareReset = false;
                 for (size_t p = 0; p < P; ++p) {
                     if (!runnable[p]) continue;
                     // The count is known only for the generation before those in flight; extrapolate
@@ -528,10 +552,12 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                                         : 2.0;
                     size_t hint = size_t(double(std::max<size_t>(counts[p], 1)) *
                                          std::pow(growth, double(inflight.size() - 1)));
-                    launch(g, p, in, hint);
+                    launch(g, p, in, hint, !spareReset);
+                    spareReset = true;
                 }
+                if (!spareReset) resetCounters(spareSet);
                 readCounts(g, false);
-                std::swap(in, out);
+                rotate();
             }
             if (inflight.empty()) {
                 outcome = RunOutcome::GenerationLimit;
@@ -575,7 +601,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                     anyKeys = true;
                     context_.fill(s.maxKeys, &lowest, sizeof lowest, p * sizeof(cl_int), sizeof(cl_int));
                     KernelArgs(s.keyKernels[p].get())
-                        .add(s.arenas[in]).add(s.counters[in]).add(s.layoutBuffer).add(cl_uint(p))
+                        .add(s.arenas[in]).add(s.counters[inSet]).add(s.layoutBuffer).add(cl_uint(p))
                         .add(s.keys[p]).add(s.maxKeys);
                     enqueueSmall(s.keyKernels[p].get(), counts[p]);
                 } else {
@@ -594,19 +620,19 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
 
             Generation &g = inflight.emplace_back();
             g.number = enqueued++;
-            resetCounters(out);
+            resetCounters(outSet);
             bool selection = false;
             for (size_t p = 0; p < P; ++p)
                 if (ready[p] && level[p] == top && s.keyKernels[p]) selection = true;
-            if (selection) resetCounters(2);
+            if (selection) resetCounters(kSelectionSet);
             // Moves first (carry lands at slot 0), launches after.
             for (size_t p = 0; p < P; ++p) {
                 if (counts[p] == 0) continue;
                 bool runs = ready[p] && level[p] == top;
                 if (runs && s.keyKernels[p]) {
                     KernelArgs(partitionKernel_.get())
-                        .add(s.arenas[in]).add(s.counters[in]).add(s.keys[p]).add(cl_int(top))
-                        .add(s.arenas[2]).add(s.counters[2]).add(s.arenas[out]).add(s.counters[out])
+                        .add(s.arenas[in]).add(s.counters[inSet]).add(s.keys[p]).add(cl_int(top))
+                        .add(s.arenas[2]).add(s.counters[kSelectionSet]).add(s.arenas[out]).add(s.counters[outSet])
                         .add(s.layoutBuffer).add(cl_uint(p));
                     enqueueSmall(partitionKernel_.get(), counts[p]);
                 } else if (!runs) {
@@ -615,9 +641,9 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
             }
             for (size_t p = 0; p < P; ++p)
                 if (counts[p] > 0 && ready[p] && level[p] == top)
-                    launch(g, p, s.keyKernels[p] ? 2 : in, counts[p]);
+                    launch(g, p, s.keyKernels[p] ? 2 : in, counts[p], false);
             readCounts(g, selection);
-            std::swap(in, out);
+            rotate();
             drain();
         }
     }

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <stdexcept>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -87,7 +88,10 @@ int main(int argc, char **argv) {
             executor.run(Event(chain, "warm-up").add(link, start));
             for (cl_uint r = 0; r < repeats; ++r) {
                 RunReport report = executor.run(Event(chain, "chain").add(link, start));
-                perGeneration.push_back(report.wallSeconds / double(report.generations) * 1e6);
+                if (report.generations != generations + 1 || report.packagesRun() != generations + 1)
+                    throw std::runtime_error("the chain ran " + std::to_string(report.generations) +
+                                             " generations, expected " + std::to_string(generations + 1));
+                perGeneration.push_back((report.wallSeconds - report.setupSeconds) / double(report.generations) * 1e6);
             }
             std::printf("%-28s %10zu %14.1f %16s\n", ("chain of " + std::to_string(generations)).c_str(), depth,
                         median(perGeneration), "-");
@@ -99,8 +103,11 @@ int main(int argc, char **argv) {
             std::vector<double> rate, treePerGeneration;
             for (cl_uint r = 0; r < repeats; ++r) {
                 RunReport report = executor.run(Event(tree, "tree").add(node, root));
-                rate.push_back(double(report.packagesRun()) / report.wallSeconds);
-                treePerGeneration.push_back(report.wallSeconds / double(report.generations) * 1e6);
+                if (report.packagesRun() != (size_t(2) << treeDepth) - 1)
+                    throw std::runtime_error("the tree ran " + std::to_string(report.packagesRun()) + " packages");
+                const double loopSeconds = report.wallSeconds - report.setupSeconds;
+                rate.push_back(double(report.packagesRun()) / loopSeconds);
+                treePerGeneration.push_back(loopSeconds / double(report.generations) * 1e6);
             }
             std::printf("%-28s %10zu %14.1f %16.3g\n", ("binary tree of depth " + std::to_string(treeDepth)).c_str(),
                         depth, median(treePerGeneration), median(rate));
