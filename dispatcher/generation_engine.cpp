@@ -346,7 +346,6 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
     std::vector<size_t> previousCounts = counts;
     std::vector<size_t> deferredSinceMerge(P, 0);  // cumulative, as the device counts it
     std::vector<size_t> demandSinceMerge(P, 0);
-    std::vector<double> deviceSeconds(P, 0.0);
     bool mustMerge = false;
     size_t generationsWithWork = 0;
     size_t enqueued = 0;
