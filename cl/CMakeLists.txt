@@ -8,4 +8,5 @@ tierflow_embed_kernels(tierflow_host_kernels
   common.cl
   raycast.cl
   illumination.cl
-  dykstra_project.cl)
+  dykstra_project.cl
+  pbvr.cl)

@@ -17,8 +17,18 @@
 //
 // THE DISCRETE MODEL
 //
-// Geometry (host). L is the unit direction the shadowing light travels (the first light; the
-// headlight when there is none), w the unit view direction. Its projection on the image plane,
+// Lights. Opacity never depends on lighting, so front-to-back compositing is linear in the
+// sample colours: the image is rendered as one sweep (pass) per light, each with its own scan
+// direction and shadow arrays, and the passes' colours are summed (host/illumination.cpp).
+// Pass l shades with light l alone, scaled by the light arriving through its own shadow map;
+// pass 0 also carries the ambient term and the background, and its opacity is the pixel's
+// (every pass composites the same opacities). With shading off (no lights shade) there is one
+// pass per light all the same, each contributing c * arriving / lights, so the unshaded colour
+// is c times the mean of the lights' arriving light; with no light at all there is one pass,
+// the headlight's. Below, "the light" is the light of the pass.
+//
+// Geometry (host). L is the unit direction the pass's light travels (the headlight when there
+// is none), w the unit view direction. Its projection on the image plane,
 // in pixel units, is the scan direction: pixels are swept away from the light, so every pixel
 // is reached after the pixels its light came through. Fragments are digital lines along it: a
 // step advances one pixel along the major axis (the larger component of the direction; +x or
@@ -49,12 +59,13 @@
 //   a      = 1 - (1 - alphaPerUnit)^((dz / <w, dir>) / unitDistance)    view step (eq 3.9)
 //   aLight = 1 - (1 - alphaPerUnit)^(l(z_k) / unitDistance)              light path of one step
 //   arriving = (1 - S.a) + scattering * S.rgb                             light left, per channel
-//   lit = ambient * c + sum over lights of Blinn-Phong(c), light 0 scaled by `arriving`
-//         (no usable gradient, or shading off: lit = c * arriving)
+//   lit = [pass 0] ambient * c + Blinn-Phong(c) of the pass's light scaled by `arriving`
+//         (no usable gradient, or shading off: lit = c * arriving / passes)
 //   pixel layer (lit * a, a), composited front to back in k (eqs 3.4, 3.5)
 //   written S_p[k] = S + (1 - S.a) * aLight * (c, 1)                     back to front from the light
 // Any other bin (outside the box, missing data, zero opacity) writes S_p[k] = S unchanged: light
-// crosses empty space unattenuated. The pixel is the composite + (1 - A) * background. Early
+// crosses empty space unattenuated. The pass's pixel is the composite, plus (1 - A) * background
+// in pass 0. Early
 // ray termination is off: the shadow must propagate behind opaque samples too.
 //
 // The scheme is a first-order semi-Lagrangian transport of light from ray to neighbouring ray;
@@ -105,9 +116,10 @@ typedef struct {
 //   fragments    (base, count, bins, unused)
 //   depth        (zNear, dz, <L, w>, 1 / unitDistance)
 //   forward      (w, scattering)
+//   pass         (the pass's light, 1 in pass 0 (ambient, background) else 0, passes, unused)
 #define IL_PARAMS                                                                                \
     __global float4 *shadow, __global const int *stepOffsets, __global const float *stepSigma,  \
-        const int4 sweep, const int4 fragments, const float4 depth, const float4 forward
+        const int4 sweep, const int4 fragments, const float4 depth, const float4 forward, const int4 pass
 
 typedef struct {
     __global const int *offsets;
@@ -116,6 +128,7 @@ typedef struct {
     float4 depth;
     float3 forward;
     float scattering;
+    int4 pass;
 } il_geometry;
 
 #define IL_GEOMETRY(g)                                                                           \
@@ -126,7 +139,8 @@ typedef struct {
     g.fragments = fragments;                                                                     \
     g.depth = depth;                                                                             \
     g.forward = tf_xyz(forward);                                                                 \
-    g.scattering = forward.w
+    g.scattering = forward.w;                                                                    \
+    g.pass = pass
 
 /// ShadowGeometry::pixel: the pixel of `fragment` at `step`, false outside the image.
 inline bool il_pixel(const il_geometry *g, int fragment, int step, uint *x, uint *y) {
@@ -162,9 +176,11 @@ inline float4 il_over(float4 front, float4 back) {
                     front.w + transmit * back.w);
 }
 
-/// rc_shade with light 0 (or the headlight) scaled by the light arriving through the shadow map.
-inline float3 il_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 color, float3 toViewer,
-                       float3 arriving) {
+/// rc_shade restricted to the pass's light (or the headlight), scaled by the light arriving
+/// through its shadow map; the ambient term in pass 0 only.
+inline float3 il_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_geometry *g, float3 v, float3 color,
+                       float3 toViewer, float3 arriving) {
+    const float3 unshaded = color * arriving / (float)g->pass.z;  // exact for one pass
 #if TF_SHADING
     const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
     float3 gradient;
@@ -172,24 +188,27 @@ inline float3 il_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, 
     gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
     gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
     float lengthSquared = dot(gradient, gradient);
-    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return color * arriving;
+    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return unshaded;
     float3 normal = -gradient / sqrt(lengthSquared);
     if (dot(normal, toViewer) < 0.0f) normal = -normal;
 
-    float3 lit = scene->shading.x * color;
+    float3 lit = g->pass.y ? scene->shading.x * color : (float3)(0.0f);
 #if TF_LIGHT_COUNT == 0
     lit += rc_blinn_phong(scene, normal, toViewer, toViewer, color, arriving);
 #else
-    for (int light = 0; light < TF_LIGHT_COUNT; ++light) {
-        float3 radiance = tf_xyz(scene->lights[2 * light + 1]);
-        if (light == 0) radiance *= arriving;
-        lit += rc_blinn_phong(scene, normal, tf_xyz(scene->lights[2 * light]), toViewer, color, radiance);
-    }
+    const int light = g->pass.x;
+    lit += rc_blinn_phong(scene, normal, tf_xyz(scene->lights[2 * light]), toViewer, color,
+                          tf_xyz(scene->lights[2 * light + 1]) * arriving);
 #endif
     return lit;
 #else
-    return color * arriving;
+    return unshaded;
 #endif
+}
+
+/// The pass's pixel: over the background in pass 0; later passes add colour only.
+inline float4 il_pass_pixel(const rc_scene *scene, const il_geometry *g, float4 accumulated) {
+    return g->pass.y ? rc_over_background(scene, accumulated) : accumulated;
 }
 
 /// Bin k of one ray: reads the predecessor's shadow array (when `upstream`), writes this
@@ -212,7 +231,7 @@ inline float4 il_bin(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_geo
             if (alpha > 0.0f) {
                 float3 color = tf_xyz(classified);
                 float3 arriving = (float3)(1.0f - light.w) + g->scattering * tf_xyz(light);
-                float3 lit = il_shade(volume, scene, v, color, -direction, arriving);
+                float3 lit = il_shade(volume, scene, g, v, color, -direction, arriving);
                 layer = (float4)(lit.x * alpha, lit.y * alpha, lit.z * alpha, alpha);
                 float alphaLight = tf_correct_opacity(classified.w, z * fmax(sigma, 0.0f) * g->depth.w);
                 float weight = (1.0f - light.w) * alphaLight;
@@ -273,7 +292,7 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
                 if (lane == 0) accumulated = il_over(accumulated, partial[0]);
                 barrier(CLK_LOCAL_MEM_FENCE);  // partial is refilled next iteration
             }
-            if (lane == 0) output[(size_t)y * width + x] = rc_over_background(&scene, accumulated);
+            if (lane == 0) output[(size_t)y * width + x] = il_pass_pixel(&scene, &g, accumulated);
             // This pixel's array is the next pixel's input, read by other work-items.
             barrier(CLK_GLOBAL_MEM_FENCE);
         }
@@ -315,7 +334,7 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
             for (int k = 0; k < bins; ++k)
                 accumulated = il_over(accumulated, il_bin(volume, &scene, &g, direction, cosView, k, upstream,
                                                           previous, sigma, current));
-            output[(size_t)y * width + x] = rc_over_background(&scene, accumulated);
+            output[(size_t)y * width + x] = il_pass_pixel(&scene, &g, accumulated);
         }
         if (emit && get_local_id(0) == 0) {
             IlluminationLinePackage next = {package.chunk, (uint)step + 1u, 0u, 0u};

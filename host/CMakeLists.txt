@@ -15,7 +15,10 @@ add_library(tierflow_lib SHARED
   illumination_reference.cpp
   illumination_setup.cpp
   dykstra.cpp
-  npy.cpp)
+  npy.cpp
+  tetra_mesh.cpp
+  pbvr.cpp
+  pbvr_reference.cpp)
 add_dependencies(tierflow_lib tierflow_host_kernels)
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})

@@ -64,10 +64,25 @@ cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
     return out;
 }
 
+/// Per light (sweep pass): its shadow arrays and scan-line tables.
+struct PassResources {
+    Buffer shadow, offsets, sigma;
+};
+
 struct DeviceResources {
     Buffer volumeBuffer;
     Image volumeImage;
-    Buffer table, lights, output, shadow, offsets, sigma;
+    Buffer table, lights, output;
+    std::vector<PassResources> passes;
+};
+
+/// The arguments of one light's sweep.
+struct PassArguments {
+    std::vector<cl_int> offsets;
+    std::vector<cl_float> sigma;
+    cl_int4 sweep{}, fragments{};
+    cl_float4 depth{};
+    cl_int4 pass{};
 };
 
 struct FrameArguments {
@@ -78,12 +93,50 @@ struct FrameArguments {
     cl_float4 background{}, shading{};
     std::vector<cl_float4> lights;
     bool sampleImage = false;
-    std::vector<cl_int> offsets;
-    std::vector<cl_float> sigma;
-    cl_int4 sweep{}, fragments{};
-    cl_float4 depth{}, forward{};
+    cl_float4 forward{};
     cl_uint pixelsPerPackage = 1;
+    std::vector<PassArguments> passes;
+    size_t currentPass = 0;  ///< the pass the running event binds
 };
+
+/// Folds the report of a later light's pass into the frame's: the passes ran one after
+/// another, so counts and times add up.
+void mergeReport(RunReport &frame, const RunReport &pass) {
+    const double overhead = frame.overheadSecondsPerGeneration * double(frame.generations) +
+                            pass.overheadSecondsPerGeneration * double(pass.generations);
+    frame.generations += pass.generations;
+    frame.queueGrowths += pass.queueGrowths;
+    frame.wallSeconds += pass.wallSeconds;
+    frame.setupSeconds += pass.setupSeconds;
+    frame.deviceSeconds += pass.deviceSeconds;
+    frame.overheadSecondsPerGeneration = frame.generations > 0 ? overhead / double(frame.generations) : 0.0;
+    for (const ProcedureStatistics &procedure : pass.procedures) {
+        auto same = std::find_if(frame.procedures.begin(), frame.procedures.end(),
+                                 [&](const ProcedureStatistics &p) { return p.name == procedure.name; });
+        if (same == frame.procedures.end()) {
+            frame.procedures.push_back(procedure);
+            continue;
+        }
+        same->packages += procedure.packages;
+        same->launches += procedure.launches;
+        same->deferred += procedure.deferred;
+        same->dropped += procedure.dropped;
+        same->deviceSeconds += procedure.deviceSeconds;
+    }
+    for (const DeviceStatistics &device : pass.devices) {
+        auto same = std::find_if(frame.devices.begin(), frame.devices.end(),
+                                 [&](const DeviceStatistics &d) { return d.device == device.device; });
+        if (same == frame.devices.end()) {
+            frame.devices.push_back(device);
+            continue;
+        }
+        same->generations += device.generations;
+        same->deviceSeconds += device.deviceSeconds;
+        same->wallSeconds += device.wallSeconds;
+        same->setupSeconds += device.setupSeconds;
+    }
+    frame.placement.insert(frame.placement.end(), pass.placement.begin(), pass.placement.end());
+}
 
 }  // namespace
 
@@ -126,12 +179,15 @@ struct GlobalIlluminator::Impl {
                CL_MEM_WRITE_ONLY);
         // Never cleared: a fragment's first pixel reads nothing, and every later pixel reads
         // only bins its predecessor wrote.
-        ensure(device, r.shadow, "shadow arrays",
-               2 * size_t(f.fragments.s[1]) * size_t(f.fragments.s[2]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
-        ensure(device, r.offsets, "scan-line offsets", f.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
-        ensure(device, r.sigma, "scan-line light travel", f.sigma.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
-        device.write(r.offsets, f.offsets.data(), f.offsets.size() * sizeof(cl_int));
-        device.write(r.sigma, f.sigma.data(), f.sigma.size() * sizeof(cl_float));
+        if (r.passes.size() < f.passes.size()) r.passes.resize(f.passes.size());
+        const PassArguments &a = f.passes[f.currentPass];
+        PassResources &p = r.passes[f.currentPass];
+        ensure(device, p.shadow, "shadow arrays",
+               2 * size_t(a.fragments.s[1]) * size_t(a.fragments.s[2]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
+        ensure(device, p.offsets, "scan-line offsets", a.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
+        ensure(device, p.sigma, "scan-line light travel", a.sigma.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
+        device.write(p.offsets, a.offsets.data(), a.offsets.size() * sizeof(cl_int));
+        device.write(p.sigma, a.sigma.data(), a.sigma.size() * sizeof(cl_float));
         return r;
     }
 
@@ -150,8 +206,10 @@ struct GlobalIlluminator::Impl {
         args.add(r.table).add(cl_uint(table.size())).add(tableLo).add(scale);
         args.add(f.step).add(f.opacityRatio).add(1.0f);  // early termination: off
         args.add(f.background).add(f.shading).add(r.lights);
-        args.add(r.shadow).add(r.offsets).add(r.sigma).add(f.sweep).add(f.fragments).add(f.depth).add(f.forward);
-        args.add(f.pixelsPerPackage);
+        const PassArguments &a = f.passes[f.currentPass];
+        const PassResources &p = r.passes[f.currentPass];
+        args.add(p.shadow).add(p.offsets).add(p.sigma).add(a.sweep).add(a.fragments).add(a.depth).add(f.forward);
+        args.add(a.pass).add(f.pixelsPerPackage);
     }
 
     bool useImages(VolumeSampling sampling) const {
@@ -217,8 +275,12 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     size_t maxBytes = kMaxShadowBytes;
     for (size_t d = 0; d < impl.executor.deviceCount(); ++d)
         maxBytes = std::min<size_t>(maxBytes, size_t(impl.executor.device(d).caps().maxAllocBytes));  // one buffer
-    const ShadowGeometry g = makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
-                                                impl.transferFunction.unitDistance, maxBytes);
+    // One sweep per light, each with its own scan direction and shadow arrays (cl/illumination.cl).
+    const size_t passCount = shadowPassCount(settings);
+    std::vector<ShadowGeometry> geometries;
+    for (size_t light = 0; light < passCount; ++light)
+        geometries.push_back(makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
+                                                impl.transferFunction.unitDistance, maxBytes, light));
 
     FrameArguments &f = impl.frame;
     f.width = cl_uint(settings.width);
@@ -243,13 +305,19 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         f.lights.push_back(float4Of(light[1]));
     }
     f.sampleImage = impl.useImages(settings.sampling);
-    f.offsets.assign(g.offsets.begin(), g.offsets.end());
-    f.sigma.assign(g.sigma.begin(), g.sigma.end());
-    f.sweep = cl_int4{{g.majorIsX ? 1 : 0, g.majorSign, g.majorSize, g.minorSize}};
-    f.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, 0}};
-    f.depth = cl_float4{{float(g.zNear), float(g.dz), float(g.lightDepth), float(g.inverseUnit)}};
     f.forward = float4Of(plane.forward, global.scattering);
     f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);
+    f.passes.assign(passCount, PassArguments{});
+    for (size_t light = 0; light < passCount; ++light) {
+        const ShadowGeometry &g = geometries[light];
+        PassArguments &a = f.passes[light];
+        a.offsets.assign(g.offsets.begin(), g.offsets.end());
+        a.sigma.assign(g.sigma.begin(), g.sigma.end());
+        a.sweep = cl_int4{{g.majorIsX ? 1 : 0, g.majorSign, g.majorSize, g.minorSize}};
+        a.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, 0}};
+        a.depth = cl_float4{{float(g.zNear), float(g.dz), float(g.lightDepth), float(g.inverseUnit)}};
+        a.pass = cl_int4{{cl_int(light), light == 0 ? 1 : 0, cl_int(passCount), 0}};
+    }
 
     std::string options = std::string("-DTF_SAMPLE_IMAGE=") + (f.sampleImage ? "1" : "0") +
                           " -DTF_SHADING=" + (settings.shading.enabled ? "1" : "0") +
@@ -257,54 +325,70 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     Graph *graph = nullptr;
     const Task task = impl.taskFor(global.method, global.groupSize, options, graph);
 
-    // One event on one device: the fragments share nothing, but their shadow arrays live in
-    // one device's buffer.
-    Event event(*graph, "global illumination frame");
-    size_t packageCount = 0;
-    if (global.method == IlluminationMethod::Packages) {
-        std::vector<IlluminationPackage> packages;
-        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
-            const int first = g.firstStep(fragment);
-            if (first >= 0) packages.push_back({cl_uint(fragment), cl_uint(first)});
-        }
-        packageCount = packages.size();
-        event.add(task, packages);
-    } else {
-        std::vector<IlluminationLinePackage> packages;
-        const int chunks = (g.fragmentCount + kSweepChunk - 1) / kSweepChunk;
-        for (int chunk = 0; chunk < chunks; ++chunk) packages.push_back({cl_uint(chunk), 0u});
-        packageCount = packages.size();
-        event.add(task, packages);
-    }
-    event.cost(double(settings.width) * settings.height * g.bins);
-    RunReport run = impl.executor.run(event);
-    if (run.outcome != RunOutcome::Drained)
-        throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" + to_string(run.outcome) +
-                                 ")");
-    if (packageCount > 0 && run.placement.empty())
-        throw std::runtime_error("global illumination: the dispatcher's report places no package");
-    DeviceContext &device = impl.executor.device(packageCount > 0 ? run.placement.front().device : 0);
-    DeviceResources &r = impl.resources.at(&device);
     RgbaImage image(settings.width, settings.height);
-    if (packageCount > 0) device.read(r.output, image.pixels.data(), image.pixels.size() * sizeof(glm::vec4));
-    if (shadowMap) {
-        // Each fragment's final array is the one its last in-image step wrote.
-        shadowMap->fragments = g.fragmentCount;
-        shadowMap->bins = g.bins;
-        std::vector<glm::vec4> both(2 * size_t(g.fragmentCount) * g.bins);
-        device.read(r.shadow, both.data(), both.size() * sizeof(glm::vec4));
-        shadowMap->entries.assign(size_t(g.fragmentCount) * g.bins, glm::vec4(0.0f));
-        for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
-            int last = -1, x = 0, y = 0;
-            for (int s = 0; s < g.majorSize; ++s)
-                if (g.pixel(fragment, s, x, y)) last = s;
-            if (last < 0) continue;
-            const size_t from = (size_t(last & 1) * g.fragmentCount + fragment) * g.bins;
-            std::copy_n(both.begin() + std::ptrdiff_t(from), g.bins,
-                        shadowMap->entries.begin() + std::ptrdiff_t(size_t(fragment) * g.bins));
+    RgbaImage passImage(settings.width, settings.height);
+    RunReport combined;
+    for (size_t light = 0; light < passCount; ++light) {
+        const ShadowGeometry &g = geometries[light];
+        f.currentPass = light;
+        // One event on one device: the fragments share nothing, but their shadow arrays live in
+        // one device's buffer. The passes run one after another and share the output buffer.
+        Event event(*graph, "global illumination frame");
+        size_t packageCount = 0;
+        if (global.method == IlluminationMethod::Packages) {
+            std::vector<IlluminationPackage> packages;
+            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+                const int first = g.firstStep(fragment);
+                if (first >= 0) packages.push_back({cl_uint(fragment), cl_uint(first)});
+            }
+            packageCount = packages.size();
+            event.add(task, packages);
+        } else {
+            std::vector<IlluminationLinePackage> packages;
+            const int chunks = (g.fragmentCount + kSweepChunk - 1) / kSweepChunk;
+            for (int chunk = 0; chunk < chunks; ++chunk) packages.push_back({cl_uint(chunk), 0u});
+            packageCount = packages.size();
+            event.add(task, packages);
         }
+        event.cost(double(settings.width) * settings.height * g.bins);
+        RunReport run = impl.executor.run(event);
+        if (run.outcome != RunOutcome::Drained)
+            throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" +
+                                     to_string(run.outcome) + ")");
+        if (packageCount > 0 && run.placement.empty())
+            throw std::runtime_error("global illumination: the dispatcher's report places no package");
+        DeviceContext &device = impl.executor.device(packageCount > 0 ? run.placement.front().device : 0);
+        DeviceResources &r = impl.resources.at(&device);
+        RgbaImage &target = light == 0 ? image : passImage;
+        if (packageCount > 0) device.read(r.output, target.pixels.data(), target.pixels.size() * sizeof(glm::vec4));
+        // Later passes add their colour; the opacity is pass 0's (every pass composites the
+        // same opacities, and only pass 0 adds the background).
+        if (light > 0)
+            for (size_t i = 0; i < image.pixels.size(); ++i)
+                image.pixels[i] += glm::vec4(glm::vec3(passImage.pixels[i]), 0.0f);
+        if (shadowMap && light == 0) {
+            // Each fragment's final array is the one its last in-image step wrote.
+            shadowMap->fragments = g.fragmentCount;
+            shadowMap->bins = g.bins;
+            std::vector<glm::vec4> both(2 * size_t(g.fragmentCount) * g.bins);
+            device.read(r.passes[light].shadow, both.data(), both.size() * sizeof(glm::vec4));
+            shadowMap->entries.assign(size_t(g.fragmentCount) * g.bins, glm::vec4(0.0f));
+            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+                int last = -1, x = 0, y = 0;
+                for (int s = 0; s < g.majorSize; ++s)
+                    if (g.pixel(fragment, s, x, y)) last = s;
+                if (last < 0) continue;
+                const size_t from = (size_t(last & 1) * g.fragmentCount + fragment) * g.bins;
+                std::copy_n(both.begin() + std::ptrdiff_t(from), g.bins,
+                            shadowMap->entries.begin() + std::ptrdiff_t(size_t(fragment) * g.bins));
+            }
+        }
+        if (light == 0)
+            combined = std::move(run);
+        else
+            mergeReport(combined, run);
     }
-    if (report) *report = std::move(run);
+    if (report) *report = std::move(combined);
     return image;
 }
 

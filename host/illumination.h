@@ -45,10 +45,12 @@ struct ShadowMapImage {
     std::vector<glm::vec4> entries;  ///< fragments * bins, fragment-major
 };
 
-/// Renders one volume with one transfer function with a deep shadow map from the first light
-/// (the headlight when there is none). Settings are those of the local ray caster, except that
-/// early ray termination is ignored: the shadow must be propagated behind opaque samples too.
-/// Runs each frame on one device. Not thread-safe.
+/// Renders one volume with one transfer function with a deep shadow map per directional light
+/// (the headlight when there is none): one sweep per light, summed (cl/illumination.cl, "Lights").
+/// Settings are those of the local ray caster, except that early ray termination is ignored: the
+/// shadow must be propagated behind opaque samples too. Each sweep runs on one device. The
+/// report sums the sweeps' counts and times; `shadowMap` receives the first light's map.
+/// Not thread-safe.
 class GlobalIlluminator {
   public:
     GlobalIlluminator(Executor &executor, const Volume &volume, const TransferFunction &transferFunction);
@@ -62,7 +64,8 @@ class GlobalIlluminator {
 };
 
 /// The same discrete sum as cl/illumination.cl, in double precision on the host (sequential
-/// compositing, as the sweep kernel does).
+/// compositing, as the sweep kernel does; one sweep per light, summed). `shadowMap` receives
+/// the first light's map.
 RgbaImage renderGlobalReference(const Volume &volume, const TransferFunction &transferFunction,
                                 const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                                 ShadowMapImage *shadowMap = nullptr);

@@ -21,17 +21,16 @@ int ShadowGeometry::firstStep(int fragment) const {
 
 ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height, const std::array<glm::dvec3, 2> &box,
                                   const RaycastSettings &settings, double step, double unitDistance,
-                                  size_t maxBytes) {
+                                  size_t maxBytes, size_t light) {
     ShadowGeometry g;
-    // The shadowing light: the first light, or the headlight (along the view axis).
+    // The pass's light, or the headlight (along the view axis).
     g.light = plane.forward;
-    if (settings.shading.enabled && !settings.lights.empty()) {
-        const glm::dvec3 d = settings.lights.front().direction;
+    if (light < settings.lights.size()) {
+        const glm::dvec3 d = settings.lights[light].direction;
         const double length = glm::length(d);
-        if (!(length > 0.0) || !std::isfinite(length)) throw InputError("lights[0].direction must be finite and non-zero");
+        if (!(length > 0.0) || !std::isfinite(length))
+            throw InputError("lights[" + std::to_string(light) + "].direction must be finite and non-zero");
         g.light = d / length;
-    } else if (!settings.lights.empty()) {
-        g.light = glm::normalize(settings.lights.front().direction);
     }
     g.lightDepth = glm::dot(g.light, plane.forward);
     const glm::dvec3 lateral = g.light - g.lightDepth * plane.forward;  // L projected on the view plane

@@ -5,6 +5,7 @@
 
 #include <glm/glm.hpp>
 
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -20,7 +21,7 @@ namespace tierflow::illumination_detail {
 constexpr double kAlignedProjection = 1e-9;
 
 struct ShadowGeometry {
-    glm::dvec3 light{0.0, 0.0, -1.0};  ///< unit direction the shadowing light travels
+    glm::dvec3 light{0.0, 0.0, -1.0};  ///< unit direction the pass's light travels
     double lightDepth = 0.0;           ///< light . forward: bins advanced per unit of light travel * dz
     glm::dvec2 sweep{1.0, 0.0};        ///< unit scan direction in pixel coordinates (x right, y down)
     bool aligned = false;              ///< the fallback direction was used
@@ -51,10 +52,14 @@ struct ShadowGeometry {
     int firstStep(int fragment) const;
 };
 
+/// One sweep per light: max(1, settings.lights.size()) (the headlight when there is none).
+inline size_t shadowPassCount(const RaycastSettings &settings) { return std::max<size_t>(1, settings.lights.size()); }
+
+/// The geometry of the sweep for settings.lights[light] (the headlight when there is none).
 /// Fails with an InputError when the shadow buffers (2 * fragments * bins float4) would exceed
 /// `maxBytes`, naming the step.
 ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height, const std::array<glm::dvec3, 2> &box,
                                   const RaycastSettings &settings, double step, double unitDistance,
-                                  size_t maxBytes);
+                                  size_t maxBytes, size_t light = 0);
 
 }  // namespace tierflow::illumination_detail

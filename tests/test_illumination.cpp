@@ -1,8 +1,9 @@
 // Global illumination (cl/illumination.cl through host/illumination.cpp) on the selected device
 // (PoCL's CPU device here): the shadow footprint of a dense occluder against a CPU shadow-ray
-// ground truth, global against local illumination without shadows, the fallback for lights
-// along the view axis, packages against sweep, and both against the double-precision reference
-// of the same discrete sum over step sizes, tiny volumes and a camera inside the volume.
+// ground truth (one light, and each of two lights), global against local illumination without
+// shadows, the fallback for lights along the view axis, packages against sweep, two lights as
+// the sum of single-light sweeps, and both methods against the double-precision reference of
+// the same discrete sum over step sizes, tiny volumes and a camera inside the volume.
 //
 // Tolerances, on premultiplied RGBA in [0, 1]:
 //   kernel vs renderGlobalReference            2e-3 absolute (float vs double, measured below 2e-5)
@@ -10,6 +11,9 @@
 //                                              compositing sum is a tree in one, a chain in the
 //                                              other; measured below 1e-6)
 //   pixels per package 1, 3, 64                 0 (the same operations in the same order)
+//   two lights vs key + fill - ambient          1e-5 absolute (kernels; measured 1.2e-7), 1e-6
+//                                              (reference; float storage, measured 4.5e-8);
+//                                              alpha of two vs one light 1e-7 (measured 0)
 //   global with the axis fallback vs local     2e-2 absolute, step 0.1 (different sample
 //     at a fine step                           positions: synchronized depth planes vs per-ray)
 //   shadow footprint                           pixels clearly inside (shadow ray through the
@@ -305,16 +309,153 @@ TEST_CASE("illumination: packages and sweep give the same image" * doctest::time
     const double difference = maxAbsDifference(sweep, packages);
     MESSAGE("packages vs sweep: max difference " << difference);
     CHECK(difference <= 1e-4);
-    // One generation per scan-line advance for the sweep; about majorSize / pixelsPerPackage
-    // for packages.
-    CHECK(sweepReport.generations == 32);
-    CHECK(packagesReport.generations <= 32 / 8 + 2);
+    // One generation per scan-line advance and light for the sweep; about majorSize /
+    // pixelsPerPackage per light for packages (two lights: two sweeps).
+    CHECK(sweepReport.generations == 2 * 32);
+    CHECK(packagesReport.generations <= 2 * (32 / 8 + 2));
     for (int pixelsPerPackage : {1, 3, 64})
         CHECK(maxAbsDifference(illuminator.render(settings, method(IlluminationMethod::Packages, pixelsPerPackage)),
                                packages) == 0.0);
     GlobalIlluminationSettings wide = method(IlluminationMethod::Packages);
     wide.groupSize = 128;
     CHECK(maxAbsDifference(illuminator.render(settings, wide), packages) <= 1e-4);
+}
+
+TEST_CASE("illumination: one light costs one sweep, each further light one more" * doctest::timeout(120)) {
+    const Volume volume = marschnerLobb(16);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    const RaycastSettings two = shadedSettings(24);
+    RaycastSettings one = two;
+    one.lights.resize(1);
+    for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+        CAPTURE(to_string(which));
+        RunReport oneReport, twoReport;
+        illuminator.render(one, method(which), &oneReport);
+        illuminator.render(two, method(which), &twoReport);
+        REQUIRE(oneReport.procedures.size() == 1);
+        REQUIRE(twoReport.procedures.size() == 1);
+        // Both lights sweep along x here (24 steps), so the second sweep repeats the first's launches.
+        if (which == IlluminationMethod::Sweep) CHECK(oneReport.generations == 24);
+        CHECK(twoReport.procedures[0].launches == 2 * oneReport.procedures[0].launches);
+        CHECK(twoReport.generations == 2 * oneReport.generations);
+    }
+}
+
+TEST_CASE("illumination: two lights give the sum of the single-light images" * doctest::timeout(120)) {
+    // Opacity does not depend on lighting, so compositing is linear in the sample colours:
+    // image(key, fill) = image(key) + image(fill) - image(ambient and background alone), and
+    // the opacity is that of every single-light image. Marschner-Lobb has a gradient wherever
+    // it is visible, so no sample takes the unshaded rule (c times the mean arriving light).
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    const RaycastSettings both = shadedSettings(24);
+    RaycastSettings keyOnly = both, fillOnly = both, dark = both;
+    keyOnly.lights = {both.lights[0]};
+    fillOnly.lights = {both.lights[1]};
+    dark.lights = {both.lights[0]};
+    dark.lights[0].intensity = 0.0;  // ambient and background only, the key's (unused) shadows
+    auto linearityError = [](const RgbaImage &sum, const RgbaImage &a, const RgbaImage &b, const RgbaImage &common) {
+        double worst = 0.0;
+        for (size_t i = 0; i < sum.pixels.size(); ++i)
+            for (int c = 0; c < 4; ++c) {
+                const double expected =
+                    double(a.pixels[i][c]) + double(b.pixels[i][c]) - double(common.pixels[i][c]);
+                worst = std::max(worst, std::abs(double(sum.pixels[i][c]) - expected));
+            }
+        return worst;
+    };
+    auto alphaDifference = [](const RgbaImage &a, const RgbaImage &b) {
+        double worst = 0.0;
+        for (size_t i = 0; i < a.pixels.size(); ++i)
+            worst = std::max(worst, std::abs(double(a.pixels[i].a) - double(b.pixels[i].a)));
+        return worst;
+    };
+    GlobalIlluminationSettings global = method(IlluminationMethod::Packages);
+    global.scattering = 0.5;
+    for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+        CAPTURE(to_string(which));
+        global.method = which;
+        const RgbaImage sum = illuminator.render(both, global);
+        const RgbaImage key = illuminator.render(keyOnly, global);
+        const RgbaImage fill = illuminator.render(fillOnly, global);
+        const RgbaImage common = illuminator.render(dark, global);
+        REQUIRE(allFinite(sum));
+        const double error = linearityError(sum, key, fill, common);
+        MESSAGE(to_string(which) << ": two lights vs key + fill - ambient: " << error);
+        CHECK(error <= 1e-5);
+        MESSAGE(to_string(which) << ": alpha, two lights vs key alone: " << alphaDifference(sum, key));
+        CHECK(alphaDifference(sum, key) <= 1e-7);
+        CHECK(alphaDifference(sum, fill) <= 1e-7);
+        // The fill light is shadowed too: a light with shadows differs from one without.
+        CHECK(maxAbsDifference(sum, key) > 1e-3);
+    }
+    const RgbaImage reference = renderGlobalReference(volume, tf, both, global);
+    const double referenceError =
+        linearityError(reference, renderGlobalReference(volume, tf, keyOnly, global),
+                       renderGlobalReference(volume, tf, fillOnly, global), renderGlobalReference(volume, tf, dark, global));
+    MESSAGE("reference: two lights vs key + fill - ambient: " << referenceError);
+    CHECK(referenceError <= 1e-6);  // float storage of the double images
+}
+
+TEST_CASE("illumination: each of two lights casts its own footprint" * doctest::timeout(120)) {
+    // Unshaded with two lights: rgb / alpha is the mean of the light arriving from each, so a
+    // pixel expects 0 where both are blocked, 1/2 where one is, 1 where neither is; each light
+    // is judged as in checkFootprint (clearly inside < 5% of it arrives, clearly outside > 90%).
+    const Volume volume = occluderAndWall(32);
+    const TransferFunction tf = occluderTransferFunction();
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    RaycastSettings settings = frontView(glm::dvec3(0.0, -1.0, 0.0), 64);
+    DirectionalLight diagonal;
+    diagonal.direction = glm::normalize(glm::dvec3(1.0, -1.0, 0.0));
+    settings.lights.push_back(diagonal);
+    const double margin = kMarginInPlane;
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+        CAPTURE(to_string(which));
+        const RgbaImage image = illuminator.render(settings, method(which));
+        REQUIRE(allFinite(image));
+        int blockedBy[2] = {0, 0}, neither = 0, judged = 0, wrong = 0;
+        for (int y = 0; y < settings.height; ++y)
+            for (int x = 0; x < settings.width; ++x) {
+                const glm::dvec3 d = plane.rayDirection(x + 0.5, y + 0.5);
+                const glm::dvec3 hit = plane.eye + d * (-plane.eye.z / d.z);
+                if (hit.x < kWallMin.x + margin || hit.x > kWallMax.x - margin || hit.y < kWallMin.y + margin ||
+                    hit.y > kWallMax.y - margin)
+                    continue;
+                if (rayHitsBox(plane.eye, d, kOccluderMin - margin, kOccluderMax + margin, 1e9)) continue;
+                double low = 0.0, high = 0.0;
+                bool decided = true, blocked[2] = {false, false};
+                for (size_t light = 0; light < 2; ++light) {
+                    const glm::dvec3 toLight = -glm::normalize(settings.lights[light].direction);
+                    if (rayHitsBox(hit, toLight, kOccluderMin + margin, kOccluderMax - margin, 10.0)) {
+                        blocked[light] = true;
+                        high += 0.05;
+                    } else if (!rayHitsBox(hit, toLight, kOccluderMin - margin, kOccluderMax + margin, 10.0)) {
+                        low += 0.90;
+                        high += 1.0;
+                    } else {
+                        decided = false;
+                    }
+                }
+                if (!decided) continue;
+                const glm::vec4 p = image.at(x, y);
+                REQUIRE(p.a > 0.0f);
+                const double arrived = double(p.r) / double(p.a);
+                ++judged;
+                if (!(arrived >= low / 2.0 && arrived <= high / 2.0 + 1e-6)) ++wrong;
+                if (blocked[0] && !blocked[1]) ++blockedBy[0];
+                if (blocked[1] && !blocked[0]) ++blockedBy[1];
+                if (!blocked[0] && !blocked[1]) ++neither;
+            }
+        MESSAGE("judged " << judged << ": blocked by above only " << blockedBy[0] << ", by the diagonal only "
+                          << blockedBy[1] << ", by neither " << neither);
+        CHECK(blockedBy[0] > 15);
+        CHECK(blockedBy[1] > 15);
+        CHECK(neither > 40);
+        CHECK(wrong == 0);
+    }
 }
 
 TEST_CASE("illumination: the kernels agree with renderGlobalReference" * doctest::timeout(120)) {

@@ -137,8 +137,8 @@ Command addRenderCommand(CLI::App &app) {
     render->add_option("--stats", options->stats, "Write run statistics as JSON");
     render->add_option("--trace", options->trace, "Write a Chrome-trace JSON of the kernel launches");
     render->add_option("--shadow-map", options->shadowMap,
-                       "Global illumination: write the final shadow map as .exr (colour in RGB, opacity in A; "
-                       "a row per scan-line fragment, a column per depth bin)");
+                       "Global illumination: write the first light's final shadow map as .exr (colour in RGB, "
+                       "opacity in A; a row per scan-line fragment, a column per depth bin)");
     render
         ->add_option("--set", options->sets,
                      "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")

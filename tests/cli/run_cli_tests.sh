@@ -135,6 +135,20 @@ check_help() {
   expect_failure  # no subcommand is a usage error
 }
 
+check_shadow_map() {
+  # The deep shadow map of the first light (see --help), next to the image.
+  expect_success render "$scene" -o "$work/gi.png" --set image.width=32 --set image.height=32 \
+    --set illumination=global --shadow-map "$work/out.exr"
+  [[ -s $work/out.exr ]] || fail "no shadow map written"
+  has_magic "$work/out.exr" 762f3101 || fail "out.exr is not an OpenEXR file"
+  expect_no_leftovers "$work"
+  # With local illumination there is no shadow map: a one-line error naming the option.
+  expect_failure render "$scene" -o "$work/local.png" --set image.width=32 --set image.height=32 \
+    --set illumination=local --shadow-map "$work/local.exr"
+  expect_one_line_error_naming --shadow-map
+  [[ ! -e $work/local.exr && ! -e $work/local.png ]] || fail "files were written despite the error"
+}
+
 # write_npy FILE DESCR SHAPE HEXDATA: a NumPy .npy (format 1.0) with the header padded so that
 # the data starts on a 64-byte boundary, as numpy writes it.
 write_npy() {
@@ -196,7 +210,7 @@ check_project_k_bad_input() {
 }
 
 cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
-       project_k project_k_bad_input)
+       project_k project_k_bad_input shadow_map)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0

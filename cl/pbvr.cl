@@ -1,0 +1,215 @@
+// Particle-based volume rendering of tetrahedral meshes: generation and projection
+// (thesis Algorithms 5 and 7). See host/pbvr.h for the method; the CPU reference in
+// host/pbvr_reference.cpp follows the same steps in double precision.
+//
+// Variants (build options):
+//   TF_PBVR_PASS 0  one pass, 64-bit atom_min on (depth bits << 32 | colour index)
+//                1  first of two passes: 32-bit atomic_min on the depth bits
+//                2  second pass: atomic_min on the colour index where the depth equals the winner's
+// pbvr_particles (regrouping off and chunks): a package is one cell's particles
+// [first, first + count) of one repetition. With chunkParticles below count the package does
+// chunkParticles of them and re-emits the rest; with 0xFFFFFFFF it loops over the whole cell.
+// pbvr_flat: a package is a range of the repetition's particles numbered across all cells in
+// cell order; the exclusive prefix sum of the per-cell counts maps each back to (cell, index).
+// Either way a particle is named by (cell, index within the cell), so the modes agree.
+
+#ifndef TF_PBVR_PASS
+#define TF_PBVR_PASS 0
+#endif
+// 1: transformed generation (thesis 4.3.1): opacity-attracted cube coordinates, no rejection.
+#ifndef TF_PBVR_TRANSFORMED
+#define TF_PBVR_TRANSFORMED 0
+#endif
+// 1: calibrated density (host/pbvr.h): keep with probability ln(1 - a) / ln(1 - a_max) (z_ref / z)^2.
+#ifndef TF_PBVR_CALIBRATED
+#define TF_PBVR_CALIBRATED 0
+#endif
+#define TF_PBVR_OPACITY_CAP (1.0f - 1e-4f)
+
+#if TF_PBVR_PASS == 0
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
+#endif
+
+typedef struct {
+    uint cell, first, count, repetition;
+} PbvrPackage;
+
+typedef struct {
+    uint startLo, startHi, count, repetition;
+} PbvrFlatPackage;
+
+// A graph holding only pbvr_flat still compiles pbvr_particles, which emits to itself.
+#ifndef TF_PROC_pbvr_particles
+#define TF_PROC_pbvr_particles 0
+#endif
+
+// Philox-4x32-10, as host/pbvr_rng.h.
+inline uint4 tf_philox4x32_10(uint4 counter, uint2 key) {
+    for (int round = 0; round < 10; ++round) {
+        if (round > 0) {
+            key.x += 0x9E3779B9u;
+            key.y += 0xBB67AE85u;
+        }
+        const uint hi0 = mul_hi(0xD2511F53u, counter.x), lo0 = 0xD2511F53u * counter.x;
+        const uint hi1 = mul_hi(0xCD9E8D57u, counter.z), lo1 = 0xCD9E8D57u * counter.z;
+        counter = (uint4)(hi1 ^ counter.y ^ key.x, lo1, hi0 ^ counter.w ^ key.y, lo0);
+    }
+    return counter;
+}
+
+inline float tf_pbvr_uniform(uint bits) { return ((float)(bits >> 8) + 0.5f) * (1.0f / 16777216.0f); }
+
+#define TF_PBVR_SCENE_PARAMS                                                                        \
+    __global const float4 *points, __global const uint4 *cells, __global const float *scalars,           \
+        __global const float4 *table, const uint tableEntries, const float tableLo, const float tableScale, \
+        const float4 eye, const float4 forward, const float4 rightScaled, const float4 downScaled,        \
+        const uint subWidth, const uint subHeight, const float level, const uint2 seed,                   \
+        const uint chunkParticles, __global ulong *depthColour, __global uint *depthOnly,                 \
+        __global uint *colourOnly, __global const float2 *cellTerms
+
+typedef struct {
+    float3 v0, v1, v2, v3;
+    float s0, s1, s2, s3;
+    float3 attract;  // transformed generation: opacity_i / max_j opacity_j of vertices 1 to 3
+    float2 terms;    // calibrated density: (-ln(1 - alpha_max), z_ref)
+} PbvrCell;
+
+inline float tf_pbvr_opacity(__global const float4 *table, const uint tableEntries, const float tableLo,
+                             const float tableScale, float scalar) {
+    return table[(uint)clamp((scalar - tableLo) * tableScale + 0.5f, 0.0f, (float)(tableEntries - 1))].w;
+}
+
+inline PbvrCell tf_pbvr_load_cell(__global const float4 *points, __global const uint4 *cells,
+                                  __global const float *scalars, __global const float4 *table,
+                                  const uint tableEntries, const float tableLo, const float tableScale,
+                                  __global const float2 *cellTerms, uint cell) {
+    const uint4 c = cells[cell];
+    PbvrCell out;
+    out.v0 = points[c.x].xyz;
+    out.v1 = points[c.y].xyz;
+    out.v2 = points[c.z].xyz;
+    out.v3 = points[c.w].xyz;
+    out.s0 = scalars[c.x];
+    out.s1 = scalars[c.y];
+    out.s2 = scalars[c.z];
+    out.s3 = scalars[c.w];
+    out.attract = (float3)(1.0f);
+#if TF_PBVR_CALIBRATED
+    out.terms = cellTerms[cell];
+#else
+    out.terms = (float2)(1.0f);
+#endif
+#if TF_PBVR_TRANSFORMED
+    const float a0 = tf_pbvr_opacity(table, tableEntries, tableLo, tableScale, out.s0);
+    const float3 a = (float3)(tf_pbvr_opacity(table, tableEntries, tableLo, tableScale, out.s1),
+                              tf_pbvr_opacity(table, tableEntries, tableLo, tableScale, out.s2),
+                              tf_pbvr_opacity(table, tableEntries, tableLo, tableScale, out.s3));
+    const float peak = fmax(a0, fmax(a.x, fmax(a.y, a.z)));
+    out.attract = peak > 0.0f ? a / peak : (float3)(0.0f);
+#endif
+    return out;
+}
+
+/// Generates particle `particle` of `cell` in `repetition` and writes it to the z-buffer.
+inline void tf_pbvr_particle(const PbvrCell *c, uint cell, uint repetition, uint particle,
+                             __global const float4 *table, const uint tableEntries, const float tableLo,
+                             const float tableScale, const float4 eye, const float4 forward,
+                             const float4 rightScaled, const float4 downScaled, const uint subWidth,
+                             const uint subHeight, const float level, const uint2 seed,
+                             __global ulong *depthColour, __global uint *depthOnly, __global uint *colourOnly) {
+    const uint4 r = tf_philox4x32_10((uint4)(cell, repetition, particle, 0u), seed);
+    float s = tf_pbvr_uniform(r.x) * c->attract.x, t = tf_pbvr_uniform(r.y) * c->attract.y,
+          u = tf_pbvr_uniform(r.z) * c->attract.z;
+    // Rocchini-Cignoni folding (equation 4.11 and the cube-to-prism fold before it).
+    if (s + t > 1.0f) {
+        s = 1.0f - s;
+        t = 1.0f - t;
+    }
+    if (t + u > 1.0f) {
+        const float old = u;
+        u = 1.0f - s - t;
+        t = 1.0f - old;
+    } else if (s + t + u > 1.0f) {
+        const float old = u;
+        u = s + t + u - 1.0f;
+        s = 1.0f - t - old;
+    }
+    const float b0 = 1.0f - s - t - u;
+    const float scalar = b0 * c->s0 + s * c->s1 + t * c->s2 + u * c->s3;  // equation 4.12
+    const float x = clamp((scalar - tableLo) * tableScale + 0.5f, 0.0f, (float)(tableEntries - 1));
+    const uint colour = (uint)x;
+    const float3 d = b0 * c->v0 + s * c->v1 + t * c->v2 + u * c->v3 - eye.xyz;
+    const float z = dot(d, forward.xyz);
+    if (!(z > 0.0f)) return;  // behind the eye
+#if !TF_PBVR_TRANSFORMED
+    float keep = table[colour].w;
+#if TF_PBVR_CALIBRATED
+    const float ratio = c->terms.y / z;
+    keep = -log1p(-fmin(keep, TF_PBVR_OPACITY_CAP)) / c->terms.x * ratio * ratio;
+#endif
+    if (!(tf_pbvr_uniform(r.w) < keep)) return;  // rejection by opacity
+#endif
+    const float fx = (dot(d, rightScaled.xyz) / z - rightScaled.w) * level;
+    const float fy = (dot(d, downScaled.xyz) / z - downScaled.w) * level;
+    if (!(fx >= 0.0f && fx < (float)subWidth && fy >= 0.0f && fy < (float)subHeight)) return;
+    const uint sub = (uint)fy * subWidth + (uint)fx;
+#if TF_PBVR_PASS == 0
+    atom_min(depthColour + sub, ((ulong)as_uint(z) << 32) | (ulong)colour);
+#elif TF_PBVR_PASS == 1
+    atomic_min(depthOnly + sub, as_uint(z));
+#else
+    if (depthOnly[sub] == as_uint(z)) atomic_min(colourOnly + sub, colour);
+#endif
+}
+
+#define TF_PBVR_PARTICLE_ARGS                                                                         \
+    table, tableEntries, tableLo, tableScale, eye, forward, rightScaled, downScaled, subWidth, subHeight, \
+        level, seed, depthColour, depthOnly, colourOnly
+
+__kernel void pbvr_particles(TF_PROCEDURE_PARAMS, TF_PBVR_SCENE_PARAMS) {
+    TF_CONTEXT(tf);
+    TF_FOR_EACH_PACKAGE(tf, i) {
+        PbvrPackage package = *(__global const PbvrPackage *)tf_package(&tf, i);
+        const bool split = package.count > chunkParticles;
+        uint slot;
+        if (split && !tf_reserve(&tf, TF_PROC_pbvr_particles, 1, &slot)) {
+            tf_defer(&tf, i);
+            continue;
+        }
+        const uint n = split ? chunkParticles : package.count;
+        const PbvrCell c = tf_pbvr_load_cell(points, cells, scalars, table, tableEntries, tableLo, tableScale, cellTerms, package.cell);
+        for (uint k = 0; k < n; ++k)
+            tf_pbvr_particle(&c, package.cell, package.repetition, package.first + k, TF_PBVR_PARTICLE_ARGS);
+        if (split) {
+            PbvrPackage rest = package;
+            rest.first += chunkParticles;
+            rest.count -= chunkParticles;
+            *(__global PbvrPackage *)tf_slot(&tf, TF_PROC_pbvr_particles, slot) = rest;
+        }
+    }
+}
+
+__kernel void pbvr_flat(TF_PROCEDURE_PARAMS, TF_PBVR_SCENE_PARAMS, __global const ulong *prefix, const uint cellCount) {
+    TF_CONTEXT(tf);
+    TF_FOR_EACH_PACKAGE(tf, i) {
+        const PbvrFlatPackage package = *(__global const PbvrFlatPackage *)tf_package(&tf, i);
+        const ulong start = (ulong)package.startLo | ((ulong)package.startHi << 32);
+        // The last cell whose first particle is at or before `start`: it is not empty.
+        uint lo = 0, hi = cellCount;  // prefix[lo] <= start < prefix[hi]
+        while (hi - lo > 1) {
+            const uint mid = lo + (hi - lo) / 2;
+            if (prefix[mid] <= start) lo = mid; else hi = mid;
+        }
+        uint cell = lo;
+        PbvrCell c = tf_pbvr_load_cell(points, cells, scalars, table, tableEntries, tableLo, tableScale, cellTerms, cell);
+        for (uint k = 0; k < package.count; ++k) {
+            const ulong index = start + k;
+            if (prefix[cell + 1] <= index) {
+                while (prefix[cell + 1] <= index) ++cell;
+                c = tf_pbvr_load_cell(points, cells, scalars, table, tableEntries, tableLo, tableScale, cellTerms, cell);
+            }
+            tf_pbvr_particle(&c, cell, package.repetition, (uint)(index - prefix[cell]), TF_PBVR_PARTICLE_ARGS);
+        }
+    }
+}

@@ -1,0 +1,540 @@
+#include "host/pbvr.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+#include "dispatcher/device_context.h"
+#include "dispatcher/event.h"
+#include "dispatcher/graph.h"
+#include "host/input_error.h"
+#include "host/pbvr_rng.h"
+#include "tierflow/cl/pbvr.cl.h"
+
+namespace tierflow {
+
+std::string_view to_string(PbvrRegrouping regrouping) {
+    switch (regrouping) {
+    case PbvrRegrouping::Off:
+        return "off";
+    case PbvrRegrouping::Chunks:
+        return "chunks";
+    case PbvrRegrouping::Flat:
+        return "flat";
+    }
+    return "unknown";
+}
+
+std::string_view to_string(PbvrGeneration generation) {
+    return generation == PbvrGeneration::Rejection ? "rejection" : "transformed";
+}
+
+uint32_t pbvrTableIndex(const PbvrTable &table, double scalar) {
+    const double last = double(table.entries.size() - 1);
+    return uint32_t(std::clamp((scalar - double(table.lo)) * double(table.scale) + 0.5, 0.0, last));
+}
+
+std::vector<double> pbvrMeanVertexOpacity(const TetraMesh &mesh, const PbvrTable &table) {
+    std::vector<double> mean(mesh.cellCount(), 0.0);
+    for (size_t c = 0; c < mesh.cellCount(); ++c)
+        for (uint32_t id : mesh.cells[c]) mean[c] += 0.25 * double(table.entries[pbvrTableIndex(table, mesh.scalars[id])].a);
+    return mean;
+}
+
+std::vector<uint32_t> pbvrTransformedCounts(const std::vector<double> &expected, const std::vector<double> &meanOpacity,
+                                            const PbvrSettings &settings, uint32_t repetition) {
+    std::vector<uint32_t> counts(expected.size(), 0);
+    for (size_t c = 0; c < expected.size(); ++c) {
+        const double budget = expected[c];
+        const double mu = budget * meanOpacity[c];  // equation 4.29
+        if (!(mu > 0.0)) continue;
+        if (std::floor(budget) >= 4294967295.0)
+            throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(budget) +
+                             " particles, more than 2^32 - 1; lower p_max or refine the mesh");
+        const double sigma = std::max(budget - mu, mu) / 3.0;  // equation 4.30
+        const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+        // Box-Muller from two uniforms of the cell's count stream.
+        const double gauss = std::sqrt(-2.0 * std::log(pbvrUniform(r[0]))) * std::cos(6.283185307179586 * pbvrUniform(r[1]));
+        const double drawn = std::clamp(mu + sigma * gauss, 0.0, budget);
+        const double whole = std::floor(drawn);
+        counts[c] = uint32_t(whole) + (pbvrUniform(r[2]) < drawn - whole ? 1u : 0u);
+    }
+    return counts;
+}
+
+PbvrCalibration pbvrCalibrate(const TetraMesh &mesh, const TransferFunction &transferFunction,
+                              const std::vector<uint8_t> &visible, const PbvrSettings &settings) {
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = mesh.bounds();
+    const double near = 1e-3 * glm::length(0.5 * (box[0] + box[1]) - plane.eye);
+    // A(z) = (z |pixelDx| / l) (z |pixelDy| / l): the subpixel's world area at depth z.
+    const double areaAtUnitDepth = glm::length(plane.pixelDx) * glm::length(plane.pixelDy) /
+                                   double(settings.subpixelLevel * settings.subpixelLevel);
+    PbvrCalibration calibration;
+    calibration.expected.assign(mesh.cellCount(), 0.0);
+    calibration.cellTerms.assign(mesh.cellCount(), {0.0f, 1.0f});
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        if (!visible[c]) continue;
+        double lo = std::numeric_limits<double>::infinity(), hi = -lo, zMin = lo, zMax = -lo;
+        for (uint32_t id : mesh.cells[c]) {
+            lo = std::min(lo, double(mesh.scalars[id]));
+            hi = std::max(hi, double(mesh.scalars[id]));
+            const double z = glm::dot(mesh.points[id] - plane.eye, plane.forward);
+            zMin = std::min(zMin, z);
+            zMax = std::max(zMax, z);
+        }
+        if (!(zMax > 0.0)) continue;  // wholly behind the eye
+        double peak = std::max(transferFunction.evaluate(lo).a, transferFunction.evaluate(hi).a);
+        for (const auto &point : transferFunction.opacity)
+            if (point.x > lo && point.x < hi) peak = std::max(peak, transferFunction.evaluate(point.x).a);
+        peak = std::min(peak, kPbvrOpacityCap);
+        if (!(peak > 0.0)) continue;
+        const double extinction = -std::log1p(-peak);
+        const double zRef = std::max(zMin, near);
+        const double density = extinction / (areaAtUnitDepth * zRef * zRef * transferFunction.unitDistance);
+        calibration.expected[c] = density * mesh.cellVolume(c);
+        if (calibration.expected[c] < settings.skipThreshold) calibration.expected[c] = 0.0;
+        calibration.cellTerms[c] = {float(extinction), float(zRef)};
+    }
+    return calibration;
+}
+
+void validate(const PbvrSettings &settings) {
+    if (settings.width <= 0 || settings.height <= 0)
+        throw InputError("pbvr: image size " + std::to_string(settings.width) + "x" + std::to_string(settings.height) +
+                         " is not positive");
+    if (settings.subpixelLevel < 1 || settings.subpixelLevel > 64)
+        throw InputError("pbvr: subpixel level l = " + std::to_string(settings.subpixelLevel) + " is not in [1, 64]");
+    const uint64_t subpixels = uint64_t(settings.width) * uint64_t(settings.height) * uint64_t(settings.subpixelLevel) *
+                               uint64_t(settings.subpixelLevel);
+    if (subpixels >= (uint64_t(1) << 32))
+        throw InputError("pbvr: " + std::to_string(subpixels) + " subpixels exceed the 32-bit subpixel index");
+    if (settings.repetitions < 1) throw InputError("pbvr: repetitions R must be at least 1");
+    if (!(settings.particleBudget >= 0.0) || !std::isfinite(settings.particleBudget))
+        throw InputError("pbvr: particle budget p_max must be finite and not negative");
+    if (settings.chunkParticles < 1) throw InputError("pbvr: chunk size K must be at least 1");
+    if (settings.tableEntries < 2) throw InputError("pbvr: the transfer-function table needs at least 2 entries");
+    if (!(settings.skipThreshold >= 0.0)) throw InputError("pbvr: skip threshold must not be negative");
+    if (settings.density == PbvrDensity::Calibrated && settings.generation == PbvrGeneration::Transformed)
+        throw InputError("pbvr: calibrated density needs rejection generation (transformed has no acceptance test)");
+}
+
+PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferFunction, int entries) {
+    auto [lo, hi] = std::minmax_element(mesh.scalars.begin(), mesh.scalars.end());
+    double low = mesh.scalars.empty() ? 0.0 : double(*lo), high = mesh.scalars.empty() ? 1.0 : double(*hi);
+    if (!(high > low)) high = low + 1.0;
+    PbvrTable table;
+    table.entries = transferFunction.bake(entries, low, high);
+    for (glm::vec4 &entry : table.entries) entry.a = std::clamp(entry.a, 0.0f, 1.0f);
+    table.lo = float(low);
+    table.scale = float(double(entries - 1) / (high - low));
+    return table;
+}
+
+std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunction &transferFunction) {
+    std::vector<uint8_t> visible(mesh.cellCount(), 0);
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+        for (uint32_t id : mesh.cells[c]) {
+            lo = std::min(lo, double(mesh.scalars[id]));
+            hi = std::max(hi, double(mesh.scalars[id]));
+        }
+        // Opacity is piecewise linear: its maximum over [lo, hi] is at an end or a control point.
+        double peak = std::max(transferFunction.evaluate(lo).a, transferFunction.evaluate(hi).a);
+        for (const auto &point : transferFunction.opacity)
+            if (point.x > lo && point.x < hi) peak = std::max(peak, transferFunction.evaluate(point.x).a);
+        visible[c] = peak > 0.0 ? 1 : 0;
+    }
+    return visible;
+}
+
+std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<uint8_t> &visible,
+                                       const PbvrSettings &settings) {
+    const double total = mesh.totalVolume();
+    std::vector<double> expected(mesh.cellCount(), 0.0);
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        const double count = mesh.cellVolume(c) / total * settings.particleBudget;  // equation 4.1
+        if (visible[c] && count > 0.0 && count >= settings.skipThreshold) expected[c] = count;
+    }
+    return expected;
+}
+
+std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const PbvrSettings &settings,
+                                     uint32_t repetition) {
+    std::vector<uint32_t> counts(expected.size(), 0);
+    for (size_t c = 0; c < expected.size(); ++c) {
+        if (expected[c] <= 0.0) continue;
+        const double whole = std::floor(expected[c]);
+        if (whole >= 4294967295.0)
+            throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(expected[c]) +
+                             " particles, more than 2^32 - 1; lower p_max or refine the mesh");
+        const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+        counts[c] = uint32_t(whole) + (pbvrUniform(r[0]) < expected[c] - whole ? 1u : 0u);
+    }
+    return counts;
+}
+
+PbvrProjection makePbvrProjection(const PbvrSettings &settings) {
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    PbvrProjection projection;
+    projection.eye = plane.eye;
+    projection.forward = plane.forward;
+    projection.rightScaled = plane.pixelDx / glm::dot(plane.pixelDx, plane.pixelDx);
+    projection.downScaled = plane.pixelDy / glm::dot(plane.pixelDy, plane.pixelDy);
+    projection.offsetX = glm::dot(plane.topLeft - plane.eye, projection.rightScaled);
+    projection.offsetY = glm::dot(plane.topLeft - plane.eye, projection.downScaled);
+    return projection;
+}
+
+namespace {
+float depthOf(uint64_t key) {
+    const auto bits = uint32_t(key >> 32);
+    float z;
+    std::memcpy(&z, &bits, sizeof(z));
+    return z;
+}
+}  // namespace
+
+void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &table, const PbvrSettings &settings,
+                     std::vector<glm::vec4> &sum) {
+    const int l = settings.subpixelLevel;
+    const size_t subWidth = size_t(settings.width) * size_t(l);
+    const glm::vec4 background(glm::vec3(settings.background) * float(settings.background.a),
+                               float(settings.background.a));
+    const float weight = 1.0f / float(l * l);
+    sum.resize(size_t(settings.width) * size_t(settings.height), glm::vec4(0.0f));
+    for (int y = 0; y < settings.height; ++y)
+        for (int x = 0; x < settings.width; ++x) {
+            const auto keyAt = [&](int sx, int sy) {
+                return depthBuffer[(size_t(y) * l + sy) * subWidth + size_t(x) * l + sx];
+            };
+            // Depth bits of positive floats order like the floats; only their range is needed.
+            float zMin = 0.0f, zMax = 0.0f;
+            if (settings.depthWeighting) {
+                bool any = false;
+                for (int sy = 0; sy < l; ++sy)
+                    for (int sx = 0; sx < l; ++sx) {
+                        const uint64_t key = keyAt(sx, sy);
+                        if (key == UINT64_MAX) continue;
+                        const float z = depthOf(key);
+                        zMin = any ? std::min(zMin, z) : z;
+                        zMax = any ? std::max(zMax, z) : z;
+                        any = true;
+                    }
+            }
+            glm::vec4 pixel(0.0f);
+            for (int sy = 0; sy < l; ++sy)
+                for (int sx = 0; sx < l; ++sx) {
+                    const uint64_t key = keyAt(sx, sy);
+                    if (key == UINT64_MAX) {
+                        pixel += background;
+                        continue;
+                    }
+                    // Particles are opaque: a hit subpixel shows the particle's colour at alpha 1.
+                    const glm::vec4 particle(glm::vec3(table.entries[key & 0xFFFFFFFFu]), 1.0f);
+                    const float zeta = settings.depthWeighting && zMax > zMin ? (zMax - depthOf(key)) / (zMax - zMin) : 1.0f;
+                    pixel += zeta * particle + (1.0f - zeta) * background;  // equation 4.15
+                }
+            sum[size_t(y) * settings.width + x] += pixel * weight;
+        }
+}
+
+namespace {
+
+struct PbvrPackage {
+    cl_uint cell, first, count, repetition;
+};
+static_assert(sizeof(PbvrPackage) == 16);
+
+struct PbvrFlatPackage {
+    cl_uint startLo, startHi, count, repetition;
+};
+static_assert(sizeof(PbvrFlatPackage) == 16);
+
+cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
+    cl_float4 out;
+    out.s[0] = float(v.x);
+    out.s[1] = float(v.y);
+    out.s[2] = float(v.z);
+    out.s[3] = float(w);
+    return out;
+}
+
+struct DeviceResources {
+    Buffer points, cells, scalars, table;
+    Buffer depthColour, depthOnly, colourOnly, dummy, prefix, cellTerms;
+};
+
+/// What one pass passes to the kernel besides the per-device buffers.
+struct PassArguments {
+    int pass = 0;  // TF_PBVR_PASS
+    size_t subpixels = 0;
+    cl_float4 eye{}, forward{}, rightScaled{}, downScaled{};
+    cl_uint subWidth = 0, subHeight = 0;
+    float level = 1.0f;
+    cl_uint2 seed{};
+    cl_uint chunkParticles = 0xFFFFFFFFu;
+    bool flat = false;
+    std::vector<std::array<float, 2>> cellTerms;  // calibrated density, per cell
+    // Two-pass test: where the first pass ran and its depth buffer, for a second pass that tier
+    // one places on another device (placement is a hint, not a promise).
+    DeviceContext *firstPassDevice = nullptr;
+    std::vector<uint32_t> firstPassDepth;
+    std::vector<cl_ulong> prefix;  // flat: exclusive prefix sum of the counts, cells + 1 entries
+};
+
+}  // namespace
+
+struct PbvrRenderer::Impl {
+    Executor &executor;
+    TetraMesh mesh;
+    TransferFunction transferFunction;
+    std::vector<uint8_t> visible;
+    std::vector<cl_float4> points;
+    std::vector<cl_uint4> cells;
+    PbvrTable table;
+    int tableEntries = 0;
+    std::mutex mutex;  // binders of several devices may run at once
+    std::map<DeviceContext *, DeviceResources> resources;
+    std::map<std::string, std::unique_ptr<Graph>> graphs;
+    PassArguments frame;
+    std::vector<uint64_t> lastDepth;
+
+    Impl(Executor &executor, const TetraMesh &mesh, const TransferFunction &transferFunction)
+        : executor(executor), mesh(mesh), transferFunction(transferFunction) {
+        this->mesh.validate();
+        visible = pbvrVisibleCells(this->mesh, transferFunction);
+        for (const auto &p : this->mesh.points) points.push_back(float4Of(p, 1.0));
+        for (const auto &c : this->mesh.cells) cells.push_back(cl_uint4{{c[0], c[1], c[2], c[3]}});
+    }
+
+    DeviceResources &resourcesFor(DeviceContext &device) {
+        DeviceResources &r = resources[&device];
+        if (!r.points)
+            r.points = device.createBuffer("pbvr points", points.size() * sizeof(cl_float4), CL_MEM_READ_ONLY,
+                                           points.data());
+        if (!r.cells)
+            r.cells = device.createBuffer("pbvr cells", cells.size() * sizeof(cl_uint4), CL_MEM_READ_ONLY, cells.data());
+        if (!r.scalars)
+            r.scalars = device.createBuffer("pbvr scalars", mesh.scalars.size() * sizeof(float), CL_MEM_READ_ONLY,
+                                            mesh.scalars.data());
+        const size_t tableBytes = table.entries.size() * sizeof(glm::vec4);
+        if (!r.table || r.table.bytes() != tableBytes)
+            r.table = device.createBuffer("pbvr table", tableBytes, CL_MEM_READ_ONLY);
+        device.write(r.table, table.entries.data(), tableBytes);
+        if (!r.dummy) r.dummy = device.createBuffer("pbvr unused", 16);
+        const auto sized = [&](Buffer &buffer, size_t bytes, const char *name) {
+            if (!buffer || buffer.bytes() != bytes) buffer = device.createBuffer(name, bytes);
+        };
+        if (frame.pass == 0) {
+            sized(r.depthColour, frame.subpixels * sizeof(cl_ulong), "pbvr z-buffer");
+        } else {
+            sized(r.depthOnly, frame.subpixels * sizeof(cl_uint), "pbvr depth buffer");
+            sized(r.colourOnly, frame.subpixels * sizeof(cl_uint), "pbvr colour buffer");
+        }
+        return r;
+    }
+
+    void bind(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const PassArguments &f = frame;
+        // Each repetition starts from an empty buffer; the second pass reads the first's.
+        const uint32_t empty32 = 0xFFFFFFFFu;
+        if (f.pass == 0) {
+            const uint64_t empty64 = UINT64_MAX;
+            device.fill(r.depthColour, &empty64, sizeof(empty64), 0, f.subpixels * sizeof(cl_ulong));
+        } else if (f.pass == 1) {
+            device.fill(r.depthOnly, &empty32, sizeof(empty32), 0, f.subpixels * sizeof(cl_uint));
+            device.fill(r.colourOnly, &empty32, sizeof(empty32), 0, f.subpixels * sizeof(cl_uint));
+        } else if (&device != f.firstPassDevice) {
+            device.write(r.depthOnly, f.firstPassDepth.data(), f.subpixels * sizeof(cl_uint));
+            device.fill(r.colourOnly, &empty32, sizeof(empty32), 0, f.subpixels * sizeof(cl_uint));
+        }
+        args.add(r.points).add(r.cells).add(r.scalars).add(r.table);
+        args.add(cl_uint(table.entries.size())).add(table.lo).add(table.scale);
+        args.add(f.eye).add(f.forward).add(f.rightScaled).add(f.downScaled);
+        args.add(f.subWidth).add(f.subHeight).add(f.level).add(f.seed).add(f.chunkParticles);
+        args.add(f.pass == 0 ? r.depthColour : r.dummy);
+        args.add(f.pass == 0 ? r.dummy : r.depthOnly);
+        args.add(f.pass == 0 ? r.dummy : r.colourOnly);
+        const size_t termBytes = std::max<size_t>(f.cellTerms.size(), 1) * sizeof(cl_float2);
+        if (!r.cellTerms || r.cellTerms.bytes() != termBytes)
+            r.cellTerms = device.createBuffer("pbvr cell density terms", termBytes, CL_MEM_READ_ONLY);
+        if (!f.cellTerms.empty()) device.write(r.cellTerms, f.cellTerms.data(), f.cellTerms.size() * sizeof(cl_float2));
+        args.add(r.cellTerms);
+        if (f.flat) {
+            const size_t prefixBytes = f.prefix.size() * sizeof(cl_ulong);
+            if (!r.prefix || r.prefix.bytes() != prefixBytes)
+                r.prefix = device.createBuffer("pbvr count prefix", prefixBytes, CL_MEM_READ_ONLY);
+            device.write(r.prefix, f.prefix.data(), prefixBytes);
+            args.add(r.prefix).add(cl_uint(f.prefix.size() - 1));
+        }
+    }
+
+    Task taskFor(int pass, bool flat, bool transformed, bool calibrated, Graph *&graphOut) {
+        const char *name = flat ? "pbvr_flat" : "pbvr_particles";
+        const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated));
+        auto &graph = graphs[key];
+        if (!graph) {
+            graph = std::make_unique<Graph>();
+            Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
+            procedure.workItemPerPackage()
+                .buildOptions("-DTF_PBVR_PASS=" + std::to_string(pass) + " -DTF_PBVR_TRANSFORMED=" + std::to_string(int(transformed)) +
+                              " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)))
+                .bind(
+                [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
+            graph->add(std::move(procedure));
+        }
+        graphOut = graph.get();
+        return graph->task(name);
+    }
+};
+
+PbvrRenderer::PbvrRenderer(Executor &executor, const TetraMesh &mesh, const TransferFunction &transferFunction)
+    : impl_(std::make_unique<Impl>(executor, mesh, transferFunction)) {}
+
+PbvrRenderer::~PbvrRenderer() = default;
+
+const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const { return impl_->lastDepth; }
+
+RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, PbvrStatistics *statistics) {
+    validate(settings);
+    const auto started = std::chrono::steady_clock::now();
+    Impl &impl = *impl_;
+    if (impl.tableEntries != settings.tableEntries) {
+        impl.table = makePbvrTable(impl.mesh, impl.transferFunction, settings.tableEntries);
+        impl.tableEntries = settings.tableEntries;
+    }
+    bool atomic64 = true;
+    for (size_t d = 0; d < impl.executor.deviceCount(); ++d)
+        atomic64 = atomic64 && impl.executor.device(d).caps().int64Atomics;
+    if (settings.depthTest == PbvrDepthTest::Atomic64 && !atomic64)
+        throw InputError("pbvr: 64-bit atomics were requested but a selected device lacks cl_khr_int64 atomics");
+    if (settings.depthTest == PbvrDepthTest::TwoPass32) atomic64 = false;
+
+    const PbvrProjection projection = makePbvrProjection(settings);
+    const int l = settings.subpixelLevel;
+    PassArguments &f = impl.frame;
+    f.subWidth = cl_uint(settings.width * l);
+    f.subHeight = cl_uint(settings.height * l);
+    f.subpixels = size_t(f.subWidth) * f.subHeight;
+    f.eye = float4Of(projection.eye);
+    f.forward = float4Of(projection.forward);
+    f.rightScaled = float4Of(projection.rightScaled, projection.offsetX);
+    f.downScaled = float4Of(projection.downScaled, projection.offsetY);
+    f.level = float(l);
+    f.seed = cl_uint2{{uint32_t(settings.seed), uint32_t(settings.seed >> 32)}};
+    f.chunkParticles = settings.regrouping == PbvrRegrouping::Chunks ? settings.chunkParticles : 0xFFFFFFFFu;
+    f.flat = settings.regrouping == PbvrRegrouping::Flat;
+
+    const bool calibrated = settings.density == PbvrDensity::Calibrated;
+    PbvrCalibration calibration;
+    if (calibrated) calibration = pbvrCalibrate(impl.mesh, impl.transferFunction, impl.visible, settings);
+    f.cellTerms = calibration.cellTerms;
+    const std::vector<double> expected =
+        calibrated ? calibration.expected : pbvrExpectedCounts(impl.mesh, impl.visible, settings);
+    const bool transformed = settings.generation == PbvrGeneration::Transformed;
+    const std::vector<double> meanOpacity = transformed ? pbvrMeanVertexOpacity(impl.mesh, impl.table) : std::vector<double>{};
+    PbvrStatistics stats;
+    stats.atomic64 = atomic64;
+    stats.cellsSkipped = uint64_t(std::count(expected.begin(), expected.end(), 0.0));
+    std::vector<glm::vec4> sum;
+    RunReport total;
+    bool firstReport = true;
+    impl.lastDepth.assign(f.subpixels, UINT64_MAX);
+    for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
+        const std::vector<uint32_t> counts =
+            transformed ? pbvrTransformedCounts(expected, meanOpacity, settings, uint32_t(repetition))
+                        : pbvrCellCounts(expected, settings, uint32_t(repetition));
+        std::vector<PbvrPackage> packages;
+        std::vector<PbvrFlatPackage> flatPackages;
+        uint64_t particles = 0;
+        if (f.flat) {
+            f.prefix.assign(counts.size() + 1, 0);
+            for (size_t c = 0; c < counts.size(); ++c) f.prefix[c + 1] = f.prefix[c] + counts[c];
+            particles = f.prefix.back();
+            for (uint64_t start = 0; start < particles; start += settings.chunkParticles)
+                flatPackages.push_back({cl_uint(start), cl_uint(start >> 32),
+                                        cl_uint(std::min<uint64_t>(settings.chunkParticles, particles - start)),
+                                        cl_uint(repetition)});
+        } else {
+            for (size_t c = 0; c < counts.size(); ++c)
+                if (counts[c] > 0) {
+                    packages.push_back({cl_uint(c), 0, counts[c], cl_uint(repetition)});
+                    particles += counts[c];
+                }
+        }
+        stats.particles += particles;
+        std::vector<uint64_t> &depth = impl.lastDepth;
+        std::fill(depth.begin(), depth.end(), UINT64_MAX);
+        if (particles > 0) {
+            std::vector<uint32_t> depthOnly, colourOnly;
+            for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
+                f.pass = pass;
+                Graph *graph = nullptr;
+                const Task task = impl.taskFor(pass, f.flat, transformed, calibrated, graph);
+                // One event, not splittable: the z-buffer lives on one device.
+                Event event(*graph, "pbvr repetition " + std::to_string(repetition));
+                if (f.flat)
+                    event.add(task, flatPackages);
+                else
+                    event.add(task, packages);
+                event.cost(double(particles));
+                RunReport passReport = impl.executor.run(event);
+                if (passReport.outcome != RunOutcome::Drained)
+                    throw std::runtime_error("pbvr: the dispatcher stopped a pass early (" +
+                                             to_string(passReport.outcome) + ")");
+                if (passReport.placement.empty())
+                    throw std::runtime_error("pbvr: the dispatcher's report places no package");
+                DeviceContext &device = impl.executor.device(passReport.placement.front().device);
+                DeviceResources &r = impl.resources.at(&device);
+                if (pass == 0) {
+                    device.read(r.depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
+                } else if (pass == 1) {
+                    f.firstPassDevice = &device;
+                    f.firstPassDepth.resize(f.subpixels);
+                    if (impl.executor.deviceCount() > 1)
+                        device.read(r.depthOnly, f.firstPassDepth.data(), f.subpixels * sizeof(uint32_t));
+                } else {
+                    depthOnly.resize(f.subpixels);
+                    colourOnly.resize(f.subpixels);
+                    device.read(r.depthOnly, depthOnly.data(), f.subpixels * sizeof(uint32_t));
+                    device.read(r.colourOnly, colourOnly.data(), f.subpixels * sizeof(uint32_t));
+                    for (size_t i = 0; i < f.subpixels; ++i)
+                        if (depthOnly[i] != 0xFFFFFFFFu) depth[i] = (uint64_t(depthOnly[i]) << 32) | colourOnly[i];
+                }
+                if (firstReport) {
+                    total = passReport;
+                    firstReport = false;
+                } else {
+                    total.generations += passReport.generations;
+                    total.wallSeconds += passReport.wallSeconds;
+                    total.deviceSeconds += passReport.deviceSeconds;
+                    for (size_t p = 0; p < total.procedures.size() && p < passReport.procedures.size(); ++p) {
+                        total.procedures[p].packages += passReport.procedures[p].packages;
+                        total.procedures[p].launches += passReport.procedures[p].launches;
+                        total.procedures[p].deviceSeconds += passReport.procedures[p].deviceSeconds;
+                    }
+                }
+            }
+        }
+        pbvrSuperimpose(depth, impl.table, settings, sum);
+    }
+    RgbaImage image(settings.width, settings.height);
+    const float inverse = 1.0f / float(settings.repetitions);
+    for (size_t i = 0; i < sum.size(); ++i) image.pixels[i] = sum[i] * inverse;
+    stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (report) *report = std::move(total);
+    if (statistics) *statistics = stats;
+    return image;
+}
+
+}  // namespace tierflow

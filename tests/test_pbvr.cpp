@@ -1,0 +1,469 @@
+// PBVR of tetrahedral meshes (cl/pbvr.cl through host/pbvr.cpp) on the selected device (PoCL's
+// CPU device here): the counter-based generator, uniform folding, the per-cell counts of
+// equation 4.1, agreement with the double-precision reference, and the invariances the design
+// promises (regrouping mode and depth-test variant do not change the z-buffer).
+//
+// Tolerances:
+//   Philox known answers, host vs device streams        exact
+//   folding moments, N = 400000                         |E b - 1/4| < 2e-3, |E b^2 - 1/10| < 2e-3
+//                                                       (about 4.6 standard errors)
+//   folding chi-square, 20 bins of b_i (Beta(1, 3))     statistic < 45.3 (p = 0.001, 19 dof)
+//   counts: mean over 400 repetitions                   within 4 sigma of p_cell (sigma <= 0.5 / 20)
+//   transformed counts, 10000 draws, mu 30, sigma 10    |mean - mu| < 0.5, |sd - sigma| < 0.5
+//   kernel vs reference: subpixels whose key differs    <= 1 % (float vs double rounding near
+//                                                       subpixel borders and table boundaries)
+//                        mean |pixel difference|        <= 5e-3
+//   off vs chunks vs flat, 64-bit vs two-pass           identical z-buffers
+//   opacity 0 / opacity 1                               exact (background; alpha 1 inside)
+//   homogeneous box coverage vs 1 - exp(-lambda)        0.02 absolute (standard error ~0.006)
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "dispatcher/device_context.h"
+#include "dispatcher/event.h"
+#include "dispatcher/executor.h"
+#include "dispatcher/graph.h"
+#include "host/input_error.h"
+#include "host/pbvr.h"
+#include "host/pbvr_rng.h"
+#include "tierflow/cl/pbvr.cl.h"
+
+using namespace tierflow;
+
+namespace {
+
+Executor &testExecutor() {
+    static Executor executor(selectDevices(""));
+    return executor;
+}
+
+TransferFunction rampTransferFunction(double alpha0, double alpha1) {
+    TransferFunction tf;
+    tf.color = {{0.0, glm::dvec3(0.0, 0.2, 1.0)}, {1.0, glm::dvec3(1.0, 0.5, 0.0)}};
+    tf.opacity = {{0.0, alpha0}, {1.0, alpha1}};
+    tf.name = "test ramp";
+    return tf;
+}
+
+TetraMesh unitBox(int n = 4) {
+    return makeBoxMesh({n, n, n}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5},
+                       [](glm::dvec3 p) { return 0.5 + 0.9 * p.x * std::cos(3.0 * p.y) + 0.3 * p.z; });
+}
+
+PbvrSettings smallSettings() {
+    PbvrSettings settings;
+    settings.camera.eye = {0.6, 0.8, 3.0};
+    settings.camera.target = {0.0, 0.0, 0.0};
+    settings.camera.fovYDegrees = 30.0;
+    settings.width = settings.height = 32;
+    settings.subpixelLevel = 2;
+    settings.particleBudget = 30000;
+    settings.seed = 12345;
+    settings.chunkParticles = 16;
+    settings.background = {0.1, 0.1, 0.1, 1.0};
+    return settings;
+}
+
+}  // namespace
+
+TEST_CASE("Philox-4x32-10 matches the Random123 known answers" * doctest::timeout(5)) {
+    CHECK(philox4x32_10({0, 0, 0, 0}, {0, 0}) == PhiloxCounter{0x6627e8d5u, 0xe169c58du, 0xbc57ac4cu, 0x9b00dbd8u});
+    CHECK(philox4x32_10({0xffffffffu, 0xffffffffu, 0xffffffffu, 0xffffffffu}, {0xffffffffu, 0xffffffffu}) ==
+          PhiloxCounter{0x408f276du, 0x41c83b0eu, 0xa20bc7c6u, 0x6d5451fdu});
+    CHECK(philox4x32_10({0x243f6a88u, 0x85a308d3u, 0x13198a2eu, 0x03707344u}, {0xa4093822u, 0x299f31d0u}) ==
+          PhiloxCounter{0xd16cfe09u, 0x94fdccebu, 0x5001e420u, 0x24126ea1u});
+}
+
+TEST_CASE("the device generator gives the host's streams" * doctest::timeout(20)) {
+    struct Probe {
+        cl_uint cell, repetition, particle, index;
+    };
+    const std::string probe = std::string(cl_source::pbvr) + R"(
+__kernel void pbvr_rng_probe(TF_PROCEDURE_PARAMS, const uint2 seed, __global uint4 *out) {
+    TF_CONTEXT(tf);
+    TF_FOR_EACH_PACKAGE(tf, i) {
+        const uint4 p = *(__global const uint4 *)tf_package(&tf, i);
+        out[p.w] = tf_philox4x32_10((uint4)(p.x, p.y, p.z, 0u), seed);
+    }
+})";
+    const uint64_t seed = 0x0123456789abcdefull;
+    std::vector<Probe> probes;
+    for (cl_uint i = 0; i < 256; ++i) probes.push_back({i * 977u, i % 7u, i * 0x9E3779B9u, i});
+    std::vector<cl_uint4> device(probes.size());
+    Buffer out;
+    Graph graph;
+    const Task task = graph.add(Procedure("pbvr_particles", probe, "pbvr_rng_probe", sizeof(Probe))
+                                    .buildOptions("-DTF_PBVR_PASS=1")
+                                    .bind([&](DeviceContext &context, KernelArgs &args) {
+                                        out = context.createBuffer("probe", device.size() * sizeof(cl_uint4));
+                                        args.add(cl_uint2{{uint32_t(seed), uint32_t(seed >> 32)}}).add(out);
+                                    }));
+    const RunReport report = testExecutor().run(Event(graph, "rng probe").add(task, probes));
+    testExecutor().device(report.placement.front().device).read(out, device.data(), device.size() * sizeof(cl_uint4));
+    for (const Probe &p : probes) {
+        const PhiloxCounter host = pbvrRandom(seed, p.cell, p.repetition, p.particle);
+        for (int k = 0; k < 4; ++k) CHECK(device[p.index].s[k] == host[size_t(k)]);
+    }
+}
+
+TEST_CASE("Rocchini-Cignoni folding is uniform over the tetrahedron" * doctest::timeout(5)) {
+    const int samples = 400000;
+    double mean[4] = {}, square[4] = {};
+    const int bins = 20;
+    std::vector<double> histogram(size_t(4 * bins), 0.0);
+    size_t outside = 0;
+    for (int i = 0; i < samples; ++i) {
+        const PhiloxCounter r = pbvrRandom(7, 3, 0, uint32_t(i));
+        const auto b = foldIntoTetrahedron(pbvrUniform(r[0]), pbvrUniform(r[1]), pbvrUniform(r[2]));
+        for (int k = 0; k < 4; ++k) {
+            outside += b[size_t(k)] >= -1e-15 ? 0 : 1;
+            mean[k] += b[size_t(k)];
+            square[k] += b[size_t(k)] * b[size_t(k)];
+            histogram[size_t(k * bins + std::min(bins - 1, int(b[size_t(k)] * bins)))] += 1.0;
+        }
+    }
+    CHECK(outside == 0u);
+    for (int k = 0; k < 4; ++k) {
+        CAPTURE(k);
+        CHECK(std::abs(mean[k] / samples - 0.25) < 2e-3);
+        CHECK(std::abs(square[k] / samples - 0.1) < 2e-3);  // Var = 3/80 for Dirichlet(1,1,1,1)
+        // Each b_i is Beta(1, 3): P(b < x) = 1 - (1 - x)^3.
+        double chiSquare = 0.0;
+        for (int bin = 0; bin < bins; ++bin) {
+            const double x0 = double(bin) / bins, x1 = double(bin + 1) / bins;
+            const double expected = samples * (std::pow(1.0 - x0, 3) - std::pow(1.0 - x1, 3));
+            const double observed = histogram[size_t(k * bins + bin)];
+            chiSquare += (observed - expected) * (observed - expected) / expected;
+        }
+        MESSAGE("b" << k << ": chi-square " << chiSquare);
+        CHECK(chiSquare < 45.3);
+    }
+}
+
+TEST_CASE("per-cell counts follow equation 4.1 in mean and round only the fraction" * doctest::timeout(5)) {
+    const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {0, 0, 0}, {1, 1, 1}, 1000.0, [](glm::dvec3 p) { return p.x; });
+    const std::vector<uint8_t> visible(mesh.cellCount(), 1);
+    PbvrSettings settings;
+    settings.particleBudget = 5000.0;
+    const std::vector<double> expected = pbvrExpectedCounts(mesh, visible, settings);
+    double sum = 0.0;
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        CHECK(expected[c] == doctest::Approx(mesh.cellVolume(c) / mesh.totalVolume() * 5000.0).epsilon(1e-12));
+        sum += expected[c];
+    }
+    CHECK(sum == doctest::Approx(5000.0).epsilon(1e-12));
+    const int repetitions = 400;
+    std::vector<double> mean(mesh.cellCount(), 0.0);
+    size_t offRange = 0;
+    for (int r = 0; r < repetitions; ++r) {
+        const std::vector<uint32_t> counts = pbvrCellCounts(expected, settings, uint32_t(r));
+        for (size_t c = 0; c < counts.size(); ++c) {
+            const auto whole = uint32_t(std::floor(expected[c]));
+            offRange += counts[c] == whole || counts[c] == whole + 1 ? 0 : 1;
+            mean[c] += counts[c] / double(repetitions);
+        }
+    }
+    CHECK(offRange == 0u);
+    for (size_t c = 0; c < mean.size(); ++c) CHECK(std::abs(mean[c] - expected[c]) < 4.0 * 0.5 / std::sqrt(repetitions));
+    // Skipping: below the threshold nothing.
+    settings.skipThreshold = 20.0;
+    const std::vector<double> skipped = pbvrExpectedCounts(mesh, visible, settings);
+    for (size_t c = 0; c < mesh.cellCount(); ++c) CHECK((skipped[c] == 0.0) == (expected[c] < 20.0));
+    // A cell of 2^32 or more particles is refused, not wrapped.
+    settings.skipThreshold = 0.0;
+    CHECK_THROWS_AS(pbvrCellCounts({5.0e9}, settings, 0), InputError);
+}
+
+TEST_CASE("transformed counts follow the clamped Gaussian of equations 4.28 to 4.30" * doctest::timeout(5)) {
+    PbvrSettings settings;
+    settings.seed = 99;
+    // P_proj = 1/2: mu = p / 2 and sigma = p / 6, so the clamp at 0 and p (3 sigma) hardly acts.
+    const std::vector<double> expected(500, 60.0), meanOpacity(500, 0.5);
+    double mean = 0.0, square = 0.0;
+    size_t outside = 0;
+    const int repetitions = 20;
+    for (int r = 0; r < repetitions; ++r)
+        for (uint32_t count : pbvrTransformedCounts(expected, meanOpacity, settings, uint32_t(r))) {
+            outside += count <= 60u ? 0 : 1;
+            mean += count / (500.0 * repetitions);
+            square += double(count) * count / (500.0 * repetitions);
+        }
+    const double deviation = std::sqrt(square - mean * mean);
+    MESSAGE("mean " << mean << " (mu 30), standard deviation " << deviation << " (sigma 10, plus rounding)");
+    CHECK(outside == 0u);
+    CHECK(std::abs(mean - 30.0) < 0.5);  // standard error 10 / sqrt(10000) = 0.1
+    CHECK(std::abs(deviation - 10.0) < 0.5);
+    // Zero opacity at every vertex: no particles.
+    for (uint32_t count : pbvrTransformedCounts(expected, std::vector<double>(500, 0.0), settings, 0)) CHECK(count == 0u);
+}
+
+TEST_CASE("kernel matches the double-precision reference" * doctest::timeout(30)) {
+    const TetraMesh mesh = unitBox();
+    const TransferFunction tf = rampTransferFunction(0.05, 0.6);
+    PbvrSettings settings = smallSettings();
+    settings.repetitions = 2;
+    SUBCASE("outside the mesh") {}
+    SUBCASE("transformed generation") {
+        settings.generation = PbvrGeneration::Transformed;
+        settings.particleBudget = 10000;
+    }
+    SUBCASE("calibrated density") {
+        settings.density = PbvrDensity::Calibrated;
+    }
+    SUBCASE("camera inside the mesh: particles behind the eye are dropped") {
+        settings.camera.eye = {0.1, 0.05, 0.2};
+        settings.camera.target = {0.0, 0.0, -1.0};
+        settings.camera.fovYDegrees = 60.0;
+    }
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrStatistics stats;
+    const RgbaImage image = renderer.render(settings, nullptr, &stats);
+    std::vector<uint64_t> referenceDepth;
+    const RgbaImage reference = renderPbvrReference(mesh, tf, settings, &referenceDepth);
+    const std::vector<uint64_t> &depth = renderer.lastDepthBuffer();
+    REQUIRE(depth.size() == referenceDepth.size());
+    // The depth bits of a winner differ in the last places (float vs double z); what counts is
+    // which subpixels are hit and with which colour.
+    size_t differing = 0, hit = 0;
+    double depthError = 0.0;
+    const auto depthOf = [](uint64_t key) {
+        const auto bits = uint32_t(key >> 32);
+        float z;
+        std::memcpy(&z, &bits, sizeof(z));
+        return double(z);
+    };
+    for (size_t i = 0; i < depth.size(); ++i) {
+        const bool bothHit = depth[i] != UINT64_MAX && referenceDepth[i] != UINT64_MAX;
+        const bool same = bothHit ? (depth[i] & 0xFFFFFFFFu) == (referenceDepth[i] & 0xFFFFFFFFu) : depth[i] == referenceDepth[i];
+        differing += same ? 0 : 1;
+        hit += depth[i] != UINT64_MAX ? 1 : 0;
+        if (bothHit && same)
+            depthError = std::max(depthError, std::abs(depthOf(depth[i]) - depthOf(referenceDepth[i])) / depthOf(referenceDepth[i]));
+    }
+    double meanError = 0.0, maxError = 0.0;
+    for (size_t i = 0; i < image.pixels.size(); ++i)
+        for (int k = 0; k < 4; ++k) {
+            const double e = std::abs(double(image.pixels[i][k]) - double(reference.pixels[i][k]));
+            meanError += e / (4.0 * double(image.pixels.size()));
+            maxError = std::max(maxError, e);
+        }
+    MESSAGE("particles " << stats.particles << ", hit subpixels " << hit << " of " << depth.size() << ", differing keys "
+                         << differing << ", mean |diff| " << meanError << ", max |diff| " << maxError
+                         << ", max relative depth difference " << depthError
+                         << std::string(stats.atomic64 ? " (64-bit atomics)" : " (two-pass)"));
+    CHECK(hit > depth.size() / 10);
+    CHECK(double(differing) <= 0.01 * double(depth.size()));
+    CHECK(meanError <= 5e-3);
+    CHECK(depthError <= 1e-5);
+}
+
+TEST_CASE("regrouping and depth-test variants give identical z-buffers" * doctest::timeout(30)) {
+    const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 1000.0,
+                                          [](glm::dvec3 p) { return 0.5 + p.x; });
+    const TransferFunction tf = rampTransferFunction(0.1, 0.9);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.regrouping = PbvrRegrouping::Off;
+    RunReport offReport, chunkReport;
+    const RgbaImage off = renderer.render(settings, &offReport);
+    const std::vector<uint64_t> offDepth = renderer.lastDepthBuffer();
+    settings.regrouping = PbvrRegrouping::Chunks;
+    settings.chunkParticles = 7;
+    const RgbaImage chunks = renderer.render(settings, &chunkReport);
+    CHECK(renderer.lastDepthBuffer() == offDepth);
+    for (size_t i = 0; i < off.pixels.size(); ++i) CHECK(off.pixels[i] == chunks.pixels[i]);
+    CHECK(chunkReport.generations > offReport.generations);
+    settings.regrouping = PbvrRegrouping::Flat;
+    settings.chunkParticles = 13;
+    const RgbaImage flat = renderer.render(settings);
+    CHECK(renderer.lastDepthBuffer() == offDepth);
+    for (size_t i = 0; i < off.pixels.size(); ++i) CHECK(off.pixels[i] == flat.pixels[i]);
+    settings.regrouping = PbvrRegrouping::Chunks;
+    settings.generation = PbvrGeneration::Transformed;
+    settings.regrouping = PbvrRegrouping::Off;
+    renderer.render(settings);
+    const std::vector<uint64_t> transformedDepth = renderer.lastDepthBuffer();
+    settings.regrouping = PbvrRegrouping::Flat;
+    renderer.render(settings);
+    CHECK(renderer.lastDepthBuffer() == transformedDepth);
+    settings.regrouping = PbvrRegrouping::Chunks;
+    renderer.render(settings);
+    CHECK(renderer.lastDepthBuffer() == transformedDepth);
+    settings.generation = PbvrGeneration::Rejection;
+    settings.depthTest = PbvrDepthTest::TwoPass32;
+    PbvrStatistics stats;
+    renderer.render(settings, nullptr, &stats);
+    CHECK_FALSE(stats.atomic64);
+    CHECK(renderer.lastDepthBuffer() == offDepth);
+}
+
+TEST_CASE("opacity 0 renders the background and opacity 1 a solid silhouette" * doctest::timeout(30)) {
+    const TetraMesh mesh = unitBox(2);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 3.0};
+    {
+        PbvrRenderer renderer(testExecutor(), mesh, rampTransferFunction(0.0, 0.0));
+        PbvrStatistics stats;
+        const RgbaImage image = renderer.render(settings, nullptr, &stats);
+        CHECK(stats.particles == 0u);
+        CHECK(stats.cellsSkipped == mesh.cellCount());
+        for (const glm::vec4 &p : image.pixels) CHECK(p == glm::vec4(0.1f, 0.1f, 0.1f, 1.0f));
+    }
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    settings.particleBudget = 200000;
+    PbvrRenderer renderer(testExecutor(), mesh, rampTransferFunction(1.0, 1.0));
+    const RgbaImage image = renderer.render(settings);
+    // The front face z = 0.5 spans |x|, |y| < 0.5 / 2.5 / tan(15 deg) * 16 = 11.9 pixels around the centre.
+    for (int y = 0; y < 32; ++y)
+        for (int x = 0; x < 32; ++x) {
+            const double dx = std::abs(x + 0.5 - 16.0), dy = std::abs(y + 0.5 - 16.0);
+            CAPTURE(x);
+            CAPTURE(y);
+            if (std::max(dx, dy) < 10.5) CHECK(image.at(x, y).a == 1.0f);
+            if (std::max(dx, dy) > 15.0) CHECK(image.at(x, y).a == 0.0f);
+        }
+}
+
+TEST_CASE("cells without opacity get no particles" * doctest::timeout(30)) {
+    // Opacity 0 below scalar 0.5, scalar = x + 0.5: the half x < 0 is empty.
+    const TetraMesh mesh = makeBoxMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5},
+                                       [](glm::dvec3 p) { return p.x + 0.5; });
+    TransferFunction tf = rampTransferFunction(0.0, 1.0);
+    tf.opacity = {{0.0, 0.0}, {0.5, 0.0}, {1.0, 1.0}};
+    const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 3.0};
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    const std::vector<double> expected = pbvrExpectedCounts(mesh, visible, settings);
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        double hi = -1.0;
+        for (uint32_t id : mesh.cells[c]) hi = std::max(hi, double(mesh.scalars[id]));
+        CHECK((expected[c] == 0.0) == (hi <= 0.5));
+    }
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    const RgbaImage image = renderer.render(settings);
+    // Head on, the empty half x < 0 projects left of the centre column (perspective keeps sides).
+    for (int y = 0; y < 32; ++y)
+        for (int x = 0; x < 15; ++x) CHECK(image.at(x, y).a == 0.0f);
+    double right = 0.0;
+    for (int y = 0; y < 32; ++y)
+        for (int x = 17; x < 32; ++x) right += image.at(x, y).a;
+    CHECK(right > 10.0);
+}
+
+TEST_CASE("settings are validated" * doctest::timeout(5)) {
+    PbvrSettings settings;
+    settings.subpixelLevel = 0;
+    CHECK_THROWS_AS(validate(settings), InputError);
+    settings = PbvrSettings{};
+    settings.repetitions = 0;
+    CHECK_THROWS_AS(validate(settings), InputError);
+    settings = PbvrSettings{};
+    settings.particleBudget = -1.0;
+    CHECK_THROWS_AS(validate(settings), InputError);
+    settings = PbvrSettings{};
+    settings.chunkParticles = 0;
+    CHECK_THROWS_AS(validate(settings), InputError);
+}
+
+TEST_CASE("homogeneous box: subpixel coverage matches the Poisson closed form" * doctest::timeout(30)) {
+    // Density rho = p_max / V, acceptance alpha: a subpixel's frustum through the box (depth
+    // z0..z1 from a distant eye, footprint (2 z tan(fov/2) / (l h))^2) holds about
+    // Poisson(lambda) accepted particles, lambda = rho alpha (2 tan / (l h))^2 (z1^3 - z0^3) / 3,
+    // so it is hit with probability 1 - exp(-lambda). Counts per cell are fixed, not Poisson, but
+    // each frustum crosses many cells. Tolerance 0.02 on the mean over ~1600 subpixels x 4
+    // repetitions (standard error ~0.006).
+    const TetraMesh mesh = unitBox(4);
+    PbvrRenderer renderer(testExecutor(), mesh, rampTransferFunction(0.5, 0.5));
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 20.0};
+    const double tanHalf = 0.6 / 19.5;
+    settings.camera.fovYDegrees = 2.0 * std::atan(tanHalf) * 180.0 / 3.14159265358979323846;
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    settings.particleBudget = 8000;
+    settings.repetitions = 4;
+    const double footprint = 2.0 * tanHalf / double(settings.subpixelLevel * settings.height);
+    const double lambda = settings.particleBudget * 0.5 * footprint * footprint *
+                          (std::pow(20.5, 3) - std::pow(19.5, 3)) / 3.0;
+    const RgbaImage image = renderer.render(settings);
+    double coverage = 0.0;
+    int pixels = 0;
+    for (int y = 0; y < 32; ++y)
+        for (int x = 0; x < 32; ++x)
+            if (std::max(std::abs(x + 0.5 - 16.0), std::abs(y + 0.5 - 16.0)) < 10.0) {
+                coverage += image.at(x, y).a;
+                ++pixels;
+            }
+    coverage /= pixels;
+    MESSAGE("lambda " << lambda << ": coverage " << coverage << ", closed form " << 1.0 - std::exp(-lambda));
+    CHECK(std::abs(coverage - (1.0 - std::exp(-lambda))) < 0.02);
+}
+
+TEST_CASE("depth weighting follows equation 4.15 in the superimposition" * doctest::timeout(5)) {
+    PbvrSettings settings;
+    settings.width = settings.height = 1;
+    settings.subpixelLevel = 2;
+    settings.background = {0.0, 0.0, 1.0, 1.0};
+    settings.depthWeighting = true;
+    PbvrTable table;
+    table.entries = {glm::vec4(1.0f, 0.0f, 0.0f, 1.0f)};
+    const auto key = [](float z) {
+        uint32_t bits;
+        std::memcpy(&bits, &z, sizeof(bits));
+        return uint64_t(bits) << 32;
+    };
+    // Depths 1, 2, 3 and one empty subpixel: weights 1, 1/2, 0, the empty one background.
+    std::vector<glm::vec4> sum;
+    pbvrSuperimpose({key(1.0f), key(2.0f), key(3.0f), UINT64_MAX}, table, settings, sum);
+    CHECK(sum[0].r == doctest::Approx(1.5 / 4));
+    CHECK(sum[0].b == doctest::Approx(2.5 / 4));
+    CHECK(sum[0].a == doctest::Approx(1.0));
+    // One shared depth: every weight is 1, as without weighting.
+    sum.clear();
+    pbvrSuperimpose({key(2.0f), key(2.0f), UINT64_MAX, UINT64_MAX}, table, settings, sum);
+    CHECK(sum[0].r == doctest::Approx(0.5));
+    CHECK(sum[0].b == doctest::Approx(0.5));
+}
+
+TEST_CASE("calibrated density: a homogeneous slab converges to its emission-absorption opacity" * doctest::timeout(30)) {
+    // Opacity alpha per unit distance through a unit-deep box: the ray caster's pixel alpha is
+    // 1 - (1 - alpha)^1 whatever the subpixel level; the calibrated density reproduces it in
+    // expectation. Tolerance 0.02 absolute on the mean over ~1600 subpixels x 8 repetitions
+    // (standard error ~0.005, plus the small bias of fixed per-cell counts against Poisson).
+    const TetraMesh mesh = unitBox(4);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 20.0};
+    settings.camera.fovYDegrees = 2.0 * std::atan(0.6 / 19.5) * 180.0 / 3.14159265358979323846;
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    settings.density = PbvrDensity::Calibrated;
+    settings.repetitions = 8;
+    for (double alpha : {0.3, 0.5, 0.8}) {
+        CAPTURE(alpha);
+        PbvrRenderer renderer(testExecutor(), mesh, rampTransferFunction(alpha, alpha));
+        for (int level : {1, 2, 3}) {
+            CAPTURE(level);
+            settings.subpixelLevel = level;
+            PbvrStatistics stats;
+            const RgbaImage image = renderer.render(settings, nullptr, &stats);
+            double coverage = 0.0;
+            int pixels = 0;
+            for (int y = 0; y < 32; ++y)
+                for (int x = 0; x < 32; ++x)
+                    if (std::max(std::abs(x + 0.5 - 16.0), std::abs(y + 0.5 - 16.0)) < 10.0) {
+                        coverage += image.at(x, y).a;
+                        ++pixels;
+                    }
+            coverage /= pixels;
+            MESSAGE("alpha " << alpha << ", l " << level << ": coverage " << coverage << " (closed form " << alpha
+                             << "), particles per repetition " << stats.particles / 8);
+            CHECK(std::abs(coverage - alpha) < 0.02);
+        }
+    }
+}

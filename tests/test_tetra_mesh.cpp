@@ -1,0 +1,137 @@
+// Tetrahedral meshes (host/tetra_mesh.h): procedural generators, .vtu and legacy .vtk round
+// trips, splitting of hexahedra and wedges, and clear errors for bad files.
+// Volumes are compared with 1e-12 relative tolerance (double sums of at most a few thousand cells).
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <string>
+
+#include "host/input_error.h"
+#include "host/tetra_mesh.h"
+
+using namespace tierflow;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path scratch(const std::string &name) {
+    const fs::path dir = fs::temp_directory_path() / "tierflow_test_tetra_mesh";
+    fs::create_directories(dir);
+    return dir / name;
+}
+
+void writeText(const fs::path &file, const std::string &text) { std::ofstream(file, std::ios::binary) << text; }
+
+double xField(glm::dvec3 p) { return p.x; }
+
+}  // namespace
+
+TEST_CASE("box mesh: 6 tetrahedra per cube filling the box" * doctest::timeout(5)) {
+    const TetraMesh mesh = makeBoxMesh({3, 2, 4}, {0, 0, 0}, {1, 2, 3}, xField);
+    CHECK(mesh.cellCount() == 6u * 3 * 2 * 4);
+    CHECK(mesh.points.size() == 4u * 3 * 5);
+    CHECK(mesh.totalVolume() == doctest::Approx(6.0).epsilon(1e-12));
+    for (size_t c = 0; c < mesh.cellCount(); ++c) CHECK(mesh.cellVolume(c) == doctest::Approx(6.0 / 144).epsilon(1e-12));
+}
+
+TEST_CASE("graded mesh: cell volumes span the requested ratio" * doctest::timeout(5)) {
+    const TetraMesh mesh = makeGradedMesh({6, 6, 6}, {0, 0, 0}, {1, 1, 1}, 1000.0, xField);
+    double lo = 1e300, hi = 0.0;
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        lo = std::min(lo, mesh.cellVolume(c));
+        hi = std::max(hi, mesh.cellVolume(c));
+    }
+    CHECK(hi / lo == doctest::Approx(1000.0).epsilon(1e-9));
+    CHECK(mesh.totalVolume() == doctest::Approx(1.0).epsilon(1e-12));
+}
+
+TEST_CASE("vtu and legacy vtk round trips keep points and cells and scalars" * doctest::timeout(5)) {
+    const TetraMesh mesh = makeBoxMesh({2, 2, 2}, {-1, 0, 0}, {1, 1, 1}, [](glm::dvec3 p) { return p.x * p.y + p.z; });
+    for (const char *name : {"round.vtu", "round.vtk"}) {
+        CAPTURE(name);
+        writeTetraMesh(mesh, scratch(name));
+        const TetraMesh back = readTetraMesh(scratch(name));
+        CHECK(back.points == mesh.points);
+        CHECK(back.cells == mesh.cells);
+        CHECK(back.scalars == mesh.scalars);
+    }
+}
+
+TEST_CASE("hexahedra and wedges are split conformingly with centroid points" * doctest::timeout(5)) {
+    // Two unit hexahedra sharing the face x = 1 and a wedge on top of the first.
+    const std::string text = "# vtk DataFile Version 3.0\nmixed\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                             "POINTS 15 double\n"
+                             "0 0 0 1 0 0 1 1 0 0 1 0 0 0 1 1 0 1 1 1 1 0 1 1\n"
+                             "2 0 0 2 1 0 2 0 1 2 1 1\n"
+                             "0 0 2 1 0 2 0 1 2\n"
+                             "CELLS 3 25\n8 0 1 2 3 4 5 6 7\n8 1 8 9 2 5 10 11 6\n6 4 5 7 12 13 14\n"
+                             "CELL_TYPES 3\n12\n12\n13\n"
+                             "POINT_DATA 15\nSCALARS s float 1\nLOOKUP_TABLE default\n"
+                             "0 1 2 3 4 5 6 7 8 9 10 11 12 13 14\n";
+    writeText(scratch("mixed.vtk"), text);
+    const TetraMesh mesh = readTetraMesh(scratch("mixed.vtk"));
+    CHECK(mesh.cellCount() == 12u + 12u + 8u);
+    CHECK(mesh.points.size() == 15u + 3u);
+    CHECK(mesh.totalVolume() == doctest::Approx(2.5).epsilon(1e-12));
+    CHECK(mesh.scalars[15] == doctest::Approx(3.5));  // mean of the first hexahedron's scalars
+    // Conforming: every triangle of the shared face x = 1 appears in a tetrahedron of each side.
+    std::map<std::set<uint32_t>, int> sharedFaceUses;
+    for (const auto &cell : mesh.cells)
+        for (int skip = 0; skip < 4; ++skip) {
+            std::set<uint32_t> face;
+            bool onPlane = true;
+            for (int v = 0; v < 4; ++v)
+                if (v != skip) {
+                    face.insert(cell[size_t(v)]);
+                    onPlane = onPlane && mesh.points[cell[size_t(v)]].x == 1.0 && mesh.points[cell[size_t(v)]].z <= 1.0;
+                }
+            if (onPlane) ++sharedFaceUses[face];
+        }
+    CHECK(sharedFaceUses.size() == 2u);
+    for (const auto &[face, uses] : sharedFaceUses) CHECK(uses == 2);
+}
+
+TEST_CASE("bad mesh files give one-line errors naming the file" * doctest::timeout(5)) {
+    const TetraMesh mesh = makeBoxMesh({2, 2, 2}, {0, 0, 0}, {1, 1, 1}, xField);
+    writeTetraMesh(mesh, scratch("whole.vtu"));
+    std::string bytes;
+    {
+        std::ifstream in(scratch("whole.vtu"), std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), {});
+    }
+    writeText(scratch("truncated.vtu"), bytes.substr(0, bytes.size() / 2));
+    writeText(scratch("garbage.vtk"), "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n0 0\n");
+    writeText(scratch("noscalars.vtk"), "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                                        "POINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 1\nCELLS 1 5\n4 0 1 2 3\nCELL_TYPES 1\n10\n");
+    writeText(scratch("triangle.vtk"), "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                                       "POINTS 3 float\n0 0 0 1 0 0 0 1 0\nCELLS 1 4\n3 0 1 2\nCELL_TYPES 1\n5\n"
+                                       "POINT_DATA 3\nSCALARS s float 1\nLOOKUP_TABLE default\n0 1 2\n");
+    writeText(scratch("flat.vtk"), "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                                   "POINTS 4 float\n0 0 0 1 0 0 0 1 0 1 1 0\nCELLS 1 5\n4 0 1 2 3\nCELL_TYPES 1\n10\n"
+                                   "POINT_DATA 4\nSCALARS s float 1\nLOOKUP_TABLE default\n0 1 2 3\n");
+    writeText(scratch("mesh.obj"), "v 0 0 0\n");
+    for (const char *name : {"truncated.vtu", "garbage.vtk", "noscalars.vtk", "triangle.vtk", "flat.vtk", "mesh.obj",
+                             "missing.vtu"}) {
+        CAPTURE(name);
+        try {
+            readTetraMesh(scratch(name));
+            FAIL("no error");
+        } catch (const InputError &error) {
+            const std::string message = error.what();
+            CHECK(message.find(name) != std::string::npos);
+            CHECK(message.find('\n') == std::string::npos);
+        }
+    }
+    TetraMesh broken = mesh;
+    broken.scalars[3] = std::nanf("");
+    CHECK_THROWS_AS(broken.validate(), InputError);
+    broken = mesh;
+    broken.cells[0][2] = 9999;
+    CHECK_THROWS_AS(broken.validate(), InputError);
+}
