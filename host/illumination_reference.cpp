@@ -21,46 +21,6 @@ namespace {
 using namespace raycast_detail;
 using namespace illumination_detail;
 
-double sampleVolume(const Volume &volume, glm::dvec3 v) {
-    const glm::dvec3 upper(volume.dims[0] - 1, volume.dims[1] - 1, volume.dims[2] - 1);
-    v = glm::clamp(v, glm::dvec3(0.0), upper);
-    const glm::dvec3 base = glm::floor(v);
-    const glm::dvec3 f = v - base;
-    const int x0 = int(base.x), y0 = int(base.y), z0 = int(base.z);
-    const int x1 = std::min(x0 + 1, volume.dims[0] - 1), y1 = std::min(y0 + 1, volume.dims[1] - 1),
-              z1 = std::min(z0 + 1, volume.dims[2] - 1);
-    auto at = [&](int x, int y, int z) { return double(volume.at(x, y, z)); };
-    const double c00 = at(x0, y0, z0) + (at(x1, y0, z0) - at(x0, y0, z0)) * f.x;
-    const double c10 = at(x0, y1, z0) + (at(x1, y1, z0) - at(x0, y1, z0)) * f.x;
-    const double c01 = at(x0, y0, z1) + (at(x1, y0, z1) - at(x0, y0, z1)) * f.x;
-    const double c11 = at(x0, y1, z1) + (at(x1, y1, z1) - at(x0, y1, z1)) * f.x;
-    const double c0 = c00 + (c10 - c00) * f.y, c1 = c01 + (c11 - c01) * f.y;
-    return c0 + (c1 - c0) * f.z;
-}
-
-glm::dvec4 lookupTable(const std::vector<glm::vec4> &table, double lo, double scale, double s) {
-    const double u = std::clamp((s - lo) * scale, 0.0, double(table.size() - 1));
-    const double base = std::floor(u);
-    const size_t i0 = size_t(base);
-    const size_t i1 = std::min(i0 + 1, table.size() - 1);
-    const glm::dvec4 a(table[i0]), b(table[i1]);
-    return a + (b - a) * (u - base);
-}
-
-glm::dvec3 safeNormalize(glm::dvec3 v) {
-    const double lengthSquared = glm::dot(v, v);
-    if (!(lengthSquared > 0.0) || std::isinf(lengthSquared)) return glm::dvec3(0.0);
-    return v / std::sqrt(lengthSquared);
-}
-
-glm::dvec3 blinnPhong(const Shading &shading, glm::dvec3 normal, glm::dvec3 toLight, glm::dvec3 toViewer,
-                      glm::dvec3 color, glm::dvec3 radiance) {
-    const glm::dvec3 halfway = safeNormalize(toLight + toViewer);
-    const double diffuse = shading.diffuse * std::max(glm::dot(normal, toLight), 0.0);
-    const double specular = shading.specular * std::pow(std::max(glm::dot(normal, halfway), 0.0), shading.shininess);
-    return diffuse * color * radiance + specular * radiance;
-}
-
 /// tf_correct_opacity with its explicit ends.
 double correct(double alphaPerUnit, double ratio) {
     if (!(alphaPerUnit > 0.0)) return 0.0;
@@ -74,17 +34,8 @@ glm::dvec3 shade(const Volume &volume, const RaycastSettings &settings,
                  glm::dvec3 color, glm::dvec3 toViewer, glm::dvec3 arriving) {
     const glm::dvec3 unshaded = color * arriving / double(passes);
     if (!settings.shading.enabled) return unshaded;
-    glm::dvec3 gradient;
-    for (int axis = 0; axis < 3; ++axis) {
-        glm::dvec3 offset(0.0);
-        offset[axis] = 1.0;
-        gradient[axis] =
-            (sampleVolume(volume, v + offset) - sampleVolume(volume, v - offset)) / (2.0 * volume.spacing[axis]);
-    }
-    const double lengthSquared = glm::dot(gradient, gradient);
-    if (!(lengthSquared > 0.0) || std::isinf(lengthSquared)) return unshaded;
-    glm::dvec3 normal = -gradient / std::sqrt(lengthSquared);
-    if (glm::dot(normal, toViewer) < 0.0) normal = -normal;
+    glm::dvec3 normal;
+    if (!surfaceNormal(volume, v, toViewer, normal)) return unshaded;
     const Shading &shading = settings.shading;
     glm::dvec3 lit = pass == 0 ? shading.ambient * color : glm::dvec3(0.0);
     if (lights.empty())

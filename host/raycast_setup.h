@@ -32,4 +32,17 @@ glm::dvec4 premultiplied(glm::dvec4 straight);
 /// Rejects settings the kernels cannot honour, naming the setting.
 void validate(const RaycastSettings &settings);
 
+/// The kernels' arithmetic in double precision, for the CPU references of the ray caster and of
+/// global illumination: tf_sample_buffer (clamp to [0, dims - 1], trilinear, NaN propagates),
+/// tf_lookup_table (linear between the same float entries) and tf_safe_normalize.
+double sampleVolume(const Volume &volume, glm::dvec3 voxel);
+glm::dvec4 lookupTable(const std::vector<glm::vec4> &table, double lo, double scale, double s);
+glm::dvec3 safeNormalize(glm::dvec3 v);
+/// One Blinn-Phong term (diffuse and specular) of a light of `radiance` arriving from `toLight`.
+glm::dvec3 blinnPhong(const Shading &shading, glm::dvec3 normal, glm::dvec3 toLight, glm::dvec3 toViewer,
+                      glm::dvec3 color, glm::dvec3 radiance);
+/// rc_shade's normal: central differences one voxel either side over the world distance, against
+/// the gradient, flipped towards the viewer; false when the gradient is zero or not finite.
+bool surfaceNormal(const Volume &volume, glm::dvec3 v, glm::dvec3 toViewer, glm::dvec3 &normal);
+
 }  // namespace tierflow::raycast_detail

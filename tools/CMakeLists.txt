@@ -26,3 +26,8 @@ target_link_libraries(tierflow_bench_dispatcher PRIVATE tierflow_dispatcher)
 add_executable(tierflow_bench_illumination bench_illumination.cpp)
 target_link_libraries(tierflow_bench_illumination PRIVATE tierflow_lib)
 target_include_directories(tierflow_bench_illumination PRIVATE ${PROJECT_SOURCE_DIR})
+
+# PBVR benchmark: time per frame over regrouping modes and chunk sizes.
+add_executable(tierflow_bench_pbvr bench_pbvr.cpp)
+target_link_libraries(tierflow_bench_pbvr PRIVATE tierflow_lib)
+target_include_directories(tierflow_bench_pbvr PRIVATE ${PROJECT_SOURCE_DIR})
