@@ -276,3 +276,151 @@ __kernel void dykstra_project_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glo
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// parallel: the thesis' second form (section 5.3), one work-group per pixel (package.pixel), the
+// range sets of a sweep processed at once by the work-items and their updates aggregated by
+// reductions in local memory. Built with TF_DYKSTRA_PIXEL_MINOR=0 TF_DYKSTRA_CARRIED=0 and
+// TF_DYKSTRA_LABELS (the local arrays are sized at build time; the host checks the device's
+// local memory first, which is where this form runs out, thesis 6.4.3).
+//
+// Projecting onto all sets at once and summing the updates is not Dykstra's algorithm unless the
+// sum is weighted: the simultaneous (product-space) Dykstra of Gaffke and Mathar (1989) and
+// Iusem and De Pierro (1991), with fixed weights w_j summing to 1,
+//   y_j = P_j(x + I_j),  I_j' = x + I_j - y_j,  x' = x + sum_j w_j (I_j - I_j'),
+// converges to the same projection onto K. Weights: 1/2 for the parabola block (the only set
+// that moves pt) and 1 / (2 m) for each of the m range sets. Weights that follow the number of
+// active sets (the thesis' wording) change the metric every sweep and lose the guarantee.
+// Each set sums its range from the local iterate as the thesis does, O(L) per set, O(L^3) per
+// sweep shared by the work-items. (A prefix-sum array written by work-item 0 and read after a
+// barrier read back as zeros on our PoCL, not diagnosed; the direct sums avoid it.) The
+// aggregate on label k is sum over k1 <= k <= k2 of e(k1, k2): a suffix sum along each row, then
+// a sum down the column k, both in local memory.
+#ifndef TF_DYKSTRA_LABELS
+#define TF_DYKSTRA_LABELS 1
+#endif
+// A power of two (the tree reduction).
+#ifndef TF_DYKSTRA_GROUP
+#define TF_DYKSTRA_GROUP 64
+#endif
+#define DK_SETS (TF_DYKSTRA_LABELS * (TF_DYKSTRA_LABELS + 1) / 2)
+
+__kernel __attribute__((reqd_work_group_size(TF_DYKSTRA_GROUP, 1, 1))) void dykstra_project_parallel(
+    TF_PROCEDURE_PARAMS, __global real *x, __global real *parabola, __global real *range, __global real *shift,
+    __global const real *data, __global const real *threshold, __global uint *sweeps, __global uint *converged,
+    const uint pixels, const uint labels, const real lambda, const real nu, const real alpha, const uint maxSweeps,
+    const uint sweepsPerPackage) {
+    TF_CONTEXT(tf);
+    (void)shift;
+    (void)pixels;
+    __local uint scratch[2];
+    __local real xs[3 * TF_DYKSTRA_LABELS];      // the pixel's iterate
+    __local real step[3 * TF_DYKSTRA_LABELS];    // parabola: I - I'
+    __local real rowSums[2 * DK_SETS];           // e(k1, k2), then its suffix sums along k2
+    __local real partial[TF_DYKSTRA_GROUP];
+    const uint lid = get_local_id(0);
+    const uint rangeSets = labels * (labels + 1) / 2;
+    const real parabolaWeight = (real)0.5, rangeWeight = (real)0.5 / (real)rangeSets;
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        const DykstraPackage package = *(__global const DykstraPackage *)tf_package(&tf, i);
+        const uint p = package.pixel;
+        const real f = data[p];
+        barrier(CLK_LOCAL_MEM_FENCE);  // the previous package's readers are done
+        for (uint j = lid; j < 3 * labels; j += TF_DYKSTRA_GROUP) xs[j] = DK_X(j / 3, j % 3);
+        barrier(CLK_LOCAL_MEM_FENCE);
+        uint done = sweeps[p];
+        const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
+        uint finished = 0;
+        while (done < budget) {
+            real change = (real)0;
+            for (uint k = lid; k < labels; k += TF_DYKSTRA_GROUP) {
+                const real t = ((real)k + (real)0.5) / (real)labels;
+                const real c = lambda * (t - f) * (t - f);
+                const real ix = DK_PARABOLA(k, 0), iy = DK_PARABOLA(k, 1), it = DK_PARABOLA(k, 2);
+                const real yx = xs[3 * k] + ix, yy = xs[3 * k + 1] + iy, yt = xs[3 * k + 2] + it;
+                real px = yx, py = yy, pt = yt;
+                dk_project_parabola(&px, &py, &pt, alpha, c);
+                const real nx = yx - px, ny = yy - py, nt = yt - pt;
+                change += (nx - ix) * (nx - ix) + (ny - iy) * (ny - iy) + (nt - it) * (nt - it);
+                DK_PARABOLA(k, 0) = nx;
+                DK_PARABOLA(k, 1) = ny;
+                DK_PARABOLA(k, 2) = nt;
+                step[3 * k] = ix - nx;
+                step[3 * k + 1] = iy - ny;
+                step[3 * k + 2] = it - nt;
+            }
+            barrier(CLK_LOCAL_MEM_FENCE);
+            // All range sets against the same iterate (simultaneous).
+            for (uint pair = lid; pair < labels * labels; pair += TF_DYKSTRA_GROUP) {
+                const uint k1 = pair / labels, k2 = pair % labels;
+                if (k2 < k1) continue;
+                const uint s = k1 * labels - (k1 == 0 ? 0 : k1 * (k1 - 1) / 2) + (k2 - k1);
+                const real n = (real)(k2 - k1 + 1);
+                const real qx = DK_RANGE(s, 0), qy = DK_RANGE(s, 1);
+                // The thesis' sum over the range (section 5.3), O(L) per set.
+                real sumX = n * qx, sumY = n * qy;
+                for (uint k = k1; k <= k2; ++k) {
+                    sumX += xs[3 * k];
+                    sumY += xs[3 * k + 1];
+                }
+                const real norm = sqrt(sumX * sumX + sumY * sumY);
+                real dx = (real)0, dy = (real)0;
+                if (norm > nu) {
+                    const real factor = ((real)1 - nu / norm) / n;
+                    dx = sumX * factor;
+                    dy = sumY * factor;
+                }
+                const real ex = qx - dx, ey = qy - dy;
+                change += n * (ex * ex + ey * ey);
+                DK_RANGE(s, 0) = dx;
+                DK_RANGE(s, 1) = dy;
+                rowSums[2 * s] = ex;
+                rowSums[2 * s + 1] = ey;
+            }
+            partial[lid] = change;
+            barrier(CLK_LOCAL_MEM_FENCE);
+            for (uint k1 = lid; k1 < labels; k1 += TF_DYKSTRA_GROUP) {
+                const uint row = k1 * labels - (k1 == 0 ? 0 : k1 * (k1 - 1) / 2);
+                for (uint k2 = labels - 1; k2 > k1; --k2) {
+                    rowSums[2 * (row + k2 - k1) - 2] += rowSums[2 * (row + k2 - k1)];
+                    rowSums[2 * (row + k2 - k1) - 1] += rowSums[2 * (row + k2 - k1) + 1];
+                }
+            }
+            for (uint width = TF_DYKSTRA_GROUP / 2; width > 0; width /= 2) {
+                if (lid < width) partial[lid] += partial[lid + width];
+                barrier(CLK_LOCAL_MEM_FENCE);
+            }
+            for (uint k = lid; k < labels; k += TF_DYKSTRA_GROUP) {
+                real aggX = (real)0, aggY = (real)0;
+                for (uint k1 = 0; k1 <= k; ++k1) {
+                    const uint s = k1 * labels - (k1 == 0 ? 0 : k1 * (k1 - 1) / 2) + (k - k1);
+                    aggX += rowSums[2 * s];
+                    aggY += rowSums[2 * s + 1];
+                }
+                xs[3 * k] += parabolaWeight * step[3 * k] + rangeWeight * aggX;
+                xs[3 * k + 1] += parabolaWeight * step[3 * k + 1] + rangeWeight * aggY;
+                xs[3 * k + 2] += parabolaWeight * step[3 * k + 2];
+            }
+            const real total = partial[0];
+            barrier(CLK_LOCAL_MEM_FENCE);
+            ++done;
+            if (total <= threshold[p]) {
+                finished = 1;
+                break;
+            }
+        }
+        for (uint j = lid; j < 3 * labels; j += TF_DYKSTRA_GROUP) DK_X(j / 3, j % 3) = xs[j];
+        if (lid == 0) {
+            sweeps[p] = done;
+            converged[p] = finished;
+        }
+        if (!finished && done < maxSweeps) {
+            uint base;
+            if (!tf_reserve_group(&tf, TF_PROC_dykstra_project, 1, &base, scratch)) {
+                tf_defer_group(&tf, i, scratch);
+                continue;
+            }
+            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, TF_PROC_dykstra_project, base) = package;
+        }
+    }
+}

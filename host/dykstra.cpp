@@ -24,14 +24,17 @@ std::string_view to_string(DykstraMethod method) {
     case DykstraMethod::Cpu: return "cpu";
     case DykstraMethod::Linear: return "linear";
     case DykstraMethod::Fast: return "fast";
+    case DykstraMethod::Parallel: return "parallel";
     }
     return "unknown";
 }
 
 DykstraMethod parseDykstraMethod(std::string_view name, std::string_view option) {
-    for (DykstraMethod method : {DykstraMethod::Cpu, DykstraMethod::Linear, DykstraMethod::Fast})
+    for (DykstraMethod method :
+         {DykstraMethod::Cpu, DykstraMethod::Linear, DykstraMethod::Fast, DykstraMethod::Parallel})
         if (name == to_string(method)) return method;
-    throw InputError(std::string(option) + ": unknown method '" + std::string(name) + "' (use cpu, linear or fast)");
+    throw InputError(std::string(option) + ": unknown method '" + std::string(name) +
+                     "' (use cpu, linear, fast or parallel)");
 }
 
 void KSet::validate() const {
@@ -292,10 +295,12 @@ struct DeviceChunk {
 struct DeviceProjector {
     /// fast: pixels per package (a warp; a multiple of 16 floats, so tiles own whole cache lines).
     static constexpr size_t kTilePixels = 32;
+    static constexpr size_t kParallelGroup = kDykstraParallelGroup;
     Executor &executor;
     KSet set;
     DykstraSettings settings;
     bool carried = true;     ///< the O(L^2) sweep (fast) or the naive one (linear)
+    bool parallel = false;   ///< a work-group per pixel, the range sets at once (parallel)
     bool pixelMinor = true;  ///< constraint-major / pixel-minor layout, else per-pixel blocks
     size_t realBytes = sizeof(float);
     Graph graph;
@@ -307,16 +312,25 @@ struct DeviceProjector {
 
     DeviceProjector(Executor &executor, const KSet &set, const DykstraSettings &settings)
         : executor(executor), set(set), settings(settings), carried(settings.method == DykstraMethod::Fast),
+          parallel(settings.method == DykstraMethod::Parallel),
           pixelMinor(carried && (settings.layout == DykstraLayout::PixelMinor ||
                                  (settings.layout == DykstraLayout::Auto &&
                                   executor.device(0).caps().type == DeviceType::Gpu))),
           realBytes(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
         const std::string options = std::string("-DTF_DYKSTRA_PIXEL_MINOR=") + (pixelMinor ? "1" : "0") +
                                     " -DTF_DYKSTRA_CARRIED=" + (carried ? "1" : "0") +
-                                    " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0");
+                                    " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0") +
+                                    (parallel ? " -DTF_DYKSTRA_LABELS=" + std::to_string(set.labels) +
+                                                    " -DTF_DYKSTRA_GROUP=" + std::to_string(kParallelGroup)
+                                              : std::string());
         Procedure procedure("dykstra_project", std::string(cl_source::dykstra_project),
-                            carried ? "dykstra_project_tiles" : "dykstra_project", sizeof(DykstraPackage));
-        if (carried)
+                            parallel  ? "dykstra_project_parallel"
+                            : carried ? "dykstra_project_tiles"
+                                      : "dykstra_project",
+                            sizeof(DykstraPackage));
+        if (parallel)
+            procedure.workGroupPerPackage(kParallelGroup);
+        else if (carried)
             procedure.workGroupPerPackage(kTilePixels);
         else
             procedure.workItemPerPackage();
@@ -393,7 +407,7 @@ struct DeviceProjector {
             store(threshold, pixel, pixelThreshold(xp, L, settings.tolerance));
         }
         // linear: a package per pixel; fast: a package per tile of kTilePixels pixels.
-        const size_t step = carried ? kTilePixels : 1;
+        const size_t step = carried && !parallel ? kTilePixels : 1;
         std::vector<DykstraPackage> packages((P + step - 1) / step);
         for (size_t i = 0; i < packages.size(); ++i) packages[i].pixel = cl_uint(i * step);
         Event event(graph, "project-k");
@@ -418,14 +432,19 @@ struct DeviceProjector {
         device->read(chunk.converged, converged.data(), P * sizeof(cl_uint));
         chunk = DeviceChunk{};
         PixelState state = zeroState(L);
+        // parallel: simultaneous Dykstra keeps x = x0 - sum_j w_j I_j, so the weighted increments
+        // are the ones the certificate (x = x0 - sum of increments) takes.
+        const double parabolaWeight = parallel ? 0.5 : 1.0;
+        const double rangeWeight = parallel ? 0.5 / double(set.rangeSets()) : 1.0;
         for (size_t pixel = 0; pixel < P; ++pixel) {
             for (size_t k = 0; k < L; ++k)
                 for (size_t c = 0; c < 3; ++c) {
                     state.x[3 * k + c] = load(xOut, xIndex(pixel, k, c, P));
-                    state.parabola[3 * k + c] = load(parabolaOut, xIndex(pixel, k, c, P));
+                    state.parabola[3 * k + c] = parabolaWeight * load(parabolaOut, xIndex(pixel, k, c, P));
                 }
             for (size_t s = 0; s < set.rangeSets(); ++s)
-                for (size_t c = 0; c < 2; ++c) state.range[2 * s + c] = load(rangeOut, rangeIndexOf(pixel, s, c, P));
+                for (size_t c = 0; c < 2; ++c)
+                    state.range[2 * s + c] = rangeWeight * load(rangeOut, rangeIndexOf(pixel, s, c, P));
             const size_t global = first + pixel;
             certificates[global] = certificate(state, allData[global], set);
             std::copy(state.x.begin(), state.x.end(), &values[global * 3 * L]);
@@ -464,6 +483,17 @@ ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<dou
     for (size_t d = 0; d < executor.deviceCount(); ++d)
         if (settings.deviceDouble && !executor.device(d).caps().fp64)
             throw InputError("--precision: device '" + executor.device(d).caps().name + "' has no cl_khr_fp64");
+    if (settings.method == DykstraMethod::Parallel) {
+        const size_t needed = parallelLocalBytes(set, settings);
+        for (size_t d = 0; d < executor.deviceCount(); ++d) {
+            const DeviceCapabilities &caps = executor.device(d).caps();
+            if (needed > caps.localMemBytes)
+                throw InputError("labels: --method parallel at L = " + std::to_string(set.labels) + " needs " +
+                                 std::to_string(needed) + " bytes of local memory per work-group, more than the " +
+                                 std::to_string(caps.localMemBytes) + " of device '" + caps.name +
+                                 "' (use --method fast)");
+        }
+    }
     DeviceProjector projector(executor, set, settings);
 
     // Chunks that fit every device: the largest buffer (range increments) under the allocation
@@ -501,6 +531,14 @@ size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings) {
     const size_t real = settings.deviceDouble ? sizeof(double) : sizeof(float);
     const size_t shifts = settings.method == DykstraMethod::Fast ? 2 * set.labels : 0;
     return real * (6 * set.labels + 2 * set.rangeSets() + shifts + 2) + 2 * sizeof(cl_uint);
+}
+
+size_t parallelLocalBytes(const KSet &set, const DykstraSettings &settings) {
+    if (settings.method != DykstraMethod::Parallel) return 0;
+    const size_t real = settings.deviceDouble ? sizeof(double) : sizeof(float);
+    // The kernel's arrays: iterate and parabola step 3L each, the range sets' updates 2 each
+    // (the L^2 term that caps L), the reduction's partial sums; the dispatcher's scratch 2 uints.
+    return real * (6 * set.labels + 2 * set.rangeSets() + kDykstraParallelGroup) + 2 * sizeof(cl_uint);
 }
 
 ProjectionStatistics projectOntoK(std::vector<double> &x, const std::vector<double> &data, const KSet &set,

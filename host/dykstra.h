@@ -18,7 +18,11 @@
 // Methods: cpu (double, O(L^2) sweep, host threads); linear (device, one work-item per pixel,
 // the sets one after another, per-pixel layout, O(L^3) naive sweep: the thesis' Algorithm 9);
 // fast (device, O(L^2) carried sweep, layout per DykstraLayout, a package per tile of 32 pixels
-// that runs a bounded number of sweeps and re-emits itself while a pixel is unconverged). Device
+// that runs a bounded number of sweeps and re-emits itself while a pixel is unconverged);
+// parallel (device, the thesis' section 5.3: a work-group per pixel, all range sets of a sweep at
+// once, their updates aggregated by reductions in local memory; simultaneous Dykstra with fixed
+// weights, 1/2 parabola and 1/(2m) per range set, which converges to the same projection but
+// needs many more sweeps; local memory grows as L^2 and caps L, see parallelLocalBytes). Device
 // methods run in float32, or in float64 on request where the device reports cl_khr_fp64.
 // Device memory per pixel: 4 (8L + L(L+1) + 4) bytes in float32; larger inputs run in chunks.
 
@@ -36,9 +40,9 @@ namespace tierflow {
 
 class Executor;
 
-enum class DykstraMethod { Cpu, Linear, Fast };
+enum class DykstraMethod { Cpu, Linear, Fast, Parallel };
 std::string_view to_string(DykstraMethod method);
-/// "cpu", "linear", "fast"; throws InputError naming `option` otherwise.
+/// "cpu", "linear", "fast", "parallel"; throws InputError naming `option` otherwise.
 DykstraMethod parseDykstraMethod(std::string_view name, std::string_view option = "--method");
 
 struct KSet {
@@ -93,6 +97,14 @@ struct ProjectionStatistics {
 /// carried sweep's 2L row shifts (fast only), data, threshold, sweep count and flag; 4 or 8 bytes
 /// per number (deviceDouble). 0 for cpu.
 size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings);
+
+/// parallel: work-items per work-group (a power of two, the reduction's).
+inline constexpr size_t kDykstraParallelGroup = 64;
+
+/// Local memory one work-group of the parallel method needs (0 for the other methods):
+/// 4 or 8 bytes times (6L + L(L+1) + kDykstraParallelGroup), plus 8. The device methods
+/// refuse with an InputError naming L where it exceeds the device's local memory.
+size_t parallelLocalBytes(const KSet &set, const DykstraSettings &settings);
 
 /// Projects each of `pixels` points (x: pixels * L * 3 numbers, (px.x, px.y, pt) per label,
 /// labels fastest) onto K with the data `data` (pixels values) in place. `executor` is needed by

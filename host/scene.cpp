@@ -1,7 +1,7 @@
 // Scene files (JSON). Every key, its type, range and default; README.md ("Scene files") copies this.
 //
 //   "$comment"              any value, top level only; ignored.
-//   "volume"                required. One of:
+//   "volume"                the volume to ray-cast; exactly one of "volume" and "mesh" is required. One of:
 //                             "path/to/volume.vti"   a file read by extension (.vti .vtk .nhdr .nrrd .mhd .mha
 //                                                    .nii .nii.gz .den); a .raw file needs the object form
 //                             {"file": "path", "raw": {...}}   "raw" (optional) describes a headerless file:
@@ -45,6 +45,27 @@
 //                           sample as coloured light, [0, 1]; default 0 (pure shadowing).
 //   "packages"              work package shape: "tiles" (default) | "rays".
 //   "tile_size"             tile edge in pixels, integer in [1, 32]; default 8.
+//   "mesh"                  instead of "volume": a tetrahedral mesh rendered by PBVR (host/pbvr.h). One of:
+//                             "path/to/mesh.vtu"   a .vtu or legacy .vtk unstructured grid, active point scalars
+//                             {"file": "path", "scalar": "name"}   "scalar" (optional) picks the point array
+//                             {"procedural": "box" | "graded", "cells": n, "volume_ratio": r}
+//                                 n^3 cubes on [-1, 1]^3, 6 tetrahedra each, n an integer in [1, 128], default
+//                                 16; "graded" grows the spacing geometrically from (-1, -1, -1) so the largest
+//                                 cell is r times the smallest, r in [1, 1e9], default 1000 (graded only). The
+//                                 scalar is 1 - |p - (-1, -1, -1)| / (2 sqrt 3), in [0, 1].
+//   "pbvr"                  mesh scenes only (an error with "volume"); the PbvrSettings:
+//                             "p_max":           particles per repetition by volume, [0, 1e12], default 1e5
+//                             "subpixel_level":  l, integer in [1, 16], default 4
+//                             "repetitions":     R, integer in [1, 100000], default 1
+//                             "generation":      "rejection" (default) | "transformed"
+//                             "regrouping":      "off" | "chunks" (default) | "flat"
+//                             "chunk_size":      K, integer in [1, 2^31 - 1], default 256
+//                             "depth_weighting": bool, equation 4.15, default false
+//                             "seed":            integer in [0, 2^53], default 1
+//                             "density":         "budget" (default) | "calibrated" (p_max ignored)
+//                           Classification is fixed (post: interpolate, then classify), so there is no
+//                           key for it. A mesh scene uses camera, image, background and transfer_function
+//                           and ignores the ray-casting keys (step, shading, lights, illumination, ...).
 //
 // Any other key, at any level, is an error naming its dotted path ("camera.eyes"); so are wrong
 // types and out-of-range numbers. Relative paths resolve against the scene file's folder.
@@ -53,8 +74,10 @@
 // ("camera.eye=[0,0,4]", "step=0.25", "packages=rays", "shading.specular=0", "lights.0.intensity=2").
 // The value is parsed as JSON and, failing that, taken as a string. Overrides edit the JSON before
 // validation, so they are checked like the file. Conveniences: a key inside "shading" turns
-// `true`/`false` into {"enabled": ...}; a key inside "volume" turns a path string into {"file": ...};
-// "volume.procedural" drops "file" and "raw", "volume.file" drops "procedural" and "size";
+// `true`/`false` into {"enabled": ...}; a key inside "volume" or "mesh" turns a path string into
+// {"file": ...}; "volume.procedural" drops "file" and "raw", "volume.file" drops "procedural" and
+// "size", "mesh.procedural" drops "file" and "scalar", "mesh.file" drops "procedural", "cells" and
+// "volume_ratio";
 // "lights.N" with N equal to the number of lights appends one. Relative paths given by an
 // override resolve against the current directory, where the command was typed.
 
@@ -101,6 +124,9 @@ const std::set<std::string> &knownKeys() {
         "shading", "shading.enabled", "shading.ambient", "shading.diffuse", "shading.specular", "shading.shininess",
         "lights", "lights.#", "lights.#.direction", "lights.#.color", "lights.#.intensity",
         "illumination", "packages", "tile_size", "method", "pixels_per_package", "scattering",
+        "mesh", "mesh.file", "mesh.scalar", "mesh.procedural", "mesh.cells", "mesh.volume_ratio",
+        "pbvr", "pbvr.p_max", "pbvr.subpixel_level", "pbvr.repetitions", "pbvr.generation", "pbvr.regrouping",
+        "pbvr.chunk_size", "pbvr.depth_weighting", "pbvr.seed", "pbvr.density",
     };
     return keys;
 }
@@ -155,13 +181,25 @@ class SceneReader {
         checkKeys(document, "",
                   {"$comment", "volume", "transfer_function", "opacity_unit_distance", "camera", "image", "background",
                    "step", "early_termination", "shading", "lights", "illumination", "packages", "tile_size",
-                   "method", "pixels_per_package", "scattering"});
+                   "method", "pixels_per_package", "scattering", "mesh", "pbvr"});
 
         Scene scene;
         scene.file = file_;
-        if (!document.contains("volume"))
-            fail("missing required key 'volume'");
-        scene.volume = readVolumeSource(document["volume"]);
+        const bool hasVolume = document.contains("volume");
+        const bool hasMesh = document.contains("mesh");
+        if (hasVolume == hasMesh)
+            fail(std::string(hasVolume ? "both 'volume' and 'mesh' are given" : "missing required key 'volume'") +
+                 "; a scene needs exactly one of 'volume' (ray casting) and 'mesh' (PBVR)" +
+                 overrideNoteWithin(hasVolume && overrideWithin("mesh") ? "mesh" : "volume"));
+        if (hasVolume)
+            scene.volume = readVolumeSource(document["volume"]);
+        else
+            scene.mesh = readMeshSource(document["mesh"]);
+        if (document.contains("pbvr")) {
+            if (!hasMesh)
+                fail("'pbvr' applies to scenes with a 'mesh' only" + overrideNote("pbvr"));
+            readPbvr(document["pbvr"], scene.pbvr);
+        }
         if (!document.contains("transfer_function"))
             fail("missing required key 'transfer_function'");
         scene.transferFunctionFile = readPath(document["transfer_function"], "transfer_function");
@@ -231,6 +269,10 @@ class SceneReader {
         } catch (const InputError &error) {
             fail(error.what() + overrideNote("camera"));
         }
+        scene.pbvr.camera = scene.camera;
+        scene.pbvr.width = scene.width;
+        scene.pbvr.height = scene.height;
+        scene.pbvr.background = scene.background;
         return scene;
     }
 
@@ -253,6 +295,21 @@ class SceneReader {
     }
     std::string overrideNote(const std::string &key) const {
         const std::string *text = overrideOf(key);
+        return text ? " (set by override '" + *text + "')" : std::string();
+    }
+
+    /// The override that set `key`, an object above it or a key inside it: the source of a conflict
+    /// between whole objects, such as "mesh.procedural=box" on a volume scene.
+    const std::string *overrideWithin(const std::string &key) const {
+        if (const std::string *above = overrideOf(key))
+            return above;
+        const auto inside = overriddenBy_.lower_bound(key + ".");
+        if (inside != overriddenBy_.end() && inside->first.starts_with(key + "."))
+            return &inside->second;
+        return nullptr;
+    }
+    std::string overrideNoteWithin(const std::string &key) const {
+        const std::string *text = overrideWithin(key);
         return text ? " (set by override '" + *text + "')" : std::string();
     }
 
@@ -375,6 +432,113 @@ class SceneReader {
         if (value.contains("size"))
             source.proceduralSize = readInteger(value["size"], "volume.size", 2, 1024);
         return source;
+    }
+
+    MeshSource readMeshSource(const json &value) const {
+        MeshSource source;
+        if (value.is_string()) {
+            source.file = readPath(value, "mesh");
+            checkMeshExtension(source.file, "mesh");
+            return source;
+        }
+        if (!value.is_object())
+            failValue("mesh", "a path or an object", value);
+        checkKeys(value, "mesh", {"file", "scalar", "procedural", "cells", "volume_ratio"});
+        const bool hasFile = value.contains("file");
+        const bool hasProcedural = value.contains("procedural");
+        if (hasFile == hasProcedural)
+            fail("'mesh' needs exactly one of 'mesh.file' and 'mesh.procedural'" + overrideNote("mesh"));
+        if (hasFile) {
+            for (const char *key : {"cells", "volume_ratio"})
+                if (value.contains(key))
+                    fail("'mesh." + std::string(key) + "' applies to procedural meshes only" +
+                         overrideNote("mesh." + std::string(key)));
+            source.file = readPath(value["file"], "mesh.file");
+            checkMeshExtension(source.file, "mesh.file");
+            if (value.contains("scalar")) {
+                source.scalar = readString(value["scalar"], "mesh.scalar");
+                if (source.scalar.empty())
+                    failValue("mesh.scalar", "a non-empty array name", value["scalar"]);
+            }
+            return source;
+        }
+        if (value.contains("scalar"))
+            fail("'mesh.scalar' applies to 'mesh.file' only" + overrideNote("mesh.scalar"));
+        source.procedural = readString(value["procedural"], "mesh.procedural");
+        if (source.procedural != "box" && source.procedural != "graded")
+            failValue("mesh.procedural", "\"box\" or \"graded\"", value["procedural"]);
+        // 128^3 cubes are 12.6 million tetrahedra, about 1 GB of mesh and device buffers.
+        if (value.contains("cells"))
+            source.proceduralCells = readInteger(value["cells"], "mesh.cells", 1, 128);
+        if (value.contains("volume_ratio")) {
+            if (source.procedural != "graded")
+                fail("'mesh.volume_ratio' applies to \"graded\" meshes only" + overrideNote("mesh.volume_ratio"));
+            source.volumeRatio = readNumber(value["volume_ratio"], "mesh.volume_ratio", {1.0, 1e9});
+        }
+        return source;
+    }
+
+    void checkMeshExtension(const std::filesystem::path &file, const std::string &key) const {
+        const std::string extension = file.extension().string();
+        if (extension != ".vtu" && extension != ".vtk")
+            fail("'" + key + "' must be a .vtu or legacy .vtk unstructured grid, got \"" + file.filename().string() +
+                 "\"" + overrideNote(key));
+    }
+
+    void readPbvr(const json &value, PbvrSettings &settings) const {
+        requireObject(value, "pbvr");
+        checkKeys(value, "pbvr", {"p_max", "subpixel_level", "repetitions", "generation", "regrouping", "chunk_size",
+                                  "depth_weighting", "seed", "density"});
+        // 1e12 particles per repetition: hours on a GPU, and still far from the 2^53 a double counts exactly.
+        if (value.contains("p_max"))
+            settings.particleBudget = readNumber(value["p_max"], "pbvr.p_max", {0.0, 1e12});
+        // l = 16 is 256 subpixels of 8 bytes per pixel: 2 KiB, so 512 MiB at 512 x 512.
+        if (value.contains("subpixel_level"))
+            settings.subpixelLevel = readInteger(value["subpixel_level"], "pbvr.subpixel_level", 1, 16);
+        if (value.contains("repetitions"))
+            settings.repetitions = readInteger(value["repetitions"], "pbvr.repetitions", 1, 100000);
+        if (value.contains("generation")) {
+            const std::string generation = readString(value["generation"], "pbvr.generation");
+            if (generation == "rejection")
+                settings.generation = PbvrGeneration::Rejection;
+            else if (generation == "transformed")
+                settings.generation = PbvrGeneration::Transformed;
+            else
+                failValue("pbvr.generation", "\"rejection\" or \"transformed\"", value["generation"]);
+        }
+        if (value.contains("regrouping")) {
+            const std::string regrouping = readString(value["regrouping"], "pbvr.regrouping");
+            if (regrouping == "off")
+                settings.regrouping = PbvrRegrouping::Off;
+            else if (regrouping == "chunks")
+                settings.regrouping = PbvrRegrouping::Chunks;
+            else if (regrouping == "flat")
+                settings.regrouping = PbvrRegrouping::Flat;
+            else
+                failValue("pbvr.regrouping", "\"off\", \"chunks\" or \"flat\"", value["regrouping"]);
+        }
+        if (value.contains("chunk_size"))
+            settings.chunkParticles =
+                uint32_t(readInteger(value["chunk_size"], "pbvr.chunk_size", 1, std::numeric_limits<int>::max()));
+        if (value.contains("depth_weighting"))
+            settings.depthWeighting = readBool(value["depth_weighting"], "pbvr.depth_weighting");
+        if (value.contains("seed")) {
+            const json &seed = value["seed"];
+            // 2^53: the largest integer a JSON number (a double) holds exactly.
+            if (!seed.is_number() || !std::isfinite(seed.get<double>()) || seed.get<double>() < 0.0 ||
+                seed.get<double>() != std::floor(seed.get<double>()) || seed.get<double>() > 9007199254740992.0)
+                failValue("pbvr.seed", "an integer in [0, 2^53]", seed);
+            settings.seed = seed.is_number_unsigned() ? seed.get<uint64_t>() : uint64_t(seed.get<double>());
+        }
+        if (value.contains("density")) {
+            const std::string density = readString(value["density"], "pbvr.density");
+            if (density == "budget")
+                settings.density = PbvrDensity::Budget;
+            else if (density == "calibrated")
+                settings.density = PbvrDensity::Calibrated;
+            else
+                failValue("pbvr.density", "\"budget\" or \"calibrated\"", value["density"]);
+        }
     }
 
     RawLayout readRawLayout(const json &value) const {
@@ -578,7 +742,7 @@ void applyOverride(json &document, const std::string &text, const std::string &o
         // Shorthand forms become their object form so that a key inside them can be set.
         if (path == "shading" && child->is_boolean())
             *child = json{{"enabled", child->get<bool>()}};
-        if (path == "volume" && child->is_string())
+        if ((path == "volume" || path == "mesh") && child->is_string())
             *child = json{{"file", child->get<std::string>()}};
         if (child->is_null())
             *child = isIndex(segments[i + 1]) ? json::array() : json::object();
@@ -592,6 +756,13 @@ void applyOverride(json &document, const std::string &text, const std::string &o
     } else if (key == "volume.file" && document["volume"].is_object()) {
         document["volume"].erase("procedural");
         document["volume"].erase("size");
+    } else if (key == "mesh.procedural" && document["mesh"].is_object()) {
+        document["mesh"].erase("file");
+        document["mesh"].erase("scalar");
+    } else if (key == "mesh.file" && document["mesh"].is_object()) {
+        document["mesh"].erase("procedural");
+        document["mesh"].erase("cells");
+        document["mesh"].erase("volume_ratio");
     }
     overriddenBy[key] = text;
 }
@@ -643,6 +814,27 @@ Volume loadSceneVolume(const Scene &scene) {
     if (source.procedural == "constant")
         return constantVolume(dims, spacing, origin, 0.5f);
     throw InputError(scene.file.string() + ": 'volume.procedural' \"" + source.procedural + "\" is unknown");
+}
+
+TetraMesh loadSceneMesh(const Scene &scene) {
+    if (!scene.mesh)
+        throw InputError(scene.file.string() + ": the scene has no 'mesh'");
+    const MeshSource &source = *scene.mesh;
+    if (source.procedural.empty())
+        return readTetraMesh(source.file, source.scalar);
+
+    // The procedural volumes' frame, [-1, 1]^3, so their cameras fit. The scalar, in [0, 1], falls
+    // linearly with the distance from the corner (-1, -1, -1), where the graded mesh has its
+    // finest cells: a heat source there, like the needle tip of an ablation grid.
+    const glm::ivec3 cells(source.proceduralCells);
+    const glm::dvec3 lo(-1.0), hi(1.0);
+    const double diagonal = glm::length(hi - lo);
+    const auto heat = [lo, diagonal](glm::dvec3 p) { return std::max(0.0, 1.0 - glm::length(p - lo) / diagonal); };
+    if (source.procedural == "box")
+        return makeBoxMesh(cells, lo, hi, heat);
+    if (source.procedural == "graded")
+        return makeGradedMesh(cells, lo, hi, source.volumeRatio, heat);
+    throw InputError(scene.file.string() + ": 'mesh.procedural' \"" + source.procedural + "\" is unknown");
 }
 
 TransferFunction loadSceneTransferFunction(const Scene &scene) {

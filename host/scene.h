@@ -12,6 +12,8 @@
 #include <vector>
 
 #include "host/camera.h"
+#include "host/pbvr.h"
+#include "host/tetra_mesh.h"
 #include "host/transfer_function.h"
 #include "host/volume.h"
 
@@ -39,6 +41,15 @@ struct VolumeSource {
     int proceduralSize = 64;                 ///< "size" for procedural volumes (n^3)
 };
 
+/// Where a tetrahedral mesh (for PBVR) comes from: a .vtu / legacy .vtk file or a generator.
+struct MeshSource {
+    std::filesystem::path file;              ///< empty for procedural
+    std::string scalar;                      ///< "scalar": point array to use; empty takes the active scalars
+    std::string procedural;                  ///< "box" | "graded"
+    int proceduralCells = 16;                ///< "cells": cubes per axis (6 tetrahedra each)
+    double volumeRatio = 1000.0;             ///< "volume_ratio": graded, largest to smallest cell volume
+};
+
 enum class PackageLayout { Tiles, Rays };
 std::string to_string(PackageLayout layout);
 
@@ -49,7 +60,11 @@ std::string to_string(IlluminationMethod method);
 
 struct Scene {
     std::filesystem::path file;  ///< the scene file itself, for messages
-    VolumeSource volume;
+    VolumeSource volume;                         ///< unused when `mesh` is set
+    std::optional<MeshSource> mesh;              ///< "mesh": render by PBVR instead of ray casting
+    /// "pbvr": the particle settings; camera, image size and background are filled in from the
+    /// scene's, so this is complete for PbvrRenderer::render.
+    PbvrSettings pbvr;
     std::filesystem::path transferFunctionFile;  ///< "transfer_function"
     std::optional<double> opacityUnitDistance;   ///< "opacity_unit_distance" overrides the TF's (world units)
     Camera camera;
@@ -75,6 +90,8 @@ Scene parseScene(const std::string &json, const std::filesystem::path &origin,
 
 /// Loads the scene's volume and transfer function.
 Volume loadSceneVolume(const Scene &scene);
+/// Loads or generates the scene's mesh; InputError if the scene has none.
+TetraMesh loadSceneMesh(const Scene &scene);
 TransferFunction loadSceneTransferFunction(const Scene &scene);
 
 }  // namespace tierflow

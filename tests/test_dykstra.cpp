@@ -14,6 +14,10 @@
 //                                                                  <= 5.1e-5 measured on PoCL)
 //   device methods in float64 (where cl_khr_fp64) vs cpu, same    1e-11 fast, 1e-9 linear (the
 //     tolerance 1e-10                                             naive sweep rounds differently)
+//   parallel (float32, tolerance 1e-6) vs reference, L = 1, 2, 8   2e-5 (simultaneous Dykstra takes
+//                                                                  small steps, so a small change per
+//                                                                  sweep leaves more error; <= 3.3e-6
+//                                                                  measured on PoCL)
 //   reference certificates: gap and violation                     1e-7 (scaled as above)
 // Seeds are fixed; every case keeps under a few seconds on two cores after PoCL's kernel build.
 
@@ -23,6 +27,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -230,7 +235,8 @@ TEST_CASE("dykstra: a point inside K is returned unchanged by every method" * do
         problem.x[i + 2] = 2.0 + std::abs(uniform(rng));
     }
     for (double &v : problem.x) v = double(float(v));  // exact in float32 too
-    for (DykstraMethod method : {DykstraMethod::Cpu, DykstraMethod::Linear, DykstraMethod::Fast}) {
+    for (DykstraMethod method :
+         {DykstraMethod::Cpu, DykstraMethod::Linear, DykstraMethod::Fast, DykstraMethod::Parallel}) {
         ProjectionStatistics stats;
         std::vector<double> x = project(problem, method, 1e-6, &stats);
         CHECK_MESSAGE(x == problem.x, to_string(method));
@@ -413,7 +419,8 @@ TEST_CASE("dykstra: bad inputs are InputErrors" * doctest::timeout(5)) {
     CHECK_THROWS_AS(projectOntoK(x, problem.data, bad, settings), InputError);
     x[4] = std::nan("");
     CHECK_THROWS_AS(projectOntoK(x, problem.data, problem.set, settings), InputError);
-    CHECK_THROWS_AS(parseDykstraMethod("parallel"), InputError);
+    CHECK_THROWS_AS(parseDykstraMethod("parallell"), InputError);
+    CHECK(parseDykstraMethod("parallel") == DykstraMethod::Parallel);
 }
 
 namespace {
@@ -621,4 +628,45 @@ TEST_CASE("dykstra: the parallel (product-space) form needs far more sweeps (mea
                        << ")");
         CHECK(parallelSweeps > sequentialSweeps);
     }
+}
+
+TEST_CASE("dykstra: the parallel method (thesis 5.3) agrees with the cpu reference" * doctest::timeout(120)) {
+    for (size_t labels : {size_t(1), size_t(2), size_t(8)}) {
+        Problem problem = randomProblem(12, labels, 300 + unsigned(labels));
+        const std::vector<double> ref = reference(problem);
+        ProjectionStatistics stats;
+        const std::vector<double> x = project(problem, DykstraMethod::Parallel, 1e-6, &stats, 64, 100000);
+        const double error = scaledDifference(x, ref, problem.x, labels);
+        MESSAGE("L = " << labels << " parallel: error " << error << ", violation " << stats.maxViolation
+                       << ", max sweeps " << *std::max_element(stats.sweeps.begin(), stats.sweeps.end()));
+        CHECK(std::all_of(stats.converged.begin(), stats.converged.end(), [](uint8_t c) { return c != 0; }));
+        CHECK(error < 2e-5);
+    }
+}
+
+TEST_CASE("dykstra: the parallel method refuses an L whose work-group exceeds local memory" * doctest::timeout(10)) {
+    const DeviceCapabilities &caps = testExecutor().device(0).caps();
+    DykstraSettings settings;
+    settings.method = DykstraMethod::Parallel;
+    KSet set;
+    // The smallest L that does not fit (local memory grows as L^2).
+    set.labels = 1;
+    while (parallelLocalBytes(set, settings) <= caps.localMemBytes) set.labels *= 2;
+    if (set.labels > 16384) {
+        MESSAGE("skipped: " << caps.name << " has " << caps.localMemBytes << " bytes of local memory, room past L = 16384");
+        return;
+    }
+    std::vector<double> x(3 * set.labels, 0.0), data(1, 0.5);
+    const std::string label = "L = " + std::to_string(set.labels);
+    std::string message;
+    try {
+        projectOntoK(x, data, set, settings, &testExecutor());
+    } catch (const InputError &error) {
+        message = error.what();
+    }
+    INFO(message);
+    CHECK(message.find(label) != std::string::npos);
+    CHECK(message.find("local memory") != std::string::npos);
+    set.labels = 2;
+    CHECK(parallelLocalBytes(set, settings) <= caps.localMemBytes);
 }

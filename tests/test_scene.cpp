@@ -6,6 +6,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -448,4 +449,134 @@ TEST_CASE("loadSceneVolume builds procedural volumes and names missing files" * 
     }
     const Scene missing = parseScene(withKey("volume", R"("/nonexistent/none.vti")"), sceneFile);
     CHECK_THROWS_WITH_AS(loadSceneVolume(missing), doctest::Contains("none.vti"), InputError);
+}
+
+// A mesh scene: `{"mesh": ..., "transfer_function": ..., key: value}`.
+static std::string meshSceneWith(const std::string &key, const std::string &value) {
+    return R"({"mesh": {"procedural": "box"}, "transfer_function": "tf.json", ")" + key + "\": " + value + "}";
+}
+
+TEST_CASE("mesh scenes: sources, the pbvr keys and their defaults" * doctest::timeout(30)) {
+    const PbvrSettings defaults;
+    const Scene plain = parseScene(R"({"mesh": "grid.vtu", "transfer_function": "tf.json",
+                                       "image": {"width": 40, "height": 30}, "background": [0, 0, 0, 1]})",
+                                   sceneFile);
+    REQUIRE(plain.mesh.has_value());
+    CHECK(plain.mesh->file == fs::path("/scenes/demo/grid.vtu"));
+    CHECK(plain.mesh->procedural.empty());
+    CHECK(plain.pbvr.particleBudget == defaults.particleBudget);
+    CHECK(plain.pbvr.subpixelLevel == defaults.subpixelLevel);
+    CHECK(plain.pbvr.regrouping == defaults.regrouping);
+    CHECK(plain.pbvr.density == PbvrDensity::Budget);
+    // Camera, image and background are the scene's.
+    CHECK(plain.pbvr.width == 40);
+    CHECK(plain.pbvr.height == 30);
+    CHECK(plain.pbvr.background.a == 1.0);
+    CHECK(plain.pbvr.camera.eye == plain.camera.eye);
+
+    const Scene file = parseScene(R"({"mesh": {"file": "/data/fire.vtk", "scalar": "T"}, "transfer_function": "tf.json"})",
+                                  sceneFile);
+    CHECK(file.mesh->file == fs::path("/data/fire.vtk"));
+    CHECK(file.mesh->scalar == "T");
+
+    const Scene full = parseScene(R"({"mesh": {"procedural": "graded", "cells": 5, "volume_ratio": 50},
+        "transfer_function": "tf.json", "camera": {"eye": [0, 0, 5]},
+        "pbvr": {"p_max": 2.5e6, "subpixel_level": 2, "repetitions": 3, "generation": "transformed",
+                 "regrouping": "flat", "chunk_size": 64, "depth_weighting": true, "seed": 9007199254740992,
+                 "density": "calibrated"}})",
+                                  sceneFile);
+    CHECK(full.mesh->procedural == "graded");
+    CHECK(full.mesh->proceduralCells == 5);
+    CHECK(full.mesh->volumeRatio == 50.0);
+    CHECK(full.pbvr.particleBudget == 2.5e6);
+    CHECK(full.pbvr.subpixelLevel == 2);
+    CHECK(full.pbvr.repetitions == 3);
+    CHECK(full.pbvr.generation == PbvrGeneration::Transformed);
+    CHECK(full.pbvr.regrouping == PbvrRegrouping::Flat);
+    CHECK(full.pbvr.chunkParticles == 64);
+    CHECK(full.pbvr.depthWeighting);
+    CHECK(full.pbvr.seed == 9007199254740992ull);
+    CHECK(full.pbvr.density == PbvrDensity::Calibrated);
+    CHECK(full.pbvr.camera.eye.z == 5.0);
+
+    for (const char *mode : {"off", "chunks", "flat"}) {
+        CAPTURE(mode);
+        const Scene scene = parseScene(meshSceneWith("pbvr", std::string(R"({"regrouping": ")") + mode + "\"}"),
+                                       sceneFile);
+        CHECK(to_string(scene.pbvr.regrouping) == mode);
+    }
+
+    // Overrides reach the pbvr keys, and a new mesh source replaces the old one.
+    const Scene overridden = parseScene(meshSceneWith("pbvr", R"({"seed": 3})"), sceneFile,
+                                        {"pbvr.seed=7", "pbvr.regrouping=off", "mesh.file=/m/a.vtu"});
+    CHECK(overridden.pbvr.seed == 7);
+    CHECK(overridden.pbvr.regrouping == PbvrRegrouping::Off);
+    CHECK(overridden.mesh->file == fs::path("/m/a.vtu"));
+    CHECK(overridden.mesh->procedural.empty());
+    const Scene regenerated = parseScene(R"({"mesh": "a.vtu", "transfer_function": "tf.json"})", sceneFile,
+                                         {"mesh.procedural=graded", "mesh.cells=3"});
+    CHECK(regenerated.mesh->procedural == "graded");
+    CHECK(regenerated.mesh->file.empty());
+}
+
+TEST_CASE("mesh scenes reject bad keys, naming the dotted key" * doctest::timeout(30)) {
+    // Exactly one of volume and mesh.
+    requireRejected(R"({"volume": "head.vti", "mesh": "grid.vtu", "transfer_function": "tf.json"})",
+                    {"'volume' and 'mesh'"});
+    requireRejected(R"({"transfer_function": "tf.json"})", {"'volume'", "'mesh'"});
+    requireRejected(withKey("pbvr", R"({"seed": 1})"), {"'pbvr'", "'mesh'"});
+    requireRejected(minimalScene, {"'volume' and 'mesh'", "mesh.procedural=box"}, {"mesh.procedural=box"});
+
+    requireRejected(meshSceneWith("pbvr", R"({"regrouping": "sideways"})"), {"pbvr.regrouping", "sideways"});
+    requireRejected(meshSceneWith("pbvr", R"({"generation": "magic"})"), {"pbvr.generation"});
+    requireRejected(meshSceneWith("pbvr", R"({"density": "dense"})"), {"pbvr.density"});
+    requireRejected(meshSceneWith("pbvr", R"({"classification": "post"})"), {"pbvr.classification"});
+    requireRejected(meshSceneWith("pbvr", R"({"p_max": -1})"), {"pbvr.p_max"});
+    requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 0})"), {"pbvr.subpixel_level"});
+    requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 2.5})"), {"pbvr.subpixel_level"});
+    requireRejected(meshSceneWith("pbvr", R"({"repetitions": 0})"), {"pbvr.repetitions"});
+    requireRejected(meshSceneWith("pbvr", R"({"chunk_size": 0})"), {"pbvr.chunk_size"});
+    requireRejected(meshSceneWith("pbvr", R"({"depth_weighting": 1})"), {"pbvr.depth_weighting"});
+    requireRejected(meshSceneWith("pbvr", R"({"seed": -1})"), {"pbvr.seed"});
+    requireRejected(meshSceneWith("pbvr", R"({"seed": 1.5})"), {"pbvr.seed"});
+    requireRejected(meshSceneWith("pbvr", R"([1])"), {"'pbvr'"});
+    requireRejected(meshSceneWith("pbvr", R"({"seed": 1})"), {"pbvr.regrouping"}, {"pbvr.regrouping=sideways"});
+
+    const std::string tf = R"(, "transfer_function": "tf.json"})";
+    requireRejected(R"({"mesh": {"procedural": "sphere"})" + tf, {"mesh.procedural"});
+    requireRejected(R"({"mesh": {"procedural": "box", "cells": 0})" + tf, {"mesh.cells"});
+    requireRejected(R"({"mesh": {"procedural": "box", "cells": 129})" + tf, {"mesh.cells"});
+    requireRejected(R"({"mesh": {"procedural": "box", "volume_ratio": 10})" + tf, {"mesh.volume_ratio"});
+    requireRejected(R"({"mesh": {"procedural": "graded", "volume_ratio": 0.5})" + tf, {"mesh.volume_ratio"});
+    requireRejected(R"({"mesh": {"procedural": "box", "scalar": "T"})" + tf, {"mesh.scalar"});
+    requireRejected(R"({"mesh": {"file": "a.vtu", "cells": 4})" + tf, {"mesh.cells"});
+    requireRejected(R"({"mesh": {"file": "a.vtu", "procedural": "box"})" + tf, {"mesh.file", "mesh.procedural"});
+    requireRejected(R"({"mesh": {"fil": "a.vtu"})" + tf, {"mesh.fil"});
+    requireRejected(R"({"mesh": "head.vti")" + tf, {"'mesh'", ".vtu"});
+    requireRejected(R"({"mesh": 3)" + tf, {"'mesh'"});
+}
+
+TEST_CASE("loadSceneMesh generates procedural meshes in [-1, 1]^3" * doctest::timeout(60)) {
+    for (const char *generator : {"box", "graded"}) {
+        CAPTURE(generator);
+        const Scene scene = parseScene(meshSceneWith("pbvr", "{}"), sceneFile,
+                                       {std::string("mesh.procedural=") + generator, "mesh.cells=3"});
+        const TetraMesh mesh = loadSceneMesh(scene);
+        CHECK(mesh.cellCount() == 6 * 27);
+        CHECK(mesh.bounds()[0].x == doctest::Approx(-1.0));
+        CHECK(mesh.bounds()[1].z == doctest::Approx(1.0));
+        const auto [lo, hi] = std::minmax_element(mesh.scalars.begin(), mesh.scalars.end());
+        CHECK(*lo == doctest::Approx(0.0));
+        CHECK(*hi == doctest::Approx(1.0));
+    }
+    CHECK_THROWS_AS(loadSceneMesh(parseScene(minimalScene, sceneFile)), InputError);
+    const Scene missing = parseScene(R"({"mesh": "/nonexistent/none.vtu", "transfer_function": "tf.json"})", sceneFile);
+    CHECK_THROWS_WITH_AS(loadSceneMesh(missing), doctest::Contains("none.vtu"), InputError);
+
+    const Scene shipped = loadScene(dataDir() / "scenes" / "pbvr-graded.json");
+    REQUIRE(shipped.mesh.has_value());
+    CHECK(shipped.mesh->procedural == "graded");
+    const TransferFunction function = loadSceneTransferFunction(shipped);
+    CHECK(function.range()[0] == 0.0);
+    CHECK(function.range()[1] == 1.0);
 }

@@ -124,7 +124,9 @@ Command addProjectKCommand(CLI::App &app) {
     sub->add_option("--alpha", options->alpha, "Smoothness weight alpha > 0 (default 1)");
     sub->add_option("-o,--output", options->output, "Projected points (.npy, the input's shape and dtype)")
         ->required();
-    sub->add_option("--method", options->method, "cpu (double, host), linear (thesis form), fast (default)");
+    sub->add_option("--method", options->method,
+                    "cpu (double, host), linear (thesis form), parallel (thesis 5.3: a work-group per pixel), "
+                    "fast (default)");
     sub->add_option("--tolerance", options->tolerance,
                     "Stop a pixel when the sweep's increment change is at most E (1 + |x0|) (default 1e-5)");
     sub->add_option("--max-sweeps", options->maxSweeps, "Sweeps per pixel at most (default 10000)");

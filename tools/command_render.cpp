@@ -13,6 +13,7 @@
 #include "host/image.h"
 #include "host/illumination.h"
 #include "host/input_error.h"
+#include "host/pbvr.h"
 #include "host/raycaster.h"
 #include "host/scene.h"
 #include "tools/cli_common.h"
@@ -45,13 +46,22 @@ int render(const RenderOptions &options) {
         throw InputError(options.scene.string() + ": scene file not found");
 
     Scene scene = loadScene(options.scene, options.sets);
-    const bool global = scene.illumination == "global";
+    const bool particles = scene.mesh.has_value();
+    const bool global = !particles && scene.illumination == "global";
     if (!options.shadowMap.empty()) {
+        if (particles) throw InputError("--shadow-map needs a \"volume\" scene; a \"mesh\" renders by PBVR");
         if (!global) throw InputError("--shadow-map needs \"illumination\": \"global\"");
         if (lowercase(options.shadowMap.extension().string()) != ".exr")
             throw InputError(options.shadowMap.string() + ": the shadow map is written as .exr");
     }
-    Volume volume = loadSceneVolume(scene);
+    // A mesh scene has no volume, and a volume scene no mesh: load only the one that renders.
+    Volume volume;
+    TetraMesh mesh;
+    if (particles) {
+        mesh = loadSceneMesh(scene);
+    } else {
+        volume = loadSceneVolume(scene);
+    }
     TransferFunction transferFunction = loadSceneTransferFunction(scene);
 
     ExecutorOptions executorOptions;
@@ -63,13 +73,17 @@ int render(const RenderOptions &options) {
     ProgressLine progress;
     // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
     // a little dispatch overhead per band.
-    if (progress.enabled()) settings.progress = [&progress](double fraction) { progress.update(fraction); };
+    if (progress.enabled() && !particles) settings.progress = [&progress](double fraction) { progress.update(fraction); };
 
     RunReport report;
     Clock::time_point start = Clock::now();
     ShadowMapImage shadowMap;
     RgbaImage image;
-    if (global) {
+    PbvrStatistics pbvrStatistics;
+    if (particles) {
+        PbvrRenderer renderer(executor, mesh, transferFunction);
+        image = renderer.render(scene.pbvr, &report, &pbvrStatistics);
+    } else if (global) {
         // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
         GlobalIlluminator illuminator(executor, volume, transferFunction);
         image = illuminator.render(settings, GlobalIlluminationSettings::fromScene(scene), &report,
@@ -108,6 +122,15 @@ int render(const RenderOptions &options) {
             {"render_seconds", renderSeconds},
             {"dispatcher", nlohmann::json::parse(report.toJson())},
         };
+        if (particles)
+            stats["pbvr"] = {
+                {"cells", mesh.cellCount()},
+                {"particles_generated", pbvrStatistics.particles},
+                {"cells_skipped_per_repetition", pbvrStatistics.cellsSkipped},
+                {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},
+                {"regrouping", std::string(to_string(scene.pbvr.regrouping))},
+                {"generation", std::string(to_string(scene.pbvr.generation))},
+            };
         createParentFolder(options.stats);
         writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
     }

@@ -149,6 +149,25 @@ check_shadow_map() {
   [[ ! -e $work/local.exr && ! -e $work/local.png ]] || fail "files were written despite the error"
 }
 
+check_pbvr_render() {
+  # A procedural mesh by PBVR: no data to fetch.
+  local pbvr_scene="$source_dir/data/scenes/pbvr-graded.json"
+  local tiny=(--set image.width=32 --set image.height=32 --set mesh.cells=6 --set pbvr.p_max=20000)
+  expect_success render "$pbvr_scene" -o "$work/pbvr.png" "${tiny[@]}" --stats "$work/stats.json"
+  has_magic "$work/pbvr.png" 89504e470d0a1a0a || fail "pbvr.png is not a PNG"
+  grep -qF "wrote $work/pbvr.png (32x32) in " "$work/stdout" || fail "no summary line on stdout"
+  grep -q '"dispatcher"' "$work/stats.json" || fail "stats lack the dispatcher report"
+  grep -q '"particles_generated"' "$work/stats.json" || fail "stats lack the PBVR counts"
+  [[ ! -s $work/stderr ]] || fail "unexpected output on stderr"
+
+  expect_failure render "$pbvr_scene" -o "$work/bad.png" "${tiny[@]}" --set pbvr.regrouping=sideways
+  expect_one_line_error_naming pbvr.regrouping
+  # A volume and a mesh: which one to render is ambiguous.
+  expect_failure render "$pbvr_scene" -o "$work/bad.png" "${tiny[@]}" --set volume.procedural=sphere
+  expect_one_line_error_naming "'volume' and 'mesh'"
+  [[ ! -e $work/bad.png ]] || fail "an image was written for a bad scene"
+}
+
 # write_npy FILE DESCR SHAPE HEXDATA: a NumPy .npy (format 1.0) with the header padded so that
 # the data starts on a 64-byte boundary, as numpy writes it.
 write_npy() {
@@ -210,7 +229,7 @@ check_project_k_bad_input() {
 }
 
 cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
-       project_k project_k_bad_input shadow_map)
+       project_k project_k_bad_input shadow_map pbvr_render)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0
