@@ -182,15 +182,8 @@ inline float3 il_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_g
                        float3 toViewer, float3 arriving) {
     const float3 unshaded = color * arriving / (float)g->pass.z;  // exact for one pass
 #if TF_SHADING
-    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
-    float3 gradient;
-    gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
-    gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
-    gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
-    float lengthSquared = dot(gradient, gradient);
-    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return unshaded;
-    float3 normal = -gradient / sqrt(lengthSquared);
-    if (dot(normal, toViewer) < 0.0f) normal = -normal;
+    float3 normal;
+    if (!rc_surface_normal(volume, scene, v, toViewer, &normal)) return unshaded;
 
     float3 lit = g->pass.y ? scene->shading.x * color : (float3)(0.0f);
 #if TF_LIGHT_COUNT == 0

@@ -114,6 +114,22 @@ inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLigh
     return diffuse * color * radiance + specular * radiance;
 }
 
+/// The shading normal at voxel position v, or false when there is none (see rc_shade); shared
+/// with cl/illumination.cl, which is compiled after this file.
+inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 toViewer,
+                              float3 *normal) {
+    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
+    float3 gradient;
+    gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
+    gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
+    gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
+    float lengthSquared = dot(gradient, gradient);
+    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return false;
+    *normal = -gradient / sqrt(lengthSquared);
+    if (dot(*normal, toViewer) < 0.0f) *normal = -*normal;
+    return true;
+}
+
 /// The colour of a sample lit by the directional lights (or a headlight along the ray).
 ///
 /// The gradient is a central difference of the interpolated field one voxel either side along
@@ -124,15 +140,8 @@ inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLigh
 /// missing data) leaves the colour unshaded: such a sample has no surface to light, and
 /// darkening it to the ambient term would make homogeneous material look black.
 inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 color, float3 toViewer) {
-    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
-    float3 gradient;
-    gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
-    gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
-    gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
-    float lengthSquared = dot(gradient, gradient);
-    if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return color;
-    float3 normal = -gradient / sqrt(lengthSquared);
-    if (dot(normal, toViewer) < 0.0f) normal = -normal;
+    float3 normal;
+    if (!rc_surface_normal(volume, scene, v, toViewer, &normal)) return color;
 
     float3 lit = scene->shading.x * color;
 #if TF_LIGHT_COUNT == 0

@@ -11,6 +11,7 @@ add_library(tierflow_lib SHARED
   raycaster.cpp
   raycast_reference.cpp
   raycast_setup.cpp
+  scene_arguments.cpp
   illumination.cpp
   illumination_reference.cpp
   illumination_setup.cpp

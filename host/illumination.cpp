@@ -15,6 +15,7 @@
 #include "host/illumination_setup.h"
 #include "host/input_error.h"
 #include "host/raycast_setup.h"
+#include "host/scene_arguments.h"
 #include "tierflow/cl/common.cl.h"
 #include "tierflow/cl/illumination.cl.h"
 #include "tierflow/cl/raycast.cl.h"
@@ -55,24 +56,13 @@ constexpr int kSweepChunk = 64;
 /// The shadow buffers (one allocation) may take at most this much, and no more than the device allows.
 constexpr size_t kMaxShadowBytes = size_t(2) << 30;
 
-cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
-    cl_float4 out;
-    out.s[0] = float(v.x);
-    out.s[1] = float(v.y);
-    out.s[2] = float(v.z);
-    out.s[3] = float(w);
-    return out;
-}
-
 /// Per light (sweep pass): its shadow arrays and scan-line tables.
 struct PassResources {
     Buffer shadow, offsets, sigma;
 };
 
-struct DeviceResources {
-    Buffer volumeBuffer;
-    Image volumeImage;
-    Buffer table, lights, output;
+struct DeviceResources : VolumeUploads {
+    Buffer output;
     std::vector<PassResources> passes;
 };
 
@@ -85,14 +75,7 @@ struct PassArguments {
     cl_int4 pass{};
 };
 
-struct FrameArguments {
-    cl_uint width = 0, height = 0;
-    cl_float4 eye{}, topLeft{}, pixelDx{}, pixelDy{}, boxMin{}, boxMax{}, origin{}, spacing{};
-    cl_int4 dims{};
-    float step = 0.0f, opacityRatio = 0.0f;
-    cl_float4 background{}, shading{};
-    std::vector<cl_float4> lights;
-    bool sampleImage = false;
+struct FrameArguments : SceneArguments {
     cl_float4 forward{};
     cl_uint pixelsPerPackage = 1;
     std::vector<PassArguments> passes;
@@ -146,6 +129,7 @@ struct GlobalIlluminator::Impl {
     TransferFunction transferFunction;
     std::vector<glm::vec4> table;
     std::array<double, 2> tableRange{0.0, 0.0};
+    bool volumeHasNaN = false;
     std::mutex mutex;
     std::map<DeviceContext *, DeviceResources> resources;
     std::map<std::string, std::unique_ptr<Graph>> graphs;
@@ -154,6 +138,8 @@ struct GlobalIlluminator::Impl {
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
         : executor(executor), volume(volume), transferFunction(transferFunction) {
         table = bakeTable(this->volume, this->transferFunction, tableRange);
+        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
+                                   [](float value) { return std::isnan(value); });
     }
 
     static void ensure(DeviceContext &device, Buffer &buffer, const std::string &name, size_t bytes, cl_mem_flags flags) {
@@ -163,18 +149,7 @@ struct GlobalIlluminator::Impl {
     DeviceResources &resourcesFor(DeviceContext &device) {
         const FrameArguments &f = frame;
         DeviceResources &r = resources[&device];
-        if (f.sampleImage && !r.volumeImage)
-            r.volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]),
-                                                 size_t(volume.dims[1]), size_t(volume.dims[2]), volume.values.data());
-        if (!f.sampleImage && !r.volumeBuffer)
-            r.volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
-                                                 CL_MEM_READ_ONLY, volume.values.data());
-        if (!r.table)
-            r.table = device.createBuffer("transfer-function table", table.size() * sizeof(glm::vec4),
-                                          CL_MEM_READ_ONLY, table.data());
-        const size_t lightBytes = std::max<size_t>(f.lights.size(), 2) * sizeof(cl_float4);
-        if (!r.lights || r.lights.bytes() < lightBytes) r.lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
-        if (!f.lights.empty()) device.write(r.lights, f.lights.data(), f.lights.size() * sizeof(cl_float4));
+        r.prepare(device, volume, table, f);
         ensure(device, r.output, "global illumination image", size_t(f.width) * f.height * sizeof(cl_float4),
                CL_MEM_WRITE_ONLY);
         // Never cleared: a fragment's first pixel reads nothing, and every later pixel reads
@@ -195,38 +170,11 @@ struct GlobalIlluminator::Impl {
         std::lock_guard lock(mutex);
         DeviceResources &r = resourcesFor(device);
         const FrameArguments &f = frame;
-        args.add(r.output).add(f.width).add(f.height);
-        args.add(f.eye).add(f.topLeft).add(f.pixelDx).add(f.pixelDy);
-        args.add(f.boxMin).add(f.boxMax).add(f.origin).add(f.spacing).add(f.dims);
-        if (f.sampleImage)
-            args.add(r.volumeImage);
-        else
-            args.add(r.volumeBuffer);
-        const float tableLo = float(tableRange[0]), scale = float(tableScale(table, tableRange));
-        args.add(r.table).add(cl_uint(table.size())).add(tableLo).add(scale);
-        args.add(f.step).add(f.opacityRatio).add(1.0f);  // early termination: off
-        args.add(f.background).add(f.shading).add(r.lights);
+        addSceneArguments(args, r.output, f, r, table, tableRange, 1.0f);  // early termination: off
         const PassArguments &a = f.passes[f.currentPass];
         const PassResources &p = r.passes[f.currentPass];
         args.add(p.shadow).add(p.offsets).add(p.sigma).add(a.sweep).add(a.fragments).add(a.depth).add(f.forward);
         args.add(a.pass).add(f.pixelsPerPackage);
-    }
-
-    bool useImages(VolumeSampling sampling) const {
-        bool allImages = true, allGpuImages = true;
-        for (size_t d = 0; d < executor.deviceCount(); ++d) {
-            const DeviceCapabilities &caps = executor.device(d).caps();
-            const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
-                                volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
-            allImages = allImages && images;
-            allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
-        }
-        if (sampling == VolumeSampling::Buffer) return false;
-        if (sampling == VolumeSampling::Image) {
-            if (!allImages) throw InputError("sampling: 3D images were requested but a selected device has none");
-            return true;
-        }
-        return allGpuImages;
     }
 
     Task taskFor(IlluminationMethod method, int groupSize, const std::string &options, Graph *&graphOut) {
@@ -283,28 +231,8 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                                                 impl.transferFunction.unitDistance, maxBytes, light));
 
     FrameArguments &f = impl.frame;
-    f.width = cl_uint(settings.width);
-    f.height = cl_uint(settings.height);
-    f.eye = float4Of(plane.eye);
-    f.topLeft = float4Of(plane.topLeft);
-    f.pixelDx = float4Of(plane.pixelDx);
-    f.pixelDy = float4Of(plane.pixelDy);
-    f.boxMin = float4Of(box[0]);
-    f.boxMax = float4Of(box[1]);
-    f.origin = float4Of(impl.volume.origin);
-    f.spacing = float4Of(impl.volume.spacing, 1.0);
-    f.dims = cl_int4{{impl.volume.dims[0], impl.volume.dims[1], impl.volume.dims[2], 1}};
-    f.step = float(step);
-    f.opacityRatio = float(step / impl.transferFunction.unitDistance);
-    f.background = float4Of(glm::dvec3(premultiplied(settings.background)), premultiplied(settings.background).a);
-    f.shading = float4Of(glm::dvec3(settings.shading.ambient, settings.shading.diffuse, settings.shading.specular),
-                         settings.shading.shininess);
-    f.lights.clear();
-    for (const auto &light : lights) {
-        f.lights.push_back(float4Of(light[0]));
-        f.lights.push_back(float4Of(light[1]));
-    }
-    f.sampleImage = impl.useImages(settings.sampling);
+    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+                       sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
     f.forward = float4Of(plane.forward, global.scattering);
     f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);
     f.passes.assign(passCount, PassArguments{});

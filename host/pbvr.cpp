@@ -16,6 +16,7 @@
 #include "dispatcher/graph.h"
 #include "host/input_error.h"
 #include "host/pbvr_rng.h"
+#include "host/scene_arguments.h"
 #include "tierflow/cl/pbvr.cl.h"
 
 namespace tierflow {
@@ -258,14 +259,7 @@ struct PbvrFlatPackage {
 };
 static_assert(sizeof(PbvrFlatPackage) == 16);
 
-cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
-    cl_float4 out;
-    out.s[0] = float(v.x);
-    out.s[1] = float(v.y);
-    out.s[2] = float(v.z);
-    out.s[3] = float(w);
-    return out;
-}
+using raycast_detail::float4Of;
 
 struct DeviceResources {
     Buffer points, cells, scalars, table;

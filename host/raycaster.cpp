@@ -14,6 +14,7 @@
 #include "host/camera.h"
 #include "host/input_error.h"
 #include "host/raycast_setup.h"
+#include "host/scene_arguments.h"
 #include "tierflow/cl/common.cl.h"
 #include "tierflow/cl/raycast.cl.h"
 
@@ -41,35 +42,14 @@ static_assert(sizeof(RaycastRayPackage) == 32);
 static_assert(offsetof(RaycastRayPackage, rgba) == 16);
 static_assert(sizeof(glm::vec4) == sizeof(cl_float4), "the output buffer is read straight into RgbaImage");
 
-cl_float4 float4Of(glm::dvec3 v, double w = 0.0) {
-    cl_float4 out;
-    out.s[0] = float(v.x);
-    out.s[1] = float(v.y);
-    out.s[2] = float(v.z);
-    out.s[3] = float(w);
-    return out;
-}
-
-cl_float4 float4Of(glm::dvec4 v) { return float4Of(glm::dvec3(v), v.w); }
-
 /// One device's copies of the volume, table and per-frame buffers, kept across renders.
-struct DeviceResources {
-    Buffer volumeBuffer;
-    Image volumeImage;
-    Buffer table;
-    Buffer lights;
+struct DeviceResources : VolumeUploads {
     Buffer output;
 };
 
 /// Everything a render passes to the kernels besides the per-device buffers.
-struct FrameArguments {
-    cl_uint width = 0, height = 0;
-    cl_float4 eye{}, topLeft{}, pixelDx{}, pixelDy{}, boxMin{}, boxMax{}, origin{}, spacing{};
-    cl_int4 dims{};
-    float step = 0.0f, opacityRatio = 0.0f, earlyTermination = 1.0f;
-    cl_float4 background{}, shading{};
-    std::vector<cl_float4> lights;  // two per light: direction towards it, radiance
-    bool sampleImage = false;
+struct FrameArguments : SceneArguments {
+    float earlyTermination = 1.0f;
     PackageLayout layout = PackageLayout::Tiles;
     cl_uint tileSize = 8, samplesPerPackage = 64;
 };
@@ -158,20 +138,7 @@ struct Raycaster::Impl {
 
     DeviceResources &resourcesFor(DeviceContext &device) {
         DeviceResources &r = resources[&device];
-        if (frame.sampleImage && !r.volumeImage)
-            r.volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]),
-                                                 size_t(volume.dims[1]), size_t(volume.dims[2]),
-                                                 volume.values.data());
-        if (!frame.sampleImage && !r.volumeBuffer)
-            r.volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
-                                                 CL_MEM_READ_ONLY, volume.values.data());
-        if (!r.table)
-            r.table = device.createBuffer("transfer-function table", table.size() * sizeof(glm::vec4),
-                                          CL_MEM_READ_ONLY, table.data());
-        const size_t lightBytes = std::max<size_t>(frame.lights.size(), 2) * sizeof(cl_float4);
-        if (!r.lights || r.lights.bytes() < lightBytes)
-            r.lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
-        if (!frame.lights.empty()) device.write(r.lights, frame.lights.data(), frame.lights.size() * sizeof(cl_float4));
+        r.prepare(device, volume, table, frame);
         const size_t outputBytes = size_t(frame.width) * frame.height * sizeof(cl_float4);
         if (!r.output || r.output.bytes() != outputBytes)
             r.output = device.createBuffer("raycast image", outputBytes, CL_MEM_WRITE_ONLY);
@@ -182,48 +149,8 @@ struct Raycaster::Impl {
         std::lock_guard lock(mutex);
         DeviceResources &r = resourcesFor(device);
         const FrameArguments &f = frame;
-        args.add(r.output).add(f.width).add(f.height);
-        args.add(f.eye).add(f.topLeft).add(f.pixelDx).add(f.pixelDy);
-        args.add(f.boxMin).add(f.boxMax).add(f.origin).add(f.spacing).add(f.dims);
-        if (f.sampleImage)
-            args.add(r.volumeImage);
-        else
-            args.add(r.volumeBuffer);
-        const float tableLo = float(tableRange[0]), scale = float(tableScale(table, tableRange));
-        args.add(r.table).add(cl_uint(table.size())).add(tableLo).add(scale);
-        args.add(f.step).add(f.opacityRatio).add(f.earlyTermination);
-        args.add(f.background).add(f.shading).add(r.lights);
+        addSceneArguments(args, r.output, f, r, table, tableRange, f.earlyTermination);
         args.add(f.layout == PackageLayout::Tiles ? f.tileSize : f.samplesPerPackage);
-    }
-
-    /// Image sampling for every device or for none: the variant is chosen per graph (build
-    /// option), so with devices of mixed kinds Auto takes images only if all are GPUs with images.
-    /// Auto also keeps buffers for volumes the hardware filter would treat differently from the
-    /// documented model: NaN voxels (a filtered NaN is implementation-defined, where the model
-    /// says any sample touching one is empty) and single-layer axes (some drivers reject 3D
-    /// images of depth 1).
-    bool useImages(VolumeSampling sampling) const {
-        bool allImages = true, allGpuImages = !volumeHasNaN && volume.dims[0] > 1 && volume.dims[1] > 1 &&
-                                                 volume.dims[2] > 1;
-        for (size_t d = 0; d < executor.deviceCount(); ++d) {
-            const DeviceCapabilities &caps = executor.device(d).caps();
-            const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
-                                volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
-            allImages = allImages && images;
-            allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
-        }
-        switch (sampling) {
-        case VolumeSampling::Buffer:
-            return false;
-        case VolumeSampling::Image:
-            if (!allImages)
-                throw InputError("sampling: 3D images were requested but a selected device has no image support "
-                                 "or the volume exceeds its 3D image size");
-            return true;
-        case VolumeSampling::Auto:
-            break;
-        }
-        return allGpuImages;
     }
 
     Task taskFor(const RaycastSettings &settings, const std::string &options, Graph *&graphOut) {
@@ -259,44 +186,20 @@ Raycaster::~Raycaster() = default;
 RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) {
     validate(settings);
     Impl &impl = *impl_;
-    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
-    const auto box = clippingBox(impl.volume);
-    const double step = sampleStep(impl.volume, settings.stepVoxels);
-    const auto lights = shadingLights(settings);
     const bool shading = settings.shading.enabled;
     const bool earlyTermination = settings.earlyTermination < 1.0;
 
     FrameArguments &f = impl.frame;
-    f.width = cl_uint(settings.width);
-    f.height = cl_uint(settings.height);
-    f.eye = float4Of(plane.eye);
-    f.topLeft = float4Of(plane.topLeft);
-    f.pixelDx = float4Of(plane.pixelDx);
-    f.pixelDy = float4Of(plane.pixelDy);
-    f.boxMin = float4Of(box[0]);
-    f.boxMax = float4Of(box[1]);
-    f.origin = float4Of(impl.volume.origin);
-    f.spacing = float4Of(impl.volume.spacing, 1.0);
-    f.dims = cl_int4{{impl.volume.dims[0], impl.volume.dims[1], impl.volume.dims[2], 1}};
-    f.step = float(step);
-    f.opacityRatio = float(step / impl.transferFunction.unitDistance);
+    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+                       sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
     f.earlyTermination = float(settings.earlyTermination);
-    f.background = float4Of(premultiplied(settings.background));
-    f.shading = float4Of(glm::dvec4(settings.shading.ambient, settings.shading.diffuse, settings.shading.specular,
-                                    settings.shading.shininess));
-    f.lights.clear();
-    for (const auto &light : lights) {
-        f.lights.push_back(float4Of(light[0]));
-        f.lights.push_back(float4Of(light[1]));
-    }
-    f.sampleImage = impl.useImages(settings.sampling);
     f.layout = settings.layout;
     f.tileSize = cl_uint(settings.tileSize);
     f.samplesPerPackage = cl_uint(settings.samplesPerPackage);
 
     const std::string options = "-DTF_SAMPLE_IMAGE=" + std::to_string(int(f.sampleImage)) +
                                 " -DTF_SHADING=" + std::to_string(int(shading)) +
-                                " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) +
+                                " -DTF_LIGHT_COUNT=" + std::to_string(f.lights.size() / 2) +
                                 " -DTF_EARLY_TERMINATION=" + std::to_string(int(earlyTermination));
     Graph *graph = nullptr;
     const Task task = impl.taskFor(settings, options, graph);
