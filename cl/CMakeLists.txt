@@ -9,4 +9,5 @@ tierflow_embed_kernels(tierflow_host_kernels
   raycast.cl
   illumination.cl
   dykstra_project.cl
+  mumford_shah.cl
   pbvr.cl)

@@ -191,6 +191,13 @@ inline real dk_sweep(__global real *x, __global real *parabola, __global real *r
     return change;
 }
 
+// The Mumford-Shah solver (cl/mumford_shah.cl) builds this file with TF_DYKSTRA_FUNCTIONS_ONLY=1
+// for dk_project_parabola and dk_sweep on its own device-resident buffers, without the dispatcher.
+#ifndef TF_DYKSTRA_FUNCTIONS_ONLY
+#define TF_DYKSTRA_FUNCTIONS_ONLY 0
+#endif
+#if !TF_DYKSTRA_FUNCTIONS_ONLY
+
 __kernel void dykstra_project(TF_PROCEDURE_PARAMS, __global real *x, __global real *parabola, __global real *range,
                               __global real *shift, __global const real *data, __global const real *threshold,
                               __global uint *sweeps, __global uint *converged, const uint pixels, const uint labels,
@@ -424,3 +431,5 @@ __kernel __attribute__((reqd_work_group_size(TF_DYKSTRA_GROUP, 1, 1))) void dyks
         }
     }
 }
+
+#endif  // !TF_DYKSTRA_FUNCTIONS_ONLY

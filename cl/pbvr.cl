@@ -24,6 +24,11 @@
 #ifndef TF_PBVR_CALIBRATED
 #define TF_PBVR_CALIBRATED 0
 #endif
+// 1: pre-classification (host/pbvr.h): vertex colours and opacities interpolated, the key holds
+// the colour packed 10:10:10. 0: post (and late, which differs only in the superimposition).
+#ifndef TF_PBVR_PRE_CLASSIFICATION
+#define TF_PBVR_PRE_CLASSIFICATION 0
+#endif
 #define TF_PBVR_OPACITY_CAP (1.0f - 1e-4f)
 
 #if TF_PBVR_PASS == 0
@@ -73,11 +78,18 @@ typedef struct {
     float s0, s1, s2, s3;
     float3 attract;  // transformed generation: opacity_i / max_j opacity_j of vertices 1 to 3
     float2 terms;    // calibrated density: (-ln(1 - alpha_max), z_ref)
+#if TF_PBVR_PRE_CLASSIFICATION
+    float4 e0, e1, e2, e3;  // the classified vertices (table entries of s0 to s3)
+#endif
 } PbvrCell;
+
+inline uint tf_pbvr_table_index(const uint tableEntries, const float tableLo, const float tableScale, float scalar) {
+    return (uint)clamp((scalar - tableLo) * tableScale + 0.5f, 0.0f, (float)(tableEntries - 1));
+}
 
 inline float tf_pbvr_opacity(__global const float4 *table, const uint tableEntries, const float tableLo,
                              const float tableScale, float scalar) {
-    return table[(uint)clamp((scalar - tableLo) * tableScale + 0.5f, 0.0f, (float)(tableEntries - 1))].w;
+    return table[tf_pbvr_table_index(tableEntries, tableLo, tableScale, scalar)].w;
 }
 
 inline PbvrCell tf_pbvr_load_cell(__global const float4 *points, __global const uint4 *cells,
@@ -99,6 +111,12 @@ inline PbvrCell tf_pbvr_load_cell(__global const float4 *points, __global const 
     out.terms = cellTerms[cell];
 #else
     out.terms = (float2)(1.0f);
+#endif
+#if TF_PBVR_PRE_CLASSIFICATION
+    out.e0 = table[tf_pbvr_table_index(tableEntries, tableLo, tableScale, out.s0)];
+    out.e1 = table[tf_pbvr_table_index(tableEntries, tableLo, tableScale, out.s1)];
+    out.e2 = table[tf_pbvr_table_index(tableEntries, tableLo, tableScale, out.s2)];
+    out.e3 = table[tf_pbvr_table_index(tableEntries, tableLo, tableScale, out.s3)];
 #endif
 #if TF_PBVR_TRANSFORMED
     const float a0 = tf_pbvr_opacity(table, tableEntries, tableLo, tableScale, out.s0);
@@ -136,14 +154,23 @@ inline void tf_pbvr_particle(const PbvrCell *c, uint cell, uint repetition, uint
         s = 1.0f - t - old;
     }
     const float b0 = 1.0f - s - t - u;
+#if TF_PBVR_PRE_CLASSIFICATION
+    const float4 classified = b0 * c->e0 + s * c->e1 + t * c->e2 + u * c->e3;
+    const float3 rgb = clamp(classified.xyz, 0.0f, 1.0f) * 1023.0f + 0.5f;
+    const uint colour = ((uint)rgb.x << 20) | ((uint)rgb.y << 10) | (uint)rgb.z;
+#else
     const float scalar = b0 * c->s0 + s * c->s1 + t * c->s2 + u * c->s3;  // equation 4.12
-    const float x = clamp((scalar - tableLo) * tableScale + 0.5f, 0.0f, (float)(tableEntries - 1));
-    const uint colour = (uint)x;
+    const uint colour = tf_pbvr_table_index(tableEntries, tableLo, tableScale, scalar);
+#endif
     const float3 d = b0 * c->v0 + s * c->v1 + t * c->v2 + u * c->v3 - eye.xyz;
     const float z = dot(d, forward.xyz);
     if (!(z > 0.0f)) return;  // behind the eye
 #if !TF_PBVR_TRANSFORMED
+#if TF_PBVR_PRE_CLASSIFICATION
+    float keep = classified.w;
+#else
     float keep = table[colour].w;
+#endif
 #if TF_PBVR_CALIBRATED
     const float ratio = c->terms.y / z;
     keep = -log1p(-fmin(keep, TF_PBVR_OPACITY_CAP)) / c->terms.x * ratio * ratio;

@@ -9,7 +9,9 @@ add_library(tierflow_dispatcher SHARED
   event.cpp
   generation_engine.cpp
   executor.cpp
-  run_report.cpp)
+  load_balance.cpp
+  run_report.cpp
+  tuning_table.cpp)
 add_dependencies(tierflow_dispatcher tierflow_dispatcher_kernels)
 set_target_properties(tierflow_dispatcher PROPERTIES EXPORT_NAME dispatcher OUTPUT_NAME tierflow_dispatcher
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})

@@ -38,10 +38,13 @@ std::vector<double> Executor::throughput() const {
     return rates;
 }
 
+DeviceEstimate Executor::estimate(size_t device, const Graph &graph) const {
+    return runtimes_.at(device)->estimate(graph);
+}
+
 std::vector<Executor::Placement> Executor::place(const std::vector<const Event *> &events) const {
     const size_t devices = runtimes_.size();
-    std::vector<double> rate = throughput();
-    std::vector<double> load(devices, 0.0);  // seconds of work already placed on each device
+    std::vector<double> busy(devices, 0.0);  // seconds of work already placed on each device
 
     std::vector<size_t> order(events.size());
     std::iota(order.begin(), order.end(), 0);
@@ -53,51 +56,46 @@ std::vector<Executor::Placement> Executor::place(const std::vector<const Event *
         const Event &event = *events[e];
         size_t total = 0;
         for (const auto &initial : event.initial()) total += initial.count;
-
-        if (event.isSplittable() && devices > 1 && total > 1) {
-            // Split every procedure's packages in proportion to each device's throughput.
-            double rateSum = std::accumulate(rate.begin(), rate.end(), 0.0);
-            std::vector<Placement> parts(devices);
-            for (size_t d = 0; d < devices; ++d) parts[d] = {&event, e, d, {}};
-            for (const auto &initial : event.initial()) {
-                size_t bytes = initial.records.size() / std::max<size_t>(initial.count, 1);
-                size_t first = 0;
-                double share = 0.0;
-                for (size_t d = 0; d < devices; ++d) {
-                    share += rate[d] / rateSum;
-                    size_t end = d + 1 == devices ? initial.count : size_t(share * double(initial.count) + 0.5);
-                    end = std::clamp(end, first, initial.count);
-                    if (end > first)
-                        parts[d].slices.push_back({initial.procedure, initial.records.data() + first * bytes, first,
-                                                   end - first});
-                    first = end;
-                }
-            }
-            for (size_t d = 0; d < devices; ++d) {
-                load[d] += event.cost() * (rate[d] / rateSum) / rate[d];
-                if (!parts[d].slices.empty()) placements.push_back(std::move(parts[d]));
-            }
-            continue;
-        }
-
-        // Earliest estimated finish wins; data resident elsewhere costs as much as the work again
-        // (a transfer of the event's inputs is assumed to take about as long as running it).
-        size_t best = 0;
-        double bestFinish = 0.0;
-        for (size_t d = 0; d < devices; ++d) {
-            double seconds = event.cost() / rate[d];
-            if (event.resident() && *event.resident() != d) seconds *= 2.0;
-            double finish = load[d] + seconds;
-            if (d == 0 || finish < bestFinish) {
-                best = d;
-                bestFinish = finish;
-            }
-        }
         if (event.resident() && *event.resident() >= devices)
             throw std::invalid_argument("event '" + event.name() + "' is resident on device " +
                                         std::to_string(*event.resident()) + ", but the executor has " +
                                         std::to_string(devices));
-        load[best] = bestFinish;
+        std::vector<DeviceEstimate> estimates(devices);
+        for (size_t d = 0; d < devices; ++d) {
+            estimates[d] = runtimes_[d]->estimate(event.graph());
+            estimates[d].busySeconds = busy[d];
+            // Data resident elsewhere costs as much as the work again (a transfer of the event's
+            // inputs is assumed to take about as long as running it).
+            if (event.resident() && *event.resident() != d) estimates[d].rate *= 0.5;
+        }
+        const double cost = std::max(event.cost(), 1e-12);
+
+        if (event.isSplittable() && devices > 1 && total > 1) {
+            // Every procedure's initial packages in the shares that let all devices finish together.
+            const Split split = balanceSplit(cost, estimates);
+            std::vector<Placement> parts(devices);
+            for (size_t d = 0; d < devices; ++d) parts[d] = {&event, e, d, {}};
+            for (const auto &initial : event.initial()) {
+                const size_t bytes = initial.records.size() / std::max<size_t>(initial.count, 1);
+                const std::vector<size_t> counts = apportion(initial.count, split.shares);
+                size_t first = 0;
+                for (size_t d = 0; d < devices; ++d) {
+                    if (counts[d] > 0)
+                        parts[d].slices.push_back({initial.procedure, initial.records.data() + first * bytes, first,
+                                                   counts[d]});
+                    first += counts[d];
+                }
+            }
+            for (size_t d = 0; d < devices; ++d)
+                if (!parts[d].slices.empty()) {
+                    busy[d] = split.finishSeconds;
+                    placements.push_back(std::move(parts[d]));
+                }
+            continue;
+        }
+
+        const size_t best = earliestFinish(cost, estimates);
+        busy[best] = estimates[best].finish(cost);
         Placement placement{&event, e, best, {}};
         for (const auto &initial : event.initial())
             placement.slices.push_back({initial.procedure, initial.records.data(), 0, initial.count});

@@ -15,11 +15,13 @@
 // deadline or cancel stops an event between generations; the report says what ran and what
 // was dropped.
 //
-// Tier one. Events are placed over devices by priority (higher first), estimated cost divided
-// by each device's measured throughput, the load already placed there and residency (data
-// already on a device); a splittable event's initial packages are split over devices in
-// proportion to their throughput. Results do not depend on the placement as long as the
-// kernels are deterministic.
+// Tier one. Events are placed over devices by priority (higher first), each where it is
+// estimated to finish first: its cost over the device's measured rate for graphs of the same
+// procedures, plus the device's measured per-run fixed cost, the work already placed there and
+// residency (data already on a device). A splittable event's initial packages are split so that
+// all devices finish together, which leaves out a device whose fixed cost alone outlasts the
+// others' work (dispatcher/load_balance.h). Results do not depend on the placement as long as
+// the kernels are deterministic.
 //
 // Example (the countdown tree of tests/test_dispatcher.cpp):
 //
@@ -44,6 +46,7 @@
 #include "dispatcher/device_context.h"
 #include "dispatcher/event.h"
 #include "dispatcher/graph.h"
+#include "dispatcher/load_balance.h"
 #include "dispatcher/run_report.h"
 
 namespace tierflow {
@@ -90,8 +93,10 @@ class Executor {
     std::string traceJson() const;
     void writeTrace(const std::filesystem::path &file) const;
 
-    /// Work units per second each device achieved so far (tier one's cost model).
+    /// Work units per second of kernel time each device achieved so far, over all graphs.
     std::vector<double> throughput() const;
+    /// Tier one's current model of `device` for `graph` (rate and fixed cost; busy 0).
+    DeviceEstimate estimate(size_t device, const Graph &graph) const;
 
   private:
     struct Placement;

@@ -111,6 +111,23 @@ double DeviceRuntime::throughput() const {
     return std::max(1.0, double(device_.caps.computeUnits) * std::max<cl_uint>(device_.caps.clockMHz, 1));
 }
 
+namespace {
+/// Graphs of the same procedures share a cost history.
+std::string signature(const Graph &graph) {
+    std::string key;
+    for (size_t p = 0; p < graph.size(); ++p) key += graph.procedure(p).name() + '|';
+    return key;
+}
+}  // namespace
+
+DeviceEstimate DeviceRuntime::estimate(const Graph &graph) const {
+    const double fallback = throughput();
+    std::lock_guard lock(statsMutex_);
+    auto found = measuredCosts_.find(signature(graph));
+    if (found == measuredCosts_.end()) return {fallback, 0.0, 0.0};
+    return {found->second.rate > 0.0 ? found->second.rate : fallback, found->second.fixedSeconds, 0.0};
+}
+
 std::vector<TraceSlice> DeviceRuntime::traceSlices() const {
     std::lock_guard lock(statsMutex_);
     return trace_;
@@ -487,7 +504,6 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[outSet].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,
                                         &done));
         g.countsRead = ClEvent(done);
-        TF_CHECK_CL(clFlush(queue));
     };
 
     auto rotate = [&] {
@@ -535,7 +551,12 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 if (!allEmpty()) outcome = *reason;
                 break;
             }
-            while (inflight.size() < depth && enqueued < options_.maxGenerations) {
+            // Refill in batches of about half the depth: each flush hands the driver several
+            // generations at once (on NVIDIA's driver the host-side cost per submission, not
+            // the kernels, bounds small generations).
+            const size_t refillBelow = depth > 2 ? depth - depth / 2 + 1 : depth;
+            const bool refill = inflight.size() < refillBelow;
+            while (refill && inflight.size() < depth && enqueued < options_.maxGenerations) {
                 Generation &g = inflight.emplace_back();
                 g.number = enqueued++;
                 // This generation's output set was reset by the previous generation (or the host).
@@ -558,6 +579,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 readCounts(g, false);
                 rotate();
             }
+            if (refill) TF_CHECK_CL(clFlush(queue));
             if (inflight.empty()) {
                 outcome = RunOutcome::GenerationLimit;
                 break;
@@ -642,6 +664,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 if (counts[p] > 0 && ready[p] && level[p] == top)
                     launch(g, p, s.keyKernels[p] ? 2 : in, counts[p], false);
             readCounts(g, selection);
+            TF_CHECK_CL(clFlush(queue));
             rotate();
             drain();
         }
@@ -665,10 +688,27 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         {index_, device_.caps.name, generationsWithWork, busySeconds, report.wallSeconds, setupSeconds});
     for (const InitialSlice &slice : slices)
         report.placement.push_back({index_, slice.procedure, slice.firstPackage, slice.count});
-    {
+    // The cost model of tier one (dispatcher/load_balance.h): this part's share of the event's
+    // cost over kernel time gives the rate, the rest of the wall time is the per-run fixed cost.
+    // The first run of a graph's procedures builds their kernels, which later runs do not pay.
+    size_t partPackages = 0, eventPackages = 0;
+    for (const InitialSlice &slice : slices) partPackages += slice.count;
+    for (const auto &initial : event.initial()) eventPackages += initial.count;
+    const double partCost = event.cost() * double(partPackages) / double(std::max<size_t>(eventPackages, 1));
+    const double kernelSeconds = busySeconds > 0.0 ? busySeconds : loopSeconds;
+    if (partCost > 0.0 && kernelSeconds > 0.0) {
         std::lock_guard lock(statsMutex_);
-        double rate = event.cost() / std::max(report.wallSeconds, 1e-6);
-        measuredThroughput_ = measuredThroughput_ > 0.0 ? 0.5 * (measuredThroughput_ + rate) : rate;
+        const double rate = partCost / kernelSeconds;
+        const double fixed = std::max(0.0, report.wallSeconds - kernelSeconds);
+        auto blend = [](double old, double fresh) { return old > 0.0 ? 0.5 * (old + fresh) : fresh; };
+        measuredThroughput_ = blend(measuredThroughput_, rate);
+        MeasuredCost &cost = measuredCosts_[signature(graph)];
+        const bool firstRun = cost.rate == 0.0;
+        cost.rate = blend(cost.rate, rate);
+        if (!firstRun) {
+            cost.fixedSeconds = cost.hasFixed ? 0.5 * (cost.fixedSeconds + fixed) : fixed;
+            cost.hasFixed = true;
+        }
     }
     return report;
 }

@@ -9,12 +9,14 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "dispatcher/cl_handle.h"
 #include "dispatcher/device_context.h"
 #include "dispatcher/event.h"
 #include "dispatcher/executor.h"
+#include "dispatcher/load_balance.h"
 #include "dispatcher/run_report.h"
 
 namespace tierflow {
@@ -48,8 +50,12 @@ class DeviceRuntime {
     RunReport run(const Event &event, const std::vector<InitialSlice> &slices,
                   const std::function<void(const GenerationRecord &)> &observer);
 
-    /// Cost units per second measured so far (or a first guess from the device's size).
+    /// Cost units per second of kernel time measured so far over all graphs (or a first guess
+    /// from the device's size).
     double throughput() const;
+    /// Tier one's model of this device for `graph`: what was measured for graphs of the same
+    /// procedures (graphs rebuilt per frame keep their history), else the device-wide rate.
+    DeviceEstimate estimate(const Graph &graph) const;
     std::vector<TraceSlice> traceSlices() const;
 
   private:
@@ -66,6 +72,11 @@ class DeviceRuntime {
     uint64_t useCounter_ = 0;
     mutable std::mutex statsMutex_;
     double measuredThroughput_ = 0.0;
+    struct MeasuredCost {
+        double rate = 0.0, fixedSeconds = 0.0;
+        bool hasFixed = false;
+    };
+    std::map<std::string, MeasuredCost> measuredCosts_;  ///< by graph signature
     std::vector<TraceSlice> trace_;
     double traceOriginMicroseconds_ = -1.0;
     cl_ulong traceDeviceOrigin_ = 0;

@@ -16,10 +16,15 @@ add_library(tierflow_lib SHARED
   illumination_reference.cpp
   illumination_setup.cpp
   dykstra.cpp
+  mumford_shah.cpp
+  channel_png.cpp
   npy.cpp
   tetra_mesh.cpp
   pbvr.cpp
-  pbvr_reference.cpp)
+  pbvr_reference.cpp
+  tetra_raycast_reference.cpp
+  volume_tetrahedralize.cpp
+  device_tuning.cpp)
 add_dependencies(tierflow_lib tierflow_host_kernels)
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
@@ -30,6 +35,11 @@ target_link_libraries(tierflow_lib
   PUBLIC tierflow_dispatcher glm::glm
   PRIVATE nlohmann_json::nlohmann_json OpenEXR::OpenEXR PNG::PNG ZLIB::ZLIB
           VTK::CommonCore VTK::CommonDataModel VTK::IOImage VTK::IOXML VTK::IOLegacy)
+
+# Where host/device_tuning.cpp looks for data/tuning when TIERFLOW_TUNING and TIERFLOW_DATA are unset.
+set_source_files_properties(device_tuning.cpp PROPERTIES COMPILE_DEFINITIONS
+  "TIERFLOW_INSTALLED_TUNING_DIR=\"${CMAKE_INSTALL_FULL_DATADIR}/tierflow/tuning\";TIERFLOW_SOURCE_TUNING_DIR=\"${PROJECT_SOURCE_DIR}/data/tuning\"")
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/tuning/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tierflow/tuning)
 
 install(TARGETS tierflow_lib EXPORT tierflowTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

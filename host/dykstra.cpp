@@ -155,6 +155,28 @@ double sweepFast(PixelState &state, double f, const KSet &set) {
     return change;
 }
 
+void startFromIncrements(PixelState &state, const double *x0, size_t labels) {
+    const size_t L = labels;
+    std::vector<double> rangeSum(2 * L, 0.0);
+    size_t s = 0;
+    for (size_t k1 = 0; k1 < L; ++k1) {
+        const size_t row = s;
+        double suffixX = 0.0, suffixY = 0.0;
+        for (size_t k2 = L; k2-- > k1;) {
+            suffixX += state.range[2 * (row + k2 - k1)];
+            suffixY += state.range[2 * (row + k2 - k1) + 1];
+            rangeSum[2 * k2] += suffixX;
+            rangeSum[2 * k2 + 1] += suffixY;
+        }
+        s += L - k1;
+    }
+    for (size_t k = 0; k < L; ++k) {
+        state.x[3 * k] = x0[3 * k] - state.parabola[3 * k] - rangeSum[2 * k];
+        state.x[3 * k + 1] = x0[3 * k + 1] - state.parabola[3 * k + 1] - rangeSum[2 * k + 1];
+        state.x[3 * k + 2] = x0[3 * k + 2] - state.parabola[3 * k + 2];
+    }
+}
+
 Certificate certificate(const PixelState &state, double f, const KSet &set) {
     Certificate out;
     const size_t L = set.labels;
@@ -240,7 +262,7 @@ void finishCertificates(ProjectionStatistics &stats, const std::vector<Certifica
 }
 
 ProjectionStatistics projectCpu(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
-                                const DykstraSettings &settings) {
+                                const DykstraSettings &settings, DykstraState *warm) {
     const size_t pixels = data.size(), L = set.labels;
     ProjectionStatistics stats;
     stats.device = "host";
@@ -252,9 +274,15 @@ ProjectionStatistics projectCpu(std::vector<double> &x, const std::vector<double
         for (size_t pixel = begin; pixel < end; ++pixel) {
             double *xp = &x[pixel * 3 * L];
             const double threshold = pixelThreshold(xp, L, settings.tolerance);
-            std::copy(xp, xp + 3 * L, state.x.begin());
-            std::fill(state.parabola.begin(), state.parabola.end(), 0.0);
-            std::fill(state.range.begin(), state.range.end(), 0.0);
+            if (warm) {
+                std::copy_n(&warm->parabola[pixel * 3 * L], 3 * L, state.parabola.begin());
+                std::copy_n(&warm->range[pixel * 2 * set.rangeSets()], 2 * set.rangeSets(), state.range.begin());
+                startFromIncrements(state, xp, L);
+            } else {
+                std::copy(xp, xp + 3 * L, state.x.begin());
+                std::fill(state.parabola.begin(), state.parabola.end(), 0.0);
+                std::fill(state.range.begin(), state.range.end(), 0.0);
+            }
             int sweeps = 0;
             bool converged = false;
             while (sweeps < settings.maxSweeps) {
@@ -269,6 +297,10 @@ ProjectionStatistics projectCpu(std::vector<double> &x, const std::vector<double
             stats.converged[pixel] = converged;
             certificates[pixel] = certificate(state, data[pixel], set);
             std::copy(state.x.begin(), state.x.end(), xp);
+            if (warm) {
+                std::copy(state.parabola.begin(), state.parabola.end(), &warm->parabola[pixel * 3 * L]);
+                std::copy(state.range.begin(), state.range.end(), &warm->range[pixel * 2 * set.rangeSets()]);
+            }
         }
     };
     const size_t threads = std::clamp<size_t>(std::thread::hardware_concurrency(), 1, std::max<size_t>(1, pixels));
@@ -308,7 +340,7 @@ struct DeviceProjector {
     DeviceContext *device = nullptr;  // the one that ran the current chunk
     DeviceChunk chunk;
     // The chunk's inputs in the method's layout, converted to `real`.
-    std::vector<unsigned char> x, data, threshold;
+    std::vector<unsigned char> x, data, threshold, parabolaStart, rangeStart;
 
     DeviceProjector(Executor &executor, const KSet &set, const DykstraSettings &settings)
         : executor(executor), set(set), settings(settings), carried(settings.method == DykstraMethod::Fast),
@@ -373,8 +405,8 @@ struct DeviceProjector {
         };
         std::vector<unsigned char> zeros(std::max(2 * set.rangeSets(), 3 * L) * P * realBytes, 0);
         chunk.x = numbers("x", 3 * L * P, realBytes, x.data());
-        chunk.parabola = numbers("parabola increments", 3 * L * P, realBytes, zeros.data());
-        chunk.range = numbers("range increments", 2 * set.rangeSets() * P, realBytes, zeros.data());
+        chunk.parabola = numbers("parabola increments", 3 * L * P, realBytes, parabolaStart.data());
+        chunk.range = numbers("range increments", 2 * set.rangeSets() * P, realBytes, rangeStart.data());
         chunk.shift = numbers("row shifts", carried ? 2 * L * P : 1, realBytes, zeros.data());
         chunk.data = numbers("data", P, realBytes, data.data());
         chunk.threshold = numbers("thresholds", P, realBytes, threshold.data());
@@ -392,18 +424,38 @@ struct DeviceProjector {
 
     /// Projects pixels [first, first + count) of `values` in place.
     void runChunk(std::vector<double> &values, const std::vector<double> &allData, size_t first, size_t count,
-                  ProjectionStatistics &stats, std::vector<Certificate> &certificates) {
+                  ProjectionStatistics &stats, std::vector<Certificate> &certificates, DykstraState *warm) {
         const size_t L = set.labels, P = count;
         chunk = DeviceChunk{};
         chunk.pixels = cl_uint(P);
         x.assign(3 * L * P * realBytes, 0);
         data.assign(P * realBytes, 0);
         threshold.assign(P * realBytes, 0);
+        parabolaStart.assign(3 * L * P * realBytes, 0);
+        rangeStart.assign(2 * set.rangeSets() * P * realBytes, 0);
+        // parallel keeps unweighted increments on the device (x = x0 - sum_j w_j I_j).
+        const double parabolaWeight = parallel ? 0.5 : 1.0;
+        const double rangeWeight = parallel ? 0.5 / double(set.rangeSets()) : 1.0;
+        PixelState start = zeroState(L);
         for (size_t pixel = 0; pixel < P; ++pixel) {
-            const double *xp = &values[(first + pixel) * 3 * L];
+            const size_t global = first + pixel;
+            const double *xp = &values[global * 3 * L];
+            const double *xStart = xp;
+            if (warm) {
+                std::copy_n(&warm->parabola[global * 3 * L], 3 * L, start.parabola.begin());
+                std::copy_n(&warm->range[global * 2 * set.rangeSets()], 2 * set.rangeSets(), start.range.begin());
+                startFromIncrements(start, xp, L);
+                xStart = start.x.data();
+                for (size_t k = 0; k < L; ++k)
+                    for (size_t c = 0; c < 3; ++c)
+                        store(parabolaStart, xIndex(pixel, k, c, P), start.parabola[3 * k + c] / parabolaWeight);
+                for (size_t s = 0; s < set.rangeSets(); ++s)
+                    for (size_t c = 0; c < 2; ++c)
+                        store(rangeStart, rangeIndexOf(pixel, s, c, P), start.range[2 * s + c] / rangeWeight);
+            }
             for (size_t k = 0; k < L; ++k)
-                for (size_t c = 0; c < 3; ++c) store(x, xIndex(pixel, k, c, P), xp[3 * k + c]);
-            store(data, pixel, allData[first + pixel]);
+                for (size_t c = 0; c < 3; ++c) store(x, xIndex(pixel, k, c, P), xStart[3 * k + c]);
+            store(data, pixel, allData[global]);
             store(threshold, pixel, pixelThreshold(xp, L, settings.tolerance));
         }
         // linear: a package per pixel; fast: a package per tile of kTilePixels pixels.
@@ -434,8 +486,6 @@ struct DeviceProjector {
         PixelState state = zeroState(L);
         // parallel: simultaneous Dykstra keeps x = x0 - sum_j w_j I_j, so the weighted increments
         // are the ones the certificate (x = x0 - sum of increments) takes.
-        const double parabolaWeight = parallel ? 0.5 : 1.0;
-        const double rangeWeight = parallel ? 0.5 / double(set.rangeSets()) : 1.0;
         for (size_t pixel = 0; pixel < P; ++pixel) {
             for (size_t k = 0; k < L; ++k)
                 for (size_t c = 0; c < 3; ++c) {
@@ -448,6 +498,10 @@ struct DeviceProjector {
             const size_t global = first + pixel;
             certificates[global] = certificate(state, allData[global], set);
             std::copy(state.x.begin(), state.x.end(), &values[global * 3 * L]);
+            if (warm) {
+                std::copy(state.parabola.begin(), state.parabola.end(), &warm->parabola[global * 3 * L]);
+                std::copy(state.range.begin(), state.range.end(), &warm->range[global * 2 * set.rangeSets()]);
+            }
             stats.sweeps[global] = int(sweeps[pixel]);
             stats.converged[global] = converged[pixel] != 0;
         }
@@ -473,7 +527,7 @@ struct DeviceProjector {
 };
 
 ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
-                                   const DykstraSettings &settings, Executor &executor) {
+                                   const DykstraSettings &settings, Executor &executor, DykstraState *warm) {
     const size_t pixels = data.size();
     ProjectionStatistics stats;
     stats.sweeps.assign(pixels, 0);
@@ -519,7 +573,7 @@ ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<dou
                          std::to_string(size_t(totalBytesPerPixel)) + " bytes, more than device '" + smallest +
                          "' can hold");
     for (size_t first = 0; first < pixels; first += chunkPixels)
-        projector.runChunk(x, data, first, std::min(chunkPixels, pixels - first), stats, certificates);
+        projector.runChunk(x, data, first, std::min(chunkPixels, pixels - first), stats, certificates, warm);
     finishCertificates(stats, certificates);
     return stats;
 }
@@ -542,15 +596,16 @@ size_t parallelLocalBytes(const KSet &set, const DykstraSettings &settings) {
 }
 
 ProjectionStatistics projectOntoK(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
-                                  const DykstraSettings &settings, Executor *executor) {
+                                  const DykstraSettings &settings, Executor *executor, DykstraState *warmStart) {
     validateInputs(x, data, set, settings);
+    if (warmStart && !warmStart->matches(data.size(), set.labels)) warmStart->reset(data.size(), set.labels);
     const Clock::time_point start = Clock::now();
     ProjectionStatistics stats;
     if (settings.method == DykstraMethod::Cpu) {
-        stats = projectCpu(x, data, set, settings);
+        stats = projectCpu(x, data, set, settings, warmStart);
     } else {
         if (!executor) throw InputError("--method: " + std::string(to_string(settings.method)) + " needs a device");
-        stats = projectDevice(x, data, set, settings, *executor);
+        stats = projectDevice(x, data, set, settings, *executor, warmStart);
     }
     stats.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return stats;

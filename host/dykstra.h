@@ -106,11 +106,39 @@ inline constexpr size_t kDykstraParallelGroup = 64;
 /// refuse with an InputError naming L where it exceeds the device's local memory.
 size_t parallelLocalBytes(const KSet &set, const DykstraSettings &settings);
 
+/// Dykstra's increments of every pixel, kept from one projection to the next (warm start).
+/// Dykstra's algorithm is block coordinate ascent on the dual problem
+///   min_I  1/2 |x0 - sum_j I_j|^2 + sum_j sigma_j(I_j)   (sigma_j the support function of set j),
+/// whose blocks are the sets' increments; it converges from any increments (Tseng 1993 for
+/// smooth-plus-separable duals), so a projection of a new x0 may start from the increments of the
+/// last one with x = x0 - sum_j I_j (the invariant). Where x0 moved little (the dual step of the
+/// Mumford-Shah solver) a few sweeps suffice. Increments are stored in double in the canonical
+/// layout of dykstra_detail::PixelState; for the parallel method they are the weighted ones
+/// (x = x0 - sum_j w_j I_j), so a state moves between methods.
+struct DykstraState {
+    size_t pixels = 0, labels = 0;
+    std::vector<double> parabola;  ///< pixels * 3L: the parabola block's increment per label
+    std::vector<double> range;     ///< pixels * 2 * rangeSets: set (k1, k2) at dykstra_detail::rangeIndex
+    bool matches(size_t pixelCount, size_t labelCount) const {
+        return pixels == pixelCount && labels == labelCount && parabola.size() == pixels * 3 * labels &&
+               range.size() == pixels * labels * (labels + 1);
+    }
+    /// All increments zero: the next projection is a cold start.
+    void reset(size_t pixelCount, size_t labelCount) {
+        pixels = pixelCount, labels = labelCount;
+        parabola.assign(pixels * 3 * labels, 0.0);
+        range.assign(pixels * labels * (labels + 1), 0.0);
+    }
+};
+
 /// Projects each of `pixels` points (x: pixels * L * 3 numbers, (px.x, px.y, pt) per label,
 /// labels fastest) onto K with the data `data` (pixels values) in place. `executor` is needed by
-/// the device methods (the first device runs them) and ignored by cpu.
+/// the device methods (the first device runs them) and ignored by cpu. With `warmStart`, the
+/// projection starts from its increments (a state of another size is reset first, a cold start)
+/// and leaves the final increments there; the stopping rule and certificate are unchanged.
 ProjectionStatistics projectOntoK(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
-                                  const DykstraSettings &settings, Executor *executor = nullptr);
+                                  const DykstraSettings &settings, Executor *executor = nullptr,
+                                  DykstraState *warmStart = nullptr);
 
 namespace dykstra_detail {
 
@@ -180,6 +208,10 @@ double sweepNaive(PixelState &state, double f, const KSet &set);
 /// Carried: the range sum of (k1, k2 + 1) is that of (k1, k2) plus one start value plus the
 /// shift mass so far; the row's shifts are applied afterwards as one suffix sum (O(L^2)).
 double sweepFast(PixelState &state, double f, const KSet &set);
+
+/// x = x0 - sum_j I_j from the increments in `state` (O(L^2): the range sets' increments summed
+/// per label by a running sum over k1); writes state.x.
+void startFromIncrements(PixelState &state, const double *x0, size_t labels);
 
 /// Duality gap sum_j (sigma_j(I_j) - <I_j, x>) and maximum violation of one pixel's state.
 struct Certificate {

@@ -31,6 +31,8 @@ GlobalIlluminationSettings GlobalIlluminationSettings::fromScene(const Scene &sc
     global.method = scene.method;
     global.pixelsPerPackage = scene.pixelsPerPackage;
     global.scattering = scene.scattering;
+    global.fragmentsPerArray = scene.mergeFragments;
+    global.samplesPerBin = scene.shadowSamplesPerBin;
     return global;
 }
 
@@ -40,7 +42,7 @@ using namespace raycast_detail;
 using namespace illumination_detail;
 
 struct IlluminationPackage {
-    cl_uint fragment, step;
+    cl_uint group, step;
     cl_uint unused0 = 0, unused1 = 0;
 };
 static_assert(sizeof(IlluminationPackage) == 16);
@@ -58,7 +60,7 @@ constexpr size_t kMaxShadowBytes = size_t(2) << 30;
 
 /// Per light (sweep pass): its shadow arrays and scan-line tables.
 struct PassResources {
-    Buffer shadow, offsets, sigma;
+    Buffer shadow, offsets, rate;
 };
 
 struct DeviceResources : VolumeUploads {
@@ -69,7 +71,7 @@ struct DeviceResources : VolumeUploads {
 /// The arguments of one light's sweep.
 struct PassArguments {
     std::vector<cl_int> offsets;
-    std::vector<cl_float> sigma;
+    std::vector<cl_float> rate;
     cl_int4 sweep{}, fragments{};
     cl_float4 depth{};
     cl_int4 pass{};
@@ -158,11 +160,11 @@ struct GlobalIlluminator::Impl {
         const PassArguments &a = f.passes[f.currentPass];
         PassResources &p = r.passes[f.currentPass];
         ensure(device, p.shadow, "shadow arrays",
-               2 * size_t(a.fragments.s[1]) * size_t(a.fragments.s[2]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
+               2 * size_t(a.pass.s[3]) * size_t(a.fragments.s[3]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
         ensure(device, p.offsets, "scan-line offsets", a.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
-        ensure(device, p.sigma, "scan-line light travel", a.sigma.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
+        ensure(device, p.rate, "scan-line lateral rate", a.rate.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
         device.write(p.offsets, a.offsets.data(), a.offsets.size() * sizeof(cl_int));
-        device.write(p.sigma, a.sigma.data(), a.sigma.size() * sizeof(cl_float));
+        device.write(p.rate, a.rate.data(), a.rate.size() * sizeof(cl_float));
         return r;
     }
 
@@ -173,7 +175,7 @@ struct GlobalIlluminator::Impl {
         addSceneArguments(args, r.output, f, r, table, tableRange, 1.0f);  // early termination: off
         const PassArguments &a = f.passes[f.currentPass];
         const PassResources &p = r.passes[f.currentPass];
-        args.add(p.shadow).add(p.offsets).add(p.sigma).add(a.sweep).add(a.fragments).add(a.depth).add(f.forward);
+        args.add(p.shadow).add(p.offsets).add(p.rate).add(a.sweep).add(a.fragments).add(a.depth).add(f.forward);
         args.add(a.pass).add(f.pixelsPerPackage);
     }
 
@@ -208,12 +210,7 @@ GlobalIlluminator::~GlobalIlluminator() = default;
 RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                                     RunReport *report, ShadowMapImage *shadowMap) {
     validate(settings);
-    if (global.pixelsPerPackage < 1)
-        throw InputError("pixels_per_package: " + std::to_string(global.pixelsPerPackage) + " must be >= 1");
-    if (global.groupSize < 32 || global.groupSize > 1024 || (global.groupSize & (global.groupSize - 1)) != 0)
-        throw InputError("group size: " + std::to_string(global.groupSize) + " must be a power of two in [32, 1024]");
-    if (!(global.scattering >= 0.0 && global.scattering <= 1.0))
-        throw InputError("scattering: " + std::to_string(global.scattering) + " is not in [0, 1]");
+    illumination_detail::validate(global);
     Impl &impl = *impl_;
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
     const auto box = clippingBox(impl.volume);
@@ -221,14 +218,22 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     const auto lights = shadingLights(settings);
 
     size_t maxBytes = kMaxShadowBytes;
-    for (size_t d = 0; d < impl.executor.deviceCount(); ++d)
-        maxBytes = std::min<size_t>(maxBytes, size_t(impl.executor.device(d).caps().maxAllocBytes));  // one buffer
+    // The packages' work-group: as asked, halved until every device runs it (work-group size, and
+    // the kernel's 36 bytes of local memory per work-item; cl/illumination.cl).
+    int groupSize = global.groupSize;
+    for (size_t d = 0; d < impl.executor.deviceCount(); ++d) {
+        const DeviceCapabilities &caps = impl.executor.device(d).caps();
+        maxBytes = std::min<size_t>(maxBytes, size_t(caps.maxAllocBytes));  // one buffer
+        while (groupSize > 32 && (size_t(groupSize) > caps.maxWorkGroupSize ||
+                                  36 * cl_ulong(groupSize) + 1024 > caps.localMemBytes))
+            groupSize /= 2;
+    }
     // One sweep per light, each with its own scan direction and shadow arrays (cl/illumination.cl).
     const size_t passCount = shadowPassCount(settings);
     std::vector<ShadowGeometry> geometries;
     for (size_t light = 0; light < passCount; ++light)
         geometries.push_back(makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
-                                                impl.transferFunction.unitDistance, maxBytes, light));
+                                                impl.transferFunction.unitDistance, maxBytes, light, global));
 
     FrameArguments &f = impl.frame;
     fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
@@ -240,18 +245,20 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         const ShadowGeometry &g = geometries[light];
         PassArguments &a = f.passes[light];
         a.offsets.assign(g.offsets.begin(), g.offsets.end());
-        a.sigma.assign(g.sigma.begin(), g.sigma.end());
+        a.rate.assign(g.rate.begin(), g.rate.end());
         a.sweep = cl_int4{{g.majorIsX ? 1 : 0, g.majorSign, g.majorSize, g.minorSize}};
-        a.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, 0}};
+        a.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, g.storedBins}};
         a.depth = cl_float4{{float(g.zNear), float(g.dz), float(g.lightDepth), float(g.inverseUnit)}};
-        a.pass = cl_int4{{cl_int(light), light == 0 ? 1 : 0, cl_int(passCount), 0}};
+        a.pass = cl_int4{{cl_int(light), light == 0 ? 1 : 0, cl_int(passCount), g.groupCount}};
     }
 
     std::string options = std::string("-DTF_SAMPLE_IMAGE=") + (f.sampleImage ? "1" : "0") +
                           " -DTF_SHADING=" + (settings.shading.enabled ? "1" : "0") +
-                          " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) + " -DTF_EARLY_TERMINATION=0";
+                          " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) + " -DTF_EARLY_TERMINATION=0" +
+                          " -DIL_MERGE_FRAGMENTS=" + std::to_string(global.fragmentsPerArray) +
+                          " -DIL_MERGE_DEPTH=" + std::to_string(global.samplesPerBin);
     Graph *graph = nullptr;
-    const Task task = impl.taskFor(global.method, global.groupSize, options, graph);
+    const Task task = impl.taskFor(global.method, groupSize, options, graph);
 
     RgbaImage image(settings.width, settings.height);
     RgbaImage passImage(settings.width, settings.height);
@@ -259,25 +266,35 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     for (size_t light = 0; light < passCount; ++light) {
         const ShadowGeometry &g = geometries[light];
         f.currentPass = light;
-        // One event on one device: the fragments share nothing, but their shadow arrays live in
-        // one device's buffer. The passes run one after another and share the output buffer.
+        // The passes run one after another and share the output buffer.
+        // Fragments (groups) share nothing, so tier one may split them over the executor's
+        // devices (issue 7): each device runs a contiguous range of the initial packages with
+        // shadow arrays and an output image of its own, merged below by group.
         Event event(*graph, "global illumination frame");
-        size_t packageCount = 0;
+        event.splittable(true);
+        std::vector<int> packageFirstGroup;  // per initial package: its first group
+        int groupsPerPackage = 1;
         if (global.method == IlluminationMethod::Packages) {
             std::vector<IlluminationPackage> packages;
-            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
-                const int first = g.firstStep(fragment);
-                if (first >= 0) packages.push_back({cl_uint(fragment), cl_uint(first)});
+            for (int group = 0; group < g.groupCount; ++group) {
+                const int first = g.firstStep(group);
+                if (first >= 0) {
+                    packages.push_back({cl_uint(group), cl_uint(first)});
+                    packageFirstGroup.push_back(group);
+                }
             }
-            packageCount = packages.size();
             event.add(task, packages);
         } else {
             std::vector<IlluminationLinePackage> packages;
-            const int chunks = (g.fragmentCount + kSweepChunk - 1) / kSweepChunk;
-            for (int chunk = 0; chunk < chunks; ++chunk) packages.push_back({cl_uint(chunk), 0u});
-            packageCount = packages.size();
+            const int chunks = (g.groupCount + kSweepChunk - 1) / kSweepChunk;
+            for (int chunk = 0; chunk < chunks; ++chunk) {
+                packages.push_back({cl_uint(chunk), 0u});
+                packageFirstGroup.push_back(chunk * kSweepChunk);
+            }
+            groupsPerPackage = kSweepChunk;
             event.add(task, packages);
         }
+        const size_t packageCount = packageFirstGroup.size();
         event.cost(double(settings.width) * settings.height * g.bins);
         RunReport run = impl.executor.run(event);
         if (run.outcome != RunOutcome::Drained)
@@ -285,30 +302,61 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                                      to_string(run.outcome) + ")");
         if (packageCount > 0 && run.placement.empty())
             throw std::runtime_error("global illumination: the dispatcher's report places no package");
-        DeviceContext &device = impl.executor.device(packageCount > 0 ? run.placement.front().device : 0);
-        DeviceResources &r = impl.resources.at(&device);
+        // The device that ran each group.
+        std::vector<size_t> groupDevice(size_t(g.groupCount), run.placement.empty() ? 0 : run.placement.front().device);
+        std::vector<size_t> devicesUsed;
+        for (const PlacementRecord &placed : run.placement) {
+            if (std::find(devicesUsed.begin(), devicesUsed.end(), placed.device) == devicesUsed.end())
+                devicesUsed.push_back(placed.device);
+            for (size_t i = placed.firstPackage; i < placed.firstPackage + placed.packageCount && i < packageCount; ++i)
+                for (int group = packageFirstGroup[i];
+                     group < std::min(g.groupCount, packageFirstGroup[i] + groupsPerPackage); ++group)
+                    groupDevice[size_t(group)] = placed.device;
+        }
         RgbaImage &target = light == 0 ? image : passImage;
-        if (packageCount > 0) device.read(r.output, target.pixels.data(), target.pixels.size() * sizeof(glm::vec4));
+        if (devicesUsed.size() == 1) {
+            DeviceContext &device = impl.executor.device(devicesUsed.front());
+            device.read(impl.resources.at(&device).output, target.pixels.data(), target.pixels.size() * sizeof(glm::vec4));
+        } else if (devicesUsed.size() > 1) {
+            std::map<size_t, RgbaImage> parts;
+            for (size_t d : devicesUsed) {
+                DeviceContext &device = impl.executor.device(d);
+                RgbaImage part(settings.width, settings.height);
+                device.read(impl.resources.at(&device).output, part.pixels.data(), part.pixels.size() * sizeof(glm::vec4));
+                parts.emplace(d, std::move(part));
+            }
+            // Every pixel belongs to exactly one fragment, hence one group, hence one device.
+            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+                const RgbaImage &part = parts.at(groupDevice[size_t(fragment / g.fragmentsPerArray)]);
+                int x = 0, y = 0;
+                for (int step = 0; step < g.majorSize; ++step)
+                    if (g.pixel(fragment, step, x, y)) target.at(x, y) = part.at(x, y);
+            }
+        }
         // Later passes add their colour; the opacity is pass 0's (every pass composites the
         // same opacities, and only pass 0 adds the background).
         if (light > 0)
             for (size_t i = 0; i < image.pixels.size(); ++i)
                 image.pixels[i] += glm::vec4(glm::vec3(passImage.pixels[i]), 0.0f);
         if (shadowMap && light == 0) {
-            // Each fragment's final array is the one its last in-image step wrote.
-            shadowMap->fragments = g.fragmentCount;
-            shadowMap->bins = g.bins;
-            std::vector<glm::vec4> both(2 * size_t(g.fragmentCount) * g.bins);
-            device.read(r.passes[light].shadow, both.data(), both.size() * sizeof(glm::vec4));
-            shadowMap->entries.assign(size_t(g.fragmentCount) * g.bins, glm::vec4(0.0f));
-            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
-                int last = -1, x = 0, y = 0;
-                for (int s = 0; s < g.majorSize; ++s)
-                    if (g.pixel(fragment, s, x, y)) last = s;
+            // Each group's final array is the one its last in-image step wrote, on its device.
+            shadowMap->fragments = g.groupCount;
+            shadowMap->bins = g.storedBins;
+            shadowMap->entries.assign(size_t(g.groupCount) * g.storedBins, glm::vec4(0.0f));
+            std::map<size_t, std::vector<glm::vec4>> buffers;
+            for (size_t d : devicesUsed) {
+                DeviceContext &device = impl.executor.device(d);
+                std::vector<glm::vec4> both(2 * size_t(g.groupCount) * g.storedBins);
+                device.read(impl.resources.at(&device).passes[light].shadow, both.data(), both.size() * sizeof(glm::vec4));
+                buffers.emplace(d, std::move(both));
+            }
+            for (int group = 0; group < g.groupCount && !buffers.empty(); ++group) {
+                const int last = g.lastStep(group);
                 if (last < 0) continue;
-                const size_t from = (size_t(last & 1) * g.fragmentCount + fragment) * g.bins;
-                std::copy_n(both.begin() + std::ptrdiff_t(from), g.bins,
-                            shadowMap->entries.begin() + std::ptrdiff_t(size_t(fragment) * g.bins));
+                const std::vector<glm::vec4> &both = buffers.at(groupDevice[size_t(group)]);
+                const size_t from = (size_t(last & 1) * g.groupCount + group) * g.storedBins;
+                std::copy_n(both.begin() + std::ptrdiff_t(from), g.storedBins,
+                            shadowMap->entries.begin() + std::ptrdiff_t(size_t(group) * g.storedBins));
             }
         }
         if (light == 0)

@@ -34,11 +34,18 @@ struct GlobalIlluminationSettings {
     /// Share of the shadow buffer's accumulated colour that reaches a sample as coloured
     /// (forward-scattered) light, in [0, 1]; 0 is pure shadowing.
     double scattering = 0.0;
+    /// Adjacent scan-line fragments that share one package and one shadow array (the mean of
+    /// what their rays write): 1, 2 or 4 (thesis 7.1.1, "combine 2 fragments of the shadow map").
+    int fragmentsPerArray = 1;
+    /// Ray samples per stored shadow bin, 1, 2, 4 or 8: the shadow-array depth of eq 3.7 divided
+    /// by it (the scene key shadow_resolution is its inverse).
+    int samplesPerBin = 1;
 
     static GlobalIlluminationSettings fromScene(const Scene &scene);
 };
 
-/// The final shadow arrays, one row per scan-line fragment, one column per depth bin:
+/// The final shadow arrays, one row per shadow array (scan-line fragment, or group of merged
+/// fragments), one column per stored depth bin:
 /// accumulated opacity and premultiplied colour as seen from the light (thesis figs 6.2, 6.4).
 struct ShadowMapImage {
     int fragments = 0, bins = 0;
@@ -48,8 +55,10 @@ struct ShadowMapImage {
 /// Renders one volume with one transfer function with a deep shadow map per directional light
 /// (the headlight when there is none): one sweep per light, summed (cl/illumination.cl, "Lights").
 /// Settings are those of the local ray caster, except that early ray termination is ignored: the
-/// shadow must be propagated behind opaque samples too. Each sweep runs on one device. The
-/// report sums the sweeps' counts and times; `shadowMap` receives the first light's map.
+/// shadow must be propagated behind opaque samples too. Tier one may split a sweep's fragments
+/// over the executor's devices (contiguous ranges, each device with shadow arrays and an image of
+/// its own, merged here by fragment); the same image as on one device. The report sums the
+/// sweeps' counts and times; `shadowMap` receives the first light's map.
 /// Not thread-safe.
 class GlobalIlluminator {
   public:

@@ -12,17 +12,39 @@ namespace tierflow {
 
 namespace illumination_detail {
 
-int ShadowGeometry::firstStep(int fragment) const {
-    int x = 0, y = 0;
+int ShadowGeometry::firstStep(int group) const {
     for (int step = 0; step < majorSize; ++step)
-        if (pixel(fragment, step, x, y)) return step;
+        if (groupInImage(group, step)) return step;
     return -1;
+}
+
+int ShadowGeometry::lastStep(int group) const {
+    for (int step = majorSize - 1; step >= 0; --step)
+        if (groupInImage(group, step)) return step;
+    return -1;
+}
+
+void validate(const GlobalIlluminationSettings &global) {
+    if (global.pixelsPerPackage < 1)
+        throw InputError("pixels_per_package: " + std::to_string(global.pixelsPerPackage) + " must be >= 1");
+    if (global.groupSize < 32 || global.groupSize > 1024 || (global.groupSize & (global.groupSize - 1)) != 0)
+        throw InputError("group size: " + std::to_string(global.groupSize) + " must be a power of two in [32, 1024]");
+    if (!(global.scattering >= 0.0 && global.scattering <= 1.0))
+        throw InputError("scattering: " + std::to_string(global.scattering) + " is not in [0, 1]");
+    const int fragments = global.fragmentsPerArray, samples = global.samplesPerBin;
+    if (fragments != 1 && fragments != 2 && fragments != 4)
+        throw InputError("merge_fragments: " + std::to_string(fragments) + " must be 1, 2 or 4");
+    if (samples != 1 && samples != 2 && samples != 4 && samples != 8)
+        throw InputError("shadow_resolution: 1/" + std::to_string(samples) + " must be 1, 0.5, 0.25 or 0.125");
 }
 
 ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height, const std::array<glm::dvec3, 2> &box,
                                   const RaycastSettings &settings, double step, double unitDistance,
-                                  size_t maxBytes, size_t light) {
+                                  size_t maxBytes, size_t light, const GlobalIlluminationSettings &global) {
+    validate(global);
     ShadowGeometry g;
+    g.fragmentsPerArray = global.fragmentsPerArray;
+    g.samplesPerBin = global.samplesPerBin;
     // The pass's light, or the headlight (along the view axis).
     g.light = plane.forward;
     if (light < settings.lights.size()) {
@@ -56,6 +78,7 @@ ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height,
     const int lastOffset = g.offsets.back();
     g.fragmentBase = -std::max(0, lastOffset);
     g.fragmentCount = g.minorSize + std::abs(lastOffset);
+    g.groupCount = (g.fragmentCount + g.fragmentsPerArray - 1) / g.fragmentsPerArray;
 
     // Shadow-array depth (eqs 3.6, 3.7): view-depth planes through the nearest and farthest box
     // corners; bins of dz = step * cos(corner angle), so the corner ray, which crosses the
@@ -73,37 +96,31 @@ ShadowGeometry makeShadowGeometry(const ViewPlane &plane, int width, int height,
     const double cornerCos = glm::dot(plane.forward, glm::normalize(plane.topLeft - plane.eye));
     g.dz = step * cornerCos;
     const double binsExact = std::ceil((g.zFar - g.zNear) / g.dz);
-    const double bytes = 2.0 * double(g.fragmentCount) * std::max(binsExact, 1.0) * 16.0;
+    const double bytes =
+        2.0 * double(g.groupCount) * std::ceil(std::max(binsExact, 1.0) / double(g.samplesPerBin)) * 16.0;
     if (!std::isfinite(binsExact) || bytes > double(maxBytes))
         throw InputError("step: " + std::to_string(settings.stepVoxels) + " voxels needs " +
                          std::to_string(binsExact) + " shadow bins per fragment (" + std::to_string(bytes / 1048576.0) +
                          " MiB of shadow buffers); use a larger step or a smaller image");
     g.bins = std::max(1, int(binsExact));
+    g.storedBins = (g.bins + g.samplesPerBin - 1) / g.samplesPerBin;
     g.inverseUnit = 1.0 / unitDistance;
 
-    // Light travel per unit view depth from one step of a fragment to the next: at view depth z
-    // the two rays are z * advance apart along the scan direction (view plane at distance one),
-    // and the light closes that gap at the speed of its lateral component along the scan
-    // direction, so it travels z * advance / <scan, lateral>. A light (nearly) along the view
-    // axis would travel without bound: the travel is clamped to twice the box diagonal at the
-    // far depth, so every quantity stays finite (no division by zero, no infinity times zero).
-    // At the clamp the read offset z * sigma * |light . forward| / dz already exceeds the depth range
-    // for all but the nearest bins of images a few pixels wide, so the reads fall off the
-    // array, as in the unclamped limit. The fallback (a light along or against the view axis,
-    // `aligned`) marks every step with sigma = -1: no fragment reads its predecessor, so the
-    // image is the unshadowed one (the light then travels along the rays themselves, which
-    // the fragment model does not transport; see cl/illumination.cl).
-    const double diagonal = glm::length(box[1] - box[0]);
-    const double sigmaMax = 2.0 * diagonal / std::max(g.zFar, 1e-30);
+    // The light's lateral rate (cl/illumination.cl, "Light transport"): at view depth z the
+    // rays of consecutive steps are z * advance apart along the scan direction, and the light
+    // closes that gap at the speed of its lateral component along it, so it crosses
+    // z * advance / <scan, lateral> of light path between them; rate is the inverse,
+    // <scan, lateral> / advance, which is 0 for a light along the axis and never infinite. The
+    // kernels compare z * |<L, w>| with dz * rate to choose between the previous ray and the
+    // ray's own upstream sample, so no quantity divides by the projection.
     const glm::dvec3 majorStep = (g.majorIsX ? plane.pixelDx : plane.pixelDy) * double(g.majorSign);
     // The mean advance along the scan direction per step, the same for every step: the
     // Bresenham steps alternate between axis and diagonal, and their individual lengths would
     // make the read depth alternate with them (visible stripes at the Bresenham period).
     const glm::dvec3 sweepWorld = plane.pixelDx * g.sweep.x + plane.pixelDy * g.sweep.y;
     const double advance = glm::length(majorStep) / std::abs(g.majorIsX ? g.sweep.x : g.sweep.y);
-    const double along = glm::dot(glm::normalize(sweepWorld), lateral);
-    const double sigma = along > 0.0 ? advance / along : sigmaMax;
-    g.sigma.assign(size_t(g.majorSize), g.aligned ? -1.0 : std::min(sigma, sigmaMax));
+    const double along = g.aligned ? 0.0 : std::max(0.0, glm::dot(glm::normalize(sweepWorld), lateral));
+    g.rate.assign(size_t(g.majorSize), along / advance);
     return g;
 }
 

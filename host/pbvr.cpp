@@ -37,6 +37,33 @@ std::string_view to_string(PbvrGeneration generation) {
     return generation == PbvrGeneration::Rejection ? "rejection" : "transformed";
 }
 
+std::string_view to_string(PbvrClassification classification) {
+    switch (classification) {
+    case PbvrClassification::Post:
+        return "post";
+    case PbvrClassification::Pre:
+        return "pre";
+    case PbvrClassification::Late:
+        return "late";
+    }
+    return "unknown";
+}
+
+uint32_t pbvrPackColour(glm::dvec3 rgb) {
+    const auto channel = [](double c) { return uint32_t(std::clamp(c, 0.0, 1.0) * 1023.0 + 0.5); };
+    return (channel(rgb.r) << 20) | (channel(rgb.g) << 10) | channel(rgb.b);
+}
+
+glm::vec3 pbvrUnpackColour(uint32_t key) {
+    return glm::vec3(float((key >> 20) & 1023u), float((key >> 10) & 1023u), float(key & 1023u)) * (1.0f / 1023.0f);
+}
+
+std::vector<uint64_t> pbvrCountPrefix(const std::vector<uint32_t> &counts) {
+    std::vector<uint64_t> prefix(counts.size() + 1, 0);
+    for (size_t c = 0; c < counts.size(); ++c) prefix[c + 1] = prefix[c] + counts[c];
+    return prefix;
+}
+
 uint32_t pbvrTableIndex(const PbvrTable &table, double scalar) {
     const double last = double(table.entries.size() - 1);
     return uint32_t(std::clamp((scalar - double(table.lo)) * double(table.scale) + 0.5, 0.0, last));
@@ -210,6 +237,8 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
     const glm::vec4 background(glm::vec3(settings.background) * float(settings.background.a),
                                float(settings.background.a));
     const float weight = 1.0f / float(l * l);
+    const bool pre = settings.classification == PbvrClassification::Pre;
+    const bool late = settings.classification == PbvrClassification::Late;
     sum.resize(size_t(settings.width) * size_t(settings.height), glm::vec4(0.0f));
     for (int y = 0; y < settings.height; ++y)
         for (int x = 0; x < settings.width; ++x) {
@@ -231,6 +260,8 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
                     }
             }
             glm::vec4 pixel(0.0f);
+            // Late classification: the zeta-weighted sum of the hit subpixels' table indices.
+            double lateWeight = 0.0, lateIndexSum = 0.0;
             for (int sy = 0; sy < l; ++sy)
                 for (int sx = 0; sx < l; ++sx) {
                     const uint64_t key = keyAt(sx, sy);
@@ -238,11 +269,22 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
                         pixel += background;
                         continue;
                     }
-                    // Particles are opaque: a hit subpixel shows the particle's colour at alpha 1.
-                    const glm::vec4 particle(glm::vec3(table.entries[key & 0xFFFFFFFFu]), 1.0f);
+                    const auto colourKey = uint32_t(key & 0xFFFFFFFFu);
                     const float zeta = settings.depthWeighting && zMax > zMin ? (zMax - depthOf(key)) / (zMax - zMin) : 1.0f;
-                    pixel += zeta * particle + (1.0f - zeta) * background;  // equation 4.15
+                    pixel += (1.0f - zeta) * background;
+                    if (late) {
+                        lateWeight += zeta;
+                        lateIndexSum += double(zeta) * double(colourKey);
+                        continue;
+                    }
+                    // Particles are opaque: a hit subpixel shows the particle's colour at alpha 1.
+                    const glm::vec4 particle(pre ? pbvrUnpackColour(colourKey) : glm::vec3(table.entries[colourKey]), 1.0f);
+                    pixel += zeta * particle;  // equation 4.15
                 }
+            if (late && lateWeight > 0.0) {
+                const auto mean = size_t(std::min(lateIndexSum / lateWeight + 0.5, double(table.entries.size() - 1)));
+                pixel += float(lateWeight) * glm::vec4(glm::vec3(table.entries[mean]), 1.0f);
+            }
             sum[size_t(y) * settings.width + x] += pixel * weight;
         }
 }
@@ -373,16 +415,18 @@ struct PbvrRenderer::Impl {
         }
     }
 
-    Task taskFor(int pass, bool flat, bool transformed, bool calibrated, Graph *&graphOut) {
+    Task taskFor(int pass, bool flat, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
         const char *name = flat ? "pbvr_flat" : "pbvr_particles";
-        const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated));
+        const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
+                                std::to_string(int(pre));
         auto &graph = graphs[key];
         if (!graph) {
             graph = std::make_unique<Graph>();
             Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
             procedure.workItemPerPackage()
                 .buildOptions("-DTF_PBVR_PASS=" + std::to_string(pass) + " -DTF_PBVR_TRANSFORMED=" + std::to_string(int(transformed)) +
-                              " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)))
+                              " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)) +
+                              " -DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre)))
                 .bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
@@ -452,8 +496,8 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
         std::vector<PbvrFlatPackage> flatPackages;
         uint64_t particles = 0;
         if (f.flat) {
-            f.prefix.assign(counts.size() + 1, 0);
-            for (size_t c = 0; c < counts.size(); ++c) f.prefix[c + 1] = f.prefix[c] + counts[c];
+            const std::vector<uint64_t> prefix = pbvrCountPrefix(counts);
+            f.prefix.assign(prefix.begin(), prefix.end());
             particles = f.prefix.back();
             for (uint64_t start = 0; start < particles; start += settings.chunkParticles)
                 flatPackages.push_back({cl_uint(start), cl_uint(start >> 32),
@@ -474,34 +518,67 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
             for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
                 f.pass = pass;
                 Graph *graph = nullptr;
-                const Task task = impl.taskFor(pass, f.flat, transformed, calibrated, graph);
-                // One event, not splittable: the z-buffer lives on one device.
+                const Task task = impl.taskFor(pass, f.flat, transformed, calibrated,
+                                               settings.classification == PbvrClassification::Pre, graph);
+                // With several devices the event is split (tier one divides the packages by
+                // throughput); each device has its own z-buffer and the host merges them by the
+                // kernel's own rule, the smaller (depth bits, colour) key, so the result is the
+                // one-device buffer bit for bit.
+                const bool split = impl.executor.deviceCount() > 1;
                 Event event(*graph, "pbvr repetition " + std::to_string(repetition));
                 if (f.flat)
                     event.add(task, flatPackages);
                 else
                     event.add(task, packages);
-                event.cost(double(particles));
+                event.cost(double(particles)).splittable(split);
                 RunReport passReport = impl.executor.run(event);
                 if (passReport.outcome != RunOutcome::Drained)
                     throw std::runtime_error("pbvr: the dispatcher stopped a pass early (" +
                                              to_string(passReport.outcome) + ")");
                 if (passReport.placement.empty())
                     throw std::runtime_error("pbvr: the dispatcher's report places no package");
-                DeviceContext &device = impl.executor.device(passReport.placement.front().device);
-                DeviceResources &r = impl.resources.at(&device);
+                std::vector<DeviceContext *> ran;
+                for (const PlacementRecord &record : passReport.placement) {
+                    DeviceContext *device = &impl.executor.device(record.device);
+                    if (std::find(ran.begin(), ran.end(), device) == ran.end()) ran.push_back(device);
+                }
                 if (pass == 0) {
-                    device.read(r.depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
+                    std::vector<uint64_t> part(ran.size() > 1 ? f.subpixels : 0);
+                    for (size_t d = 0; d < ran.size(); ++d) {
+                        DeviceResources &r = impl.resources.at(ran[d]);
+                        if (d == 0) {
+                            ran[d]->read(r.depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
+                            continue;
+                        }
+                        ran[d]->read(r.depthColour, part.data(), f.subpixels * sizeof(uint64_t));
+                        for (size_t i = 0; i < f.subpixels; ++i) depth[i] = std::min(depth[i], part[i]);
+                    }
                 } else if (pass == 1) {
-                    f.firstPassDevice = &device;
-                    f.firstPassDepth.resize(f.subpixels);
-                    if (impl.executor.deviceCount() > 1)
-                        device.read(r.depthOnly, f.firstPassDepth.data(), f.subpixels * sizeof(uint32_t));
+                    // The second pass needs the winning depth everywhere: on the one device that
+                    // ran, or, merged, on every device the second pass may use.
+                    f.firstPassDevice = ran.size() == 1 && !split ? ran.front() : nullptr;
+                    f.firstPassDepth.assign(f.subpixels, 0xFFFFFFFFu);
+                    if (split) {
+                        std::vector<uint32_t> part(f.subpixels);
+                        for (DeviceContext *device : ran) {
+                            device->read(impl.resources.at(device).depthOnly, part.data(), f.subpixels * sizeof(uint32_t));
+                            for (size_t i = 0; i < f.subpixels; ++i)
+                                f.firstPassDepth[i] = std::min(f.firstPassDepth[i], part[i]);
+                        }
+                    }
                 } else {
                     depthOnly.resize(f.subpixels);
-                    colourOnly.resize(f.subpixels);
-                    device.read(r.depthOnly, depthOnly.data(), f.subpixels * sizeof(uint32_t));
-                    device.read(r.colourOnly, colourOnly.data(), f.subpixels * sizeof(uint32_t));
+                    colourOnly.assign(f.subpixels, 0xFFFFFFFFu);
+                    if (split)
+                        depthOnly = f.firstPassDepth;
+                    else
+                        ran.front()->read(impl.resources.at(ran.front()).depthOnly, depthOnly.data(),
+                                          f.subpixels * sizeof(uint32_t));
+                    std::vector<uint32_t> part(f.subpixels);
+                    for (DeviceContext *device : ran) {
+                        device->read(impl.resources.at(device).colourOnly, part.data(), f.subpixels * sizeof(uint32_t));
+                        for (size_t i = 0; i < f.subpixels; ++i) colourOnly[i] = std::min(colourOnly[i], part[i]);
+                    }
                     for (size_t i = 0; i < f.subpixels; ++i)
                         if (depthOnly[i] != 0xFFFFFFFFu) depth[i] = (uint64_t(depthOnly[i]) << 32) | colourOnly[i];
                 }

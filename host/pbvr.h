@@ -19,6 +19,11 @@
 // generation runs short, even loops; `Flat` numbers the particles of all cells through a prefix
 // sum of the counts and gives each work-item `chunkParticles` consecutive ones. All three give
 // the same image for the same seed.
+// Several devices: each repetition's packages are split over the executor's devices by tier one,
+// each device projecting into its own z-buffer; the host merges them subpixel by subpixel by the
+// same smaller-key rule (nearest, ties to the smaller colour key), so the image is the one-device
+// image bit for bit. The two-pass test merges the depths after the first pass and gives every
+// device the merged buffer for the second.
 
 #include <array>
 #include <cstdint>
@@ -55,6 +60,22 @@ std::string_view to_string(PbvrGeneration generation);
 /// probability rho(s, z) / rho_max = ln(1 - alpha(s)) / ln(1 - alpha_max) (z_ref / z)^2.
 enum class PbvrDensity { Budget, Calibrated };
 
+/// Where the transfer function is applied (thesis 4.1.2, figure 4.3).
+///   Post: the particle's scalar is interpolated (4.12), then classified; the z-buffer key holds
+///         its table index. The thesis' default.
+///   Pre:  the four vertex scalars are classified, then colour and opacity are interpolated with
+///         the particle's barycentrics; acceptance uses the interpolated opacity and the key holds
+///         the interpolated colour packed as 10:10:10 bits (pbvrPackColour).
+///   Late: the thesis' "even later stage", after superimposition: generation and acceptance are
+///         as in Post, but a pixel averages the scalars (table indices) of its hit subpixels and
+///         classifies that mean once, shown over the hit fraction of the pixel: colour
+///         table[mean].rgb x hits / l^2 + background x (1 - hits / l^2). This is the one reading
+///         of "classification after combining the projected particles" that keeps the particle
+///         emission (which needs an opacity per particle) unchanged; the thesis found it visually
+///         worse, and it is here to be compared, not recommended.
+enum class PbvrClassification { Post, Pre, Late };
+std::string_view to_string(PbvrClassification classification);
+
 /// How the z-buffer resolves concurrent writes. Auto takes 64-bit atomics where every device
 /// has them.
 enum class PbvrDepthTest { Auto, Atomic64, TwoPass32 };
@@ -70,6 +91,7 @@ struct PbvrSettings {
     double skipThreshold = 0.0;       ///< cells with p_cell below are skipped
     PbvrGeneration generation = PbvrGeneration::Rejection;
     PbvrDensity density = PbvrDensity::Budget;
+    PbvrClassification classification = PbvrClassification::Post;
     PbvrRegrouping regrouping = PbvrRegrouping::Chunks;
     uint32_t chunkParticles = 256;    ///< K of Chunks; particles per work-item of Flat
     PbvrDepthTest depthTest = PbvrDepthTest::Auto;
@@ -115,6 +137,14 @@ PbvrCalibration pbvrCalibrate(const TetraMesh &mesh, const TransferFunction &tra
                               const std::vector<uint8_t> &visible, const PbvrSettings &settings);
 /// The opacity cap of the calibrated mode.
 constexpr double kPbvrOpacityCap = 1.0 - 1e-4;
+
+/// The exclusive prefix sum of one repetition's counts (cells + 1 entries, 64-bit): what the
+/// flat regrouping numbers particles by; a total above 2^32 is fine, a single cell is not.
+std::vector<uint64_t> pbvrCountPrefix(const std::vector<uint32_t> &counts);
+
+/// Pre-classification's colour key: round(clamp(c, 0, 1) * 1023) per channel, red in bits 20-29.
+uint32_t pbvrPackColour(glm::dvec3 rgb);
+glm::vec3 pbvrUnpackColour(uint32_t key);
 
 /// P_proj of equation 4.17 per cell: the mean of the table opacities of its four vertices.
 std::vector<double> pbvrMeanVertexOpacity(const TetraMesh &mesh, const PbvrTable &table);

@@ -29,6 +29,7 @@ RgbaImage renderPbvrReference(const TetraMesh &mesh, const TransferFunction &tra
     std::vector<double> nearest(depth.size());
     std::vector<glm::vec4> sum;
     const bool transformed = settings.generation == PbvrGeneration::Transformed;
+    const bool pre = settings.classification == PbvrClassification::Pre;
     const std::vector<double> meanOpacity = transformed ? pbvrMeanVertexOpacity(mesh, table) : std::vector<double>{};
     for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
         const std::vector<uint32_t> counts =
@@ -55,15 +56,18 @@ RgbaImage renderPbvrReference(const TetraMesh &mesh, const TransferFunction &tra
                                                    pbvrUniform(r[2]) * attract[2]);
                 double scalar = 0.0;
                 glm::dvec3 position(0.0);
+                glm::dvec4 classified(0.0);  // pre-classification: the interpolated vertex entries
                 for (int v = 0; v < 4; ++v) {
-                    scalar += b[size_t(v)] * double(mesh.scalars[cell[size_t(v)]]);
-                    position += b[size_t(v)] * mesh.points[cell[size_t(v)]];
+                    const uint32_t id = cell[size_t(v)];
+                    scalar += b[size_t(v)] * double(mesh.scalars[id]);
+                    position += b[size_t(v)] * mesh.points[id];
+                    if (pre) classified += b[size_t(v)] * glm::dvec4(table.entries[pbvrTableIndex(table, mesh.scalars[id])]);
                 }
-                const uint32_t colour = pbvrTableIndex(table, scalar);
+                const uint32_t colour = pre ? pbvrPackColour(glm::dvec3(classified)) : pbvrTableIndex(table, scalar);
                 const glm::dvec3 d = position - projection.eye;
                 const double z = glm::dot(d, projection.forward);
                 if (!(z > 0.0)) continue;
-                double keep = double(table.entries[colour].a);
+                double keep = pre ? classified.a : double(table.entries[colour].a);
                 if (calibrated) {
                     const auto &terms = calibration.cellTerms[c];
                     const double ratio = double(terms[1]) / z;

@@ -1,10 +1,12 @@
 #include "host/input_error.h"
+#include "host/procedural_volume.h"
 #include "host/volume.h"
 
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <vector>
 
 namespace tierflow {
 
@@ -99,6 +101,43 @@ Volume boxVolume(std::array<int, 3> dims, glm::dvec3 spacing, glm::dvec3 origin,
     fillFromWorld(volume, [&](glm::dvec3 p) {
         const bool within = glm::all(glm::greaterThanEqual(p, boxMin)) && glm::all(glm::lessThanEqual(p, boxMax));
         return within ? inside : outside;
+    });
+    return volume;
+}
+
+Volume dragonStandIn(int n) {
+    const std::string source = "procedural:dragon-stand-in";
+    if (n < 8 || n > 1024) throw InputError(source + ": n is " + std::to_string(n) + ", must be in [8, 1024]");
+    Volume volume = emptyGrid(source, {n, n, n}, glm::dvec3(2.0 / (n - 1)), glm::dvec3(-1.0));
+    constexpr double pi = std::numbers::pi;
+    // The body: one and a half turns of a rising, swaying coil; its radius tapers towards the
+    // tail and carries a spiked ridge (12 spikes per turn) on the outside of the coil, whose
+    // loops and spikes shadow the body below them, as the dragon's jagged back does.
+    constexpr int curveSamples = 240;
+    std::vector<glm::dvec3> centre(curveSamples);
+    std::vector<double> radius(curveSamples);
+    for (int i = 0; i < curveSamples; ++i) {
+        const double t = double(i) / double(curveSamples - 1);  // 0 tail, 1 neck
+        const double angle = 3.0 * pi * t;
+        centre[size_t(i)] = glm::dvec3(0.6 * std::cos(angle), -0.55 + 0.9 * t + 0.1 * std::sin(4.0 * angle),
+                                       0.45 * std::sin(angle));
+        radius[size_t(i)] = 0.05 + 0.11 * t;
+    }
+    const glm::dvec3 head = centre.back() + glm::dvec3(0.0, 0.22, 0.05);
+    fillFromWorld(volume, [&](glm::dvec3 p) {
+        double best = 0.0;
+        for (int i = 0; i < curveSamples; ++i) {
+            const glm::dvec3 offset = p - centre[size_t(i)];
+            const double distance = glm::length(offset);
+            const double angle = 3.0 * pi * double(i) / double(curveSamples - 1);
+            // Spikes on the upper outside of the coil: the radius grows where the offset points up and out.
+            const glm::dvec3 outward = glm::normalize(glm::dvec3(std::cos(angle), 1.2, std::sin(angle)));
+            const double facing = distance > 0.0 ? std::max(0.0, glm::dot(offset / distance, outward)) : 0.0;
+            const double spike = 1.0 + 0.9 * std::pow(facing, 6.0) * std::pow(std::abs(std::sin(12.0 * angle)), 3.0);
+            best = std::max(best, 1.0 - distance / (radius[size_t(i)] * spike));
+        }
+        best = std::max(best, 1.0 - glm::length((p - head) / glm::dvec3(0.22, 0.14, 0.16)));
+        return float(std::clamp(best, 0.0, 1.0));
     });
     return volume;
 }

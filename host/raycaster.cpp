@@ -268,10 +268,20 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
         device.read(impl.resources.at(&device).output, image.pixels.data(), imageBytes);
     } else {
         // Each device wrote only the pixels of its packages: take each package's from its device.
+        // Tier one splits into contiguous package ranges, so a device's packages cover a band of
+        // rows, and only that band is read back.
         std::vector<glm::vec4> deviceImage(image.pixels.size());
+        const size_t rowBytes = size_t(settings.width) * sizeof(glm::vec4);
         for (size_t d : devicesUsed) {
             DeviceContext &device = impl.executor.device(d);
-            device.read(impl.resources.at(&device).output, deviceImage.data(), imageBytes);
+            int firstRow = settings.height, endRow = 0;
+            for (size_t i = 0; i < packagePixels.size(); ++i)
+                if (packageDevice[i] == d) {
+                    firstRow = std::min(firstRow, packagePixels[i].y0);
+                    endRow = std::max(endRow, packagePixels[i].y1);
+                }
+            device.read(impl.resources.at(&device).output, &deviceImage[size_t(firstRow) * settings.width],
+                        size_t(endRow - firstRow) * rowBytes, size_t(firstRow) * rowBytes);
             for (size_t i = 0; i < packagePixels.size(); ++i) {
                 if (packageDevice[i] != d) continue;
                 const PixelRange &r = packagePixels[i];

@@ -43,6 +43,10 @@
 //                           [1, 16384]; default 8.
 //   "scattering"            global illumination: share of the shadow map's colour that reaches a
 //                           sample as coloured light, [0, 1]; default 0 (pure shadowing).
+//   "merge_fragments"       global illumination: adjacent scan-line fragments sharing one package and
+//                           shadow array, 1 | 2 | 4; default 1.
+//   "shadow_resolution"     global illumination: stored shadow bins per ray sample, 1 | 0.5 | 0.25 |
+//                           0.125; default 1.
 //   "packages"              work package shape: "tiles" (default) | "rays".
 //   "tile_size"             tile edge in pixels, integer in [1, 32]; default 8.
 //   "mesh"                  instead of "volume": a tetrahedral mesh rendered by PBVR (host/pbvr.h). One of:
@@ -63,8 +67,10 @@
 //                             "depth_weighting": bool, equation 4.15, default false
 //                             "seed":            integer in [0, 2^53], default 1
 //                             "density":         "budget" (default) | "calibrated" (p_max ignored)
-//                           Classification is fixed (post: interpolate, then classify), so there is no
-//                           key for it. A mesh scene uses camera, image, background and transfer_function
+//                             "classification":  "post" (default: interpolate the scalar, then classify) |
+//                                                "pre" (classify the vertices, interpolate colour and opacity) |
+//                                                "late" (classify each pixel's mean subpixel scalar)
+//                           A mesh scene uses camera, image, background and transfer_function
 //                           and ignores the ray-casting keys (step, shading, lights, illumination, ...).
 //
 // Any other key, at any level, is an error naming its dotted path ("camera.eyes"); so are wrong
@@ -124,9 +130,10 @@ const std::set<std::string> &knownKeys() {
         "shading", "shading.enabled", "shading.ambient", "shading.diffuse", "shading.specular", "shading.shininess",
         "lights", "lights.#", "lights.#.direction", "lights.#.color", "lights.#.intensity",
         "illumination", "packages", "tile_size", "method", "pixels_per_package", "scattering",
+        "merge_fragments", "shadow_resolution",
         "mesh", "mesh.file", "mesh.scalar", "mesh.procedural", "mesh.cells", "mesh.volume_ratio",
         "pbvr", "pbvr.p_max", "pbvr.subpixel_level", "pbvr.repetitions", "pbvr.generation", "pbvr.regrouping",
-        "pbvr.chunk_size", "pbvr.depth_weighting", "pbvr.seed", "pbvr.density",
+        "pbvr.chunk_size", "pbvr.depth_weighting", "pbvr.seed", "pbvr.density", "pbvr.classification",
     };
     return keys;
 }
@@ -181,7 +188,8 @@ class SceneReader {
         checkKeys(document, "",
                   {"$comment", "volume", "transfer_function", "opacity_unit_distance", "camera", "image", "background",
                    "step", "early_termination", "shading", "lights", "illumination", "packages", "tile_size",
-                   "method", "pixels_per_package", "scattering", "mesh", "pbvr"});
+                   "method", "pixels_per_package", "scattering", "merge_fragments", "shadow_resolution", "mesh",
+                   "pbvr"});
 
         Scene scene;
         scene.file = file_;
@@ -250,6 +258,18 @@ class SceneReader {
             scene.pixelsPerPackage = readInteger(document["pixels_per_package"], "pixels_per_package", 1, 16384);
         if (document.contains("scattering"))
             scene.scattering = readNumber(document["scattering"], "scattering", {0.0, 1.0});
+        if (document.contains("merge_fragments")) {
+            scene.mergeFragments = readInteger(document["merge_fragments"], "merge_fragments", 1, 4);
+            if (scene.mergeFragments == 3)
+                fail("'merge_fragments' must be 1, 2 or 4, got 3" + overrideNote("merge_fragments"));
+        }
+        if (document.contains("shadow_resolution")) {
+            const double resolution = readNumber(document["shadow_resolution"], "shadow_resolution", {0.125, 1.0});
+            if (resolution != 1.0 && resolution != 0.5 && resolution != 0.25 && resolution != 0.125)
+                fail("'shadow_resolution' must be 1, 0.5, 0.25 or 0.125, got " + describe(document["shadow_resolution"]) +
+                     overrideNote("shadow_resolution"));
+            scene.shadowSamplesPerBin = int(1.0 / resolution);
+        }
         if (document.contains("packages")) {
             const std::string packages = readString(document["packages"], "packages");
             if (packages == "tiles")
@@ -488,7 +508,7 @@ class SceneReader {
     void readPbvr(const json &value, PbvrSettings &settings) const {
         requireObject(value, "pbvr");
         checkKeys(value, "pbvr", {"p_max", "subpixel_level", "repetitions", "generation", "regrouping", "chunk_size",
-                                  "depth_weighting", "seed", "density"});
+                                  "depth_weighting", "seed", "density", "classification"});
         // 1e12 particles per repetition: hours on a GPU, and still far from the 2^53 a double counts exactly.
         if (value.contains("p_max"))
             settings.particleBudget = readNumber(value["p_max"], "pbvr.p_max", {0.0, 1e12});
@@ -538,6 +558,17 @@ class SceneReader {
                 settings.density = PbvrDensity::Calibrated;
             else
                 failValue("pbvr.density", "\"budget\" or \"calibrated\"", value["density"]);
+        }
+        if (value.contains("classification")) {
+            const std::string classification = readString(value["classification"], "pbvr.classification");
+            if (classification == "post")
+                settings.classification = PbvrClassification::Post;
+            else if (classification == "pre")
+                settings.classification = PbvrClassification::Pre;
+            else if (classification == "late")
+                settings.classification = PbvrClassification::Late;
+            else
+                failValue("pbvr.classification", "\"pre\", \"post\" or \"late\"", value["classification"]);
         }
     }
 

@@ -78,6 +78,8 @@ struct Scene {
     IlluminationMethod method = IlluminationMethod::Packages;  ///< "method": "packages" | "sweep" (global only)
     int pixelsPerPackage = 8;                    ///< "pixels_per_package": packages method, pixels per emission
     double scattering = 0.0;                     ///< "scattering": share of shadow colour reaching a sample (global)
+    int mergeFragments = 1;                      ///< "merge_fragments": fragments per shadow array (global)
+    int shadowSamplesPerBin = 1;                 ///< 1 / "shadow_resolution": ray samples per shadow bin (global)
     PackageLayout packages = PackageLayout::Tiles;  ///< "packages": "tiles" | "rays"
     int tileSize = 8;                            ///< "tile_size": tile edge in pixels
 };

@@ -21,11 +21,13 @@ add_test(NAME install_and_consume COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT
 set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
 # The tierflow command line, one ctest entry per case of tests/cli/run_cli_tests.sh.
 foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
-                 project_k project_k_bad_input shadow_map pbvr_render)
+                 project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
+                 tune tune_bad_table bench_quick bench_bad_suite bench_plot)
   add_test(NAME cli.${cli_case} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_cli_tests.sh $<TARGET_FILE:tierflow_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_test ${cli_case})
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()
 tierflow_add_test(test_dispatcher test_dispatcher.cpp)
+tierflow_add_test(test_load_balance test_load_balance.cpp)
 tierflow_add_test(test_runtime test_runtime.cpp)
 tierflow_add_test(test_raycast test_raycast.cpp)
 tierflow_add_test(test_transfer_function test_transfer_function.cpp)
@@ -34,7 +36,21 @@ tierflow_add_test(test_image_io test_image_io.cpp)
 tierflow_add_test(test_scene test_scene.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)
+tierflow_add_test(test_mumford_shah test_mumford_shah.cpp)
 tierflow_add_test(test_npy test_npy.cpp)
 tierflow_add_test(test_illumination test_illumination.cpp)
+# The multi-device split of global illumination on two PoCL devices (the case skips with one).
+add_test(NAME illumination.two_pocl_devices
+         COMMAND test_illumination "--test-case=illumination: fragments split over two devices*")
+set_tests_properties(illumination.two_pocl_devices PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "POCL_DEVICES=pthread pthread;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
 tierflow_add_test(test_tetra_mesh test_tetra_mesh.cpp)
 tierflow_add_test(test_pbvr test_pbvr.cpp)
+tierflow_add_test(test_tetra_raycast test_tetra_raycast.cpp)
+# PBVR over two PoCL CPU devices: the split-and-merge case must equal one device.
+add_test(NAME pbvr.two_pocl_devices COMMAND test_pbvr "--test-case=pbvr: cells split over two devices*")
+set_tests_properties(pbvr.two_pocl_devices PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "POCL_DEVICES=pthread pthread;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
+tierflow_add_test(test_tuning test_tuning.cpp)
+# plot_bench.py needs matplotlib; without it the case reports itself skipped.
+set_tests_properties(cli.bench_plot PROPERTIES SKIP_RETURN_CODE 77)

@@ -670,3 +670,45 @@ TEST_CASE("dykstra: the parallel method refuses an L whose work-group exceeds lo
     set.labels = 2;
     CHECK(parallelLocalBytes(set, settings) <= caps.localMemBytes);
 }
+
+TEST_CASE("dykstra: a warm-started projection gives the cold-started one in fewer sweeps" * doctest::timeout(60)) {
+    // Project x0, keep the increments, move x0 a little (as the Mumford-Shah dual step does) and
+    // project again from x = x0' - sum of increments: the same projection as a cold start of x0',
+    // within the methods' tolerances, and fewer sweeps. Also a state for other sizes is reset
+    // (a cold start), and the first projection with an empty state equals a cold one.
+    Problem problem = randomProblem(64, 8, 23);
+    std::mt19937 rng(29);
+    std::normal_distribution<double> normal(0.0, 0.01);
+    Problem moved = problem;
+    for (double &value : moved.x) value += normal(rng);
+    const std::vector<double> exact = reference(moved);
+    for (DykstraMethod method : {DykstraMethod::Cpu, DykstraMethod::Fast, DykstraMethod::Linear, DykstraMethod::Parallel}) {
+        CAPTURE(to_string(method));
+        const double tolerance = method == DykstraMethod::Cpu ? 1e-9 : method == DykstraMethod::Parallel ? 1e-6 : 1e-5;
+        const double margin = method == DykstraMethod::Cpu ? 1e-6 : method == DykstraMethod::Parallel ? 2e-5 : 2e-3;
+        DykstraSettings settings;
+        settings.method = method;
+        settings.tolerance = tolerance;
+        settings.maxSweeps = 200000;
+        Executor *executor = method == DykstraMethod::Cpu ? nullptr : &testExecutor();
+        DykstraState state;
+        state.reset(3, 2);  // another size: reset to zeros by the projection
+        std::vector<double> first = problem.x;
+        projectOntoK(first, problem.data, problem.set, settings, executor, &state);
+        CHECK(state.matches(problem.pixels, problem.set.labels));
+        std::vector<double> cold = moved.x, warm = moved.x;
+        const ProjectionStatistics coldStats = projectOntoK(cold, moved.data, moved.set, settings, executor);
+        const ProjectionStatistics warmStats = projectOntoK(warm, moved.data, moved.set, settings, executor, &state);
+        const auto total = [](const ProjectionStatistics &stats) {
+            long sum = 0;
+            for (int s : stats.sweeps) sum += s;
+            return sum;
+        };
+        MESSAGE(to_string(method) << ": sweeps cold " << total(coldStats) << ", warm " << total(warmStats)
+                                  << "; warm vs exact " << scaledDifference(warm, exact, moved.x, 8));
+        CHECK(scaledDifference(warm, exact, moved.x, 8) <= margin);
+        CHECK(scaledDifference(cold, exact, moved.x, 8) <= margin);
+        CHECK(total(warmStats) < total(coldStats));
+        CHECK(warmStats.maxViolation <= margin * (1.0 + maxNorm(moved.x, 8)));
+    }
+}

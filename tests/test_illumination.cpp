@@ -1,28 +1,33 @@
 // Global illumination (cl/illumination.cl through host/illumination.cpp) on the selected device
 // (PoCL's CPU device here): the shadow footprint of a dense occluder against a CPU shadow-ray
 // ground truth (one light, and each of two lights), global against local illumination without
-// shadows, the fallback for lights along the view axis, packages against sweep, two lights as
+// shadows, lights along the view axis (analytic slabs, reference) and near it (convergence),
+// merged fragments and coarser shadow arrays (against the reference and the default), the
+// scene keys, the split over two devices, packages against sweep, two lights as
 // the sum of single-light sweeps, and both methods against the double-precision reference of
 // the same discrete sum over step sizes, tiny volumes and a camera inside the volume.
 //
 // Tolerances, on premultiplied RGBA in [0, 1]:
 //   kernel vs renderGlobalReference            2e-3 absolute (float vs double, measured below 2e-5)
 //   packages vs sweep                          1e-4 absolute (same per-bin arithmetic; the
-//                                              compositing sum is a tree in one, a chain in the
-//                                              other; measured below 1e-6)
+//                                              compositing sum is a radix-8 reduction in one, a
+//                                              chain in the other; measured below 1e-6)
 //   pixels per package 1, 3, 64                 0 (the same operations in the same order)
 //   two lights vs key + fill - ambient          1e-5 absolute (kernels; measured 1.2e-7), 1e-6
 //                                              (reference; float storage, measured 4.5e-8);
 //                                              alpha of two vs one light 1e-7 (measured 0)
-//   global with the axis fallback vs local     2e-2 absolute, step 0.1 (different sample
-//     at a fine step                           positions: synchronized depth planes vs per-ray)
+//   global without occluder vs local           1e-3 absolute, step 0.1
+//   along-axis slabs vs exp(-tau)              0.03 in tau (see the case)
+//   near-axis vs along-axis image              0.4 * angle + 1e-5 (see the case)
+//   merged / coarser shadow vs default         RMSE 0.02 (measured 0.014 at most)
+//   two devices vs one                         1e-6 absolute (the same operations; measured 0)
 //   shadow footprint                           pixels clearly inside (shadow ray through the
 //                                              occluder shrunk by a margin) keep < 5% of the
 //                                              light, clearly outside (missing it grown by the
 //                                              margin) > 90%; margins 0.05 (light from above),
 //                                              0.08 (in the image plane), 0.15 (oblique) world
 //                                              units, 1.1 to 3.3 pixels (see kMarginAbove)
-// Images are at most 32x32 so a case runs in about a second after PoCL compiles its variant.
+// Images are at most 64x64 so a case runs in about a second after PoCL compiles its variant.
 
 #include <doctest/doctest.h>
 
@@ -34,7 +39,9 @@
 #include "dispatcher/executor.h"
 #include "host/camera.h"
 #include "host/illumination.h"
+#include "host/input_error.h"
 #include "host/raycaster.h"
+#include "host/scene.h"
 
 using namespace tierflow;
 
@@ -236,7 +243,7 @@ TEST_CASE("illumination: the footprint follows arbitrary light directions" * doc
     }
 }
 
-TEST_CASE("illumination: without an occluder or along the view axis, global equals local" * doctest::timeout(120)) {
+TEST_CASE("illumination: without an occluder, global equals local" * doctest::timeout(120)) {
     const TransferFunction tf = occluderTransferFunction();
     const Volume wallOnly = occluderAndWall(32, false);
     GlobalIlluminator illuminator(testExecutor(), wallOnly, tf);
@@ -250,50 +257,191 @@ TEST_CASE("illumination: without an occluder or along the view axis, global equa
     const double difference = maxAbsDifference(global, local);
     MESSAGE("global vs local, no occluder: " << difference);
     CHECK(difference <= 1e-3);
+}
 
-    // A light along or against the view axis takes the fallback: nothing is read from
-    // neighbouring fragments, so even the occluder casts no shadow.
-    const Volume volume = occluderAndWall(32);
-    GlobalIlluminator withOccluder(testExecutor(), volume, tf);
-    Raycaster localWithOccluder(testExecutor(), volume, tf);
-    for (glm::dvec3 direction : {glm::dvec3(0.0, 0.0, -1.0), glm::dvec3(0.0, 0.0, 1.0)}) {
-        RaycastSettings axis = frontView(direction);
-        axis.stepVoxels = 0.1;
-        axis.earlyTermination = 1.0;
+namespace {
+
+/// Two slabs across the view axis on a 32^3 grid over [-1, 1]^3, each `voxels` voxels thick in z
+/// and spanning [-0.9, 0.9] in x and y: the dense one (value 0.5, red) from voxel index `dense`,
+/// the faint one (value 1, green) from `faint`; a negative index leaves that slab out. Slab faces
+/// lie half-way between voxels, where the interpolated value crosses the opacity steps of
+/// slabsTransferFunction (0.25 and 0.925), so each slab's optical thickness is `voxels` spacings.
+Volume slabs(int dense, int faint, int voxels = 6) {
+    const int n = 32;
+    Volume volume;
+    volume.dims = {n, n, n};
+    volume.spacing = glm::dvec3(2.0 / (n - 1));
+    volume.origin = glm::dvec3(-1.0);
+    volume.source = "test:slabs";
+    volume.values.assign(size_t(n) * n * n, 0.0f);
+    for (int z = 0; z < n; ++z)
+        for (int y = 0; y < n; ++y)
+            for (int x = 0; x < n; ++x) {
+                const double px = -1.0 + x * volume.spacing.x, py = -1.0 + y * volume.spacing.y;
+                if (std::abs(px) > 0.9 || std::abs(py) > 0.9) continue;
+                float value = 0.0f;
+                if (dense >= 0 && z >= dense && z < dense + voxels) value = 0.5f;
+                if (faint >= 0 && z >= faint && z < faint + voxels) value = 1.0f;
+                volume.values[(size_t(z) * n + y) * n + x] = value;
+            }
+    return volume;
+}
+
+constexpr double kDenseOpacity = 0.918, kFaintOpacity = 0.3;  // per unit length (unit distance 1)
+
+/// Red and dense around 0.5, green and faint at 1; the dense slab's edges (values below 0.5)
+/// never reach green, the faint slab's edges cross the red band identically with and without
+/// the dense slab, so the green channel is the faint slab's alone.
+TransferFunction slabsTransferFunction() {
+    TransferFunction tf;
+    tf.color = {{0.0, glm::dvec3(1.0, 0.0, 0.0)}, {0.75, glm::dvec3(1.0, 0.0, 0.0)}, {0.9, glm::dvec3(0.0, 1.0, 0.0)},
+                {1.0, glm::dvec3(0.0, 1.0, 0.0)}};
+    tf.opacity = {{0.0, 0.0},           {0.249, 0.0}, {0.251, kDenseOpacity}, {0.749, kDenseOpacity},
+                  {0.751, 0.0},         {0.924, 0.0}, {0.926, kFaintOpacity}, {1.0, kFaintOpacity}};
+    tf.unitDistance = 1.0;
+    tf.name = "slabs";
+    return tf;
+}
+
+}  // namespace
+
+TEST_CASE("illumination: a light along the view axis is transported along each ray (analytic slabs)" *
+          doctest::timeout(120)) {
+    // A dense slab between the light and a faint slab darkens the faint one by exp(-tau), tau =
+    // -ln(1 - 0.918) * 6 voxels (0.387 world units) = 0.97: for a headlight the dense slab is in
+    // front of the faint one, for light from behind behind it. Depth bins are planes across the
+    // axis and the slabs are too, so every ray's bins see the same optical thickness: the green
+    // (faint slab) channel with the dense slab, over the one without it, and over the dense
+    // slab's view transmittance (1 - its alpha) for the headlight, whose view passes it too, is
+    // the light transmittance. Tolerance: 0.03 in tau (the depth bins, dz = 0.1 voxel, put each
+    // face up to half a bin off: 2 * 0.5 * 0.0065 / 0.387 * tau = 0.016), measured below 0.01.
+    // A light 0.03 rad off the axis must darken the slab uniformly too (no stripes): every pixel
+    // but the first three of each fragment stays within 0.01 of tau (measured 0.003); those see
+    // the clear light that enters the image at the fragment's start (0.06 at the second pixel,
+    // 0.007 at the third: only frustum content casts shadows).
+    const TransferFunction tf = slabsTransferFunction();
+    const double spacing = 2.0 / 31.0;
+    const double tau = -std::log(1.0 - kDenseOpacity) * 6.0 * spacing;
+    struct Light {
+        double angle, sign;
+    };
+    for (const auto [angle, sign] : {Light{0.0, 1.0}, Light{0.0, -1.0}, Light{0.03, 1.0}, Light{0.03, -1.0}}) {
+        CAPTURE(angle);
+        CAPTURE(sign);
+        // Camera on +z looking down -z: the headlight travels -z, light from behind +z. The dense
+        // slab sits between the light and the faint slab.
+        const bool headlight = sign > 0.0;
+        const int dense = headlight ? 20 : 6, faint = headlight ? 6 : 20;
+        RaycastSettings settings = frontView(glm::dvec3(std::sin(angle), 0.0, -sign * std::cos(angle)), 16);
+        settings.camera.fovYDegrees = 20.0;
+        settings.stepVoxels = 0.1;
+        const Volume both = slabs(dense, faint), faintOnly = slabs(-1, faint), denseOnly = slabs(dense, -1);
+        GlobalIlluminator withBoth(testExecutor(), both, tf), withFaint(testExecutor(), faintOnly, tf),
+            withDense(testExecutor(), denseOnly, tf);
         for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
-            const RgbaImage image = withOccluder.render(axis, method(which));
+            CAPTURE(to_string(which));
+            const RgbaImage image = withBoth.render(settings, method(which));
+            const RgbaImage reference = withFaint.render(settings, method(which));
+            const RgbaImage occluder = withDense.render(settings, method(which));
             REQUIRE(allFinite(image));
-            const double axisDifference = maxAbsDifference(image, localWithOccluder.render(axis));
-            MESSAGE("global vs local, light along the axis (" << direction.z << "): " << axisDifference);
-            CHECK(axisDifference <= 1e-3);
+            double worst = 0.0;
+            for (size_t i = 0; i < image.pixels.size(); ++i) {
+                const int x = int(i) % image.width;
+                if (angle > 0.0 && x < 3) continue;  // the light travels +x: fragments start at x = 0
+                const double viewTransmittance = headlight ? 1.0 - double(occluder.pixels[i].a) : 1.0;
+                REQUIRE(reference.pixels[i].g > 0.05f);
+                const double transmittance = double(image.pixels[i].g) / (double(reference.pixels[i].g) * viewTransmittance);
+                REQUIRE(transmittance > 0.0);
+                worst = std::max(worst, std::abs(-std::log(transmittance) - tau));
+            }
+            MESSAGE(to_string(which) << std::string(headlight ? ", headlight" : ", light from behind") << ", angle "
+                                     << angle << ": tau " << tau << ", largest error " << worst);
+            CHECK(worst <= (angle > 0.0 ? 0.01 : 0.03));
+            // Without the dense slab the faint one still shades itself: darker than local.
+            CHECK(reference.pixels[0].g < 0.999f * reference.pixels[0].a);
         }
     }
 }
 
-TEST_CASE("illumination: lights close to the view axis stay finite and converge to the fallback" * doctest::timeout(120)) {
+TEST_CASE("illumination: lights along the view axis agree with renderGlobalReference" * doctest::timeout(120)) {
+    // Both signs, both methods, an occluder scene (unshaded) and a shaded, scattering one:
+    // tolerance 2e-3 as for every kernel against the reference (float vs double).
+    const Volume occluders = occluderAndWall(32);
+    const TransferFunction occluderTf = occluderTransferFunction();
+    const Volume lobb = marschnerLobb(16);
+    const TransferFunction lobbTf = marschnerLobbTransferFunction();
+    GlobalIlluminator occluderIlluminator(testExecutor(), occluders, occluderTf);
+    GlobalIlluminator lobbIlluminator(testExecutor(), lobb, lobbTf);
+    for (double sign : {1.0, -1.0}) {
+        CAPTURE(sign);
+        const RaycastSettings unshaded = frontView(glm::dvec3(0.0, 0.0, -sign), 24);
+        RaycastSettings shaded = shadedSettings(16);
+        shaded.lights.resize(1);
+        shaded.lights[0].direction = sign * glm::normalize(shaded.camera.target - shaded.camera.eye);
+        for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+            CAPTURE(to_string(which));
+            GlobalIlluminationSettings global = method(which);
+            const RgbaImage image = occluderIlluminator.render(unshaded, global);
+            REQUIRE(allFinite(image));
+            const double unshadedDifference =
+                maxAbsDifference(image, renderGlobalReference(occluders, occluderTf, unshaded, global));
+            global.scattering = 0.5;
+            const RgbaImage shadedImage = lobbIlluminator.render(shaded, global);
+            REQUIRE(allFinite(shadedImage));
+            const double shadedDifference = maxAbsDifference(shadedImage, renderGlobalReference(lobb, lobbTf, shaded, global));
+            MESSAGE(to_string(which) << ", sign " << sign << ": occluder " << unshadedDifference << ", shaded "
+                                     << shadedDifference);
+            CHECK(unshadedDifference <= 2e-3);
+            CHECK(shadedDifference <= 2e-3);
+        }
+    }
+    // The occluder shadows the wall behind it for a headlight: global is darker than local.
+    Raycaster raycaster(testExecutor(), occluders, occluderTf);
+    RaycastSettings headlight = frontView(glm::dvec3(0.0, 0.0, -1.0), 24);
+    headlight.earlyTermination = 1.0;
+    CHECK(maxAbsDifference(occluderIlluminator.render(headlight, method(IlluminationMethod::Packages)),
+                           raycaster.render(headlight)) > 0.1);
+}
+
+TEST_CASE("illumination: lights close to the view axis converge to the along-axis image" * doctest::timeout(120)) {
+    // The neighbouring-ray share f of the inflow is proportional to the light's angle to the
+    // axis, so the image converges linearly: max |image(angle) - image(0)| <= 0.4 * angle + 1e-5
+    // (measured 0.09 * angle for the headlight side, 0.27 * angle for light from behind on this
+    // scene; 1e-5 for float rounding), finite at every angle, and
+    // across the hand-over between neighbouring-ray and along-ray transport (each bin's at its
+    // own angle) the image changes by at most 1.5 per radian between angles 0.05 apart (measured
+    // below 1.0): no jump, no stripes.
     const Volume volume = occluderAndWall(32);
     const TransferFunction tf = occluderTransferFunction();
     GlobalIlluminator illuminator(testExecutor(), volume, tf);
-    const RgbaImage aligned = illuminator.render(frontView(glm::dvec3(0.0, 0.0, -1.0)), method(IlluminationMethod::Packages));
-    // Unshaded, so along and against the axis give the same (unshadowed) image. Shadows fade
-    // in continuously as the light leaves the axis: the difference grows with the angle,
-    // without a jump at the fallback's threshold.
     for (double sign : {-1.0, 1.0}) {
-        double previous = 0.0;
-        for (double angle : {1e-12, 1e-7, 1e-4, 1e-2, 3e-2, 1e-1, 3e-1}) {
+        const RgbaImage aligned =
+            illuminator.render(frontView(glm::dvec3(0.0, 0.0, sign), 24), method(IlluminationMethod::Packages));
+        for (double angle : {1e-12, 1e-7, 1e-4, 1e-2, 3e-2}) {
             CAPTURE(angle);
             CAPTURE(sign);
-            const RaycastSettings settings = frontView(glm::dvec3(std::sin(angle), 0.0, sign * std::cos(angle)));
+            const RaycastSettings settings = frontView(glm::dvec3(std::sin(angle), 0.0, sign * std::cos(angle)), 24);
             for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
                 const RgbaImage image = illuminator.render(settings, method(which));
                 REQUIRE(allFinite(image));
                 const double difference = maxAbsDifference(image, aligned);
-                MESSAGE("angle " << angle << ", sign " << sign << ": difference to the aligned image " << difference);
-                if (angle <= 1e-4) CHECK(difference <= 1e-6);
-                CHECK(difference >= previous - 1e-6);
-                if (which == IlluminationMethod::Sweep) previous = difference;
+                MESSAGE("angle " << angle << ", sign " << sign << ": difference to the along-axis image " << difference);
+                CHECK(difference <= 0.4 * angle + 1e-5);
             }
         }
+        RgbaImage previous = aligned;
+        double steepest = 0.0;
+        for (int i = 1; i <= 16; ++i) {
+            const double angle = 0.05 * i;
+            const RgbaImage image =
+                illuminator.render(frontView(glm::dvec3(std::sin(angle), 0.0, sign * std::cos(angle)), 24),
+                                   method(IlluminationMethod::Packages));
+            REQUIRE(allFinite(image));
+            steepest = std::max(steepest, maxAbsDifference(image, previous) / 0.05);
+            previous = image;
+        }
+        MESSAGE("sign " << sign << ": steepest change over angles 0 to 0.8: " << steepest << " per radian");
+        CHECK(steepest <= 1.5);
     }
 }
 
@@ -519,6 +667,115 @@ TEST_CASE("illumination: the kernels agree with renderGlobalReference" * doctest
     }
 }
 
+namespace {
+
+double rmsDifference(const RgbaImage &a, const RgbaImage &b) {
+    double sum = 0.0;
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        for (int c = 0; c < 4; ++c) {
+            const double d = double(a.pixels[i][c]) - double(b.pixels[i][c]);
+            sum += d * d;
+        }
+    return std::sqrt(sum / double(4 * a.pixels.size()));
+}
+
+}  // namespace
+
+TEST_CASE("illumination: merged fragments and coarser shadow arrays follow the reference and change little" *
+          doctest::timeout(120)) {
+    // Each setting against the reference evaluating the same merged model (2e-3, float vs
+    // double; measured 5e-6), packages against sweep (1e-4; measured 2.4e-7), and against the
+    // default setting: RMSE <= 0.02 on a shaded Marschner-Lobb with two oblique lights
+    // (measured 0.0063 for two merged fragments, 0.014 for four, 0.0007 and 0.0063 for 1/2 and
+    // 1/8 shadow resolution: the shadow blurs by about one pixel or one shadow bin).
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    const RaycastSettings settings = shadedSettings(24);
+    const RgbaImage standard = illuminator.render(settings, method(IlluminationMethod::Packages));
+    struct Setting {
+        int fragments, samples;
+    };
+    SUBCASE("each setting") {
+        for (Setting setting : {Setting{2, 1}, Setting{4, 1}, Setting{1, 2}, Setting{1, 8}, Setting{2, 2}}) {
+            CAPTURE(setting.fragments);
+            CAPTURE(setting.samples);
+            GlobalIlluminationSettings global = method(IlluminationMethod::Packages, 3);
+            global.fragmentsPerArray = setting.fragments;
+            global.samplesPerBin = setting.samples;
+            global.scattering = 0.25;
+            const RgbaImage reference = renderGlobalReference(volume, tf, settings, global);
+            RunReport packagesReport;
+            const RgbaImage packages = illuminator.render(settings, global, &packagesReport);
+            global.method = IlluminationMethod::Sweep;
+            const RgbaImage sweep = illuminator.render(settings, global);
+            REQUIRE(allFinite(packages));
+            const double toReference = maxAbsDifference(packages, reference), sweepToReference = maxAbsDifference(sweep, reference);
+            const double methods = maxAbsDifference(packages, sweep);
+            global.scattering = 0.0;
+            const double toStandard = rmsDifference(illuminator.render(settings, global), standard);
+            MESSAGE("fragments per array " << setting.fragments << ", samples per bin " << setting.samples
+                                           << ": packages vs reference " << toReference << ", sweep vs reference "
+                                           << sweepToReference << ", packages vs sweep " << methods
+                                           << ", RMSE vs default " << toStandard);
+            CHECK(toReference <= 2e-3);
+            CHECK(sweepToReference <= 2e-3);
+            CHECK(methods <= 1e-4);
+            CHECK(toStandard <= 0.02);
+            CHECK(toStandard > 0.0);  // the setting does change the shadows
+            // One package per group of merged fragments (two lights, two sweeps).
+            if (setting.fragments > 1)
+                CHECK(packagesReport.procedures[0].packages <= 2u * (24u / 3u + 1u) * (24u / setting.fragments + 2u));
+        }
+    }
+    SUBCASE("the occluder's footprint survives merging") {
+        const Volume occluders = occluderAndWall(32);
+        const TransferFunction occluderTf = occluderTransferFunction();
+        GlobalIlluminator occluderIlluminator(testExecutor(), occluders, occluderTf);
+        const RaycastSettings above = frontView(glm::dvec3(0.0, -1.0, 0.0), 64);
+        for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+            GlobalIlluminationSettings global = method(which);
+            global.fragmentsPerArray = 2;
+            global.samplesPerBin = 2;
+            const FootprintCount count = checkFootprint(occluderIlluminator.render(above, global), above, kMarginAbove + 0.03);
+            CHECK(count.inside > 30);
+            CHECK(count.outside > 60);
+            CHECK(count.wrongInside == 0);
+            CHECK(count.wrongOutside == 0);
+        }
+    }
+    SUBCASE("out-of-range settings are an InputError") {
+        GlobalIlluminationSettings global;
+        global.fragmentsPerArray = 3;
+        CHECK_THROWS_AS(illuminator.render(settings, global), InputError);
+        global.fragmentsPerArray = 1;
+        global.samplesPerBin = 16;
+        CHECK_THROWS_AS(renderGlobalReference(volume, tf, settings, global), InputError);
+    }
+}
+
+TEST_CASE("illumination: merge_fragments and shadow_resolution are scene keys" * doctest::timeout(30)) {
+    const std::string scene = R"({"volume": "v.vti", "transfer_function": "tf.json", "illumination": "global"})";
+    const GlobalIlluminationSettings defaults = GlobalIlluminationSettings::fromScene(parseScene(scene, "/s/scene.json"));
+    CHECK(defaults.fragmentsPerArray == 1);
+    CHECK(defaults.samplesPerBin == 1);
+    const GlobalIlluminationSettings set = GlobalIlluminationSettings::fromScene(
+        parseScene(scene, "/s/scene.json", {"merge_fragments=2", "shadow_resolution=0.25"}));
+    CHECK(set.fragmentsPerArray == 2);
+    CHECK(set.samplesPerBin == 4);
+    for (const std::string bad : {"merge_fragments=3", "merge_fragments=8", "shadow_resolution=0.3", "shadow_resolution=2"}) {
+        CAPTURE(bad);
+        try {
+            parseScene(scene, "/s/scene.json", {bad});
+            FAIL("accepted " << bad);
+        } catch (const InputError &error) {
+            const std::string message = error.what();
+            CHECK(message.find(bad.substr(0, bad.find('='))) != std::string::npos);
+            CHECK(message.find('\n') == std::string::npos);
+        }
+    }
+}
+
 TEST_CASE("illumination: the shadow map holds the occluder's opacity" * doctest::timeout(120)) {
     const Volume volume = occluderAndWall(32);
     const TransferFunction tf = occluderTransferFunction();
@@ -555,5 +812,51 @@ TEST_CASE("illumination: a small initial queue capacity changes nothing" * docte
         const RgbaImage image = small.render(settings, method(which, 2), &report);
         CHECK(report.queueGrowths == 0);
         CHECK(maxAbsDifference(image, roomy.render(settings, method(which, 2))) == 0.0);
+    }
+}
+
+// The ctest entry illumination.two_pocl_devices runs this case with POCL_DEVICES="pthread pthread"
+// (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
+TEST_CASE("illumination: fragments split over two devices give the one-device image" * doctest::timeout(180)) {
+    std::vector<Device> devices;
+    for (const Device &device : discoverDevices())
+        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    if (devices.size() < 2) {
+        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
+        return;
+    }
+    devices.resize(2);
+    Executor single({devices[0]}), pair(devices);
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    GlobalIlluminator alone(single, volume, tf), split(pair, volume, tf);
+    // 48 pixels wide with the diagonal key light: about 90 fragments, two sweep chunks of 64.
+    const RaycastSettings settings = shadedSettings(48);
+    for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+        CAPTURE(to_string(which));
+        bool splitSeen = false;
+        GlobalIlluminationSettings global = method(which);
+        global.scattering = 0.5;
+        ShadowMapImage aloneMap, splitMap;
+        const RgbaImage expected = alone.render(settings, global, nullptr, &aloneMap);
+        // Tier one learns the devices' rates from the first frames; every split must agree.
+        for (int frame = 0; frame < 3; ++frame) {
+            CAPTURE(frame);
+            RunReport report;
+            const RgbaImage image = split.render(settings, global, &report, &splitMap);
+            size_t devicesUsed = 0;
+            for (const DeviceStatistics &device : report.devices) devicesUsed += device.generations > 0 ? 1 : 0;
+            MESSAGE(to_string(which) << ", frame " << frame << ": " << devicesUsed << " devices, difference "
+                                     << maxAbsDifference(image, expected));
+            splitSeen = splitSeen || devicesUsed == 2;
+            CHECK(maxAbsDifference(image, expected) <= 1e-6);
+            REQUIRE(splitMap.entries.size() == aloneMap.entries.size());
+            double worst = 0.0;
+            for (size_t i = 0; i < splitMap.entries.size(); ++i)
+                for (int c = 0; c < 4; ++c)
+                    worst = std::max(worst, double(std::abs(splitMap.entries[i][c] - aloneMap.entries[i][c])));
+            CHECK(worst <= 1e-6);
+        }
+        CHECK(splitSeen);
     }
 }

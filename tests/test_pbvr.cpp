@@ -16,10 +16,21 @@
 //   off vs chunks vs flat, 64-bit vs two-pass           identical z-buffers
 //   opacity 0 / opacity 1                               exact (background; alpha 1 inside)
 //   homogeneous box coverage vs 1 - exp(-lambda)        0.02 absolute (standard error ~0.006)
+//   classification, parity field                        pre: red exactly 0; post: hit colour within
+//                                                       0.04 of the Beta(2, 2) mean 0.625; late
+//                                                       above post + 0.1 (Jensen, tent concave)
+//   classification, constant field                      late = post within 1e-6, pre within 5e-4
+//                                                       (10-bit colour key)
+//   inverted / zero-volume cells                        counts equal, mean alpha within 0.02
+//   budgets above 2^32                                  exact 64-bit prefix sums, |total - p_max|
+//                                                       below the cell count
+//   image border, camera inside the mesh's hull         kernel vs reference keys differ <= 1 %
+//   two devices (POCL_DEVICES="pthread pthread")        identical z-buffers and images
 
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -215,6 +226,13 @@ TEST_CASE("kernel matches the double-precision reference" * doctest::timeout(30)
         settings.particleBudget = 10000;
     }
     SUBCASE("calibrated density") {
+        settings.density = PbvrDensity::Calibrated;
+    }
+    SUBCASE("pre-classification") {
+        settings.classification = PbvrClassification::Pre;
+    }
+    SUBCASE("pre-classification, calibrated density") {
+        settings.classification = PbvrClassification::Pre;
         settings.density = PbvrDensity::Calibrated;
     }
     SUBCASE("camera inside the mesh: particles behind the eye are dropped") {
@@ -466,4 +484,269 @@ TEST_CASE("calibrated density: a homogeneous slab converges to its emission-abso
             CHECK(std::abs(coverage - alpha) < 0.02);
         }
     }
+}
+
+namespace {
+
+/// Colour black at scalars 0 and 1, white at 0.5; opacity `alpha` everywhere.
+TransferFunction tentTransferFunction(double alpha) {
+    TransferFunction tf;
+    tf.color = {{0.0, glm::dvec3(0.0)}, {0.5, glm::dvec3(1.0)}, {1.0, glm::dvec3(0.0)}};
+    tf.opacity = {{0.0, alpha}, {1.0, alpha}};
+    tf.name = "tent";
+    return tf;
+}
+
+/// Mean red over the pixels of the central 20 x 20 (all inside the box's projection) and their
+/// mean alpha.
+std::array<double, 2> centralMeans(const RgbaImage &image) {
+    double red = 0.0, alpha = 0.0;
+    int pixels = 0;
+    for (int y = 6; y < 26; ++y)
+        for (int x = 6; x < 26; ++x) {
+            red += image.at(x, y).r;
+            alpha += image.at(x, y).a;
+            ++pixels;
+        }
+    return {red / pixels, alpha / pixels};
+}
+
+}  // namespace
+
+TEST_CASE("classification: pre, post and late differ as analysed on a parity field" * doctest::timeout(60)) {
+    // Scalar (i + j + k) mod 2 at the grid points: along every Kuhn path the parity alternates,
+    // so every tetrahedron has vertex scalars (0, 1, 0, 1).
+    //  - pre: every vertex classifies to black, so every particle is black: red exactly 0;
+    //  - post: a uniform particle's scalar b1 + b3 is Beta(2, 2), whose tent colour
+    //    1 - |2s - 1| has mean 0.625; with opacity low enough that first hits spread over many
+    //    cube periods in depth, hit subpixels show that mean (tolerance 0.04; the front-most
+    //    period is weighted a little more);
+    //  - late: a pixel averages its 16 subpixels' scalars first and shows the tent of the mean;
+    //    the tent is concave, so by Jensen's inequality late >= post pixel by pixel, and with
+    //    means near 0.5 clearly so (measured 0.79 against 0.61; checked > post + 0.1).
+    const int n = 8;
+    const TetraMesh mesh = makeBoxMesh({n, n, n}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, [&](glm::dvec3 p) {
+        const glm::ivec3 index = glm::ivec3(glm::round((p + 0.5) * double(n)));
+        return double((index.x + index.y + index.z) % 2);
+    });
+    const TransferFunction tf = tentTransferFunction(0.9);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 3.0};
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    settings.subpixelLevel = 4;
+    settings.particleBudget = 200000;
+    settings.classification = PbvrClassification::Post;
+    const auto post = centralMeans(renderer.render(settings));
+    settings.classification = PbvrClassification::Pre;
+    const auto pre = centralMeans(renderer.render(settings));
+    settings.classification = PbvrClassification::Late;
+    const auto late = centralMeans(renderer.render(settings));
+    MESSAGE("mean red / alpha: pre " << pre[0] << " / " << pre[1] << ", post " << post[0] << " / " << post[1] << ", late "
+                                     << late[0] << " / " << late[1]);
+    // Hit subpixels show the colour at alpha 1, so red / alpha is the hit subpixels' mean colour.
+    CHECK(pre[1] > 0.5);
+    CHECK(pre[0] == 0.0);
+    CHECK(std::abs(post[0] / post[1] - 0.625) < 0.04);
+    CHECK(late[0] / late[1] > post[0] / post[1] + 0.1);
+    // Same particles accepted (opacity is constant), so the same coverage.
+    CHECK(std::abs(pre[1] - post[1]) < 1e-6);
+    CHECK(late[1] == post[1]);
+}
+
+TEST_CASE("classification: pre, post and late agree on a constant field" * doctest::timeout(60)) {
+    const TetraMesh mesh = makeBoxMesh({3, 3, 3}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, [](glm::dvec3) { return 0.3; });
+    const TransferFunction tf = rampTransferFunction(0.4, 0.4);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.classification = PbvrClassification::Post;
+    const RgbaImage post = renderer.render(settings);
+    settings.classification = PbvrClassification::Late;
+    const RgbaImage late = renderer.render(settings);
+    settings.classification = PbvrClassification::Pre;
+    const RgbaImage pre = renderer.render(settings);
+    double worstPre = 0.0;
+    for (size_t i = 0; i < post.pixels.size(); ++i) {
+        for (int k = 0; k < 4; ++k) {
+            // The mean of equal indices is that index; only the float summation order differs.
+            CHECK(std::abs(late.pixels[i][k] - post.pixels[i][k]) < 1e-6f);
+            worstPre = std::max(worstPre, std::abs(double(pre.pixels[i][k]) - double(post.pixels[i][k])));
+        }
+    }
+    // Pre's key rounds the colour to 10 bits per channel (half a step 4.9e-4); acceptance uses
+    // sum b_i alpha = alpha up to float rounding, so the same subpixels are hit.
+    MESSAGE("max |pre - post| " << worstPre);
+    CHECK(worstPre <= 5e-4);
+}
+
+TEST_CASE("late classification superimposes scalars before classifying" * doctest::timeout(5)) {
+    // Two hit subpixels of indices 0 and 2 (black, black) and two empty: post shows black over
+    // half the pixel, late classifies index 1 (white) over half.
+    PbvrSettings settings;
+    settings.width = settings.height = 1;
+    settings.subpixelLevel = 2;
+    settings.background = {0.0, 0.0, 1.0, 1.0};
+    PbvrTable table;
+    table.entries = {glm::vec4(0, 0, 0, 1), glm::vec4(1, 1, 1, 1), glm::vec4(0, 0, 0, 1)};
+    const auto key = [](float z, uint32_t index) {
+        uint32_t bits;
+        std::memcpy(&bits, &z, sizeof(bits));
+        return (uint64_t(bits) << 32) | index;
+    };
+    const std::vector<uint64_t> buffer{key(2.0f, 0), key(3.0f, 2), UINT64_MAX, UINT64_MAX};
+    std::vector<glm::vec4> post, late, pre;
+    pbvrSuperimpose(buffer, table, settings, post);
+    settings.classification = PbvrClassification::Late;
+    pbvrSuperimpose(buffer, table, settings, late);
+    CHECK(post[0].r == doctest::Approx(0.0));
+    CHECK(post[0].b == doctest::Approx(0.5));
+    CHECK(late[0].r == doctest::Approx(0.5));
+    CHECK(late[0].b == doctest::Approx(1.0));
+    CHECK(late[0].a == doctest::Approx(1.0));
+    // Pre: the key is the packed colour itself.
+    settings.classification = PbvrClassification::Pre;
+    pbvrSuperimpose({key(2.0f, pbvrPackColour({1.0, 0.5, 0.0})), UINT64_MAX, UINT64_MAX, UINT64_MAX}, table, settings, pre);
+    CHECK(pre[0].r == doctest::Approx(0.25));
+    CHECK(pre[0].g == doctest::Approx(0.25 * 512.0 / 1023.0));
+    CHECK(pre[0].b == doctest::Approx(0.75));
+    CHECK(pbvrUnpackColour(pbvrPackColour({0.0, 1.0, 0.25})) == glm::vec3(0.0f, 1.0f, 256.0f / 1023.0f));
+}
+
+TEST_CASE("budgets above 2^32 particles are counted in 64 bits" * doctest::timeout(10)) {
+    const TetraMesh mesh = unitBox(4);  // 384 cells of equal volume
+    const TransferFunction tf = rampTransferFunction(0.5, 0.5);
+    PbvrSettings settings = smallSettings();
+    settings.particleBudget = 3.0e10;  // ~7.8e7 per cell, 7 x 2^32 in all
+    const std::vector<double> expected = pbvrExpectedCounts(mesh, pbvrVisibleCells(mesh, tf), settings);
+    const std::vector<uint32_t> counts = pbvrCellCounts(expected, settings, 0);
+    const std::vector<uint64_t> prefix = pbvrCountPrefix(counts);
+    REQUIRE(prefix.size() == counts.size() + 1);
+    long double total = 0.0L;
+    for (size_t c = 0; c < counts.size(); ++c) {
+        total += counts[c];
+        CHECK(prefix[c + 1] - prefix[c] == counts[c]);
+        CHECK(std::abs(double(counts[c]) - expected[c]) < 1.0);
+    }
+    CHECK(double(prefix.back()) == double(total));
+    CHECK(prefix.back() > (uint64_t(1) << 32) * 6);
+    // Random rounding moves each cell by less than one particle.
+    CHECK(std::abs(double(prefix.back()) - settings.particleBudget) < double(counts.size()));
+    // Transformed counts take the same 64-bit path; one cell past 2^32 - 1 is refused.
+    settings.particleBudget = 2.0e12;
+    CHECK_THROWS_AS(pbvrCellCounts(pbvrExpectedCounts(mesh, pbvrVisibleCells(mesh, tf), settings), settings, 0), InputError);
+}
+
+TEST_CASE("inverted and zero-volume tetrahedra" * doctest::timeout(60)) {
+    // Inverting half the cells (two vertices swapped) keeps every volume (|det| / 6) and count;
+    // the particles differ in their realisation only, so coverage agrees statistically (0.02 on
+    // the mean alpha of ~1000 pixels). A flat cell gets no particles, and kernel and reference
+    // still agree.
+    TetraMesh mesh = unitBox(4);
+    const TransferFunction tf = rampTransferFunction(0.2, 0.6);
+    PbvrSettings settings = smallSettings();
+    settings.background = {0.0, 0.0, 0.0, 0.0};
+    settings.particleBudget = 3000;  // partial coverage, so that a change would show
+    const auto meanAlpha = [](const RgbaImage &image) {
+        double sum = 0.0;
+        for (const auto &p : image.pixels) sum += p.a / double(image.pixels.size());
+        return sum;
+    };
+    const std::vector<double> uprightCounts = pbvrExpectedCounts(mesh, pbvrVisibleCells(mesh, tf), settings);
+    PbvrRenderer uprightRenderer(testExecutor(), mesh, tf);
+    const double upright = meanAlpha(uprightRenderer.render(settings));
+    for (size_t c = 0; c < mesh.cellCount(); c += 2) std::swap(mesh.cells[c][1], mesh.cells[c][2]);
+    mesh.cells.push_back({0u, 1u, 5u, 6u});  // four points of the face z = -0.5
+    REQUIRE(mesh.cellVolume(mesh.cellCount() - 1) == 0.0);
+    const std::vector<double> counts = pbvrExpectedCounts(mesh, pbvrVisibleCells(mesh, tf), settings);
+    for (size_t c = 0; c < uprightCounts.size(); ++c) CHECK(counts[c] == doctest::Approx(uprightCounts[c]));
+    CHECK(counts.back() == 0.0);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    const RgbaImage image = renderer.render(settings);
+    std::vector<uint64_t> referenceDepth;
+    renderPbvrReference(mesh, tf, settings, &referenceDepth);
+    size_t differing = 0;
+    for (size_t i = 0; i < referenceDepth.size(); ++i)
+        differing += (renderer.lastDepthBuffer()[i] & 0xFFFFFFFFu) == (referenceDepth[i] & 0xFFFFFFFFu) ? 0 : 1;
+    MESSAGE("mean alpha upright " << upright << ", inverted " << meanAlpha(image) << ", differing keys " << differing);
+    CHECK(std::abs(meanAlpha(image) - upright) < 0.02);
+    CHECK(double(differing) <= 0.01 * double(referenceDepth.size()));
+}
+
+TEST_CASE("particles on and beyond the image border" * doctest::timeout(60)) {
+    // The mesh straddles the left and top image edges and lies partly behind the eye plane:
+    // projected positions outside [0, subWidth) x [0, subHeight) and behind the eye are dropped,
+    // kernel and reference keep the same subpixels. A particle exactly on a border between
+    // subpixels goes to the right / lower one (floor), the same in both.
+    const TetraMesh mesh = unitBox(4);
+    const TransferFunction tf = rampTransferFunction(0.3, 0.8);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.2, -0.1, 0.9};
+    settings.camera.target = {0.6, -0.5, 0.0};
+    settings.camera.fovYDegrees = 50.0;
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrStatistics stats;
+    renderer.render(settings, nullptr, &stats);
+    std::vector<uint64_t> referenceDepth;
+    renderPbvrReference(mesh, tf, settings, &referenceDepth);
+    const std::vector<uint64_t> &depth = renderer.lastDepthBuffer();
+    REQUIRE(depth.size() == referenceDepth.size());
+    size_t differing = 0, leftColumnHits = 0, topRowHits = 0;
+    const size_t subWidth = size_t(settings.width * settings.subpixelLevel);
+    for (size_t i = 0; i < depth.size(); ++i) {
+        const bool same = (depth[i] == UINT64_MAX) == (referenceDepth[i] == UINT64_MAX) &&
+                          (depth[i] & 0xFFFFFFFFu) == (referenceDepth[i] & 0xFFFFFFFFu);
+        differing += same ? 0 : 1;
+        if (depth[i] != UINT64_MAX) {
+            leftColumnHits += i % subWidth == 0 ? 1 : 0;
+            topRowHits += i < subWidth ? 1 : 0;
+        }
+    }
+    MESSAGE("particles " << stats.particles << ", left column hits " << leftColumnHits << ", top row hits " << topRowHits
+                         << ", differing " << differing);
+    CHECK(leftColumnHits > 0);  // the mesh reaches past the border, which clips it
+    CHECK(topRowHits > 0);
+    CHECK(double(differing) <= 0.01 * double(depth.size()));
+}
+
+// The ctest entry test_pbvr.two_pocl_devices runs this case with POCL_DEVICES="pthread pthread"
+// (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
+TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit for bit" * doctest::timeout(120)) {
+    std::vector<Device> devices;
+    for (const Device &device : discoverDevices())
+        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    if (devices.size() < 2) {
+        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
+        return;
+    }
+    devices.resize(2);
+    Executor single({devices[0]}), pair(devices);
+    const TetraMesh mesh = makeGradedMesh({6, 6, 6}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 1000.0,
+                                          [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
+    const TransferFunction tf = rampTransferFunction(0.1, 0.9);
+    PbvrRenderer alone(single, mesh, tf), split(pair, mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.particleBudget = 60000;
+    settings.repetitions = 2;
+    for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
+        for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            CAPTURE(to_string(regrouping));
+            CAPTURE(int(depthTest));
+            settings.regrouping = regrouping;
+            settings.depthTest = depthTest;
+            const RgbaImage expected = alone.render(settings);
+            const std::vector<uint64_t> expectedDepth = alone.lastDepthBuffer();
+            // Tier one learns the devices' rates from the first frames; every split must agree.
+            // Whether it splits at all depends on the rates it measured (a loaded machine may
+            // put a small frame on one device), so the split is looked for over a few frames and
+            // its absence only warned about: what is guaranteed, and checked, is the image.
+            bool bothUsed = false;
+            for (int frame = 0; frame < 3 || (!bothUsed && frame < 8); ++frame) {
+                RunReport report;
+                const RgbaImage image = split.render(settings, &report);
+                CHECK(split.lastDepthBuffer() == expectedDepth);
+                CHECK(image.pixels == expected.pixels);
+                for (const PlacementRecord &record : report.placement) bothUsed = bothUsed || record.device == 1;
+            }
+            WARN_MESSAGE(bothUsed, "tier one kept every frame on one device; the merge went untested here");
+        }
 }

@@ -276,6 +276,37 @@ TEST_CASE("raycast: a frame split over two devices reads each package from its d
     }
 }
 
+TEST_CASE("raycast: frames over pthread + basic PoCL devices match one device, frame after frame" *
+          doctest::timeout(180)) {
+    // A heterogeneous pair (pthread runs on every core, basic on one): tier one splits each frame
+    // by the costs it measured on the frames before, and the image must not depend on the split.
+    setenv("POCL_DEVICES", "pthread basic", 1);  // before the platform loads (a process per case)
+    std::vector<Device> devices;
+    for (const Device &device : discoverDevices())
+        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    if (devices.size() < 2) {
+        MESSAGE("fewer than two CPU devices; skipped");
+        return;
+    }
+    devices.resize(2);
+    Executor single({devices[0]}), pair(devices);
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    Raycaster alone(single, volume, tf), split(pair, volume, tf);
+    RaycastSettings settings = shadedMarschnerLobbSettings(48, 40);
+    settings.tileSize = 8;
+    const RgbaImage expected = alone.render(settings);
+    for (int frame = 0; frame < 3; ++frame) {
+        CAPTURE(frame);
+        RunReport report;
+        const RgbaImage image = split.render(settings, &report);
+        size_t packages = 0;
+        for (const PlacementRecord &placed : report.placement) packages += placed.packageCount;
+        CHECK(packages == size_t(6 * 5));
+        CHECK(maxAbsDifference(image, expected) <= 1e-5);
+    }
+}
+
 TEST_CASE("raycast: the kernels agree with renderReference" * doctest::timeout(120)) {
     const Volume volume = marschnerLobb(32);
     const TransferFunction tf = marschnerLobbTransferFunction();
@@ -284,6 +315,8 @@ TEST_CASE("raycast: the kernels agree with renderReference" * doctest::timeout(1
     const RgbaImage reference = renderReference(volume, tf, settings);
     const double tolerance = 2e-3;
 
+    // Buffers interpolate in float on every device; GPUs would pick images (8-bit weights), tested below.
+    settings.sampling = VolumeSampling::Buffer;
     for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
         settings.layout = layout;
         const double difference = maxAbsDifference(raycaster.render(settings), reference);

@@ -505,6 +505,13 @@ TEST_CASE("mesh scenes: sources, the pbvr keys and their defaults" * doctest::ti
                                        sceneFile);
         CHECK(to_string(scene.pbvr.regrouping) == mode);
     }
+    CHECK(plain.pbvr.classification == PbvrClassification::Post);
+    for (const char *mode : {"pre", "post", "late"}) {
+        CAPTURE(mode);
+        const Scene scene =
+            parseScene(meshSceneWith("pbvr", std::string(R"({"classification": ")") + mode + "\"}"), sceneFile);
+        CHECK(to_string(scene.pbvr.classification) == mode);
+    }
 
     // Overrides reach the pbvr keys, and a new mesh source replaces the old one.
     const Scene overridden = parseScene(meshSceneWith("pbvr", R"({"seed": 3})"), sceneFile,
@@ -530,7 +537,8 @@ TEST_CASE("mesh scenes reject bad keys, naming the dotted key" * doctest::timeou
     requireRejected(meshSceneWith("pbvr", R"({"regrouping": "sideways"})"), {"pbvr.regrouping", "sideways"});
     requireRejected(meshSceneWith("pbvr", R"({"generation": "magic"})"), {"pbvr.generation"});
     requireRejected(meshSceneWith("pbvr", R"({"density": "dense"})"), {"pbvr.density"});
-    requireRejected(meshSceneWith("pbvr", R"({"classification": "post"})"), {"pbvr.classification"});
+    requireRejected(meshSceneWith("pbvr", R"({"classification": "early"})"), {"pbvr.classification", "early"});
+    requireRejected(meshSceneWith("pbvr", R"({"classification": 1})"), {"pbvr.classification"});
     requireRejected(meshSceneWith("pbvr", R"({"p_max": -1})"), {"pbvr.p_max"});
     requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 0})"), {"pbvr.subpixel_level"});
     requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 2.5})"), {"pbvr.subpixel_level"});

@@ -135,3 +135,52 @@ TEST_CASE("bad mesh files give one-line errors naming the file" * doctest::timeo
     broken.cells[0][2] = 9999;
     CHECK_THROWS_AS(broken.validate(), InputError);
 }
+
+namespace {
+
+fs::path dataFolder() {
+    if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA")) return fromEnvironment;
+    return fs::path(__FILE__).parent_path().parent_path() / "data";
+}
+
+}  // namespace
+
+TEST_CASE("the converted gmsh ablation grid reads with its heat scalar and graded cells" * doctest::timeout(10)) {
+    // data/meshes/ablation-coarse.vtk: data/meshes/ablation.geo at scale 1 through
+    // data/pbvr_mesh_convert.py (big-endian binary legacy VTK, double points, tetrahedra only,
+    // SCALARS heat float). The box is 10 cm on a side; cells near the needle tip are 0.04 cm.
+    const TetraMesh mesh = readTetraMesh(dataFolder() / "meshes/ablation-coarse.vtk", "heat");
+    CHECK(mesh.cellCount() == 17834u);
+    CHECK(mesh.totalVolume() == doctest::Approx(1000.0).epsilon(1e-9));
+    double smallest = mesh.cellVolume(0), largest = smallest;
+    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+        smallest = std::min(smallest, mesh.cellVolume(c));
+        largest = std::max(largest, mesh.cellVolume(c));
+    }
+    MESSAGE("cell volumes " << smallest << " to " << largest << " (" << largest / smallest << ":1)");
+    CHECK(largest / smallest > 1000.0);
+    const auto [lo, hi] = std::minmax_element(mesh.scalars.begin(), mesh.scalars.end());
+    CHECK(*lo >= 0.0f);
+    CHECK(*hi <= 1.0f);
+    CHECK(*hi > 0.9f);  // the lesion's centre (0, 0, 0.3) lies close to the finely meshed tip
+}
+
+TEST_CASE("the real meshes of data/make-pbvr-meshes.sh read, when made" * doctest::timeout(30)) {
+    // Generated, not committed: checked only where the script has run.
+    const fs::path folder = dataFolder() / "generated-meshes";
+    for (const auto &[name, cells] : {std::pair{"aneurysm.vtk", size_t(37548)}, std::pair{"fire_ug.vtu", size_t(0)}}) {
+        CAPTURE(name);
+        if (!fs::exists(folder / name)) {
+            MESSAGE(name << " not made (data/make-pbvr-meshes.sh --real); skipped");
+            continue;
+        }
+        const TetraMesh mesh = readTetraMesh(folder / name);
+        const auto [lo, hi] = std::minmax_element(mesh.scalars.begin(), mesh.scalars.end());
+        const auto box = mesh.bounds();
+        MESSAGE(std::string(name) << ": " << mesh.cellCount() << " tetrahedra, scalar " << *lo << " to " << *hi << ", bounds (" << box[0].x
+                     << ", " << box[0].y << ", " << box[0].z << ") to (" << box[1].x << ", " << box[1].y << ", " << box[1].z << ")");
+        CHECK(mesh.cellCount() > 0u);
+        if (cells) CHECK(mesh.cellCount() == cells);
+        CHECK(mesh.totalVolume() > 0.0);
+    }
+}

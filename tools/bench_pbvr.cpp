@@ -1,54 +1,399 @@
-// PBVR regrouping benchmark on the graded mesh (thesis table 6.5 in miniature): time per frame
-// (best of 3, after a warm-up that builds the kernels) with regrouping off, in chunks of K
-// particles and flat, same seed, checking that every variant gives the same image.
-// Usage: tierflow_bench_pbvr [cells-per-axis=16] [p_max=2e6] [volume-ratio=1000]
-#include <chrono>
+// The PBVR benchmark: thesis tables 6.3 to 6.5 (time per frame over particle budgets, regrouping
+// off against chunks and flat, on the head and ablation grids) and the accuracy of the calibrated
+// density against the tetrahedral ray caster.
+//
+//   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
+//                       [--mesh NAME=FILE.vtu[@TF.json] | NAME=graded]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
+//                       [--repeats N] [--width W] [--subpixel-level L] [--thesis] [--csv FILE] [--json FILE]
+//
+// regrouping  per grid and budget p_max: median host time and device time (profiling events) of
+//             a frame over N repeats after one warm-up, for off, chunks (K) and flat (K), their
+//             generations, and the speed-up over off; every mode must give the image of off.
+// chunk-size  the graded grid (the last --mesh) at the largest budget, chunks and flat over K.
+// accuracy    calibrated density on a small box mesh against renderTetraRaycastReference (rays at
+//             8 x 8 positions per pixel): time, RMSE and PSNR over subpixel level l and
+//             repetitions R, and the least-squares slope of log RMSE over log particles per pixel
+//             (all repetitions), which is -0.5 for pure Monte-Carlo noise until the floor of the
+//             method's bias.
+// Grids: --mesh repeatable; default the files of data/make-pbvr-meshes.sh in data/generated-meshes/
+// that exist (head-300k, head-1250k, ablation), else (and always with --quick) the procedural
+// graded grid. --csv writes
+// every table to one file (each headed by its "# table:" and metadata lines), --json one document
+// with the metadata (device, driver, build type, ...) and all tables.
+
+#include "tools/bench_pbvr.h"
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
+#include <filesystem>
+#include <sstream>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "dispatcher/executor.h"
+#include "host/input_error.h"
 #include "host/pbvr.h"
+#include "host/tetra_mesh.h"
+#include "host/tetra_raycast_reference.h"
+#include "host/transfer_function.h"
+#include "tools/bench_report.h"
+#include "tools/cli_common.h"
 
-using namespace tierflow;
+#ifndef TIERFLOW_SOURCE_DATA_DIR
+#define TIERFLOW_SOURCE_DATA_DIR "data"
+#endif
 
-int main(int argc, char **argv) {
-    const int n = argc > 1 ? std::atoi(argv[1]) : 16;
-    const double budget = argc > 2 ? std::atof(argv[2]) : 2e6;
-    const double ratio = argc > 3 ? std::atof(argv[3]) : 1000.0;
-    Executor executor(selectDevices(""));
-    const TetraMesh mesh = makeGradedMesh({n, n, n}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, ratio,
-                                          [](glm::dvec3 p) { return std::exp(-8.0 * glm::dot(p + 0.5, p + 0.5)); });
+namespace tierflow::bench {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct GridSpec {
+    std::string name;
+    fs::path file;  // empty: the procedural graded grid
+    fs::path transferFunction;
+};
+
+struct PbvrBenchOptions {
+    std::string suite = "all";
+    std::string device;
+    bool quick = false, thesis = false;
+    std::vector<std::string> meshes;
+    std::vector<double> particles;
+    std::vector<unsigned> chunkSizes;
+    unsigned repeats = 3;
+    int width = 256;
+    int subpixelLevel = 2;
+    fs::path csv, json;
+};
+
+fs::path dataFolder() {
+    if (const char *env = std::getenv("TIERFLOW_DATA")) return env;
+    return TIERFLOW_SOURCE_DATA_DIR;
+}
+
+TransferFunction heatTransferFunction() {
     TransferFunction tf;
-    tf.color = {{0.0, glm::dvec3(0.1, 0.2, 1.0)}, {1.0, glm::dvec3(1.0, 0.4, 0.0)}};
-    tf.opacity = {{0.0, 0.02}, {1.0, 0.8}};
-    PbvrRenderer renderer(executor, mesh, tf);
-    PbvrSettings settings;
-    settings.camera.eye = {1.2, 1.0, 2.5};
-    settings.width = settings.height = 256;
-    settings.subpixelLevel = 2;
-    settings.particleBudget = budget;
-    std::printf("cells %zu, p_max %.3g, volume ratio %.0f, %dx%d l=%d\n", mesh.cellCount(), budget, ratio,
-                settings.width, settings.height, settings.subpixelLevel);
-    RgbaImage first;
-    for (int variant = -1; variant < 8; ++variant) {
-        const uint32_t ks[] = {0, 64, 256, 1024, 4096, 64, 256, 1024};
-        settings.regrouping = variant <= 0 ? PbvrRegrouping::Off : variant < 5 ? PbvrRegrouping::Chunks : PbvrRegrouping::Flat;
-        settings.chunkParticles = variant <= 0 ? 256 : ks[variant];
+    tf.color = {{0.0, glm::dvec3(0.1, 0.2, 0.9)}, {0.5, glm::dvec3(0.9, 0.8, 0.2)}, {1.0, glm::dvec3(0.9, 0.1, 0.05)}};
+    // Opacity 0.01 even where there is no heat, so every cell, the coarse far ones too, gets
+    // particles: the ablation grid's 1000:1 imbalance only shows when the large cells are visible.
+    tf.opacity = {{0.0, 0.01}, {0.15, 0.02}, {1.0, 0.9}};
+    tf.name = "heat";
+    return tf;
+}
+
+std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
+    std::vector<GridSpec> grids;
+    for (const std::string &spec : options.meshes) {
+        const size_t equals = spec.find('=');
+        if (equals == std::string::npos || equals == 0)
+            throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
+        GridSpec grid{spec.substr(0, equals), spec.substr(equals + 1), {}};
+        if (grid.file == "graded") grid.file.clear();  // the procedural graded grid
+        const std::string file = grid.file.string();
+        if (const size_t at = file.rfind('@'); at != std::string::npos) {
+            grid.transferFunction = file.substr(at + 1);
+            grid.file = file.substr(0, at);
+        }
+        grids.push_back(grid);
+    }
+    if (!grids.empty()) return grids;
+    // CI-sized: the procedural grid alone, even where the generated grids exist.
+    if (options.quick) return {{"graded-25k", {}, {}}};
+    const fs::path data = dataFolder(), generated = data / "generated-meshes";
+    const fs::path head = data / "transfer-functions" / "mri-head.json";
+    for (auto [name, file, tf] : {std::tuple{"head-300k", generated / "head-300k.vtu", head},
+                                  std::tuple{"head-1250k", generated / "head-1250k.vtu", head},
+                                  std::tuple{"ablation", generated / "ablation.vtk", fs::path()}})
+        if (fs::exists(file)) grids.push_back({name, file, tf});
+    if (grids.empty()) grids.push_back({"graded-83k", {}, {}});  // 24^3 cubes
+    return grids;
+}
+
+TetraMesh loadGrid(const GridSpec &grid, int cellsPerAxis) {
+    if (!grid.file.empty()) return readTetraMesh(grid.file);
+    return makeGradedMesh({cellsPerAxis, cellsPerAxis, cellsPerAxis}, glm::dvec3(-1.0), glm::dvec3(1.0), 1000.0,
+                          [](glm::dvec3 p) { return std::exp(-1.5 * glm::dot(p + 1.0, p + 1.0)); });
+}
+
+/// A view of the whole mesh from the (+x, +y, +z) side, its bounding sphere filling the image.
+Camera cameraFor(const TetraMesh &mesh) {
+    const auto box = mesh.bounds();
+    const glm::dvec3 centre = 0.5 * (box[0] + box[1]);
+    const double radius = 0.5 * glm::length(box[1] - box[0]);
+    Camera camera;
+    camera.target = centre;
+    camera.fovYDegrees = 30.0;
+    camera.eye = centre + glm::normalize(glm::dvec3(0.6, 0.45, 0.66)) * radius / std::sin(15.0 * 3.14159265358979 / 180.0);
+    camera.up = {0.0, 0.0, 1.0};
+    return camera;
+}
+
+std::string modeName(PbvrRegrouping mode, unsigned k) {
+    return mode == PbvrRegrouping::Off ? "off" : std::string(to_string(mode)) + " K=" + std::to_string(k);
+}
+
+struct FrameResult {
+    RepeatedTiming timing;
+    size_t generations = 0, packages = 0;
+    uint64_t particles = 0;
+    RgbaImage image;
+};
+
+FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsigned repeats) {
+    FrameResult result;
+    result.timing = timeRepeated(repeats, [&] {
         RunReport report;
         PbvrStatistics stats;
-        double best = 1e30;
-        RgbaImage image;
-        for (int trial = 0; trial < 3; ++trial) {
-            image = renderer.render(settings, &report, &stats);
-            best = std::min(best, stats.seconds);
+        result.image = renderer.render(settings, &report, &stats);
+        result.generations = report.generations;
+        result.packages = report.packagesRun();
+        result.particles = stats.particles;
+        return report;
+    });
+    return result;
+}
+
+double imageRmse(const RgbaImage &a, const RgbaImage &b) {
+    double sum = 0.0;
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        for (int k = 0; k < 4; ++k) {
+            const double e = double(a.pixels[i][k]) - double(b.pixels[i][k]);
+            sum += e * e;
         }
-        if (variant < 0) continue;  // warm-up (kernel build)
-        if (variant == 0) first = image;
-        const bool same = image.pixels == first.pixels;
-        std::printf("%-8s K=%-5u %8.4f s  generations %5zu  particles %llu  %s\n",
-                    std::string(to_string(settings.regrouping)).c_str(), variant == 0 ? 0u : settings.chunkParticles,
-                    best, report.generations, (unsigned long long)stats.particles, same ? "same image" : "IMAGE DIFFERS");
+    return std::sqrt(sum / (4.0 * double(a.pixels.size())));
+}
+
+void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::vector<Table> &tables) {
+    const std::vector<GridSpec> grids = gridsOf(options);
+    for (const GridSpec &grid : grids) {
+        const TetraMesh mesh = loadGrid(grid, options.quick ? 16 : 24);
+        const TransferFunction tf =
+            grid.transferFunction.empty() ? heatTransferFunction() : readTransferFunction(grid.transferFunction);
+        double smallest = mesh.cellVolume(0), largest = smallest;
+        for (size_t c = 0; c < mesh.cellCount(); ++c) {
+            smallest = std::min(smallest, mesh.cellVolume(c));
+            largest = std::max(largest, mesh.cellVolume(c));
+        }
+        PbvrRenderer renderer(executor, mesh, tf);
+        PbvrSettings settings;
+        settings.camera = cameraFor(mesh);
+        settings.width = settings.height = options.width;
+        settings.subpixelLevel = options.subpixelLevel;
+        settings.background = {0.0, 0.0, 0.0, 1.0};
+        Table table;
+        table.id = "regrouping_" + grid.name;
+        table.title = "PBVR time per frame, " + grid.name + " (" + std::to_string(mesh.cellCount()) +
+                      " cells), regrouping off vs chunks vs flat (thesis tables 6.3 to 6.5)";
+        table.columns = {"p_max", "mode", "host_ms", "device_ms", "generations", "packages", "particles", "speedup_vs_off",
+                         "same_image"};
+        const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
+        for (double budget : options.particles) {
+            settings.particleBudget = budget;
+            RgbaImage offImage;
+            double offSeconds = 0.0;
+            for (PbvrRegrouping mode : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat}) {
+                settings.regrouping = mode;
+                settings.chunkParticles = k;
+                const FrameResult frame = timeFrame(renderer, settings, options.repeats);
+                if (mode == PbvrRegrouping::Off) {
+                    offImage = frame.image;
+                    offSeconds = frame.timing.wallSeconds;
+                }
+                table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
+                           int64_t(frame.generations), int64_t(frame.packages), int64_t(frame.particles),
+                           offSeconds / frame.timing.wallSeconds,
+                           std::string(frame.image.pixels == offImage.pixels ? "yes" : "NO")});
+                std::fprintf(stderr, "  %s p_max %.3g %s: %.1f ms\n", grid.name.c_str(), budget, modeName(mode, k).c_str(),
+                             frame.timing.wallSeconds * 1e3);
+            }
+        }
+        std::ostringstream note;
+        note << "cell volumes span " << largest / smallest << ":1; image " << options.width << "x" << options.width
+             << ", l = " << options.subpixelLevel << ", budget density, rejection; median of " << options.repeats
+             << " after a warm-up";
+        table.notes.push_back(note.str());
+        tables.push_back(std::move(table));
     }
 }
+
+void chunkSizeSuite(Executor &executor, const PbvrBenchOptions &options, std::vector<Table> &tables) {
+    const GridSpec grid = gridsOf(options).back();
+    const TetraMesh mesh = loadGrid(grid, options.quick ? 16 : 24);
+    const TransferFunction tf =
+        grid.transferFunction.empty() ? heatTransferFunction() : readTransferFunction(grid.transferFunction);
+    PbvrRenderer renderer(executor, mesh, tf);
+    PbvrSettings settings;
+    settings.camera = cameraFor(mesh);
+    settings.width = settings.height = options.width;
+    settings.subpixelLevel = options.subpixelLevel;
+    settings.particleBudget = *std::max_element(options.particles.begin(), options.particles.end());
+    Table table;
+    table.id = "chunk_size_" + grid.name;
+    table.title = "PBVR chunk size K, " + grid.name + ", p_max " + std::to_string(int64_t(settings.particleBudget));
+    table.columns = {"mode", "K", "host_ms", "device_ms", "generations", "packages"};
+    settings.regrouping = PbvrRegrouping::Off;
+    const FrameResult off = timeFrame(renderer, settings, options.repeats);
+    table.row({std::string("off"), int64_t(0), off.timing.wallSeconds * 1e3, off.timing.deviceSeconds * 1e3,
+               int64_t(off.generations), int64_t(off.packages)});
+    for (PbvrRegrouping mode : {PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
+        for (unsigned k : options.chunkSizes) {
+            settings.regrouping = mode;
+            settings.chunkParticles = k;
+            const FrameResult frame = timeFrame(renderer, settings, options.repeats);
+            table.row({std::string(to_string(mode)), int64_t(k), frame.timing.wallSeconds * 1e3,
+                       frame.timing.deviceSeconds * 1e3, int64_t(frame.generations), int64_t(frame.packages)});
+            std::fprintf(stderr, "  %s K=%u: %.1f ms\n", std::string(to_string(mode)).c_str(), k,
+                         frame.timing.wallSeconds * 1e3);
+        }
+    tables.push_back(std::move(table));
+}
+
+void accuracySuite(Executor &executor, const PbvrBenchOptions &options, std::vector<Table> &tables) {
+    const TetraMesh mesh = makeBoxMesh({8, 8, 8}, glm::dvec3(-0.5), glm::dvec3(0.5), [](glm::dvec3 p) {
+        return 0.5 + 0.45 * p.x + 0.3 * std::sin(3.0 * p.y) * p.z;
+    });
+    TransferFunction tf;
+    tf.color = {{0.0, glm::dvec3(0.0, 0.2, 1.0)}, {0.5, glm::dvec3(0.2, 1.0, 0.3)}, {1.0, glm::dvec3(1.0, 0.3, 0.0)}};
+    tf.opacity = {{0.0, 0.0}, {0.3, 0.1}, {1.0, 0.9}};
+    PbvrSettings settings;
+    settings.camera.eye = {0.7, 0.5, 2.8};
+    settings.width = settings.height = options.quick ? 16 : 32;
+    settings.background = {0.0, 0.0, 0.0, 1.0};
+    settings.density = PbvrDensity::Calibrated;
+    TetraRaycastSettings rays = TetraRaycastSettings::fromPbvr(settings);
+    rays.raysPerPixelAxis = 8;
+    const RgbaImage reference = renderTetraRaycastReference(mesh, tf, rays);
+    PbvrRenderer renderer(executor, mesh, tf);
+    Table table;
+    table.id = "accuracy";
+    table.title = "Calibrated PBVR against the tetrahedral ray caster (" + std::to_string(mesh.cellCount()) + " cells, " +
+                  std::to_string(settings.width) + "x" + std::to_string(settings.height) + ")";
+    table.columns = {"l", "R", "particles", "particles_per_pixel", "seconds", "rmse", "psnr_db"};
+    const std::vector<int> levels = options.quick ? std::vector<int>{1, 2, 4} : std::vector<int>{1, 2, 4, 8, 16};
+    const std::vector<int> repetitions = options.quick ? std::vector<int>{1, 4} : std::vector<int>{1, 4, 16, 64};
+    std::vector<double> logDensity, logError;
+    double floorError = 1e30;
+    for (int level : levels)
+        for (int r : repetitions) {
+            settings.subpixelLevel = level;
+            settings.repetitions = r;
+            PbvrStatistics stats;
+            renderer.render(settings);  // warm-up: kernel build
+            const RgbaImage image = renderer.render(settings, nullptr, &stats);
+            const double error = imageRmse(image, reference);
+            const double perPixel = double(stats.particles) / double(settings.width * settings.height);
+            table.row({int64_t(level), int64_t(r), int64_t(stats.particles), perPixel, stats.seconds, error,
+                       20.0 * std::log10(1.0 / error)});
+            logDensity.push_back(std::log(perPixel));
+            logError.push_back(std::log(error));
+            floorError = std::min(floorError, error);
+        }
+    const auto slopeOf = [](const std::vector<double> &x, const std::vector<double> &y) {
+        const double n = double(x.size());
+        double sx = 0, sy = 0, sxx = 0, sxy = 0;
+        for (size_t i = 0; i < x.size(); ++i) {
+            sx += x[i];
+            sy += y[i];
+            sxx += x[i] * x[i];
+            sxy += x[i] * y[i];
+        }
+        return (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    };
+    // Points well above the floor measure the noise alone.
+    std::vector<double> noiseX, noiseY;
+    for (size_t i = 0; i < logError.size(); ++i)
+        if (logError[i] > std::log(3.0 * floorError)) {
+            noiseX.push_back(logDensity[i]);
+            noiseY.push_back(logError[i]);
+        }
+    char note[200];
+    std::snprintf(note, sizeof note, "fitted slope of log RMSE over log particles per pixel: %.3f (all points), %.3f "
+                  "(RMSE above 3x the smallest, %zu points); expected -0.5; smallest RMSE %.4g",
+                  slopeOf(logDensity, logError), noiseX.size() >= 2 ? slopeOf(noiseX, noiseY) : 0.0, noiseX.size(),
+                  floorError);
+    table.notes.push_back(note);
+    tables.push_back(std::move(table));
+}
+
+}  // namespace
+
+int runPbvrBenchmark(int argc, char **argv) {
+    PbvrBenchOptions options;
+    CLI::App app("PBVR benchmark: regrouping tables (thesis 6.3 to 6.5) and calibrated-density accuracy",
+                 argc > 0 ? argv[0] : "bench_pbvr");
+    app.add_option("--suite", options.suite, "regrouping, chunk-size, accuracy or all (default)")
+        ->check(CLI::IsMember({"regrouping", "chunk-size", "accuracy", "all"}));
+    cli::addDeviceOption(app, options.device);
+    app.add_flag("--quick", options.quick, "CI-sized: small budgets, images and grids");
+    app.add_flag("--thesis", options.thesis,
+                 "the GPU-sized form of tables 6.3 to 6.5: p_max 5e7 to 4e9, 512 x 512, l = 3, 5 repeats "
+                 "(explicit options still win)");
+    app.add_option("--mesh", options.meshes,
+                   "NAME=FILE.vtu[@TF.json] or NAME=graded (procedural, 24^3 cubes, 1000:1), repeatable "
+                   "(default: data/generated-meshes)");
+    app.add_option("--particles", options.particles, "p_max values, comma-separated")->delimiter(',');
+    app.add_option("--chunk-sizes", options.chunkSizes, "K values, comma-separated; the first is the regrouping table's")
+        ->delimiter(',');
+    app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
+    app.add_option("--width", options.width, "image width and height (default 256)");
+    app.add_option("--subpixel-level", options.subpixelLevel, "l (default 2)");
+    app.add_option("--csv", options.csv, "write every table to this CSV file");
+    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError &error) {
+        return app.exit(error);
+    }
+    try {
+        if (options.thesis) {
+            if (options.particles.empty()) options.particles = {5e7, 2.5e8, 1e9, 2e9, 4e9};
+            if (app.count("--width") == 0) options.width = 512;
+            if (app.count("--subpixel-level") == 0) options.subpixelLevel = 3;
+            if (app.count("--repeats") == 0) options.repeats = 5;
+        }
+        if (options.particles.empty())
+            options.particles = options.quick ? std::vector<double>{2e5, 1e6} : std::vector<double>{1e6, 4e6, 1.6e7};
+        if (options.chunkSizes.empty())
+            options.chunkSizes = options.quick ? std::vector<unsigned>{256} : std::vector<unsigned>{256, 64, 1024, 4096};
+        if (options.quick) options.width = std::min(options.width, 128);
+        for (double p : options.particles)
+            if (!(p >= 0.0) || !std::isfinite(p)) throw InputError("--particles: budgets must be finite and >= 0");
+        for (unsigned k : options.chunkSizes)
+            if (k < 1) throw InputError("--chunk-sizes: K must be at least 1");
+        if (options.width < 1 || options.width > 16384) throw InputError("--width: must be in [1, 16384]");
+        Executor executor(selectDevices(options.device));
+        const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
+        std::vector<Table> tables;
+        if (options.suite == "regrouping" || options.suite == "all") regroupingSuite(executor, options, tables);
+        if (options.suite == "chunk-size" || options.suite == "all") chunkSizeSuite(executor, options, tables);
+        if (options.suite == "accuracy" || options.suite == "all") accuracySuite(executor, options, tables);
+        std::printf("PBVR benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
+                    metadata.buildType.c_str());
+        for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
+        if (!options.csv.empty()) {
+            std::string text;
+            for (const Table &table : tables) text += table.toCsv(metadata, "pbvr") + "\n";
+            cli::createParentFolder(options.csv);
+            cli::writeTextAtomically(options.csv, text, "benchmark CSV");
+        }
+        if (!options.json.empty()) {
+            nlohmann::json document = {{"suite", "pbvr"}, {"metadata", metadata.toJson()}, {"tables", nlohmann::json::array()}};
+            for (const Table &table : tables) document["tables"].push_back(table.toJson());
+            cli::createParentFolder(options.json);
+            cli::writeTextAtomically(options.json, document.dump(2) + "\n", "benchmark JSON");
+        }
+        return 0;
+    } catch (const std::exception &error) {
+        std::fprintf(stderr, "bench_pbvr: error: %s\n", error.what());
+        return 1;
+    }
+}
+
+}  // namespace tierflow::bench

@@ -6,6 +6,7 @@
 #   tools/setup.sh deps      install missing Debian packages only (quiet when all are there)
 #   tools/setup.sh build     deps + Release build into build/
 #   tools/setup.sh sanitize  deps + Debug build with -fsanitize=address,undefined into build-asan/, then ctest
+#   tools/setup.sh bench     deps + the benchmark peers (StarPU, xvfb, matplotlib) + build, then tierflow bench
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -17,6 +18,11 @@ packages=(
   libglm-dev libopenexr-dev libvtk9-dev doctest-dev nlohmann-json3-dev libcli11-dev
   libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
 )
+# Only for `bench`: StarPU (the dispatcher suite's peer), an X server for VTK's ray caster (the
+# ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/plot_bench.py,
+# gmsh and python3 for data/make-pbvr-meshes.sh (the PBVR benchmark grids).
+bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
+extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"
 
@@ -30,7 +36,7 @@ installed() {
 deps() {
   command -v dpkg-query >/dev/null 2>&1 || die "dpkg-query not found: this script expects Debian 12 (install the packages listed in it by hand elsewhere)"
   local missing=() pkg
-  for pkg in "${packages[@]}"; do
+  for pkg in "${packages[@]}" "${extra_packages[@]}"; do
     installed "$pkg" || missing+=("$pkg")
   done
   if [[ ${#missing[@]} -eq 0 ]]; then
@@ -73,6 +79,14 @@ render() {
   build/tools/tierflow render data/scenes/default.json -o out/default.exr
 }
 
+bench() {
+  data/fetch-volumes.sh
+  # Reconfigure so that CMake finds StarPU if it was installed just now.
+  configure_and_build build -DCMAKE_BUILD_TYPE=Release
+  build/tools/tierflow bench --out out/bench
+  /usr/bin/python3 tools/plot_bench.py out/bench -o out/bench/plots
+}
+
 sanitize() {
   configure_and_build build-asan -DCMAKE_BUILD_TYPE=Debug -DTIERFLOW_SANITIZE=ON
   # OpenCL ICD loaders and drivers (PoCL included) keep allocations alive until exit by
@@ -83,7 +97,7 @@ sanitize() {
 }
 
 usage() {
-  sed -n '2,8p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
+  sed -n '2,9p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
   exit "${1:-2}"
 }
 
@@ -94,6 +108,7 @@ case "$1" in
   render) deps; build; render ;;
   test) deps; build; run_ctest build ;;
   sanitize) deps; sanitize ;;
+  bench) extra_packages=("${bench_packages[@]}"); deps; bench ;;
   -h | --help) usage 0 ;;
   *) usage ;;
 esac

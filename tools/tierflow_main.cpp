@@ -18,6 +18,10 @@ namespace tierflow::cli {
 Command addDevicesCommand(CLI::App &app);
 Command addRenderCommand(CLI::App &app);
 Command addProjectKCommand(CLI::App &app);
+Command addTetrahedralizeCommand(CLI::App &app);
+Command addMumfordShahCommand(CLI::App &app);
+Command addTuneCommand(CLI::App &app);
+Command addBenchCommand(CLI::App &app);
 }  // namespace tierflow::cli
 
 namespace {
@@ -44,6 +48,10 @@ int main(int argc, char **argv) {
         addDevicesCommand(app),
         addRenderCommand(app),
         addProjectKCommand(app),
+        addTetrahedralizeCommand(app),
+        addMumfordShahCommand(app),
+        addTuneCommand(app),
+        addBenchCommand(app),
     };
 
     try {

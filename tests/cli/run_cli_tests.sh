@@ -129,6 +129,17 @@ check_devices() {
   [[ $(grep -c . "$work/stdout") -ge 1 ]] || fail "tierflow devices printed no device"
 }
 
+# Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
+# and the image is the one a single device renders.
+check_multi_device() {
+  export POCL_DEVICES="pthread basic"
+  expect_success render "$scene" "${small[@]}" --device all -o "$work/all.png" --stats "$work/all.json"
+  grep -q '"basic-' "$work/all.json" || fail "the statistics do not list the basic device"
+  grep -q '"pthread-' "$work/all.json" || fail "the statistics do not list the pthread device"
+  expect_success render "$scene" "${small[@]}" --device pthread -o "$work/one.png"
+  cmp -s "$work/all.png" "$work/one.png" || fail "two devices rendered another image than one"
+}
+
 check_help() {
   expect_success --help
   grep -q render "$work/stdout" || fail "--help does not mention render"
@@ -166,6 +177,87 @@ check_pbvr_render() {
   expect_failure render "$pbvr_scene" -o "$work/bad.png" "${tiny[@]}" --set volume.procedural=sphere
   expect_one_line_error_naming "'volume' and 'mesh'"
   [[ ! -e $work/bad.png ]] || fail "an image was written for a bad scene"
+}
+
+check_tetrahedralize() {
+  # The committed coarse ablation grid renders; the MRI head (when fetched) splits into a mesh
+  # that renders too; bad input is a one-line error and writes nothing.
+  expect_success render "$source_dir/data/scenes/pbvr-ablation-coarse.json" -o "$work/coarse.png" \
+    --set image.width=24 --set image.height=24 --set pbvr.p_max=20000
+  has_magic "$work/coarse.png" 89504e470d0a1a0a || fail "coarse.png is not a PNG"
+  local volume="$source_dir/data/volumes/brainsmall.den"
+  if [[ -f $volume ]]; then
+    expect_success tetrahedralize "$volume" -o "$work/head.vtu" --stride 8 --max-cells 3000
+    grep -qF "wrote $work/head.vtu: " "$work/stdout" || fail "no summary line on stdout"
+    [[ -s $work/head.vtu ]] || fail "no mesh written"
+    expect_success render "$source_dir/data/scenes/pbvr-head.json" -o "$work/head.png" --set "mesh=$work/head.vtu" \
+      --set image.width=24 --set image.height=24 --set pbvr.p_max=20000
+  fi
+  expect_failure tetrahedralize "$work/missing.den" -o "$work/bad.vtu"
+  expect_one_line_error_naming missing.den
+  expect_failure tetrahedralize "$volume" -o "$work/bad.png"
+  expect_one_line_error_naming bad.png
+  expect_failure tetrahedralize "$volume" -o "$work/bad.vtu" --stride 0
+  expect_one_line_error_naming --stride
+  [[ ! -e $work/bad.vtu && ! -e $work/bad.png ]] || fail "a mesh was written for bad input"
+}
+
+check_pbvr_mesh_convert() {
+  # data/pbvr_mesh_convert.py on tiny inputs of both kinds (gmsh's ASCII VTK with its extra
+  # line and triangle cells, a DOLFIN XML mesh), each read back by `tierflow render`.
+  command -v python3 >/dev/null 2>&1 || { echo "python3 not installed; skipped"; return 0; }
+  local convert="$source_dir/data/pbvr_mesh_convert.py"
+  cat >"$work/gmsh.vtk" <<'VTK'
+# vtk DataFile Version 2.0
+gmsh-like, 5 points
+ASCII
+DATASET UNSTRUCTURED_GRID
+POINTS 5 double
+0 0 0
+1 0 0
+0 1 0
+0 0 1
+1 1 1
+CELLS 4 17
+2 0 1
+3 0 1 2
+4 0 1 2 3
+4 1 2 3 4
+CELL_TYPES 4
+3
+5
+10
+10
+VTK
+  python3 "$convert" gmsh-ablation "$work/gmsh.vtk" "$work/tiny.vtk" 2>"$work/convert.log" || fail "gmsh conversion failed: $(cat "$work/convert.log")"
+  grep -qF "(2 tetrahedra)" "$work/convert.log" || fail "the line and triangle cells were not dropped"
+  local scene="$source_dir/data/scenes/pbvr-ablation-coarse.json"
+  local tiny=(--set image.width=16 --set image.height=16 --set pbvr.p_max=2000)
+  expect_success render "$scene" -o "$work/tiny.png" --set "mesh=$work/tiny.vtk" "${tiny[@]}"
+  cat >"$work/mesh.xml" <<'XML'
+<?xml version="1.0"?>
+<dolfin xmlns:dolfin="http://www.fenicsproject.org">
+  <mesh celltype="tetrahedron" dim="3">
+    <vertices size="4">
+      <vertex index="0" x="0" y="0" z="0" />
+      <vertex index="1" x="2" y="0" z="0" />
+      <vertex index="2" x="0" y="2" z="0" />
+      <vertex index="3" x="0" y="0" z="2" />
+    </vertices>
+    <cells size="1">
+      <tetrahedron index="0" v0="0" v1="1" v2="2" v3="3" />
+    </cells>
+  </mesh>
+</dolfin>
+XML
+  gzip -kf "$work/mesh.xml"
+  python3 "$convert" dolfin "$work/mesh.xml.gz" "$work/dolfin.vtk" 2>"$work/convert.log" || fail "DOLFIN conversion failed: $(cat "$work/convert.log")"
+  expect_success render "$scene" -o "$work/dolfin.png" --set "mesh=$work/dolfin.vtk" "${tiny[@]}"
+  # Bad input: one line naming the file, no output.
+  printf 'not a mesh' >"$work/bad.xml"
+  if python3 "$convert" dolfin "$work/bad.xml" "$work/bad.vtk" 2>"$work/convert.log"; then fail "a bad mesh converted"; fi
+  [[ $(wc -l <"$work/convert.log") -eq 1 ]] && grep -qF "bad.xml" "$work/convert.log" || fail "no one-line error naming bad.xml"
+  [[ ! -e $work/bad.vtk ]] || fail "a partial mesh was left"
 }
 
 # write_npy FILE DESCR SHAPE HEXDATA: a NumPy .npy (format 1.0) with the header padded so that
@@ -228,8 +320,133 @@ check_project_k_bad_input() {
   [[ ! -e $work/x.npy ]] || fail "an output was written for bad input"
 }
 
+# tierflow mumford-shah on the small noisy test image: a result of the input's size and depth, an
+# edge image, statistics with residuals; gray 16-bit and colour inputs keep their format.
+check_mumford_shah() {
+  local images="$source_dir/data/images"
+  expect_success mumford-shah "$images/shapes-noisy.png" -o "$work/out.png" --edges "$work/edges.png" \
+    --labels 8 --iterations 300 --stats "$work/stats.json"
+  grep -q '^wrote ' "$work/stdout" || fail "no 'wrote' line"
+  for f in out.png edges.png; do
+    [[ $(head -c 4 "$work/$f" | od -An -tx1 | tr -d ' \n') == 89504e47 ]] || fail "$f is not a PNG"
+  done
+  grep -q '"residuals"' "$work/stats.json" || fail "no residuals in the statistics"
+  grep -q '"primal"' "$work/stats.json" || fail "no primal residual in the statistics"
+  expect_success mumford-shah "$images/shapes-noisy-16bit.png" -o "$work/out16.png" --labels 8 --iterations 200
+  # IHDR bit depth (byte 25) stays 16.
+  [[ $(od -An -tu1 -j24 -N1 "$work/out16.png" | tr -d ' ') == 16 ]] || fail "the 16-bit input did not give 16 bits"
+  expect_success mumford-shah "$images/shapes-noisy-rgb.png" -o "$work/rgb.png" --labels 8 --iterations 100 --method device
+  [[ $(od -An -tu1 -j25 -N1 "$work/rgb.png" | tr -d ' ') == 2 ]] || fail "the colour input did not give RGB"
+}
+
+check_mumford_shah_bad_input() {
+  local image="$source_dir/data/images/shapes-noisy.png"
+  expect_failure mumford-shah "$work/missing.png" -o "$work/x.png"
+  expect_one_line_error_naming missing.png
+  expect_failure mumford-shah "$image" -o "$work/x.png" --labels 0
+  expect_one_line_error_naming --labels
+  expect_failure mumford-shah "$image" -o "$work/x.png" --lambda -1
+  expect_one_line_error_naming --lambda
+  expect_failure mumford-shah "$image" -o "$work/x.png" --method magic
+  expect_one_line_error_naming --method
+  expect_failure mumford-shah "$image" -o "$work/x.jpg"
+  expect_one_line_error_naming x.jpg
+  expect_failure mumford-shah "$image" -o "$work/x.png" --no-such-option
+  [[ $status -eq 2 ]] || fail "an unknown option exited $status, expected 2"
+  grep -qF -- "--no-such-option" "$work/stderr" || fail "the message does not name the option"
+  [[ ! -e $work/x.png && ! -e $work/x.jpg ]] || fail "an output was written for bad input"
+}
+
+# tierflow tune: a quick tune writes this device's entry with every key, keeping the table's other
+# entries; the table it wrote is read back by the next run; bad tables are one-line errors.
+tuning_keys=(dispatcher.pipeline_depth illumination.pixels_per_package illumination.group_size raycast.tile_size
+             raycast.samples_per_package pbvr.chunk_particles dykstra.sweeps_per_package)
+check_tune() {
+  cat >"$work/table.json" <<'JSON'
+{"entries": [{"default": true, "values": {"raycast.tile_size": 4}},
+             {"device": "some other device", "values": {"pbvr.chunk_particles": 77}}]}
+JSON
+  TIERFLOW_TUNING="$work/table.json" expect_success tune --quick --scene "$scene" -o "$work/table.json"
+  local device
+  device=$(sed -n 's/^wrote .*: entry "\(.*\)" (7 keys)$/\1/p' "$work/stdout")
+  [[ -n $device ]] || fail "tune did not report the entry it wrote"
+  grep -qF "\"device\": \"$device\"" "$work/table.json" || fail "no entry for '$device'"
+  grep -qF '"some other device"' "$work/table.json" || fail "the other device's entry was lost"
+  grep -qF '"pbvr.chunk_particles": 77' "$work/table.json" || fail "the other device's value was lost"
+  for key in "${tuning_keys[@]}"; do
+    [[ $(grep -cF "\"$key\"" "$work/table.json") -ge 1 ]] || fail "key $key missing"
+  done
+  # Each value is one of the quick candidates.
+  grep -qE '"raycast.tile_size": (4|8)' "$work/table.json" || fail "tile size not a candidate"
+  grep -qE '"dispatcher.pipeline_depth": (1|4)' "$work/table.json" || fail "pipeline depth not a candidate"
+  TIERFLOW_TUNING="$work/table.json" expect_success tune --quick --scene "$scene" -o "$work/second.json"
+  [[ -s $work/second.json ]] || fail "the second tune wrote nothing"
+}
+
+check_tune_bad_table() {
+  printf '{"entries": [{"default": true, "values": {"raycast.tile_size": 8}' >"$work/truncated.json"
+  TIERFLOW_TUNING="$work/truncated.json" expect_failure tune --quick --scene "$scene" -o "$work/out.json"
+  expect_one_line_error_naming truncated.json
+  printf '{"entries": [{"default": true, "values": {"raycast.tiles": 8}}]}' >"$work/unknown.json"
+  TIERFLOW_TUNING="$work/unknown.json" expect_failure tune --quick --scene "$scene" -o "$work/out.json"
+  expect_one_line_error_naming "unknown.json: entries.0.values: unknown tuning key 'raycast.tiles'"
+  TIERFLOW_TUNING="$work/absent.json" expect_failure tune --quick --scene "$scene" -o "$work/out.json"
+  expect_one_line_error_naming absent.json
+  expect_failure tune --quick --scene "$scene" -o "$work/out.txt"
+  expect_one_line_error_naming out.txt
+  [[ ! -e $work/out.json && ! -e $work/out.txt ]] || fail "a table was written for bad input"
+}
+
+# tierflow bench --quick: every suite reports, result files carry the metadata, and the
+# speed-for-accuracy curve has less error at the finest step than at the coarsest.
+check_bench_quick() {
+  expect_success bench --quick --scene "$scene" --out "$work/bench"
+  for suite in dispatcher illumination pbvr dykstra raycast starpu vtk; do
+    grep -q "^== $suite: " "$work/stdout" || fail "suite $suite did not report"
+    grep -qF "\"suite\": \"$suite\"" "$work/bench/bench.json" || fail "bench.json lacks $suite"
+  done
+  for file in dispatcher.generation_cost dispatcher.emission_rate raycast.layouts raycast.step_accuracy; do
+    [[ -s $work/bench/$file.csv ]] || fail "$file.csv missing"
+    for field in device driver device_version build_type git_revision; do
+      grep -q "^# $field: ." "$work/bench/$file.csv" || fail "$file.csv lacks '$field'"
+    done
+  done
+  grep -q '"driver"' "$work/bench/raycast.json" || fail "raycast.json lacks the driver"
+  local finest coarsest
+  finest=$(awk -F, '!/^#/ && $1 ~ /^[0-9.]+$/ {print $4; exit}' "$work/bench/raycast.step_accuracy.csv")
+  coarsest=$(awk -F, '!/^#/ && $1 ~ /^[0-9.]+$/ {last=$4} END {print last}' "$work/bench/raycast.step_accuracy.csv")
+  awk -v f="$finest" -v c="$coarsest" 'BEGIN {exit !(f >= 0 && c > f)}' ||
+    fail "step error not larger at the coarsest step ($coarsest) than at the finest ($finest)"
+  if grep -q '^== starpu: ok' "$work/stdout"; then
+    [[ $(grep -c '^independent\|^"fan-out\|^fan-out' "$work/bench/starpu.peer_tasks.csv") -eq 4 ]] ||
+      fail "starpu table lacks its four rows"
+  fi
+}
+
+check_bench_bad_suite() {
+  expect_failure bench --quick --suite dispatcher,nope --out "$work/bench"
+  expect_one_line_error_naming "--suite: unknown suite 'nope'"
+  [[ ! -e $work/bench ]] || fail "results were written for bad input"
+}
+
+# tools/plot_bench.py on the --quick output; skipped (77) without matplotlib.
+check_bench_plot() {
+  local python=""
+  for candidate in python3 /usr/bin/python3; do
+    if "$candidate" -c 'import matplotlib' >/dev/null 2>&1; then python=$candidate; break; fi
+  done
+  if [[ -z $python ]]; then echo "skipped: no python3 with matplotlib"; exit 77; fi
+  expect_success bench --quick --suite dispatcher,raycast --scene "$scene" --out "$work/bench"
+  "$python" "$source_dir/tools/plot_bench.py" "$work/bench" -o "$work/plots" >"$work/stdout" 2>"$work/stderr" ||
+    fail "plot_bench.py failed"
+  for plot in raycast.step_accuracy raycast.layouts dispatcher.generation_cost dispatcher.emission_rate; do
+    [[ $(head -c 4 "$work/plots/$plot.png" | od -An -tx1 | tr -d ' \n') == 89504e47 ]] || fail "$plot.png is not a PNG"
+  done
+}
+
 cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
-       project_k project_k_bad_input shadow_map pbvr_render)
+       project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
+       tune tune_bad_table bench_quick bench_bad_suite bench_plot)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0

@@ -9,8 +9,11 @@
 # dynamic loader and glibc included, so the other system's libraries do not matter), the
 # data the tests and the default scene need, and two scripts:
 #   .gpu/run NAME ARGS...   runs a bundled binary against NVIDIA's OpenCL driver
-#   .gpu/run-all            devices, every test binary, the default render and the benchmarks,
-#                           with results under $OUT (or .gpu/results)
+#   .gpu/run-all            devices, every test binary, the default render and the benchmarks
+#                           (`tierflow bench`, all suites or those in $BENCH_SUITES, e.g.
+#                           BENCH_SUITES=dispatcher,illumination; BENCH_QUICK=1 for the CI-sized
+#                           form; TUNE=1 also runs `tierflow tune`), with results under $OUT
+#                           (or .gpu/results): bench/ holds the CSV and JSON per suite
 # On a normal NVIDIA system none of this is needed: the driver installs its ICD file.
 set -euo pipefail
 top=$(cd "$(dirname "$0")/../.." && pwd)
@@ -19,7 +22,12 @@ out=$top/.gpu
 rm -rf "$out"
 mkdir -p "$out/bin" "$out/lib" "$out/icd" "$out/data"
 
-binaries=("$build/tools/tierflow" "$build/tools/tierflow_bench_dispatcher")
+binaries=("$build/tools/tierflow")
+for bench in "$build"/tools/tierflow_bench_*; do
+  # The VTK comparison needs an X server and VTK's OpenGL libraries: a CPU peer, not for the GPU machine.
+  [ "$(basename "$bench")" = tierflow_bench_vtk_raycast ] && continue
+  [ -x "$bench" ] && [ -f "$bench" ] && binaries+=("$bench")
+done
 for test in "$build"/tests/test_*; do
   [ -x "$test" ] && [ -f "$test" ] && binaries+=("$test")
 done
@@ -31,7 +39,7 @@ for bin in "${binaries[@]}"; do
 done
 [ -e "$out/lib/ld-linux-x86-64.so.2" ] || cp -L /lib64/ld-linux-x86-64.so.2 "$out/lib/"
 # The ICD loader must not find PoCL's ICD over there; it only loads what icd/ names.
-cp -r "$top/data/scenes" "$top/data/transfer-functions" "$out/data/"
+cp -r "$top/data/scenes" "$top/data/transfer-functions" "$top/data/tuning" "$out/data/"
 mkdir -p "$out/data/volumes"
 [ -f "$top/data/volumes/brainsmall.den" ] && cp "$top/data/volumes/brainsmall.den" "$out/data/volumes/"
 
@@ -45,6 +53,12 @@ driver=$(ldconfig -p 2>/dev/null | awk '/libnvidia-opencl.so.1/{print $NF; exit}
 [ -n "$driver" ] || driver=$(find / -xdev -name 'libnvidia-opencl.so.1' 2>/dev/null | head -n 1)
 if [ -z "$driver" ]; then echo "run: NVIDIA's OpenCL driver (libnvidia-opencl.so.1) not found" >&2; exit 3; fi
 echo "$driver" > "$here/icd/nvidia.icd"
+# TIERFLOW_WITH_POCL=1 also offers that system's own PoCL CPU device, for mixed GPU + CPU runs
+# (it loads against the bundled glibc, which an older bundle may not satisfy: then it is absent).
+rm -f "$here/icd/pocl.icd"
+if [ "${TIERFLOW_WITH_POCL:-0}" = 1 ] && [ -f /etc/OpenCL/vendors/pocl.icd ]; then
+  cp /etc/OpenCL/vendors/pocl.icd "$here/icd/pocl.icd"
+fi
 export OCL_ICD_VENDORS="$here/icd"
 # The driver's own folder goes last so that its private dependencies resolve.
 exec "$here/lib/ld-linux-x86-64.so.2" --library-path "$here/lib:$(dirname "$driver")" "$here/bin/$name" "$@"
@@ -74,6 +88,26 @@ done
 "$here/run" tierflow_bench_dispatcher --generations 5000 --repeats 7 > "$results/bench-dispatcher.txt" 2>&1
 printf '%s\n' "${summary[@]}"
 cat "$results/bench-dispatcher.txt"
+# The benchmark suite, one process on the GPU: tables on stdout, CSV + JSON under bench/.
+bench_args=(--out "$results/bench")
+[ -n "${BENCH_SUITES:-}" ] && bench_args+=(--suite "$BENCH_SUITES")
+[ "${BENCH_QUICK:-0}" = 1 ] && bench_args+=(--quick)
+(cd "$here" && ./run tierflow bench "${bench_args[@]}") 2>&1 | tee "$results/bench.txt"
+# The device's own limits (bandwidth, launch floor, sampling rates) to read the figures against.
+if [ -x "$here/bin/tierflow_bench_limits" ]; then
+  "$here/run" tierflow_bench_limits --csv "$results/bench/limits.csv" 2>&1 | tee "$results/bench-limits.txt"
+fi
+if [ "${TUNE:-0}" = 1 ]; then
+  (cd "$here" && ./run tierflow tune -o "$results/tuning.json") 2>&1 | tee "$results/tune.txt"
+fi
+# Further benchmarks, each with its own arguments: BENCH_ARGS="name:args;name:args".
+IFS=';' read -ra benches <<< "${BENCH_ARGS:-}"
+for entry in "${benches[@]}"; do
+  [ -n "$entry" ] || continue
+  name=${entry%%:*} args=${entry#*:}
+  echo "=== $name $args"
+  (cd "$here" && eval "./run $name $args") 2>&1 | tee -a "$results/bench-$name.txt"
+done
 ALL
 chmod +x "$out/run" "$out/run-all"
 du -sh "$out" | awk '{print "bundle.sh: " $2 " holds " $1 " (the device tool carries at most 64 MiB)"}'

@@ -1,0 +1,373 @@
+// The Dykstra projection and Mumford-Shah solver benchmark:
+//   tierflow_bench_dykstra [--device D] [--quick] [--pixels N] [--max-labels L] [--methods M,...] [--repeats R]
+//                          [--solver-size W] [--solver-labels L] [--csv FILE] [--json FILE]
+// Tables:
+//   memory       thesis table 6.6 (eq. 6.2: 7 L + 4 L (L - 1) / 2 numbers) beside this
+//                implementation's dense bytes per pixel (host/dykstra.h deviceBytesPerPixel; the
+//                solver's, host/mumford_shah.h) and the sparse form's, from the share of range sets
+//                active (non-zero increment) at the projection's solution, measured on random
+//                inputs (a set costs 2 numbers and a 4-byte index once active)
+//   projection   time per projection of N pixels (default 500 x 500; --quick 1000) for L = 2, 4, ...
+//                up to --max-labels and as far as the device's memory allows, per method (cpu,
+//                linear, fast, parallel), medians of --repeats runs after a warm-up (a run over a
+//                tenth of --time-limit is the only sample; once a run took a quarter of it, doubling
+//                L would pass it, so the method's larger L are skipped); wall and
+//                device (kernel, from profiling events) seconds, sweeps p50 / p90 / max
+//   sweeps       the fast method's sweeps-to-tolerance distribution (power-of-two bins) at one L
+//   warm_start   the solver with warm-started against cold-started projections (same image)
+//   solver       the full solver's time to its tolerance on a W x W image (default 512, 32 labels;
+//                --quick 64, 8) by the device method: wall seconds (set-up and readback included) and
+//                the kernels' seconds from profiling events
+// Inputs: random points as in tests/test_dykstra.cpp (|px| ~ nu / 2, pt ~ N(0, 1), lambda 4,
+// nu 0.5, fixed seed); the solver's image is a noisy disc and square (fixed seed). --csv writes
+// every table to one file, --json one document; both carry device, driver and build type.
+
+#include "tools/bench_dykstra.h"
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "dispatcher/executor.h"
+#include "host/dykstra.h"
+#include "host/input_error.h"
+#include "host/mumford_shah.h"
+#include "tools/bench_report.h"
+#include "tools/cli_common.h"
+
+namespace tierflow::bench {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct DykstraBenchOptions {
+    std::string device;
+    bool quick = false;
+    size_t pixels = 0;       // 0: 250000, --quick 2500
+    size_t maxLabels = 0;    // 0: 512, --quick 16
+    unsigned repeats = 3;
+    double timeLimit = 120.0;  // seconds a projection may take (see the header)
+    std::vector<std::string> methods{"cpu", "linear", "fast", "parallel"};
+    int solverSize = 0;      // 0: 512, --quick 64
+    size_t solverLabels = 0; // 0: 32, --quick 8
+    fs::path csv, json;
+};
+
+struct RandomInput {
+    KSet set;
+    std::vector<double> x, data;
+};
+
+RandomInput randomInput(size_t pixels, size_t labels, unsigned seed) {
+    RandomInput input;
+    input.set.labels = labels;
+    input.set.lambda = 4.0;
+    input.set.nu = 0.5;
+    input.set.alpha = 1.0;
+    std::mt19937 random(seed);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    std::uniform_real_distribution<double> uniform(0.0, 1.0);
+    input.x.resize(pixels * labels * 3);
+    for (size_t i = 0; i < input.x.size(); ++i) input.x[i] = i % 3 == 2 ? normal(random) : 0.25 * normal(random);
+    input.data.resize(pixels);
+    for (double &f : input.data) f = uniform(random);
+    return input;
+}
+
+double quantile(std::vector<int> values, double q) {
+    if (values.empty()) return 0.0;
+    std::sort(values.begin(), values.end());
+    return values[std::min(values.size() - 1, size_t(q * double(values.size())))];
+}
+
+/// Share of range sets with a non-zero increment at the solution (cpu, tight tolerance).
+double activeShare(size_t labels, size_t pixels) {
+    RandomInput input = randomInput(pixels, labels, 17);
+    DykstraSettings settings;
+    settings.method = DykstraMethod::Cpu;
+    settings.tolerance = 1e-8;
+    settings.maxSweeps = 20000;
+    DykstraState state;
+    projectOntoK(input.x, input.data, input.set, settings, nullptr, &state);
+    size_t active = 0;
+    for (size_t s = 0; s < state.range.size() / 2; ++s) active += (state.range[2 * s] != 0.0 || state.range[2 * s + 1] != 0.0);
+    return double(active) / double(state.range.size() / 2);
+}
+
+void memoryTable(const DykstraBenchOptions &options, std::vector<Table> &tables) {
+    Table table;
+    table.id = "memory";
+    table.title = "Memory per pixel over L (thesis table 6.6 beside this implementation)";
+    table.columns = {"L", "thesis values", "thesis float B", "thesis double B", "dense fast float B", "dense fast double B",
+                     "solver float B", "active share", "sparse fast float B"};
+    const size_t measureUpTo = options.quick ? 16 : 64;
+    for (size_t L = 2; L <= 512; L *= 2) {
+        const int64_t values = int64_t(7 * L + 4 * L * (L - 1) / 2);
+        KSet set;
+        set.labels = L;
+        DykstraSettings dense;
+        dense.method = DykstraMethod::Fast;
+        const size_t denseFloat = deviceBytesPerPixel(set, dense);
+        dense.deviceDouble = true;
+        const size_t denseDouble = deviceBytesPerPixel(set, dense);
+        Cell share = std::string("not measured");
+        Cell sparse = std::string("-");
+        if (L <= measureUpTo) {
+            const double measured = activeShare(L, options.quick ? 50 : 200);
+            share = measured;
+            // Dense minus the range increments, plus 2 floats and a 4-byte index per active set.
+            const double rangeSets = double(set.rangeSets());
+            sparse = double(denseFloat) - 8.0 * rangeSets + measured * rangeSets * 12.0;
+        }
+        table.row({int64_t(L), values, values * 4, values * 8, int64_t(denseFloat), int64_t(denseDouble),
+                   int64_t(mumfordShahBytesPerPixel(L)), share, sparse});
+    }
+    table.notes.push_back("thesis: eq. 6.2 (points, f, working copies, auxiliaries and constraint indices); dense: x and "
+                          "the parabola increment 3L each, 2 per range set, 2L row shifts, f, threshold, counters");
+    table.notes.push_back("sparse: measured share of range sets with a non-zero increment at the solution of random "
+                          "inputs (lambda 4, nu 0.5), each costing 2 floats and a 4-byte index; not implemented as a "
+                          "method (issue 5 (c))");
+    tables.push_back(std::move(table));
+}
+
+void projectionTable(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables,
+                     std::vector<int> &sweepsAtReference, size_t &referenceLabels) {
+    Table table;
+    table.id = "projection";
+    const size_t pixels = options.pixels;
+    table.title = "Time per projection of " + std::to_string(pixels) + " pixels (tolerance 1e-5)";
+    table.columns = {"method", "L", "wall s", "device s", "sweeps p50", "sweeps p90", "sweeps max", "unconverged",
+                     "ns per pixel-sweep"};
+    const DeviceCapabilities &caps = executor.device(0).caps();
+    referenceLabels = std::min<size_t>(options.maxLabels, 32);
+    for (const std::string &methodName : options.methods) {
+        const DykstraMethod method = parseDykstraMethod(methodName, "--methods");
+        bool overTime = false;
+        for (size_t L = 2; L <= options.maxLabels; L *= 2) {
+            if (overTime) {
+                table.row({methodName, int64_t(L), std::string("time limit"), std::string("-"), std::string("-"),
+                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                continue;
+            }
+            KSet set;
+            set.labels = L;
+            DykstraSettings settings;
+            settings.method = method;
+            settings.tolerance = 1e-5;
+            settings.maxSweeps = options.quick ? 500 : 10000;
+            const std::string name(to_string(method));
+            // Quick: the parallel form needs thousands of sweeps from L = 8 on (measured), minutes on PoCL.
+            if (method == DykstraMethod::Parallel && options.quick && L > 4) continue;
+            if (method == DykstraMethod::Parallel && parallelLocalBytes(set, settings) > caps.localMemBytes) {
+                table.row({name, int64_t(L), std::string("local memory"), std::string("-"), std::string("-"),
+                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                continue;
+            }
+            // The host copy in double, and the device's chunks, must fit.
+            const double hostBytes = double(pixels) * double(L) * 3.0 * 8.0 * 3.0;
+            if (hostBytes > 8e9) {
+                table.row({name, int64_t(L), std::string("host memory"), std::string("-"), std::string("-"),
+                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                continue;
+            }
+            const RandomInput input = randomInput(pixels, L, 11);
+            std::vector<double> wall, device;
+            ProjectionStatistics last;
+            for (unsigned run = 0; run <= options.repeats; ++run) {
+                std::vector<double> x = input.x;
+                ProjectionStatistics stats = projectOntoK(x, input.data, input.set, settings,
+                                                          method == DykstraMethod::Cpu ? nullptr : &executor);
+                // The warm-up (kernel builds, first allocations) is dropped, unless it alone took
+                // a tenth of the limit: then it is the only sample (a build is short beside it).
+                const bool onlySample = run == 0 && stats.seconds > 0.1 * options.timeLimit;
+                if (run > 0 || onlySample) {
+                    wall.push_back(stats.seconds);
+                    device.push_back(stats.dispatcher.deviceSeconds);
+                    last = std::move(stats);
+                }
+                if (onlySample) break;
+            }
+            // Doubling L at least quadruples the work (O(L^2) per sweep, more sweeps; linear O(L^3)).
+            overTime = 4.0 * median(wall) > options.timeLimit;
+            size_t unconverged = 0;
+            double sweepSum = 0.0;
+            for (size_t p = 0; p < last.sweeps.size(); ++p) {
+                unconverged += last.converged[p] ? 0 : 1;
+                sweepSum += last.sweeps[p];
+            }
+            const double wallMedian = median(wall);
+            table.row({name, int64_t(L), wallMedian, method == DykstraMethod::Cpu ? Cell(std::string("-")) : Cell(median(device)),
+                       quantile(last.sweeps, 0.5), quantile(last.sweeps, 0.9), quantile(last.sweeps, 1.0),
+                       int64_t(unconverged), 1e9 * wallMedian / std::max(1.0, sweepSum)});
+            if (method == DykstraMethod::Fast && L == referenceLabels) sweepsAtReference = last.sweeps;
+            std::fflush(stdout);
+        }
+    }
+    table.notes.push_back("random inputs as tests/test_dykstra.cpp; wall includes upload, readback and the host-side "
+                          "certificate; device is kernel time from profiling events");
+    tables.push_back(std::move(table));
+}
+
+void sweepsTable(const std::vector<int> &sweeps, size_t labels, std::vector<Table> &tables) {
+    Table table;
+    table.id = "sweeps";
+    table.title = "Sweeps to tolerance 1e-5, fast method, L = " + std::to_string(labels);
+    table.columns = {"from", "to", "pixels", "share"};
+    std::vector<size_t> bins(32, 0);
+    for (int s : sweeps) {
+        int bin = 0;
+        while ((2 << bin) <= s) ++bin;
+        ++bins[size_t(bin)];
+    }
+    for (size_t bin = 0; bin < bins.size(); ++bin)
+        if (bins[bin])
+            table.row({int64_t(1) << bin, (int64_t(2) << bin) - 1, int64_t(bins[bin]),
+                       double(bins[bin]) / double(std::max<size_t>(1, sweeps.size()))});
+    tables.push_back(std::move(table));
+}
+
+ChannelImage solverImage(int width) {
+    ChannelImage f{width, width, std::vector<double>(size_t(width) * width)};
+    std::mt19937 random(3);
+    std::normal_distribution<double> noise(0.0, 0.08);
+    for (int y = 0; y < width; ++y)
+        for (int x = 0; x < width; ++x) {
+            const double u = double(x) / width, v = double(y) / width;
+            double value = 0.2 + 0.3 * u;
+            if ((u - 0.35) * (u - 0.35) + (v - 0.4) * (v - 0.4) < 0.04) value = 0.85;
+            if (u > 0.55 && u < 0.85 && v > 0.55 && v < 0.85) value = 0.1 + 0.2 * v;
+            f.values[size_t(y) * width + x] = std::clamp(value + noise(random), 0.0, 1.0);
+        }
+    return f;
+}
+
+std::vector<Cell> solverRow(const std::string &label, int width, size_t labels, const MumfordShahResult &result) {
+    const ResidualSample last = result.residuals.empty() ? ResidualSample{} : result.residuals.back();
+    return {label, int64_t(width), int64_t(labels), int64_t(result.iterations), std::string(result.converged ? "yes" : "no"),
+            result.seconds, result.kernelSeconds, double(result.sweeps) / double(size_t(width) * width), last.primal, last.dual,
+            int64_t(result.deviceBytes)};
+}
+
+void solverTables(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables) {
+    const std::vector<std::string> columns = {"run", "W", "L", "iterations", "converged", "seconds", "kernel s",
+                                              "sweeps per pixel", "primal", "dual", "device bytes"};
+    MumfordShahParameters parameters;
+    MumfordShahSettings settings;
+    settings.method = MumfordShahMethod::Device;
+    settings.maxIterations = 5000;
+    // Warm-up: builds the solver's program, so that no timed run includes it.
+    solveMumfordShah(solverImage(8), parameters, settings, &executor);
+    {
+        Table table;
+        table.id = "warm_start";
+        table.title = "Solver with warm-started against cold-started projections (device method)";
+        table.columns = columns;
+        const int width = options.quick ? 32 : 128;
+        parameters.labels = 8;
+        const ChannelImage f = solverImage(width);
+        for (bool warm : {true, false}) {
+            MumfordShahSettings run = settings;
+            run.warmStart = warm;
+            // Cold starts get more sweeps per step: from zero increments a few do not project.
+            run.sweepsPerIteration = warm ? settings.sweepsPerIteration : 200;
+            const MumfordShahResult result = solveMumfordShah(f, parameters, run, &executor);
+            table.row(solverRow(warm ? "warm, <= 4 sweeps" : "cold, <= 200 sweeps", width, parameters.labels, result));
+            std::fflush(stdout);
+        }
+        tables.push_back(std::move(table));
+    }
+    Table table;
+    table.id = "solver";
+    table.title = "Mumford-Shah solver to tolerance 1e-3 (device method)";
+    table.columns = columns;
+    parameters.labels = options.solverLabels;
+    const ChannelImage f = solverImage(options.solverSize);
+    const MumfordShahResult result = solveMumfordShah(f, parameters, settings, &executor);
+    table.row(solverRow("default parameters", options.solverSize, parameters.labels, result));
+    table.notes.push_back("lambda " + std::to_string(parameters.lambda) + ", alpha " + std::to_string(parameters.alpha) +
+                          ", nu " + std::to_string(parameters.nu) + ", h = 1 / W; residuals RMS (host/mumford_shah.h)");
+    tables.push_back(std::move(table));
+}
+
+}  // namespace
+
+int runDykstraBenchmark(int argc, char **argv) {
+    DykstraBenchOptions options;
+    CLI::App app("Dykstra projection and Mumford-Shah solver benchmark (thesis 6.4, table 6.6)",
+                 argc > 0 ? argv[0] : "bench_dykstra");
+    cli::addDeviceOption(app, options.device);
+    app.add_flag("--quick", options.quick, "CI-sized: 1000 pixels, L <= 16 (parallel L <= 4), a 64 x 64 solve at 8 labels");
+    app.add_option("--pixels", options.pixels, "pixels per projection (default 250000)");
+    app.add_option("--max-labels", options.maxLabels, "largest L of the projection table (default 512)");
+    app.add_option("--methods", options.methods, "projection methods, comma-separated (default cpu,linear,fast,parallel)")
+        ->delimiter(',');
+    app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
+    app.add_option("--time-limit", options.timeLimit,
+                   "seconds a projection may take: a method's larger L are skipped once a run took a quarter "
+                   "(default 120)");
+    app.add_option("--solver-size", options.solverSize, "solver image width and height (default 512)");
+    app.add_option("--solver-labels", options.solverLabels, "solver labels (default 32)");
+    app.add_option("--csv", options.csv, "write every table to this CSV file");
+    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError &error) {
+        return app.exit(error);
+    }
+    try {
+        if (!options.pixels) options.pixels = options.quick ? 1000 : 250000;
+        if (!options.maxLabels) options.maxLabels = options.quick ? 16 : 512;
+        if (!options.solverSize) options.solverSize = options.quick ? 64 : 512;
+        if (!options.solverLabels) options.solverLabels = options.quick ? 8 : 32;
+        if (options.quick) options.repeats = std::min(options.repeats, 1u);
+        if (options.repeats < 1) throw InputError("--repeats: must be at least 1");
+        if (options.maxLabels < 2 || options.maxLabels > 16384) throw InputError("--max-labels: must be in [2, 16384]");
+        if (options.solverSize < 2 || options.solverSize > 16384) throw InputError("--solver-size: must be in [2, 16384]");
+        Executor executor(selectDevices(options.device));
+        const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
+        std::printf("Dykstra benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
+                    metadata.buildType.c_str());
+        std::vector<Table> tables;
+        memoryTable(options, tables);
+        std::vector<int> sweeps;
+        size_t sweepLabels = 0;
+        projectionTable(executor, options, tables, sweeps, sweepLabels);
+        sweepsTable(sweeps, sweepLabels, tables);
+        solverTables(executor, options, tables);
+        for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
+        if (!options.csv.empty()) {
+            std::string text;
+            for (const Table &table : tables) text += table.toCsv(metadata, "dykstra") + "\n";
+            cli::createParentFolder(options.csv);
+            cli::writeTextAtomically(options.csv, text, "benchmark CSV");
+        }
+        if (!options.json.empty()) {
+            nlohmann::json document = {{"suite", "dykstra"}, {"metadata", metadata.toJson()}, {"tables", nlohmann::json::array()}};
+            for (const Table &table : tables) document["tables"].push_back(table.toJson());
+            cli::createParentFolder(options.json);
+            cli::writeTextAtomically(options.json, document.dump(2) + "\n", "benchmark JSON");
+        }
+        return 0;
+    } catch (const std::exception &error) {
+        std::fprintf(stderr, "bench_dykstra: error: %s\n", error.what());
+        return 1;
+    }
+}
+
+}  // namespace tierflow::bench
+
+// tierflow_bench_dykstra: this benchmark as a program of its own (tools/CMakeLists.txt defines
+// TIERFLOW_BENCH_DYKSTRA_MAIN there only; `tierflow bench` links the function above).
+#ifdef TIERFLOW_BENCH_DYKSTRA_MAIN
+int main(int argc, char **argv) { return tierflow::bench::runDykstraBenchmark(argc, argv); }
+#endif
