@@ -7,7 +7,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <limits>
+#include <thread>
 
 #include "dispatcher/cl_error.h"
 #include "dispatcher/executor.h"
@@ -297,8 +299,8 @@ size_t rowsThatFit(const DeviceCapabilities &caps, size_t width, size_t labels, 
 }
 
 MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
-                              const MumfordShahSettings &settings, Executor &executor) {
-    DeviceContext &device = executor.device(0);
+                              const MumfordShahSettings &settings, Executor &executor, size_t deviceIndex = 0) {
+    DeviceContext &device = executor.device(deviceIndex);
     if (rowsThatFit(device.caps(), size_t(grid.width), grid.labels, settings.deviceMemoryLimit) < size_t(grid.height))
         refuseSize(device.caps(), grid, settings.deviceMemoryLimit);
     const size_t L = grid.labels, P = grid.pixels;
@@ -393,43 +395,79 @@ MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const Mum
     return result;
 }
 
-/// An image too large for the device, solved in horizontal bands of whole rows, each extended
-/// by settings.tileOverlap rows on both sides (solved, then dropped), one band after another; the
-/// pixel spacing stays the whole image's. The bands' lifted v are joined and u and the jump set
-/// recovered from the whole.
+/// The image in horizontal bands of whole rows, each extended by settings.tileOverlap rows on
+/// both sides (solved, then dropped), with the whole image's pixel spacing: for an image too large
+/// for the device (bands that fit, one after another), or split over the executor's devices (as
+/// many bands as devices at least, band i on device i mod n, the devices in parallel threads).
+/// The bands' lifted v are joined and u and the jump set recovered from the whole. Bands are
+/// independent problems: the result matches the whole image's where the overlap is wider than
+/// the solution's reach (tests/test_mumford_shah.cpp), and it does not depend on the devices.
 MumfordShahResult solveDeviceInBands(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
                                      const MumfordShahSettings &settings, Executor &executor,
                                      const std::vector<double> &fixedValues) {
-    const DeviceCapabilities &caps = executor.device(0).caps();
-    const size_t fit = rowsThatFit(caps, size_t(grid.width), grid.labels, settings.deviceMemoryLimit);
-    const size_t overlap = size_t(settings.tileOverlap);
-    if (fit <= 2 * overlap) refuseSize(caps, grid, settings.deviceMemoryLimit);
-    const size_t interior = fit - 2 * overlap, W = size_t(grid.width), H = size_t(grid.height), L = grid.labels;
+    const size_t devices = executor.deviceCount();
+    size_t fit = size_t(grid.height) + 2 * size_t(std::max(0, settings.tileOverlap));
+    for (size_t d = 0; d < devices; ++d)
+        fit = std::min(fit, rowsThatFit(executor.device(d).caps(), size_t(grid.width), grid.labels,
+                                        settings.deviceMemoryLimit));
+    const size_t overlap = size_t(std::max(0, settings.tileOverlap));
+    if (fit <= 2 * overlap) refuseSize(executor.device(0).caps(), grid, settings.deviceMemoryLimit);
+    const size_t W = size_t(grid.width), H = size_t(grid.height), L = grid.labels;
+    size_t interior = fit - 2 * overlap;
+    if (devices > 1 && settings.splitAcrossDevices) interior = std::min(interior, (H + devices - 1) / devices);
     MumfordShahParameters bandParameters = parameters;
     bandParameters.pixelSpacing = liftedParameters(parameters, grid.width, grid.height).h;
+    struct Band {
+        size_t first, last, low, high;
+        MumfordShahResult part;
+        std::exception_ptr failure;
+    };
+    std::vector<Band> bands;
+    for (size_t first = 0; first < H; first += interior) {
+        const size_t last = std::min(H, first + interior);
+        bands.push_back({first, last, first > overlap ? first - overlap : 0, std::min(H, last + overlap), {}, nullptr});
+    }
+    const auto solveBand = [&](Band &band, size_t device) {
+        try {
+            ChannelImage image{grid.width, int(band.high - band.low),
+                               std::vector<double>(f.values.begin() + band.low * W, f.values.begin() + band.high * W)};
+            std::vector<double> bandFixed;
+            if (!fixedValues.empty())
+                bandFixed.assign(fixedValues.begin() + band.low * W, fixedValues.begin() + band.high * W);
+            const Grid bandGrid = makeGrid(image, L, bandFixed);
+            band.part = solveDevice(image, bandGrid, bandParameters, settings, executor, device);
+        } catch (...) {
+            band.failure = std::current_exception();
+        }
+    };
+    const size_t workers = settings.splitAcrossDevices ? std::min(devices, bands.size()) : 1;
+    std::vector<std::thread> threads;
+    for (size_t worker = 0; worker < workers; ++worker)
+        threads.emplace_back([&, worker] {
+            for (size_t b = worker; b < bands.size(); b += workers) solveBand(bands[b], worker);
+        });
+    for (std::thread &thread : threads) thread.join();
+
     MumfordShahResult result;
     result.lifted.assign(grid.pixels * L, 0.0);
     result.converged = true;
-    for (size_t first = 0; first < H; first += interior) {
-        const size_t last = std::min(H, first + interior);
-        const size_t low = first > overlap ? first - overlap : 0, high = std::min(H, last + overlap);
-        ChannelImage band{grid.width, int(high - low),
-                          std::vector<double>(f.values.begin() + low * W, f.values.begin() + high * W)};
-        std::vector<double> bandFixed;
-        if (!fixedValues.empty()) bandFixed.assign(fixedValues.begin() + low * W, fixedValues.begin() + high * W);
-        const Grid bandGrid = makeGrid(band, L, bandFixed);
-        MumfordShahResult part = solveDevice(band, bandGrid, bandParameters, settings, executor);
-        std::copy(part.lifted.begin() + (first - low) * W * L, part.lifted.begin() + (last - low) * W * L,
-                  result.lifted.begin() + first * W * L);
+    std::vector<std::string> names;
+    for (Band &band : bands) {
+        if (band.failure) std::rethrow_exception(band.failure);
+        const MumfordShahResult &part = band.part;
+        std::copy(part.lifted.begin() + (band.first - band.low) * W * L,
+                  part.lifted.begin() + (band.last - band.low) * W * L, result.lifted.begin() + band.first * W * L);
         result.iterations = std::max(result.iterations, part.iterations);
         result.converged = result.converged && part.converged;
         result.residuals.insert(result.residuals.end(), part.residuals.begin(), part.residuals.end());
         result.sweeps += part.sweeps;
         result.kernelSeconds += part.kernelSeconds;
         result.deviceBytes = std::max(result.deviceBytes, part.deviceBytes);
-        result.device = part.device;
+        if (std::find(names.begin(), names.end(), part.device) == names.end()) names.push_back(part.device);
         ++result.tiles;
     }
+    for (const std::string &name : names) result.device += (result.device.empty() ? "" : ", ") + name;
+    result.devices = workers;
     recover(grid, result.lifted, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
     return result;
 }
@@ -511,8 +549,11 @@ MumfordShahResult solveMumfordShah(const ChannelImage &f, const MumfordShahParam
     } else {
         if (!executor) throw InputError("--method: device needs a device");
         const DeviceCapabilities &caps = executor->device(0).caps();
-        if (rowsThatFit(caps, size_t(f.width), grid.labels, settings.deviceMemoryLimit) >= size_t(f.height))
+        const bool split = settings.splitAcrossDevices && executor->deviceCount() > 1 && f.height > 1;
+        if (!split && rowsThatFit(caps, size_t(f.width), grid.labels, settings.deviceMemoryLimit) >= size_t(f.height))
             result = solveDevice(f, grid, parameters, settings, *executor);
+        else if (split && settings.tileOverlap < 0)
+            throw InputError("--overlap: splitting over devices needs an overlap >= 0");
         else if (settings.tileOverlap >= 0)
             result = solveDeviceInBands(f, grid, parameters, settings, *executor, fixedValues);
         else
@@ -538,6 +579,7 @@ std::string MumfordShahResult::toJson() const {
         {"device", device},
         {"device_bytes", deviceBytes},
         {"bands", tiles},
+        {"devices", devices},
         {"edge_pixels", edgePixels},
         {"residuals", samples},
     };

@@ -107,6 +107,9 @@ struct MumfordShahSettings {
     /// device: an image over the limit is solved in horizontal bands of whole rows, each extended
     /// by this many rows on both sides (solved, then dropped); < 0 refuses it instead.
     int tileOverlap = 16;
+    /// device: with several devices in the executor, split the image into that many bands (at
+    /// least) and solve them on the devices in parallel, each band extended as above.
+    bool splitAcrossDevices = true;
 };
 
 /// A single-channel image, row-major, values in [0, 1].
@@ -134,6 +137,7 @@ struct MumfordShahResult {
     std::string device;
     size_t deviceBytes = 0;         ///< device method: what was allocated (the largest band)
     size_t tiles = 0;               ///< device method: bands the image was split into (0: none)
+    size_t devices = 1;             ///< device method: devices that solved bands
     /// {"iterations", "converged", "residuals": [{"iteration", "primal", "dual"}], ...}
     std::string toJson() const;
 };

@@ -96,6 +96,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <map>
 #include <set>
@@ -811,7 +812,18 @@ Scene parseScene(const std::string &text, const std::filesystem::path &origin,
     std::map<std::string, std::string> overriddenBy;
     for (const std::string &override : overrides)
         applyOverride(document, override, origin.string(), overriddenBy);
-    return SceneReader(origin, std::move(overriddenBy)).read(document);
+    Scene scene = SceneReader(origin, std::move(overriddenBy)).read(document);
+    // Which keys the user gave: tuned per-device values fill in only the others.
+    std::function<void(const json &, const std::string &)> collect = [&](const json &value, const std::string &path) {
+        if (!value.is_object()) return;
+        for (const auto &[key, child] : value.items()) {
+            const std::string dotted = path.empty() ? key : path + "." + key;
+            scene.givenKeys.insert(dotted);
+            collect(child, dotted);
+        }
+    };
+    collect(document, "");
+    return scene;
 }
 
 Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides) {

@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,10 @@ struct Scene {
     int shadowSamplesPerBin = 1;                 ///< 1 / "shadow_resolution": ray samples per shadow bin (global)
     PackageLayout packages = PackageLayout::Tiles;  ///< "packages": "tiles" | "rays"
     int tileSize = 8;                            ///< "tile_size": tile edge in pixels
+    /// Every key the file or an override gave, as dotted paths ("tile_size", "pbvr.chunk_size"):
+    /// per-device tuned values (host/device_tuning.h) apply only where the user gave none.
+    std::set<std::string> givenKeys;
+    bool gave(const std::string &key) const { return givenKeys.count(key) > 0; }
 };
 
 /// Parses and validates a scene; `overrides` are "key=value" strings applied before validation

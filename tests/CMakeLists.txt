@@ -37,6 +37,11 @@ tierflow_add_test(test_scene test_scene.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)
 tierflow_add_test(test_mumford_shah test_mumford_shah.cpp)
+# The Mumford-Shah solver's image split over two PoCL devices (the case skips with one).
+add_test(NAME mumford_shah.two_pocl_devices
+         COMMAND test_mumford_shah "--test-case=mumford-shah: the image split over two devices*")
+set_tests_properties(mumford_shah.two_pocl_devices PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "POCL_DEVICES=pthread pthread;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
 tierflow_add_test(test_npy test_npy.cpp)
 tierflow_add_test(test_illumination test_illumination.cpp)
 # The multi-device split of global illumination on two PoCL devices (the case skips with one).

@@ -8,7 +8,9 @@
 // the same discrete sum over step sizes, tiny volumes and a camera inside the volume.
 //
 // Tolerances, on premultiplied RGBA in [0, 1]:
-//   kernel vs renderGlobalReference            2e-3 absolute (float vs double, measured below 2e-5)
+//   kernel vs renderGlobalReference            2e-3 absolute (float vs double, measured below 2e-5),
+//                                              volumes sampled from buffers (float weights); from
+//                                              3D images 2e-2 on GPUs (8-bit weights; H100: 6.6e-3)
 //   packages vs sweep                          1e-4 absolute (same per-bin arithmetic; the
 //                                              compositing sum is a radix-8 reduction in one, a
 //                                              chain in the other; measured below 1e-6)
@@ -115,6 +117,7 @@ RaycastSettings frontView(glm::dvec3 lightDirection, int size = 32) {
     settings.width = settings.height = size;
     settings.shading.enabled = false;
     settings.stepVoxels = 0.5;
+    settings.sampling = VolumeSampling::Buffer;  // float interpolation everywhere (see shadedSettings)
     DirectionalLight light;
     light.direction = glm::normalize(lightDirection);
     settings.lights = {light};
@@ -181,6 +184,9 @@ RaycastSettings shadedSettings(int size) {
     settings.camera.fovYDegrees = 40.0;
     settings.width = settings.height = size;
     settings.background = glm::dvec4(0.1, 0.2, 0.3, 0.8);
+    // The references interpolate in double: compare against float interpolation, which buffers
+    // give on every device. A GPU would pick images, whose 8-bit weights are tested on their own.
+    settings.sampling = VolumeSampling::Buffer;
     DirectionalLight key;
     key.direction = glm::normalize(glm::dvec3(-1.0, -1.0, -0.5));
     DirectionalLight fill;
@@ -609,6 +615,24 @@ TEST_CASE("illumination: each of two lights casts its own footprint" * doctest::
 TEST_CASE("illumination: the kernels agree with renderGlobalReference" * doctest::timeout(120)) {
     const TransferFunction tf = marschnerLobbTransferFunction();
     const double tolerance = 2e-3;
+    SUBCASE("sampled from a 3D image") {
+        const DeviceCapabilities &caps = testExecutor().device(0).caps();
+        if (!caps.images) {
+            MESSAGE("skipped: " << caps.name << " has no image support");
+            return;
+        }
+        const Volume volume = marschnerLobb(24);
+        GlobalIlluminator illuminator(testExecutor(), volume, tf);
+        RaycastSettings settings = shadedSettings(24);
+        settings.sampling = VolumeSampling::Image;
+        // GPUs interpolate images with 8-bit fixed-point weights; CPU implementations in float.
+        const double imageTolerance = caps.type == DeviceType::Gpu ? 2e-2 : tolerance;
+        const GlobalIlluminationSettings global = method(IlluminationMethod::Packages);
+        const double difference =
+            maxAbsDifference(illuminator.render(settings, global), renderGlobalReference(volume, tf, settings, global));
+        MESSAGE("image sampling vs reference: " << difference);
+        CHECK(difference <= imageTolerance);
+    }
     SUBCASE("shaded, two lights, scattering") {
         const Volume volume = marschnerLobb(24);
         GlobalIlluminator illuminator(testExecutor(), volume, tf);

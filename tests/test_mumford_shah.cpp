@@ -466,3 +466,39 @@ TEST_CASE("mumford-shah: an image over the device budget is solved in overlappin
     CHECK_THROWS_WITH_AS(solveMumfordShah(f, parameters, settings, &testExecutor()), doctest::Contains("24x40"),
                          InputError);
 }
+
+TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(120)) {
+    // Runs as its own ctest entry with POCL_DEVICES="pthread pthread" (tests/CMakeLists.txt);
+    // skipped with one device. Two bands, one per device, each extended by the overlap: the jump
+    // set of the whole image's solve and u within a label step.
+    if (testExecutor().deviceCount() < 2) {
+        MESSAGE("one device: skipped");
+        return;
+    }
+    const int W = 24, H = 40;
+    std::mt19937 random(17);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x)
+            f.values[size_t(y) * W + x] =
+                std::clamp((std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2) + noise(random), 0.0, 1.0);
+    MumfordShahParameters parameters;
+    parameters.labels = 8;
+    parameters.lambda = 300.0;
+    parameters.alpha = 0.2;
+    parameters.nu = 0.3;
+    MumfordShahSettings settings = converging(2000, 1e-4);
+    settings.method = MumfordShahMethod::Device;
+    settings.tileOverlap = 8;
+    const MumfordShahResult split = solveMumfordShah(f, parameters, settings, &testExecutor());
+    settings.splitAcrossDevices = false;
+    const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &testExecutor());
+    MESSAGE("devices " << split.devices << " (" << split.device << "), bands " << split.tiles
+                       << ", max |u_split - u_whole| " << maxDifference(split.u.values, whole.u.values));
+    CHECK(split.devices == 2);
+    CHECK(split.tiles == 2);
+    CHECK(whole.tiles == 0);
+    CHECK(maxDifference(split.u.values, whole.u.values) <= 1.0 / 8);
+    CHECK(split.edges == whole.edges);
+}

@@ -3,7 +3,7 @@
 // density against the tetrahedral ray caster.
 //
 //   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
-//                       [--mesh NAME=FILE.vtu[@TF.json] | NAME=graded]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
+//                       [--mesh NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
 //                       [--repeats N] [--width W] [--subpixel-level L] [--thesis] [--csv FILE] [--json FILE]
 //
 // regrouping  per grid and budget p_max: median host time and device time (profiling events) of
@@ -58,6 +58,7 @@ struct GridSpec {
     std::string name;
     fs::path file;  // empty: the procedural graded grid
     fs::path transferFunction;
+    int cubesPerAxis = 0;  // the procedural grid: 0 for the default size
 };
 
 struct PbvrBenchOptions {
@@ -96,6 +97,13 @@ std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
             throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
         GridSpec grid{spec.substr(0, equals), spec.substr(equals + 1), {}};
         if (grid.file == "graded") grid.file.clear();  // the procedural graded grid
+        if (grid.file.string().rfind("graded:", 0) == 0) {  // graded:N, N^3 cubes of 6 cells
+            const std::string cubes = grid.file.string().substr(7);
+            grid.cubesPerAxis = std::atoi(cubes.c_str());
+            if (grid.cubesPerAxis < 1 || grid.cubesPerAxis > 256)
+                throw InputError("--mesh: graded:N needs N in [1, 256], got '" + cubes + "'");
+            grid.file.clear();
+        }
         const std::string file = grid.file.string();
         if (const size_t at = file.rfind('@'); at != std::string::npos) {
             grid.transferFunction = file.substr(at + 1);
@@ -118,6 +126,7 @@ std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
 
 TetraMesh loadGrid(const GridSpec &grid, int cellsPerAxis) {
     if (!grid.file.empty()) return readTetraMesh(grid.file);
+    if (grid.cubesPerAxis > 0) cellsPerAxis = grid.cubesPerAxis;
     return makeGradedMesh({cellsPerAxis, cellsPerAxis, cellsPerAxis}, glm::dvec3(-1.0), glm::dvec3(1.0), 1000.0,
                           [](glm::dvec3 p) { return std::exp(-1.5 * glm::dot(p + 1.0, p + 1.0)); });
 }

@@ -149,8 +149,8 @@ Command addMumfordShahCommand(CLI::App &app) {
     sub->add_option("--sweeps", options->settings.sweepsPerIteration,
                     "Dykstra sweeps per iteration at most, warm-started (default 4)");
     sub->add_option("--overlap", options->settings.tileOverlap,
-                    "device: rows each band of an image too large for the device is extended by; < 0 refuses such "
-                    "images (default 16)");
+                    "device: rows each band (of an image too large for the device, or one band per device with "
+                    "several) is extended by on both sides; < 0 refuses images that do not fit (default 16)");
     sub->add_option("--method", options->method, "cpu (double, host; default) or device (float, OpenCL)");
     sub->add_option("--edges", options->edges, "Write the jump set as an 8-bit PNG (255 on edges)");
     addDeviceOption(*sub, options->device);

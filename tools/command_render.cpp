@@ -11,6 +11,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/image.h"
+#include "host/device_tuning.h"
 #include "host/illumination.h"
 #include "host/input_error.h"
 #include "host/pbvr.h"
@@ -68,8 +69,19 @@ int render(const RenderOptions &options) {
     executorOptions.trace = !options.trace.empty();
     // An empty specification lets selectDevices() read TIERFLOW_DEVICE.
     std::vector<Device> devices = selectDevices(options.device);
+    // Per-device tuned values (data/tuning, written by `tierflow tune`) for the first device,
+    // wherever the scene gave no value of its own.
+    const DeviceTuning tuning = tuningFor(devices.front());
+    applyTuning(tuning, executorOptions);
     Executor executor(devices, executorOptions);
     RaycastSettings settings = RaycastSettings::fromScene(scene);
+    if (!scene.gave("tile_size")) settings.tileSize = tuning.getInt(tuning_keys::kRaycastTileSize);
+    settings.samplesPerPackage = tuning.getInt(tuning_keys::kRaycastSamplesPerPackage);
+    GlobalIlluminationSettings globalSettings = GlobalIlluminationSettings::fromScene(scene);
+    if (!scene.gave("pixels_per_package"))
+        globalSettings.pixelsPerPackage = tuning.getInt(tuning_keys::kIlluminationPixelsPerPackage);
+    globalSettings.groupSize = tuning.getInt(tuning_keys::kIlluminationGroupSize);
+    if (!scene.gave("pbvr.chunk_size")) scene.pbvr.chunkParticles = uint32_t(tuning.get(tuning_keys::kPbvrChunkParticles));
     ProgressLine progress;
     // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
     // a little dispatch overhead per band.
@@ -86,7 +98,7 @@ int render(const RenderOptions &options) {
     } else if (global) {
         // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
         GlobalIlluminator illuminator(executor, volume, transferFunction);
-        image = illuminator.render(settings, GlobalIlluminationSettings::fromScene(scene), &report,
+        image = illuminator.render(settings, globalSettings, &report,
                                    options.shadowMap.empty() ? nullptr : &shadowMap);
     } else {
         Raycaster raycaster(executor, volume, transferFunction);
@@ -121,6 +133,11 @@ int render(const RenderOptions &options) {
             {"image", {{"width", image.width}, {"height", image.height}}},
             {"render_seconds", renderSeconds},
             {"dispatcher", nlohmann::json::parse(report.toJson())},
+            {"tuning", {{"device", tuning.device},
+                        {"tile_size", settings.tileSize},
+                        {"pixels_per_package", globalSettings.pixelsPerPackage},
+                        {"group_size", globalSettings.groupSize},
+                        {"pipeline_depth", executorOptions.pipelineDepth}}},
         };
         if (particles)
             stats["pbvr"] = {
@@ -130,6 +147,8 @@ int render(const RenderOptions &options) {
                 {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},
                 {"regrouping", std::string(to_string(scene.pbvr.regrouping))},
                 {"generation", std::string(to_string(scene.pbvr.generation))},
+                {"classification", std::string(to_string(scene.pbvr.classification))},
+                {"chunk_particles", scene.pbvr.chunkParticles},
             };
         createParentFolder(options.stats);
         writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
