@@ -1,4 +1,5 @@
 #include "host/pbvr.h"
+#include "host/parallel_for.h"
 
 #include <algorithm>
 #include <array>
@@ -185,27 +186,37 @@ std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunct
 
 std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<uint8_t> &visible,
                                        const PbvrSettings &settings) {
-    const double total = mesh.totalVolume();
+    std::vector<double> volume(mesh.cellCount(), 0.0);
+    parallelFor(volume.size(), [&](size_t begin, size_t end) {
+        for (size_t c = begin; c < end; ++c) volume[c] = mesh.cellVolume(c);
+    });
+    double total = 0.0;
+    for (double v : volume) total += v;  // in order: the same sum whatever the thread count
     std::vector<double> expected(mesh.cellCount(), 0.0);
-    for (size_t c = 0; c < mesh.cellCount(); ++c) {
-        const double count = mesh.cellVolume(c) / total * settings.particleBudget;  // equation 4.1
-        if (visible[c] && count > 0.0 && count >= settings.skipThreshold) expected[c] = count;
-    }
+    parallelFor(expected.size(), [&](size_t begin, size_t end) {
+        for (size_t c = begin; c < end; ++c) {
+            const double count = volume[c] / total * settings.particleBudget;  // equation 4.1
+            if (visible[c] && count > 0.0 && count >= settings.skipThreshold) expected[c] = count;
+        }
+    });
     return expected;
 }
 
 std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const PbvrSettings &settings,
                                      uint32_t repetition) {
     std::vector<uint32_t> counts(expected.size(), 0);
-    for (size_t c = 0; c < expected.size(); ++c) {
-        if (expected[c] <= 0.0) continue;
-        const double whole = std::floor(expected[c]);
-        if (whole >= 4294967295.0)
-            throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(expected[c]) +
-                             " particles, more than 2^32 - 1; lower p_max or refine the mesh");
-        const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
-        counts[c] = uint32_t(whole) + (pbvrUniform(r[0]) < expected[c] - whole ? 1u : 0u);
-    }
+    // Each cell's draw is keyed by the cell, so the split over threads changes nothing.
+    parallelFor(expected.size(), [&](size_t begin, size_t end) {
+        for (size_t c = begin; c < end; ++c) {
+            if (expected[c] <= 0.0) continue;
+            const double whole = std::floor(expected[c]);
+            if (whole >= 4294967295.0)
+                throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(expected[c]) +
+                                 " particles, more than 2^32 - 1; lower p_max or refine the mesh");
+            const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+            counts[c] = uint32_t(whole) + (pbvrUniform(r[0]) < expected[c] - whole ? 1u : 0u);
+        }
+    });
     return counts;
 }
 
@@ -240,7 +251,8 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
     const bool pre = settings.classification == PbvrClassification::Pre;
     const bool late = settings.classification == PbvrClassification::Late;
     sum.resize(size_t(settings.width) * size_t(settings.height), glm::vec4(0.0f));
-    for (int y = 0; y < settings.height; ++y)
+    parallelFor(size_t(settings.height), [&](size_t rowBegin, size_t rowEnd) {
+    for (int y = int(rowBegin); y < int(rowEnd); ++y)
         for (int x = 0; x < settings.width; ++x) {
             const auto keyAt = [&](int sx, int sy) {
                 return depthBuffer[(size_t(y) * l + sy) * subWidth + size_t(x) * l + sx];
@@ -287,6 +299,7 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
             }
             sum[size_t(y) * settings.width + x] += pixel * weight;
         }
+    }, 16);
 }
 
 namespace {
@@ -504,6 +517,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                                         cl_uint(std::min<uint64_t>(settings.chunkParticles, particles - start)),
                                         cl_uint(repetition)});
         } else {
+            packages.reserve(counts.size() - size_t(std::count(counts.begin(), counts.end(), 0u)));
             for (size_t c = 0; c < counts.size(); ++c)
                 if (counts[c] > 0) {
                     packages.push_back({cl_uint(c), 0, counts[c], cl_uint(repetition)});

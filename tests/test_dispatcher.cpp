@@ -12,6 +12,7 @@
 
 #include "dispatcher/cl_error.h"
 #include "dispatcher/executor.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -453,15 +454,11 @@ TEST_CASE("bad procedures and events are rejected with the name in the message")
 TEST_CASE("tier one: two PoCL devices share a split event and the results do not depend on placement") {
     // PoCL exposes two CPU devices with POCL_DEVICES; this must happen before the platform loads,
     // which is why ctest runs every case in its own process.
-    setenv("POCL_DEVICES", "pthread pthread", 0);
-    std::vector<Device> devices;
-    for (const Device &device : discoverDevices())
-        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    const std::vector<Device> devices = cpuDevicePair("pthread pthread");
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped");
         return;
     }
-    devices.resize(2);
     const char *source = R"(
     __kernel void square(TF_PROCEDURE_PARAMS, __global uint *out) {
         TF_CONTEXT(tf);

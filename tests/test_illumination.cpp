@@ -44,6 +44,7 @@
 #include "host/input_error.h"
 #include "host/raycaster.h"
 #include "host/scene.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -842,14 +843,11 @@ TEST_CASE("illumination: a small initial queue capacity changes nothing" * docte
 // The ctest entry illumination.two_pocl_devices runs this case with POCL_DEVICES="pthread pthread"
 // (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
 TEST_CASE("illumination: fragments split over two devices give the one-device image" * doctest::timeout(180)) {
-    std::vector<Device> devices;
-    for (const Device &device : discoverDevices())
-        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    const std::vector<Device> devices = cpuDevicePair();
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
         return;
     }
-    devices.resize(2);
     Executor single({devices[0]}), pair(devices);
     const Volume volume = marschnerLobb(24);
     const TransferFunction tf = marschnerLobbTransferFunction();

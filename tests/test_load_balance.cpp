@@ -13,6 +13,7 @@
 
 #include "dispatcher/executor.h"
 #include "dispatcher/load_balance.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -79,16 +80,11 @@ TEST_CASE("load balance: apportion sums to the count and follows the shares with
 }
 
 TEST_CASE("tier one: on pthread + basic PoCL devices the split is the model's split of the measurements") {
-    // Must happen before the platform loads; ctest runs each case in its own process.
-    setenv("POCL_DEVICES", "pthread basic", 1);
-    std::vector<Device> devices;
-    for (const Device &device : discoverDevices())
-        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    const std::vector<Device> devices = cpuDevicePair("pthread basic");
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped");
         return;
     }
-    devices.resize(2);
     // Enough arithmetic per package that kernel time dominates the launch.
     const char *source = R"(
     __kernel void spin(TF_PROCEDURE_PARAMS, __global float *out) {

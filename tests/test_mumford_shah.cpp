@@ -28,6 +28,7 @@
 #include "host/input_error.h"
 #include "host/mumford_shah.h"
 #include "host/volume.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -471,10 +472,12 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
     // Runs as its own ctest entry with POCL_DEVICES="pthread pthread" (tests/CMakeLists.txt);
     // skipped with one device. Two bands, one per device, each extended by the overlap: the jump
     // set of the whole image's solve and u within a label step.
-    if (testExecutor().deviceCount() < 2) {
-        MESSAGE("one device: skipped");
+    const std::vector<Device> devices = cpuDevicePair();
+    if (devices.size() < 2) {
+        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
         return;
     }
+    Executor pair(devices);
     const int W = 24, H = 40;
     std::mt19937 random(17);
     std::normal_distribution<double> noise(0.0, 0.05);
@@ -491,9 +494,9 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
     MumfordShahSettings settings = converging(2000, 1e-4);
     settings.method = MumfordShahMethod::Device;
     settings.tileOverlap = 8;
-    const MumfordShahResult split = solveMumfordShah(f, parameters, settings, &testExecutor());
+    const MumfordShahResult split = solveMumfordShah(f, parameters, settings, &pair);
     settings.splitAcrossDevices = false;
-    const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &testExecutor());
+    const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &pair);
     MESSAGE("devices " << split.devices << " (" << split.device << "), bands " << split.tiles
                        << ", max |u_split - u_whole| " << maxDifference(split.u.values, whole.u.values));
     CHECK(split.devices == 2);

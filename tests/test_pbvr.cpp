@@ -45,6 +45,7 @@
 #include "host/pbvr.h"
 #include "host/pbvr_rng.h"
 #include "tierflow/cl/pbvr.cl.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -711,14 +712,11 @@ TEST_CASE("particles on and beyond the image border" * doctest::timeout(60)) {
 // The ctest entry test_pbvr.two_pocl_devices runs this case with POCL_DEVICES="pthread pthread"
 // (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
 TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit for bit" * doctest::timeout(120)) {
-    std::vector<Device> devices;
-    for (const Device &device : discoverDevices())
-        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    const std::vector<Device> devices = cpuDevicePair();
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
         return;
     }
-    devices.resize(2);
     Executor single({devices[0]}), pair(devices);
     const TetraMesh mesh = makeGradedMesh({6, 6, 6}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 1000.0,
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });

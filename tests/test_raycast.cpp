@@ -25,6 +25,7 @@
 #include "dispatcher/executor.h"
 #include "host/camera.h"
 #include "host/raycaster.h"
+#include "cpu_device_pair.h"
 
 using namespace tierflow;
 
@@ -280,15 +281,11 @@ TEST_CASE("raycast: frames over pthread + basic PoCL devices match one device, f
           doctest::timeout(180)) {
     // A heterogeneous pair (pthread runs on every core, basic on one): tier one splits each frame
     // by the costs it measured on the frames before, and the image must not depend on the split.
-    setenv("POCL_DEVICES", "pthread basic", 1);  // before the platform loads (a process per case)
-    std::vector<Device> devices;
-    for (const Device &device : discoverDevices())
-        if (device.caps.type == DeviceType::Cpu) devices.push_back(device);
+    const std::vector<Device> devices = cpuDevicePair("pthread basic");
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped");
         return;
     }
-    devices.resize(2);
     Executor single({devices[0]}), pair(devices);
     const Volume volume = marschnerLobb(24);
     const TransferFunction tf = marschnerLobbTransferFunction();
