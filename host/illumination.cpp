@@ -261,7 +261,9 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     const Task task = impl.taskFor(global.method, groupSize, options, graph);
 
     RgbaImage image(settings.width, settings.height);
-    RgbaImage passImage(settings.width, settings.height);
+    // Only further lights need a second image (16 MB at 1024^2: its allocation shows beside a
+    // GPU's frame time).
+    RgbaImage passImage = passCount > 1 ? RgbaImage(settings.width, settings.height) : RgbaImage(0, 0);
     RunReport combined;
     for (size_t light = 0; light < passCount; ++light) {
         const ShadowGeometry &g = geometries[light];
