@@ -14,6 +14,9 @@
 //                L would pass it, so the method's larger L are skipped); wall and
 //                device (kernel, from profiling events) seconds, sweeps p50 / p90 / max
 //   sweeps       the fast method's sweeps-to-tolerance distribution (power-of-two bins) at one L
+//   solver_accuracy  the solver's residual tolerance against the distance of u from a 1e-5 solve
+//   accuracy     speed for accuracy: the fast method over the stopping tolerance (1e-2 .. 1e-6) in
+//                float32 and float64, time and error against a cpu projection at 1e-10 (L = 8, 32)
 //   warm_start   the solver with warm-started against cold-started projections (same image)
 //   solver       the full solver's time to its tolerance on a W x W image (default 512, 32 labels;
 //                --quick 64, 8) by the device method: wall seconds (set-up and readback included) and
@@ -236,6 +239,64 @@ void sweepsTable(const std::vector<int> &sweeps, size_t labels, std::vector<Tabl
     tables.push_back(std::move(table));
 }
 
+/// Speed for accuracy of the projection: the stopping tolerance and the device precision against
+/// the error to a long-converged float64 projection (cpu, tolerance 1e-10), fast method.
+void accuracyTable(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables) {
+    Table table;
+    table.id = "accuracy";
+    const size_t pixels = options.quick ? 200 : std::min<size_t>(options.pixels, 20000);
+    table.title = "Projection: time and error over the stopping tolerance and precision, fast method, " +
+                  std::to_string(pixels) + " pixels";
+    table.columns = {"tolerance", "L", "precision", "seconds", "mean sweeps", "error (max scaled)", "rms error"};
+    const bool fp64 = executor.device(0).caps().fp64;
+    for (size_t labels : options.quick ? std::vector<size_t>{8} : std::vector<size_t>{8, 32}) {
+        const RandomInput input = randomInput(pixels, labels, 23);
+        std::vector<double> reference = input.x;
+        DykstraSettings exact;
+        exact.method = DykstraMethod::Cpu;
+        exact.tolerance = 1e-10;
+        exact.maxSweeps = 200000;
+        projectOntoK(reference, input.data, input.set, exact);
+        for (bool deviceDouble : fp64 ? std::vector<bool>{false, true} : std::vector<bool>{false}) {
+            {  // warm-up: builds this precision's kernels
+                DykstraSettings warmUp;
+                warmUp.method = DykstraMethod::Fast;
+                warmUp.deviceDouble = deviceDouble;
+                warmUp.tolerance = 1e-2;
+                std::vector<double> x = input.x;
+                projectOntoK(x, input.data, input.set, warmUp, &executor);
+            }
+            for (double tolerance : {1e-2, 1e-3, 1e-4, 1e-5, 1e-6}) {
+                DykstraSettings settings;
+                settings.method = DykstraMethod::Fast;
+                settings.tolerance = tolerance;
+                settings.deviceDouble = deviceDouble;
+                settings.maxSweeps = 100000;
+                std::vector<double> x = input.x;
+                const ProjectionStatistics stats = projectOntoK(x, input.data, input.set, settings, &executor);
+                double worst = 0.0, squares = 0.0;
+                const size_t stride = labels * 3;
+                for (size_t pixel = 0; pixel < pixels; ++pixel) {
+                    double norm = 0.0;
+                    for (size_t i = 0; i < stride; ++i) norm += input.x[pixel * stride + i] * input.x[pixel * stride + i];
+                    for (size_t i = 0; i < stride; ++i) {
+                        const double d = x[pixel * stride + i] - reference[pixel * stride + i];
+                        worst = std::max(worst, std::abs(d) / (1.0 + std::sqrt(norm)));
+                        squares += d * d;
+                    }
+                }
+                double sweeps = 0.0;
+                for (int count : stats.sweeps) sweeps += count;
+                table.row({tolerance, int64_t(labels), std::string(deviceDouble ? "float64" : "float32"), stats.seconds,
+                           sweeps / double(std::max<size_t>(1, stats.sweeps.size())), worst,
+                           std::sqrt(squares / double(x.size()))});
+            }
+        }
+    }
+    table.notes.push_back("random inputs as the projection table; error against cpu at tolerance 1e-10, scaled by 1 + |x0| per pixel");
+    tables.push_back(std::move(table));
+}
+
 ChannelImage solverImage(int width) {
     ChannelImage f{width, width, std::vector<double>(size_t(width) * width)};
     std::mt19937 random(3);
@@ -284,6 +345,38 @@ void solverTables(Executor &executor, const DykstraBenchOptions &options, std::v
             table.row(solverRow(warm ? "warm, <= 4 sweeps" : "cold, <= 200 sweeps", width, parameters.labels, result));
             std::fflush(stdout);
         }
+        tables.push_back(std::move(table));
+    }
+    {
+        // Speed for accuracy of the solver: the residual tolerance against the distance of u from
+        // a solve to 1e-5.
+        Table table;
+        table.id = "solver_accuracy";
+        const int width = options.quick ? 32 : 128;
+        parameters.labels = options.quick ? 8 : 16;
+        table.title = "Solver: time and error over the residual tolerance (device method, " + std::to_string(width) +
+                      "^2, L = " + std::to_string(parameters.labels) + ")";
+        table.columns = {"tolerance", "iterations", "seconds", "rmse", "max |u - u_ref|"};
+        const ChannelImage f = solverImage(width);
+        MumfordShahSettings tight = settings;
+        tight.tolerance = 1e-5;
+        tight.maxIterations = 50000;
+        const MumfordShahResult reference = solveMumfordShah(f, parameters, tight, &executor);
+        for (double tolerance : {3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4}) {
+            MumfordShahSettings run = settings;
+            run.tolerance = tolerance;
+            const MumfordShahResult result = solveMumfordShah(f, parameters, run, &executor);
+            double squares = 0.0, worst = 0.0;
+            for (size_t i = 0; i < result.u.values.size(); ++i) {
+                const double d = result.u.values[i] - reference.u.values[i];
+                squares += d * d;
+                worst = std::max(worst, std::abs(d));
+            }
+            table.row({tolerance, int64_t(result.iterations), result.seconds,
+                       std::sqrt(squares / double(std::max<size_t>(1, result.u.values.size()))), worst});
+        }
+        table.notes.push_back("reference: the same solve to residuals 1e-5 (" + std::to_string(reference.iterations) +
+                              " iterations); u in [0, 1], one label step is 1 / L");
         tables.push_back(std::move(table));
     }
     Table table;
@@ -343,6 +436,7 @@ int runDykstraBenchmark(int argc, char **argv) {
         size_t sweepLabels = 0;
         projectionTable(executor, options, tables, sweeps, sweepLabels);
         sweepsTable(sweeps, sweepLabels, tables);
+        accuracyTable(executor, options, tables);
         solverTables(executor, options, tables);
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         if (!options.csv.empty()) {
