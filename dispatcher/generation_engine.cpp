@@ -504,6 +504,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[outSet].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,
                                         &done));
         g.countsRead = ClEvent(done);
+        TF_CHECK_CL(clFlush(queue));
     };
 
     auto rotate = [&] {
@@ -551,12 +552,7 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 if (!allEmpty()) outcome = *reason;
                 break;
             }
-            // Refill in batches of about half the depth: each flush hands the driver several
-            // generations at once (on NVIDIA's driver the host-side cost per submission, not
-            // the kernels, bounds small generations).
-            const size_t refillBelow = depth > 2 ? depth - depth / 2 + 1 : depth;
-            const bool refill = inflight.size() < refillBelow;
-            while (refill && inflight.size() < depth && enqueued < options_.maxGenerations) {
+            while (inflight.size() < depth && enqueued < options_.maxGenerations) {
                 Generation &g = inflight.emplace_back();
                 g.number = enqueued++;
                 // This generation's output set was reset by the previous generation (or the host).
@@ -579,7 +575,6 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 readCounts(g, false);
                 rotate();
             }
-            if (refill) TF_CHECK_CL(clFlush(queue));
             if (inflight.empty()) {
                 outcome = RunOutcome::GenerationLimit;
                 break;
@@ -664,7 +659,6 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
                 if (counts[p] > 0 && ready[p] && level[p] == top)
                     launch(g, p, s.keyKernels[p] ? 2 : in, counts[p], false);
             readCounts(g, selection);
-            TF_CHECK_CL(clFlush(queue));
             rotate();
             drain();
         }

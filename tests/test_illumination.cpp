@@ -45,6 +45,7 @@
 #include "host/raycaster.h"
 #include "host/scene.h"
 #include "cpu_device_pair.h"
+#include "marschner_lobb_scene.h"
 
 using namespace tierflow;
 
@@ -188,22 +189,8 @@ RaycastSettings shadedSettings(int size) {
     // The references interpolate in double: compare against float interpolation, which buffers
     // give on every device. A GPU would pick images, whose 8-bit weights are tested on their own.
     settings.sampling = VolumeSampling::Buffer;
-    DirectionalLight key;
-    key.direction = glm::normalize(glm::dvec3(-1.0, -1.0, -0.5));
-    DirectionalLight fill;
-    fill.direction = glm::normalize(glm::dvec3(1.0, 0.3, -1.0));
-    fill.color = glm::dvec3(0.6, 0.7, 1.0);
-    fill.intensity = 0.5;
-    settings.lights = {key, fill};
+    settings.lights = keyAndFillLights();
     return settings;
-}
-
-TransferFunction marschnerLobbTransferFunction() {
-    TransferFunction tf;
-    tf.color = {{0.0, glm::dvec3(0.2, 0.3, 1.0)}, {0.5, glm::dvec3(0.9, 0.9, 0.2)}, {1.0, glm::dvec3(1.0, 0.2, 0.1)}};
-    tf.opacity = {{0.0, 0.0}, {0.4, 0.0}, {0.6, 0.5}, {1.0, 0.9}};
-    tf.unitDistance = 0.1;
-    return tf;
 }
 
 }  // namespace

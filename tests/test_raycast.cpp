@@ -26,6 +26,7 @@
 #include "host/camera.h"
 #include "host/raycaster.h"
 #include "cpu_device_pair.h"
+#include "marschner_lobb_scene.h"
 
 using namespace tierflow;
 
@@ -118,24 +119,8 @@ RaycastSettings shadedMarschnerLobbSettings(int width, int height) {
     settings.width = width;
     settings.height = height;
     settings.background = glm::dvec4(0.1, 0.2, 0.3, 0.8);
-    DirectionalLight key;
-    key.direction = glm::normalize(glm::dvec3(-1.0, -1.0, -0.5));
-    DirectionalLight fill;
-    fill.direction = glm::normalize(glm::dvec3(1.0, 0.3, -1.0));
-    fill.color = glm::dvec3(0.6, 0.7, 1.0);
-    fill.intensity = 0.5;
-    settings.lights = {key, fill};
+    settings.lights = keyAndFillLights();
     return settings;
-}
-
-/// Marschner-Lobb values are in [0, 1]; a ramp from transparent to dense keeps most rays short
-/// of saturation, so every sample matters.
-TransferFunction marschnerLobbTransferFunction() {
-    TransferFunction tf;
-    tf.color = {{0.0, glm::dvec3(0.2, 0.3, 1.0)}, {0.5, glm::dvec3(0.9, 0.9, 0.2)}, {1.0, glm::dvec3(1.0, 0.2, 0.1)}};
-    tf.opacity = {{0.0, 0.0}, {0.4, 0.0}, {0.6, 0.5}, {1.0, 0.9}};
-    tf.unitDistance = 0.1;
-    return tf;
 }
 
 }  // namespace

@@ -439,18 +439,7 @@ int runDykstraBenchmark(int argc, char **argv) {
         accuracyTable(executor, options, tables);
         solverTables(executor, options, tables);
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
-        if (!options.csv.empty()) {
-            std::string text;
-            for (const Table &table : tables) text += table.toCsv(metadata, "dykstra") + "\n";
-            cli::createParentFolder(options.csv);
-            cli::writeTextAtomically(options.csv, text, "benchmark CSV");
-        }
-        if (!options.json.empty()) {
-            nlohmann::json document = {{"suite", "dykstra"}, {"metadata", metadata.toJson()}, {"tables", nlohmann::json::array()}};
-            for (const Table &table : tables) document["tables"].push_back(table.toJson());
-            cli::createParentFolder(options.json);
-            cli::writeTextAtomically(options.json, document.dump(2) + "\n", "benchmark JSON");
-        }
+        writeTableFiles(tables, metadata, "dykstra", options.csv, options.json);
         return 0;
     } catch (const std::exception &error) {
         std::fprintf(stderr, "bench_dykstra: error: %s\n", error.what());

@@ -110,40 +110,6 @@ double maxAbsDifference(const RgbaImage &a, const RgbaImage &b) {
     return worst;
 }
 
-/// One table as CSV, headed by "# key: value" lines (suite, table, title, the metadata), as
-/// Table::toCsv lays it out; written here so that the metadata object outlives its iteration.
-std::string csvOf(const Table &table, const Metadata &metadata) {
-    auto field = [](const std::string &text) {
-        if (text.find_first_of(",\"\n") == std::string::npos) return text;
-        std::string quoted = "\"";
-        for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-        return quoted + "\"";
-    };
-    std::string out = "# suite: illumination\n# table: " + table.id + "\n# title: " + table.title + "\n";
-    const nlohmann::json described = metadata.toJson();
-    for (const auto &[key, value] : described.items())
-        out += "# " + key + ": " + (value.is_string() ? value.get<std::string>() : value.dump()) + "\n";
-    for (size_t c = 0; c < table.columns.size(); ++c) out += (c ? "," : "") + field(table.columns[c]);
-    out += "\n";
-    for (const auto &cells : table.rows) {
-        for (size_t c = 0; c < cells.size(); ++c) {
-            std::string text;
-            if (const double *real = std::get_if<double>(&cells[c])) {
-                char buffer[40];
-                std::snprintf(buffer, sizeof buffer, "%.9g", *real);
-                text = buffer;
-            } else if (const int64_t *integer = std::get_if<int64_t>(&cells[c])) {
-                text = std::to_string(*integer);
-            } else {
-                text = std::get<std::string>(cells[c]);
-            }
-            out += (c ? "," : "") + field(text);
-        }
-        out += "\n";
-    }
-    return out;
-}
-
 struct FrameTiming {
     double hostSeconds = 0.0;
     double kernelSeconds = 0.0;  ///< profiling events; hostSeconds where there are none
@@ -395,21 +361,7 @@ int runIlluminationBenchmark(int argc, char **argv) {
         if (options.suite == "accuracy" || options.suite == "all")
             tables.push_back(accuracyTable(illuminator, settings, options, dataset.name));
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
-        if (!options.csv.empty()) {
-            std::string text;
-            for (const Table &table : tables) text += csvOf(table, metadata) + "\n";
-            cli::createParentFolder(options.csv);
-            cli::writeTextAtomically(options.csv, text, "benchmark CSV");
-        }
-        if (!options.json.empty()) {
-            nlohmann::json document = {{"suite", "illumination"},
-                                       {"dataset", dataset.name},
-                                       {"metadata", metadata.toJson()},
-                                       {"tables", nlohmann::json::array()}};
-            for (const Table &table : tables) document["tables"].push_back(table.toJson());
-            cli::createParentFolder(options.json);
-            cli::writeTextAtomically(options.json, document.dump(2) + "\n", "benchmark JSON");
-        }
+        writeTableFiles(tables, metadata, "illumination", options.csv, options.json, {{"dataset", dataset.name}});
         return 0;
     } catch (const std::exception &error) {
         std::fprintf(stderr, "bench_illumination: error: %s\n", error.what());

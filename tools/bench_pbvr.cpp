@@ -386,18 +386,7 @@ int runPbvrBenchmark(int argc, char **argv) {
         std::printf("PBVR benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
                     metadata.buildType.c_str());
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
-        if (!options.csv.empty()) {
-            std::string text;
-            for (const Table &table : tables) text += table.toCsv(metadata, "pbvr") + "\n";
-            cli::createParentFolder(options.csv);
-            cli::writeTextAtomically(options.csv, text, "benchmark CSV");
-        }
-        if (!options.json.empty()) {
-            nlohmann::json document = {{"suite", "pbvr"}, {"metadata", metadata.toJson()}, {"tables", nlohmann::json::array()}};
-            for (const Table &table : tables) document["tables"].push_back(table.toJson());
-            cli::createParentFolder(options.json);
-            cli::writeTextAtomically(options.json, document.dump(2) + "\n", "benchmark JSON");
-        }
+        writeTableFiles(tables, metadata, "pbvr", options.csv, options.json);
         return 0;
     } catch (const std::exception &error) {
         std::fprintf(stderr, "bench_pbvr: error: %s\n", error.what());

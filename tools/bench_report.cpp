@@ -195,6 +195,23 @@ void writeSuite(const fs::path &folder, const Metadata &metadata, const SuiteRes
     cli::writeTextAtomically(folder / (result.suite + ".json"), document.dump(2) + "\n", "benchmark JSON");
 }
 
+void writeTableFiles(const std::vector<Table> &tables, const Metadata &metadata, const std::string &suite,
+                     const fs::path &csv, const fs::path &json, const nlohmann::json &extra) {
+    if (!csv.empty()) {
+        std::string text;
+        for (const Table &table : tables) text += table.toCsv(metadata, suite) + "\n";
+        cli::createParentFolder(csv);
+        cli::writeTextAtomically(csv, text, "benchmark CSV");
+    }
+    if (!json.empty()) {
+        nlohmann::json document = {{"suite", suite}, {"metadata", metadata.toJson()}, {"tables", nlohmann::json::array()}};
+        for (const auto &[key, value] : extra.items()) document[key] = value;
+        for (const Table &table : tables) document["tables"].push_back(table.toJson());
+        cli::createParentFolder(json);
+        cli::writeTextAtomically(json, document.dump(2) + "\n", "benchmark JSON");
+    }
+}
+
 void printSuite(const SuiteResult &result) {
     std::printf("== %s: %s\n", result.suite.c_str(), result.status.c_str());
     for (const Table &table : result.tables) std::printf("%s\n", table.toText().c_str());

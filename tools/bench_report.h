@@ -70,6 +70,12 @@ struct SuiteResult {
 /// Writes DIR/SUITE.json and DIR/SUITE.TABLE.csv, each complete or not at all; InputError
 /// naming the file when it cannot.
 void writeSuite(const std::filesystem::path &folder, const Metadata &metadata, const SuiteResult &result);
+/// A standalone benchmark's --csv and --json files: every table in one CSV (each headed by its
+/// metadata lines) and one JSON document {suite, metadata, tables, ...extra}; either path may be
+/// empty. Each file is written complete or not at all.
+void writeTableFiles(const std::vector<Table> &tables, const Metadata &metadata, const std::string &suite,
+                     const std::filesystem::path &csv, const std::filesystem::path &json,
+                     const nlohmann::json &extra = nlohmann::json::object());
 /// Prints the suite's tables (or its status) to stdout.
 void printSuite(const SuiteResult &result);
 
