@@ -17,6 +17,8 @@ add_library(tierflow_lib SHARED
   illumination_setup.cpp
   dykstra.cpp
   mumford_shah.cpp
+  mumford_shah_grid.cpp
+  mumford_shah_lagrange.cpp
   channel_png.cpp
   npy.cpp
   tetra_mesh.cpp

@@ -15,6 +15,8 @@
 #include "dispatcher/executor.h"
 #include "host/dykstra.h"
 #include "host/input_error.h"
+#include "host/mumford_shah_grid.h"
+#include "host/mumford_shah_lagrange.h"
 #include "tierflow/cl/dykstra_project.cl.h"
 #include "tierflow/cl/mumford_shah.cl.h"
 
@@ -33,100 +35,9 @@ std::string number(double value) {
     return text;
 }
 
-/// The label of a value in [0, 1]: the k with t_k nearest, i.e. floor(value L) clamped.
-size_t labelOf(double value, size_t labels) {
-    const double scaled = std::floor(value * double(labels));
-    return size_t(std::clamp(scaled, 0.0, double(labels - 1)));
-}
-
-/// The problem's shape and the per-pixel Dirichlet labels (-1: free).
-struct Grid {
-    int width = 0, height = 0;
-    size_t pixels = 0, labels = 0;
-    std::vector<int> fixedLabel;
-};
-
-Grid makeGrid(const ChannelImage &f, size_t labels, const std::vector<double> &fixedValues) {
-    Grid grid;
-    grid.width = f.width, grid.height = f.height;
-    grid.pixels = size_t(f.width) * size_t(f.height);
-    grid.labels = labels;
-    grid.fixedLabel.assign(grid.pixels, -1);
-    for (size_t p = 0; p < fixedValues.size(); ++p)
-        if (!std::isnan(fixedValues[p])) grid.fixedLabel[p] = int(labelOf(fixedValues[p], labels));
-    return grid;
-}
-
-/// u from v (pixel-major) per `recovery`, and the jump set.
-void recover(const Grid &grid, const std::vector<double> &v, double threshold, MumfordShahRecovery recovery,
-             MumfordShahResult &result) {
-    const size_t L = grid.labels;
-    result.u.width = grid.width, result.u.height = grid.height;
-    result.u.values.assign(grid.pixels, 0.0);
-    for (size_t p = 0; p < grid.pixels; ++p) {
-        double count = 0.0;
-        for (size_t k = 1; k < L; ++k)
-            count += recovery == MumfordShahRecovery::Threshold ? (v[p * L + k] >= 0.5 ? 1.0 : 0.0) : v[p * L + k];
-        result.u.values[p] = (count + 0.5) / double(L);
-    }
-    result.edges.assign(grid.pixels, 0);
-    for (int y = 0; y < grid.height; ++y)
-        for (int x = 0; x < grid.width; ++x) {
-            const size_t p = size_t(y) * grid.width + x;
-            const double here = result.u.values[p];
-            bool edge = false;
-            if (x + 1 < grid.width) edge |= std::abs(result.u.values[p + 1] - here) > threshold;
-            if (y + 1 < grid.height) edge |= std::abs(result.u.values[p + grid.width] - here) > threshold;
-            result.edges[p] = edge;
-        }
-}
-
-/// v = 1 up to the label of f (or of the fixed value), 0 above: the lifted indicator.
-std::vector<double> liftedStart(const Grid &grid, const ChannelImage &f) {
-    const size_t L = grid.labels;
-    std::vector<double> v(grid.pixels * L);
-    for (size_t p = 0; p < grid.pixels; ++p) {
-        const size_t label = grid.fixedLabel[p] >= 0 ? size_t(grid.fixedLabel[p]) : labelOf(f.values[p], L);
-        for (size_t k = 0; k < L; ++k) v[p * L + k] = k <= label ? 1.0 : 0.0;
-    }
-    return v;
-}
+using namespace mumford_shah_detail;
 
 // ---- cpu: double on the host -------------------------------------------------------------------
-
-/// (Dv)_k at every pixel into out (pixels * L * 3), unit forward differences, Neumann border.
-void gradient(const Grid &grid, const std::vector<double> &v, std::vector<double> &out) {
-    const size_t L = grid.labels;
-    out.resize(grid.pixels * L * 3);
-    for (int y = 0; y < grid.height; ++y)
-        for (int x = 0; x < grid.width; ++x) {
-            const size_t p = size_t(y) * grid.width + x;
-            for (size_t k = 0; k < L; ++k) {
-                const double here = v[p * L + k];
-                double *g = &out[(p * L + k) * 3];
-                g[0] = x + 1 < grid.width ? v[(p + 1) * L + k] - here : 0.0;
-                g[1] = y + 1 < grid.height ? v[(p + grid.width) * L + k] - here : 0.0;
-                g[2] = (k + 1 < L ? v[p * L + k + 1] : 0.0) - here;
-            }
-        }
-}
-
-/// (D^T psi)_k at pixel p (the adjoint of `gradient`).
-double divergenceAt(const Grid &grid, const std::vector<double> &psi, int x, int y, size_t k) {
-    const size_t L = grid.labels;
-    const size_t p = size_t(y) * grid.width + x;
-    const auto at = [&](size_t pixel, size_t label, int c) { return psi[(pixel * L + label) * 3 + c]; };
-    double value = 0.0;
-    if (x + 1 < grid.width) value -= at(p, k, 0);
-    if (x > 0) value += at(p - 1, k, 0);
-    if (y + 1 < grid.height) value -= at(p, k, 1);
-    if (y > 0) value += at(p - grid.width, k, 1);
-    value -= at(p, k, 2);
-    if (k > 0) value += at(p, k - 1, 2);
-    return value;
-}
-
-double rms(double sumSquares, size_t count) { return count ? std::sqrt(sumSquares / double(count)) : 0.0; }
 
 MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
                            const MumfordShahSettings &settings) {
@@ -166,13 +77,7 @@ MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const Mumfor
             for (int x = 0; x < grid.width; ++x) {
                 const size_t p = size_t(y) * grid.width + x;
                 for (size_t k = 0; k < L; ++k) {
-                    double next;
-                    if (grid.fixedLabel[p] >= 0)
-                        next = k <= size_t(grid.fixedLabel[p]) ? 1.0 : 0.0;
-                    else if (k == 0)
-                        next = 1.0;
-                    else
-                        next = std::clamp(v[p * L + k] - tau * divergenceAt(grid, psi, x, y, k), 0.0, 1.0);
+                    const double next = projectPrimal(grid, p, k, v[p * L + k] - tau * divergenceAt(grid, psi, x, y, k));
                     const double change = (v[p * L + k] - next) / tau;
                     primalSquares += change * change;
                     vNext[p * L + k] = next;
@@ -478,14 +383,15 @@ std::string_view to_string(MumfordShahMethod method) {
     switch (method) {
     case MumfordShahMethod::Cpu: return "cpu";
     case MumfordShahMethod::Device: return "device";
+    case MumfordShahMethod::Lagrange: return "lagrange";
     }
     return "unknown";
 }
 
 MumfordShahMethod parseMumfordShahMethod(std::string_view name, std::string_view option) {
-    for (MumfordShahMethod method : {MumfordShahMethod::Cpu, MumfordShahMethod::Device})
+    for (MumfordShahMethod method : {MumfordShahMethod::Cpu, MumfordShahMethod::Device, MumfordShahMethod::Lagrange})
         if (name == to_string(method)) return method;
-    throw InputError(std::string(option) + ": unknown method '" + std::string(name) + "' (use cpu or device)");
+    throw InputError(std::string(option) + ": unknown method '" + std::string(name) + "' (use cpu, device or lagrange)");
 }
 
 void MumfordShahParameters::validate() const {
@@ -546,6 +452,8 @@ MumfordShahResult solveMumfordShah(const ChannelImage &f, const MumfordShahParam
     MumfordShahResult result;
     if (settings.method == MumfordShahMethod::Cpu) {
         result = solveCpu(f, grid, parameters, settings);
+    } else if (settings.method == MumfordShahMethod::Lagrange) {
+        result = solveLagrange(f, grid, parameters, settings);
     } else {
         if (!executor) throw InputError("--method: device needs a device");
         const DeviceCapabilities &caps = executor->device(0).caps();

@@ -60,7 +60,10 @@
 // Methods: cpu (double on the host, host/dykstra.h's cpu projection with a DykstraState; the
 // reference for the tests) and device (float32; every buffer stays on the device, kernels in
 // cl/mumford_shah.cl; only the residuals' per-work-group partial sums are read back, every
-// `residualInterval` iterations).
+// `residualInterval` iterations). A third, lagrange (double on the host), solves the same
+// discrete problem without an inner loop (host/mumford_shah_lagrange.h): a cross-check.
+// sweepsPerIteration, projectionTolerance and warmStart mean nothing to it; its residuals are
+// those of its own, larger saddle-point system.
 
 #include <cstddef>
 #include <cstdint>
@@ -74,10 +77,10 @@ namespace tierflow {
 
 class Executor;
 
-enum class MumfordShahMethod { Cpu, Device };
+enum class MumfordShahMethod { Cpu, Device, Lagrange };
 enum class MumfordShahRecovery { Interpolated, Threshold };
 std::string_view to_string(MumfordShahMethod method);
-/// "cpu" or "device"; throws InputError naming `option` otherwise.
+/// "cpu", "device" or "lagrange"; throws InputError naming `option` otherwise.
 MumfordShahMethod parseMumfordShahMethod(std::string_view name, std::string_view option = "--method");
 
 struct MumfordShahParameters {

@@ -243,6 +243,73 @@ TEST_CASE("mumford-shah: changing L changes accuracy, not the model" * doctest::
     CHECK(maxDifference(coarse.u.values, fine.u.values) <= 1.0 / 8 + 1e-9);
 }
 
+TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches the Dykstra form's solution" *
+          doctest::timeout(180)) {
+    // Two independent routes to the same discrete saddle point: Dykstra's projection onto K as the
+    // dual step (cpu), and the range sets split by multipliers (lagrange, host/mumford_shah_lagrange.h).
+    // The relaxed minimiser need not be unique in v (measured lifted RMS differences 0.04-0.1 between
+    // the two), so the comparison is on u (one label step) and on the jump set, and on the 1-D step
+    // against the exact discrete minimiser for both. Observed, not tested: with Dirichlet pixels
+    // (the 1-D ends case) the Lagrange form's residuals stall near 1e-3 and it does not reach the
+    // Dykstra form's answer within 1e6 iterations.
+    const auto solveBoth = [](const ChannelImage &f, const MumfordShahParameters &parameters) {
+        MumfordShahSettings dykstra = converging(20000, 1e-6);
+        dykstra.sweepsPerIteration = 50;
+        dykstra.projectionTolerance = 1e-10;
+        MumfordShahSettings lagrange = converging(200000, 1e-7);
+        lagrange.method = MumfordShahMethod::Lagrange;
+        std::pair<MumfordShahResult, MumfordShahResult> both{solveMumfordShah(f, parameters, dykstra),
+                                                             solveMumfordShah(f, parameters, lagrange)};
+        const MumfordShahResult &reference = both.first, &multipliers = both.second;
+        double squares = 0.0;
+        for (size_t i = 0; i < reference.lifted.size(); ++i)
+            squares += (reference.lifted[i] - multipliers.lifted[i]) * (reference.lifted[i] - multipliers.lifted[i]);
+        MESSAGE("L " << parameters.labels << ": iterations dykstra " << reference.iterations << " lagrange "
+                     << multipliers.iterations << ", max |du| " << maxDifference(reference.u.values, multipliers.u.values)
+                     << ", lifted RMS " << std::sqrt(squares / double(reference.lifted.size())));
+        CHECK(reference.converged);
+        CHECK(multipliers.converged);
+        CHECK(maxDifference(reference.u.values, multipliers.u.values) <= 1.0 / double(parameters.labels) + 1e-9);
+        CHECK(reference.edges == multipliers.edges);
+        return both;
+    };
+    SUBCASE("a noisy 1-D step, both against the exact discrete minimiser") {
+        const size_t N = 48;
+        MumfordShahParameters parameters;
+        parameters.labels = 16;
+        parameters.lambda = 1000.0;
+        parameters.alpha = 1.0;
+        parameters.nu = 0.5;
+        std::mt19937 random(7);
+        std::normal_distribution<double> noise(0.0, 0.03);
+        std::vector<double> f(N);
+        for (size_t i = 0; i < N; ++i) f[i] = std::clamp((i < 20 ? 0.25 : 0.75) + noise(random), 0.0, 1.0);
+        const auto [reference, multipliers] = solveBoth(row(f), parameters);
+        const std::vector<double> exact = truncatedQuadraticMinimiser(f, parameters, 1.0 / double(N));
+        MESSAGE("max |u - DP|: dykstra " << maxDifference(reference.u.values, exact) << ", lagrange "
+                                         << maxDifference(multipliers.u.values, exact));
+        CHECK(maxDifference(multipliers.u.values, exact) <= 1.0 / 16 + 1e-9);
+        CHECK(countEdges(multipliers) == 1);
+        CHECK(multipliers.edges[19] == 1);
+    }
+    SUBCASE("a noisy 2-D step, 10 x 6") {
+        const int W = 10, H = 6;
+        std::mt19937 random(5);
+        std::normal_distribution<double> noise(0.0, 0.04);
+        ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
+        for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x)
+                f.values[size_t(y) * W + x] = std::clamp((x > 4 ? 0.8 : 0.3) + noise(random), 0.0, 1.0);
+        MumfordShahParameters parameters;
+        parameters.labels = 6;
+        parameters.lambda = 300.0;
+        parameters.alpha = 0.2;
+        parameters.nu = 0.3;
+        const auto [reference, multipliers] = solveBoth(f, parameters);
+        CHECK(countEdges(reference) >= size_t(H));  // the step's column at least
+    }
+}
+
 TEST_CASE("mumford-shah: the device method matches cpu" * doctest::timeout(300)) {
     const int W = 20, H = 12;
     std::mt19937 random(11);

@@ -1,5 +1,5 @@
 // `tierflow mumford-shah IN.png -o OUT.png [--lambda A] [--alpha C] [--nu B] [--labels L]
-//                       [--iterations N] [--tolerance E] [--method cpu|device] [--edges EDGES.png]
+//                       [--iterations N] [--tolerance E] [--method cpu|device|lagrange] [--edges EDGES.png]
 //                       [--pixel-spacing H] [--sweeps S] [--residual-interval R] [--overlap R] [--device D]
 //                       [--stats S.json]`
 // Piecewise-smooth approximation of an 8/16-bit gray or colour PNG (each channel on its own) by
@@ -151,7 +151,7 @@ Command addMumfordShahCommand(CLI::App &app) {
     sub->add_option("--overlap", options->settings.tileOverlap,
                     "device: rows each band (of an image too large for the device, or one band per device with "
                     "several) is extended by on both sides; < 0 refuses images that do not fit (default 16)");
-    sub->add_option("--method", options->method, "cpu (double, host; default) or device (float, OpenCL)");
+    sub->add_option("--method", options->method, "cpu (double, host; default), device (float, OpenCL) or lagrange (double, host, no inner loop: a cross-check)");
     sub->add_option("--edges", options->edges, "Write the jump set as an 8-bit PNG (255 on edges)");
     addDeviceOption(*sub, options->device);
     sub->add_option("--stats", options->stats, "Write statistics (residuals per check) as JSON");

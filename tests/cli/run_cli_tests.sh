@@ -337,6 +337,10 @@ check_mumford_shah() {
   [[ $(od -An -tu1 -j24 -N1 "$work/out16.png" | tr -d ' ') == 16 ]] || fail "the 16-bit input did not give 16 bits"
   expect_success mumford-shah "$images/shapes-noisy-rgb.png" -o "$work/rgb.png" --labels 8 --iterations 100 --method device
   [[ $(od -An -tu1 -j25 -N1 "$work/rgb.png" | tr -d ' ') == 2 ]] || fail "the colour input did not give RGB"
+  # The Lagrange-multiplier formulation (a cross-check) through the same command.
+  expect_success mumford-shah "$images/shapes-noisy-16bit.png" -o "$work/lagrange.png" --labels 4 --iterations 50 \
+    --method lagrange --stats "$work/lagrange.json"
+  grep -q '"method": *"lagrange"' "$work/lagrange.json" || fail "the statistics do not name the lagrange method"
 }
 
 check_mumford_shah_bad_input() {
