@@ -50,11 +50,14 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
     // Preconditioners. Rows of K: psi^x_k meets two entries of D and the (k + 1)(L - k) sets that
     // contain k; psi^t_k two entries of D; s_{k1k2} one. Columns: v_k at most six entries of D
     // (two per difference); mu_{k1k2} one for s and one per label of its range.
-    std::vector<double> sigmaX(L), tauMu(sets);
-    for (size_t k = 0; k < L; ++k) sigmaX[k] = 1.0 / (2.0 + double((k + 1) * (L - k)));
+    // The dual step is a projection in the metric of 1 / sigma; it is the Euclidean projection onto
+    // a parabola set only if all three components of label k share one sigma, so psi^t_k takes
+    // psi^x_k's (the smaller; a smaller step is always admissible).
+    std::vector<double> sigmaPsi(L), tauMu(sets);
+    for (size_t k = 0; k < L; ++k) sigmaPsi[k] = 1.0 / (2.0 + double((k + 1) * (L - k)));
     for (size_t k1 = 0; k1 < L; ++k1)
         for (size_t k2 = k1; k2 < L; ++k2) tauMu[dykstra_detail::rangeIndex(L, k1, k2)] = 1.0 / double(2 + k2 - k1);
-    const double sigmaT = 0.5, sigmaS = 1.0, tauV = 1.0 / 6.0;
+    const double sigmaS = 1.0, tauV = 1.0 / 6.0;
 
     MumfordShahResult result;
     result.device = "host";
@@ -74,9 +77,9 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
             for (size_t k = 0; k < L; ++k) {
                 double *q = &psi[(p * L + k) * 3];
                 const double *g = &gradientBuffer[(p * L + k) * 3];
-                q[0] += sigmaX[k] * (g[0] - adjoint[2 * k]);
-                q[1] += sigmaX[k] * (g[1] - adjoint[2 * k + 1]);
-                q[2] += sigmaT * g[2];
+                q[0] += sigmaPsi[k] * (g[0] - adjoint[2 * k]);
+                q[1] += sigmaPsi[k] * (g[1] - adjoint[2 * k + 1]);
+                q[2] += sigmaPsi[k] * g[2];
                 const double t = (double(k) + 0.5) / double(L);
                 dykstra_detail::projectParabola(q[0], q[1], q[2], lifted.alphaK, lifted.lambdaK * (t - data) * (t - data));
             }
@@ -120,7 +123,7 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
                 for (size_t k = 0; k < L; ++k)
                     for (int c = 0; c < 3; ++c) {
                         const size_t i = (p * L + k) * 3 + c;
-                        const double sigma = c == 2 ? sigmaT : sigmaX[k];
+                        const double sigma = sigmaPsi[k];
                         const double coupled = c == 2 ? 0.0 : adjoint[2 * k + c];
                         const double d = (psiPrevious[i] - psi[i]) / sigma - (gradientBuffer[i] - coupled);
                         dualSquares += d * d;

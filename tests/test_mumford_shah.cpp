@@ -246,34 +246,50 @@ TEST_CASE("mumford-shah: changing L changes accuracy, not the model" * doctest::
 TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches the Dykstra form's solution" *
           doctest::timeout(180)) {
     // Two independent routes to the same discrete saddle point: Dykstra's projection onto K as the
-    // dual step (cpu), and the range sets split by multipliers (lagrange, host/mumford_shah_lagrange.h).
-    // The relaxed minimiser need not be unique in v (measured lifted RMS differences 0.04-0.1 between
-    // the two), so the comparison is on u (one label step) and on the jump set, and on the 1-D step
-    // against the exact discrete minimiser for both. Observed, not tested: with Dirichlet pixels
-    // (the 1-D ends case) the Lagrange form's residuals stall near 1e-3 and it does not reach the
-    // Dykstra form's answer within 1e6 iterations.
-    const auto solveBoth = [](const ChannelImage &f, const MumfordShahParameters &parameters) {
+    // dual step (cpu), and the range sets split by multipliers (lagrange, host/mumford_shah_lagrange.h,
+    // preconditioned steps). Both run to residuals of 1e-6 and 1e-7; they must give the same lifted
+    // v (RMS <= 1e-3; measured 1e-6 to 8e-5), the same u (1e-3) and the same jump set, on the 1-D
+    // Dirichlet problem on both sides of alpha (m1 - m2)^2 = nu, a noisy 1-D step and a 2-D step.
+    const auto compare = [](const ChannelImage &f, const MumfordShahParameters &parameters,
+                            const std::vector<double> &fixedValues) {
         MumfordShahSettings dykstra = converging(20000, 1e-6);
         dykstra.sweepsPerIteration = 50;
         dykstra.projectionTolerance = 1e-10;
+        const MumfordShahResult reference = solveMumfordShah(f, parameters, dykstra, nullptr, fixedValues);
         MumfordShahSettings lagrange = converging(200000, 1e-7);
         lagrange.method = MumfordShahMethod::Lagrange;
-        std::pair<MumfordShahResult, MumfordShahResult> both{solveMumfordShah(f, parameters, dykstra),
-                                                             solveMumfordShah(f, parameters, lagrange)};
-        const MumfordShahResult &reference = both.first, &multipliers = both.second;
+        const MumfordShahResult multipliers = solveMumfordShah(f, parameters, lagrange, nullptr, fixedValues);
         double squares = 0.0;
         for (size_t i = 0; i < reference.lifted.size(); ++i)
             squares += (reference.lifted[i] - multipliers.lifted[i]) * (reference.lifted[i] - multipliers.lifted[i]);
+        const double liftedRms = std::sqrt(squares / double(reference.lifted.size()));
         MESSAGE("L " << parameters.labels << ": iterations dykstra " << reference.iterations << " lagrange "
                      << multipliers.iterations << ", max |du| " << maxDifference(reference.u.values, multipliers.u.values)
-                     << ", lifted RMS " << std::sqrt(squares / double(reference.lifted.size())));
+                     << ", lifted RMS " << liftedRms);
         CHECK(reference.converged);
         CHECK(multipliers.converged);
-        CHECK(maxDifference(reference.u.values, multipliers.u.values) <= 1.0 / double(parameters.labels) + 1e-9);
+        CHECK(liftedRms <= 1e-3);
+        CHECK(maxDifference(reference.u.values, multipliers.u.values) <= 1e-3);
         CHECK(reference.edges == multipliers.edges);
-        return both;
     };
-    SUBCASE("a noisy 1-D step, both against the exact discrete minimiser") {
+    SUBCASE("1-D Dirichlet ends: linear (nu = 1) and one jump (nu = 0.125)") {
+        const size_t N = 33;
+        for (double nu : {1.0, 0.125}) {
+            CAPTURE(nu);
+            MumfordShahParameters parameters;
+            parameters.labels = 8;
+            parameters.lambda = 0.1;
+            parameters.alpha = 1.0;
+            parameters.nu = nu;
+            parameters.pixelSpacing = 1.0 / double(N - 1);
+            std::vector<double> f(N), fixed(N, std::numeric_limits<double>::quiet_NaN());
+            for (size_t i = 0; i < N; ++i) f[i] = i < N / 2 ? 0.6875 : 0.1875;
+            fixed.front() = 0.6875;
+            fixed.back() = 0.1875;
+            compare(row(f), parameters, fixed);
+        }
+    }
+    SUBCASE("a noisy 1-D step") {
         const size_t N = 48;
         MumfordShahParameters parameters;
         parameters.labels = 16;
@@ -284,13 +300,7 @@ TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches th
         std::normal_distribution<double> noise(0.0, 0.03);
         std::vector<double> f(N);
         for (size_t i = 0; i < N; ++i) f[i] = std::clamp((i < 20 ? 0.25 : 0.75) + noise(random), 0.0, 1.0);
-        const auto [reference, multipliers] = solveBoth(row(f), parameters);
-        const std::vector<double> exact = truncatedQuadraticMinimiser(f, parameters, 1.0 / double(N));
-        MESSAGE("max |u - DP|: dykstra " << maxDifference(reference.u.values, exact) << ", lagrange "
-                                         << maxDifference(multipliers.u.values, exact));
-        CHECK(maxDifference(multipliers.u.values, exact) <= 1.0 / 16 + 1e-9);
-        CHECK(countEdges(multipliers) == 1);
-        CHECK(multipliers.edges[19] == 1);
+        compare(row(f), parameters, {});
     }
     SUBCASE("a noisy 2-D step, 10 x 6") {
         const int W = 10, H = 6;
@@ -305,8 +315,7 @@ TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches th
         parameters.lambda = 300.0;
         parameters.alpha = 0.2;
         parameters.nu = 0.3;
-        const auto [reference, multipliers] = solveBoth(f, parameters);
-        CHECK(countEdges(reference) >= size_t(H));  // the step's column at least
+        compare(f, parameters, {});
     }
 }
 
