@@ -98,8 +98,7 @@ MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const Mumfor
         for (size_t i = 0; i < v.size(); ++i) vbar[i] = 2.0 * vNext[i] - v[i];
         v.swap(vNext);
         result.iterations = iteration;
-        if (measure && settings.tolerance > 0.0 && result.residuals.back().primal <= settings.tolerance &&
-            result.residuals.back().dual <= settings.tolerance) {
+        if (measure && residualsReached(result.residuals.back(), settings.tolerance)) {
             result.converged = true;
             break;
         }
@@ -281,8 +280,7 @@ MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const Mum
         const double dualSquares = solver.sumPartials();
         solver.collectKernelTimes();
         result.residuals.push_back({iteration, rms(primalSquares, P * L), rms(dualSquares, P * L * 3)});
-        if (settings.tolerance > 0.0 && result.residuals.back().primal <= settings.tolerance &&
-            result.residuals.back().dual <= settings.tolerance) {
+        if (residualsReached(result.residuals.back(), settings.tolerance)) {
             result.converged = true;
             break;
         }

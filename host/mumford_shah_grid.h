@@ -41,6 +41,11 @@ double divergenceAt(const Grid &grid, const std::vector<double> &psi, int x, int
 /// held at their lifted indicator, [0, 1] elsewhere.
 double projectPrimal(const Grid &grid, size_t p, size_t k, double value);
 
+/// The stopping rule: both residuals at most `tolerance` (0: never, run every iteration).
+inline bool residualsReached(const ResidualSample &sample, double tolerance) {
+    return tolerance > 0.0 && sample.primal <= tolerance && sample.dual <= tolerance;
+}
+
 inline double rms(double sumSquares, size_t count) { return count ? std::sqrt(sumSquares / double(count)) : 0.0; }
 
 }  // namespace tierflow::mumford_shah_detail

@@ -142,8 +142,7 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
         v.swap(vNext);
         mu.swap(muNext);
         result.iterations = iteration;
-        if (measure && settings.tolerance > 0.0 && result.residuals.back().primal <= settings.tolerance &&
-            result.residuals.back().dual <= settings.tolerance) {
+        if (measure && residualsReached(result.residuals.back(), settings.tolerance)) {
             result.converged = true;
             break;
         }
