@@ -11,6 +11,9 @@
 // chunkParticles of them and re-emits the rest; with 0xFFFFFFFF it loops over the whole cell.
 // pbvr_flat: a package is a range of the repetition's particles numbered across all cells in
 // cell order; the exclusive prefix sum of the per-cell counts maps each back to (cell, index).
+// pbvr_span: a package is such a range too, but long (a "span" of spanParticles); one work-group
+// cuts it into pbvr_flat packages of chunkParticles and emits them, so the host uploads a few
+// spans per frame instead of one record per chunk (25 million records at 4e9 particles).
 // Either way a particle is named by (cell, index within the cell), so the modes agree.
 
 #ifndef TF_PBVR_PASS
@@ -44,9 +47,13 @@ typedef struct {
     uint startLo, startHi, count, repetition;
 } PbvrFlatPackage;
 
-// A graph holding only pbvr_flat still compiles pbvr_particles, which emits to itself.
+// Every kernel of this file is compiled for each procedure, also in graphs without the targets
+// they emit to (pbvr_particles emits to itself, pbvr_span to pbvr_flat); those are never launched.
 #ifndef TF_PROC_pbvr_particles
 #define TF_PROC_pbvr_particles 0
+#endif
+#ifndef TF_PROC_pbvr_flat
+#define TF_PROC_pbvr_flat 0
 #endif
 
 // Philox-4x32-10, as host/pbvr_rng.h.
@@ -237,6 +244,36 @@ __kernel void pbvr_flat(TF_PROCEDURE_PARAMS, TF_PBVR_SCENE_PARAMS, __global cons
                 c = tf_pbvr_load_cell(points, cells, scalars, table, tableEntries, tableLo, tableScale, cellTerms, cell);
             }
             tf_pbvr_particle(&c, cell, package.repetition, (uint)(index - prefix[cell]), TF_PBVR_PARTICLE_ARGS);
+        }
+    }
+}
+
+/// One work-group per span: one reservation for all its pieces (the group form aggregates it),
+/// then the work-items write consecutive records, so the stores coalesce. A piece starts at a
+/// multiple of chunkParticles from the span's start, which the host puts at a multiple of
+/// chunkParticles of the repetition: the pieces are the host-built flat packages of before.
+__kernel void pbvr_span(TF_PROCEDURE_PARAMS, const uint chunkParticles) {
+    TF_CONTEXT(tf);
+    __local uint scratch[2];
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        const PbvrFlatPackage span = *(__global const PbvrFlatPackage *)tf_package(&tf, i);
+        // count >= 1; written so that a count near 2^32 does not overflow.
+        const uint pieces = (span.count - 1) / chunkParticles + 1;
+        uint base;
+        if (!tf_reserve_group(&tf, TF_PROC_pbvr_flat, pieces, &base, scratch)) {
+            tf_defer_group(&tf, i, scratch);
+            continue;
+        }
+        const ulong start = (ulong)span.startLo | ((ulong)span.startHi << 32);
+        for (uint k = get_local_id(0); k < pieces; k += get_local_size(0)) {
+            const uint offset = k * chunkParticles;  // < span.count, so no overflow
+            const ulong pieceStart = start + offset;
+            PbvrFlatPackage piece;
+            piece.startLo = (uint)pieceStart;
+            piece.startHi = (uint)(pieceStart >> 32);
+            piece.count = min(chunkParticles, span.count - offset);
+            piece.repetition = span.repetition;
+            *(__global PbvrFlatPackage *)tf_slot(&tf, TF_PROC_pbvr_flat, base + k) = piece;
         }
     }
 }

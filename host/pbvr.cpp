@@ -149,6 +149,7 @@ void validate(const PbvrSettings &settings) {
     if (!(settings.particleBudget >= 0.0) || !std::isfinite(settings.particleBudget))
         throw InputError("pbvr: particle budget p_max must be finite and not negative");
     if (settings.chunkParticles < 1) throw InputError("pbvr: chunk size K must be at least 1");
+    if (settings.spanParticles < 1) throw InputError("pbvr: span size must be at least 1 particle");
     if (settings.tableEntries < 2) throw InputError("pbvr: the transfer-function table needs at least 2 entries");
     if (!(settings.skipThreshold >= 0.0)) throw InputError("pbvr: skip threshold must not be negative");
     if (settings.density == PbvrDensity::Calibrated && settings.generation == PbvrGeneration::Transformed)
@@ -184,15 +185,24 @@ std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunct
     return visible;
 }
 
-std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<uint8_t> &visible,
-                                       const PbvrSettings &settings) {
+std::vector<double> pbvrCellVolumes(const TetraMesh &mesh) {
     std::vector<double> volume(mesh.cellCount(), 0.0);
     parallelFor(volume.size(), [&](size_t begin, size_t end) {
         for (size_t c = begin; c < end; ++c) volume[c] = mesh.cellVolume(c);
     });
+    return volume;
+}
+
+std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<uint8_t> &visible,
+                                       const PbvrSettings &settings) {
+    return pbvrExpectedCounts(pbvrCellVolumes(mesh), visible, settings);
+}
+
+std::vector<double> pbvrExpectedCounts(const std::vector<double> &volume, const std::vector<uint8_t> &visible,
+                                       const PbvrSettings &settings) {
     double total = 0.0;
     for (double v : volume) total += v;  // in order: the same sum whatever the thread count
-    std::vector<double> expected(mesh.cellCount(), 0.0);
+    std::vector<double> expected(volume.size(), 0.0);
     parallelFor(expected.size(), [&](size_t begin, size_t end) {
         for (size_t c = begin; c < end; ++c) {
             const double count = volume[c] / total * settings.particleBudget;  // equation 4.1
@@ -316,9 +326,25 @@ static_assert(sizeof(PbvrFlatPackage) == 16);
 
 using raycast_detail::float4Of;
 
+/// Adds the time since the previous lap to one phase of PbvrHostPhases.
+class PhaseClock {
+  public:
+    void lap(double &phase) {
+        const auto now = std::chrono::steady_clock::now();
+        phase += std::chrono::duration<double>(now - last_).count();
+        last_ = now;
+    }
+
+  private:
+    std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+};
+
+/// Per device: the uploaded mesh and the buffers of a frame. The versions name what a buffer
+/// holds, so that a frame re-uploads only what changed.
 struct DeviceResources {
     Buffer points, cells, scalars, table;
     Buffer depthColour, depthOnly, colourOnly, dummy, prefix, cellTerms;
+    uint64_t tableVersion = 0, prefixVersion = 0;
 };
 
 /// What one pass passes to the kernel besides the per-device buffers.
@@ -329,15 +355,42 @@ struct PassArguments {
     cl_uint subWidth = 0, subHeight = 0;
     float level = 1.0f;
     cl_uint2 seed{};
-    cl_uint chunkParticles = 0xFFFFFFFFu;
+    cl_uint chunkParticles = 0xFFFFFFFFu;  // pbvr_particles: off loops over the whole cell
+    cl_uint flatChunk = 0;                 // pbvr_span: particles per flat package
     bool flat = false;
-    std::vector<std::array<float, 2>> cellTerms;  // calibrated density, per cell
+    const std::vector<std::array<float, 2>> *cellTerms = nullptr;  // calibrated density, per cell
     // Two-pass test: where the first pass ran and its depth buffer, for a second pass that tier
     // one places on another device (placement is a hint, not a promise).
     DeviceContext *firstPassDevice = nullptr;
     std::vector<uint32_t> firstPassDepth;
-    std::vector<cl_ulong> prefix;  // flat: exclusive prefix sum of the counts, cells + 1 entries
+    // Flat: exclusive prefix sum of the counts (cells + 1 entries) and its version.
+    const std::vector<cl_ulong> *prefix = nullptr;
+    uint64_t prefixVersion = 0;
 };
+
+/// What the budget mode's counts depend on; with it unchanged, a frame reuses the last frame's
+/// expected counts, per-cell counts, packages and prefix sums (the camera does not enter them).
+struct CountKey {
+    double particleBudget = -1.0, skipThreshold = 0.0;
+    uint64_t seed = 0;
+    PbvrGeneration generation = PbvrGeneration::Rejection;
+    int tableEntries = 0;  // transformed counts use the table's vertex opacities
+    bool operator==(const CountKey &) const = default;
+};
+
+/// One repetition's counts and what the regrouping modes make of them; built on first use.
+struct RepetitionWork {
+    std::vector<uint32_t> counts;
+    uint64_t particles = 0;
+    bool havePackages = false, havePrefix = false;
+    std::vector<PbvrPackage> packages;  // off and chunks: one per cell with particles
+    std::vector<cl_ulong> prefix;       // flat
+    uint64_t prefixVersion = 0;
+};
+
+/// Repetitions whose work a renderer keeps between frames: up to 2^24 cell-repetitions (about
+/// 0.5 GB with packages and prefix sums); later ones are rebuilt per frame.
+size_t cachedRepetitions(size_t cells) { return std::max<size_t>(1, (size_t(1) << 24) / std::max<size_t>(cells, 1)); }
 
 }  // namespace
 
@@ -346,22 +399,85 @@ struct PbvrRenderer::Impl {
     TetraMesh mesh;
     TransferFunction transferFunction;
     std::vector<uint8_t> visible;
+    std::vector<double> volumes;  // per cell, |det| / 6
     std::vector<cl_float4> points;
     std::vector<cl_uint4> cells;
     PbvrTable table;
     int tableEntries = 0;
+    uint64_t tableVersion = 0, nextVersion = 1;
     std::mutex mutex;  // binders of several devices may run at once
     std::map<DeviceContext *, DeviceResources> resources;
     std::map<std::string, std::unique_ptr<Graph>> graphs;
     PassArguments frame;
     std::vector<uint64_t> lastDepth;
+    // Budget-mode counts of the last frame (CountKey) and the repetitions built from them.
+    CountKey countKey;
+    std::vector<double> expected;
+    uint64_t cellsSkipped = 0;
+    std::vector<RepetitionWork> repetitionWork;
+    RepetitionWork uncachedWork;  // a repetition past cachedRepetitions, rebuilt per frame
+    // Scratch of the readback, kept so that frames do not reallocate subpixel-sized buffers.
+    std::vector<uint64_t> part64;
+    std::vector<uint32_t> part32, depthOnly, colourOnly;
 
     Impl(Executor &executor, const TetraMesh &mesh, const TransferFunction &transferFunction)
         : executor(executor), mesh(mesh), transferFunction(transferFunction) {
         this->mesh.validate();
         visible = pbvrVisibleCells(this->mesh, transferFunction);
+        volumes = pbvrCellVolumes(this->mesh);
         for (const auto &p : this->mesh.points) points.push_back(float4Of(p, 1.0));
         for (const auto &c : this->mesh.cells) cells.push_back(cl_uint4{{c[0], c[1], c[2], c[3]}});
+    }
+
+    /// The expected counts of this frame: recomputed when the key changes, and always for the
+    /// calibrated density (it follows the camera); a change drops the repetitions built on them.
+    void updateExpected(const PbvrSettings &settings, PbvrCalibration &calibration) {
+        if (settings.density == PbvrDensity::Calibrated) {
+            calibration = pbvrCalibrate(mesh, transferFunction, visible, settings);
+            expected = std::move(calibration.expected);
+            countKey = CountKey{};  // never matches a budget-mode frame
+            repetitionWork.clear();
+        } else {
+            const CountKey key{settings.particleBudget, settings.skipThreshold, settings.seed, settings.generation,
+                               settings.generation == PbvrGeneration::Transformed ? settings.tableEntries : 0};
+            if (key == countKey && !expected.empty()) return;
+            expected = pbvrExpectedCounts(volumes, visible, settings);
+            countKey = key;
+            repetitionWork.clear();
+        }
+        cellsSkipped = uint64_t(std::count(expected.begin(), expected.end(), 0.0));
+    }
+
+    /// One repetition's counts and the records `regrouping` needs, from the cache where they are.
+    RepetitionWork &workFor(const PbvrSettings &settings, uint32_t repetition, bool cacheable) {
+        RepetitionWork *work = &uncachedWork;
+        if (cacheable && repetition < cachedRepetitions(expected.size())) {
+            if (repetitionWork.size() <= repetition) repetitionWork.resize(size_t(repetition) + 1);
+            work = &repetitionWork[repetition];
+        } else {
+            *work = RepetitionWork{};
+        }
+        if (work->counts.empty() && !expected.empty()) {
+            work->counts = settings.generation == PbvrGeneration::Transformed
+                               ? pbvrTransformedCounts(expected, pbvrMeanVertexOpacity(mesh, table), settings, repetition)
+                               : pbvrCellCounts(expected, settings, repetition);
+            work->particles = 0;
+            for (uint32_t c : work->counts) work->particles += c;
+        }
+        if (settings.regrouping == PbvrRegrouping::Flat) {
+            if (!work->havePrefix) {
+                work->prefix = pbvrCountPrefix(work->counts);
+                work->prefixVersion = nextVersion++;
+                work->havePrefix = true;
+            }
+        } else if (!work->havePackages) {
+            work->packages.clear();
+            work->packages.reserve(work->counts.size() - size_t(std::count(work->counts.begin(), work->counts.end(), 0u)));
+            for (size_t c = 0; c < work->counts.size(); ++c)
+                if (work->counts[c] > 0) work->packages.push_back({cl_uint(c), 0, work->counts[c], repetition});
+            work->havePackages = true;
+        }
+        return *work;
     }
 
     DeviceResources &resourcesFor(DeviceContext &device) {
@@ -375,9 +491,14 @@ struct PbvrRenderer::Impl {
             r.scalars = device.createBuffer("pbvr scalars", mesh.scalars.size() * sizeof(float), CL_MEM_READ_ONLY,
                                             mesh.scalars.data());
         const size_t tableBytes = table.entries.size() * sizeof(glm::vec4);
-        if (!r.table || r.table.bytes() != tableBytes)
+        if (!r.table || r.table.bytes() != tableBytes) {
             r.table = device.createBuffer("pbvr table", tableBytes, CL_MEM_READ_ONLY);
-        device.write(r.table, table.entries.data(), tableBytes);
+            r.tableVersion = 0;
+        }
+        if (r.tableVersion != tableVersion) {
+            device.write(r.table, table.entries.data(), tableBytes);
+            r.tableVersion = tableVersion;
+        }
         if (!r.dummy) r.dummy = device.createBuffer("pbvr unused", 16);
         const auto sized = [&](Buffer &buffer, size_t bytes, const char *name) {
             if (!buffer || buffer.bytes() != bytes) buffer = device.createBuffer(name, bytes);
@@ -414,38 +535,54 @@ struct PbvrRenderer::Impl {
         args.add(f.pass == 0 ? r.depthColour : r.dummy);
         args.add(f.pass == 0 ? r.dummy : r.depthOnly);
         args.add(f.pass == 0 ? r.dummy : r.colourOnly);
-        const size_t termBytes = std::max<size_t>(f.cellTerms.size(), 1) * sizeof(cl_float2);
+        const bool terms = f.cellTerms && !f.cellTerms->empty();
+        const size_t termBytes = (terms ? f.cellTerms->size() : 1) * sizeof(cl_float2);
         if (!r.cellTerms || r.cellTerms.bytes() != termBytes)
             r.cellTerms = device.createBuffer("pbvr cell density terms", termBytes, CL_MEM_READ_ONLY);
-        if (!f.cellTerms.empty()) device.write(r.cellTerms, f.cellTerms.data(), f.cellTerms.size() * sizeof(cl_float2));
+        if (terms) device.write(r.cellTerms, f.cellTerms->data(), termBytes);
         args.add(r.cellTerms);
         if (f.flat) {
-            const size_t prefixBytes = f.prefix.size() * sizeof(cl_ulong);
-            if (!r.prefix || r.prefix.bytes() != prefixBytes)
+            const size_t prefixBytes = f.prefix->size() * sizeof(cl_ulong);
+            if (!r.prefix || r.prefix.bytes() != prefixBytes) {
                 r.prefix = device.createBuffer("pbvr count prefix", prefixBytes, CL_MEM_READ_ONLY);
-            device.write(r.prefix, f.prefix.data(), prefixBytes);
-            args.add(r.prefix).add(cl_uint(f.prefix.size() - 1));
+                r.prefixVersion = 0;
+            }
+            if (r.prefixVersion != f.prefixVersion) {
+                device.write(r.prefix, f.prefix->data(), prefixBytes);
+                r.prefixVersion = f.prefixVersion;
+            }
+            args.add(r.prefix).add(cl_uint(f.prefix->size() - 1));
         }
     }
 
+    /// The graph of one variant and the task that takes its initial packages: pbvr_particles
+    /// (off, chunks) or pbvr_span, which emits into pbvr_flat (flat).
     Task taskFor(int pass, bool flat, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
         const char *name = flat ? "pbvr_flat" : "pbvr_particles";
         const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
                                 std::to_string(int(pre));
         auto &graph = graphs[key];
+        const std::string options = "-DTF_PBVR_PASS=" + std::to_string(pass) +
+                                    " -DTF_PBVR_TRANSFORMED=" + std::to_string(int(transformed)) +
+                                    " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)) +
+                                    " -DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre));
         if (!graph) {
             graph = std::make_unique<Graph>();
+            if (flat) {
+                // 64 work-items per span: two warps' worth of coalesced record stores, and a
+                // size every device takes (PoCL's CPU device included).
+                Procedure span("pbvr_span", std::string(cl_source::pbvr), "pbvr_span", sizeof(PbvrFlatPackage));
+                span.workGroupPerPackage(64).buildOptions(options).bind(
+                    [this](DeviceContext &, KernelArgs &args) { args.add(frame.flatChunk); });
+                graph->add(std::move(span));
+            }
             Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
-            procedure.workItemPerPackage()
-                .buildOptions("-DTF_PBVR_PASS=" + std::to_string(pass) + " -DTF_PBVR_TRANSFORMED=" + std::to_string(int(transformed)) +
-                              " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)) +
-                              " -DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre)))
-                .bind(
+            procedure.workItemPerPackage().buildOptions(options).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
         graphOut = graph.get();
-        return graph->task(name);
+        return graph->task(flat ? "pbvr_span" : name);
     }
 };
 
@@ -456,13 +593,33 @@ PbvrRenderer::~PbvrRenderer() = default;
 
 const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const { return impl_->lastDepth; }
 
+namespace {
+void addPass(RunReport &total, const RunReport &pass, bool first) {
+    if (first) {
+        total = pass;
+        return;
+    }
+    total.generations += pass.generations;
+    total.wallSeconds += pass.wallSeconds;
+    total.deviceSeconds += pass.deviceSeconds;
+    for (size_t p = 0; p < total.procedures.size() && p < pass.procedures.size(); ++p) {
+        total.procedures[p].packages += pass.procedures[p].packages;
+        total.procedures[p].launches += pass.procedures[p].launches;
+        total.procedures[p].deviceSeconds += pass.procedures[p].deviceSeconds;
+    }
+}
+}  // namespace
+
 RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, PbvrStatistics *statistics) {
     validate(settings);
     const auto started = std::chrono::steady_clock::now();
+    PbvrStatistics stats;
+    PhaseClock clock;
     Impl &impl = *impl_;
     if (impl.tableEntries != settings.tableEntries) {
         impl.table = makePbvrTable(impl.mesh, impl.transferFunction, settings.tableEntries);
         impl.tableEntries = settings.tableEntries;
+        impl.tableVersion = impl.nextVersion++;
     }
     bool atomic64 = true;
     for (size_t d = 0; d < impl.executor.deviceCount(); ++d)
@@ -484,51 +641,39 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     f.level = float(l);
     f.seed = cl_uint2{{uint32_t(settings.seed), uint32_t(settings.seed >> 32)}};
     f.chunkParticles = settings.regrouping == PbvrRegrouping::Chunks ? settings.chunkParticles : 0xFFFFFFFFu;
+    f.flatChunk = settings.chunkParticles;
     f.flat = settings.regrouping == PbvrRegrouping::Flat;
 
     const bool calibrated = settings.density == PbvrDensity::Calibrated;
     PbvrCalibration calibration;
-    if (calibrated) calibration = pbvrCalibrate(impl.mesh, impl.transferFunction, impl.visible, settings);
-    f.cellTerms = calibration.cellTerms;
-    const std::vector<double> expected =
-        calibrated ? calibration.expected : pbvrExpectedCounts(impl.mesh, impl.visible, settings);
+    impl.updateExpected(settings, calibration);
+    f.cellTerms = &calibration.cellTerms;
     const bool transformed = settings.generation == PbvrGeneration::Transformed;
-    const std::vector<double> meanOpacity = transformed ? pbvrMeanVertexOpacity(impl.mesh, impl.table) : std::vector<double>{};
-    PbvrStatistics stats;
     stats.atomic64 = atomic64;
-    stats.cellsSkipped = uint64_t(std::count(expected.begin(), expected.end(), 0.0));
+    stats.cellsSkipped = impl.cellsSkipped;
+    // Spans start at multiples of the chunk, so their pieces are the flat packages of old.
+    const uint64_t spanStep = uint64_t(std::max(1u, settings.spanParticles / settings.chunkParticles)) *
+                              settings.chunkParticles;
     std::vector<glm::vec4> sum;
     RunReport total;
     bool firstReport = true;
-    impl.lastDepth.assign(f.subpixels, UINT64_MAX);
+    std::vector<uint64_t> &depth = impl.lastDepth;
+    depth.resize(f.subpixels);  // every repetition overwrites all of it
     for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
-        const std::vector<uint32_t> counts =
-            transformed ? pbvrTransformedCounts(expected, meanOpacity, settings, uint32_t(repetition))
-                        : pbvrCellCounts(expected, settings, uint32_t(repetition));
-        std::vector<PbvrPackage> packages;
-        std::vector<PbvrFlatPackage> flatPackages;
-        uint64_t particles = 0;
+        const RepetitionWork &work = impl.workFor(settings, uint32_t(repetition), !calibrated);
+        const uint64_t particles = work.particles;
+        std::vector<PbvrFlatPackage> spans;
         if (f.flat) {
-            const std::vector<uint64_t> prefix = pbvrCountPrefix(counts);
-            f.prefix.assign(prefix.begin(), prefix.end());
-            particles = f.prefix.back();
-            for (uint64_t start = 0; start < particles; start += settings.chunkParticles)
-                flatPackages.push_back({cl_uint(start), cl_uint(start >> 32),
-                                        cl_uint(std::min<uint64_t>(settings.chunkParticles, particles - start)),
-                                        cl_uint(repetition)});
-        } else {
-            packages.reserve(counts.size() - size_t(std::count(counts.begin(), counts.end(), 0u)));
-            for (size_t c = 0; c < counts.size(); ++c)
-                if (counts[c] > 0) {
-                    packages.push_back({cl_uint(c), 0, counts[c], cl_uint(repetition)});
-                    particles += counts[c];
-                }
+            f.prefix = &work.prefix;
+            f.prefixVersion = work.prefixVersion;
+            for (uint64_t start = 0; start < particles; start += spanStep)
+                spans.push_back({cl_uint(start), cl_uint(start >> 32), cl_uint(std::min(spanStep, particles - start)),
+                                 cl_uint(repetition)});
         }
         stats.particles += particles;
-        std::vector<uint64_t> &depth = impl.lastDepth;
-        std::fill(depth.begin(), depth.end(), UINT64_MAX);
+        clock.lap(stats.phases.counts);
+        if (particles == 0) std::fill(depth.begin(), depth.end(), UINT64_MAX);
         if (particles > 0) {
-            std::vector<uint32_t> depthOnly, colourOnly;
             for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
                 f.pass = pass;
                 Graph *graph = nullptr;
@@ -541,11 +686,13 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                 const bool split = impl.executor.deviceCount() > 1;
                 Event event(*graph, "pbvr repetition " + std::to_string(repetition));
                 if (f.flat)
-                    event.add(task, flatPackages);
+                    event.add(task, spans);
                 else
-                    event.add(task, packages);
+                    event.add(task, work.packages);
                 event.cost(double(particles)).splittable(split);
+                clock.lap(stats.phases.counts);
                 RunReport passReport = impl.executor.run(event);
+                clock.lap(stats.phases.dispatch);
                 if (passReport.outcome != RunOutcome::Drained)
                     throw std::runtime_error("pbvr: the dispatcher stopped a pass early (" +
                                              to_string(passReport.outcome) + ")");
@@ -557,65 +704,64 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                     if (std::find(ran.begin(), ran.end(), device) == ran.end()) ran.push_back(device);
                 }
                 if (pass == 0) {
-                    std::vector<uint64_t> part(ran.size() > 1 ? f.subpixels : 0);
+                    // The first device's buffer lands in the result directly; others are merged.
+                    if (ran.size() > 1) impl.part64.resize(f.subpixels);
                     for (size_t d = 0; d < ran.size(); ++d) {
                         DeviceResources &r = impl.resources.at(ran[d]);
                         if (d == 0) {
                             ran[d]->read(r.depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
                             continue;
                         }
-                        ran[d]->read(r.depthColour, part.data(), f.subpixels * sizeof(uint64_t));
-                        for (size_t i = 0; i < f.subpixels; ++i) depth[i] = std::min(depth[i], part[i]);
+                        ran[d]->read(r.depthColour, impl.part64.data(), f.subpixels * sizeof(uint64_t));
+                        for (size_t i = 0; i < f.subpixels; ++i) depth[i] = std::min(depth[i], impl.part64[i]);
                     }
                 } else if (pass == 1) {
                     // The second pass needs the winning depth everywhere: on the one device that
                     // ran, or, merged, on every device the second pass may use.
                     f.firstPassDevice = ran.size() == 1 && !split ? ran.front() : nullptr;
-                    f.firstPassDepth.assign(f.subpixels, 0xFFFFFFFFu);
+                    f.firstPassDepth.assign(split ? f.subpixels : 0, 0xFFFFFFFFu);
                     if (split) {
-                        std::vector<uint32_t> part(f.subpixels);
+                        impl.part32.resize(f.subpixels);
                         for (DeviceContext *device : ran) {
-                            device->read(impl.resources.at(device).depthOnly, part.data(), f.subpixels * sizeof(uint32_t));
+                            device->read(impl.resources.at(device).depthOnly, impl.part32.data(),
+                                         f.subpixels * sizeof(uint32_t));
                             for (size_t i = 0; i < f.subpixels; ++i)
-                                f.firstPassDepth[i] = std::min(f.firstPassDepth[i], part[i]);
+                                f.firstPassDepth[i] = std::min(f.firstPassDepth[i], impl.part32[i]);
                         }
                     }
                 } else {
-                    depthOnly.resize(f.subpixels);
-                    colourOnly.assign(f.subpixels, 0xFFFFFFFFu);
-                    if (split)
+                    std::vector<uint32_t> &depthOnly = impl.depthOnly, &colourOnly = impl.colourOnly;
+                    if (split) {
                         depthOnly = f.firstPassDepth;
-                    else
+                    } else {
+                        depthOnly.resize(f.subpixels);
                         ran.front()->read(impl.resources.at(ran.front()).depthOnly, depthOnly.data(),
                                           f.subpixels * sizeof(uint32_t));
-                    std::vector<uint32_t> part(f.subpixels);
-                    for (DeviceContext *device : ran) {
-                        device->read(impl.resources.at(device).colourOnly, part.data(), f.subpixels * sizeof(uint32_t));
-                        for (size_t i = 0; i < f.subpixels; ++i) colourOnly[i] = std::min(colourOnly[i], part[i]);
+                    }
+                    colourOnly.resize(f.subpixels);
+                    impl.part32.resize(f.subpixels);
+                    for (size_t d = 0; d < ran.size(); ++d) {
+                        std::vector<uint32_t> &target = d == 0 ? colourOnly : impl.part32;
+                        ran[d]->read(impl.resources.at(ran[d]).colourOnly, target.data(), f.subpixels * sizeof(uint32_t));
+                        if (d > 0)
+                            for (size_t i = 0; i < f.subpixels; ++i) colourOnly[i] = std::min(colourOnly[i], target[i]);
                     }
                     for (size_t i = 0; i < f.subpixels; ++i)
-                        if (depthOnly[i] != 0xFFFFFFFFu) depth[i] = (uint64_t(depthOnly[i]) << 32) | colourOnly[i];
+                        depth[i] = depthOnly[i] != 0xFFFFFFFFu ? (uint64_t(depthOnly[i]) << 32) | colourOnly[i] : UINT64_MAX;
                 }
-                if (firstReport) {
-                    total = passReport;
-                    firstReport = false;
-                } else {
-                    total.generations += passReport.generations;
-                    total.wallSeconds += passReport.wallSeconds;
-                    total.deviceSeconds += passReport.deviceSeconds;
-                    for (size_t p = 0; p < total.procedures.size() && p < passReport.procedures.size(); ++p) {
-                        total.procedures[p].packages += passReport.procedures[p].packages;
-                        total.procedures[p].launches += passReport.procedures[p].launches;
-                        total.procedures[p].deviceSeconds += passReport.procedures[p].deviceSeconds;
-                    }
-                }
+                clock.lap(stats.phases.readback);
+                addPass(total, passReport, firstReport);
+                firstReport = false;
             }
         }
+        clock.lap(stats.phases.readback);
         pbvrSuperimpose(depth, impl.table, settings, sum);
+        clock.lap(stats.phases.superimpose);
     }
     RgbaImage image(settings.width, settings.height);
     const float inverse = 1.0f / float(settings.repetitions);
     for (size_t i = 0; i < sum.size(); ++i) image.pixels[i] = sum[i] * inverse;
+    clock.lap(stats.phases.superimpose);
     stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     if (report) *report = std::move(total);
     if (statistics) *statistics = stats;

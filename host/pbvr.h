@@ -17,8 +17,12 @@
 // Regrouping: `Off` is one work-item per cell looping over all its particles; `Chunks` lets a
 // package do at most `chunkParticles` particles and re-emit the rest of its cell, so each
 // generation runs short, even loops; `Flat` numbers the particles of all cells through a prefix
-// sum of the counts and gives each work-item `chunkParticles` consecutive ones. All three give
-// the same image for the same seed.
+// sum of the counts and gives each work-item `chunkParticles` consecutive ones. The host uploads
+// the prefix sum and a few spans of `spanParticles`; a first procedure (pbvr_span) cuts them on
+// the device into the flat packages. All three give the same image for the same seed.
+// Per frame the renderer reuses what the camera does not change: cell volumes (per mesh), the
+// budget mode's expected and per-cell counts, packages and prefix sums (while budget, skip
+// threshold, seed and generation stay), and on each device the table and prefix sum uploads.
 // Several devices: each repetition's packages are split over the executor's devices by tier one,
 // each device projecting into its own z-buffer; the host merges them subpixel by subpixel by the
 // same smaller-key rule (nearest, ties to the smaller colour key), so the image is the one-device
@@ -94,6 +98,9 @@ struct PbvrSettings {
     PbvrClassification classification = PbvrClassification::Post;
     PbvrRegrouping regrouping = PbvrRegrouping::Chunks;
     uint32_t chunkParticles = 256;    ///< K of Chunks; particles per work-item of Flat
+    /// Flat: particles per span, the package the host uploads; the device cuts each span into
+    /// flat packages of chunkParticles. Rounded down to a multiple of chunkParticles, at least one.
+    uint32_t spanParticles = 1u << 18;
     PbvrDepthTest depthTest = PbvrDepthTest::Auto;
     int tableEntries = 1024;          ///< transfer-function table over the mesh's scalar range
     /// Particle depth enhancement (equation 4.15): a hit subpixel of depth z gets the weight
@@ -103,8 +110,8 @@ struct PbvrSettings {
     bool depthWeighting = false;
 };
 
-/// Throws InputError for a non-positive size, level, repetitions, chunk or table size, or a
-/// negative or non-finite budget.
+/// Throws InputError for a non-positive size, level, repetitions, chunk, span or table size, or
+/// a negative or non-finite budget.
 void validate(const PbvrSettings &settings);
 
 /// The baked transfer function the kernel and the reference share: entry
@@ -118,8 +125,13 @@ PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferF
 /// Per cell: 1 if the transfer function has non-zero opacity somewhere in its scalar range.
 std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunction &transferFunction);
 
+/// V_cell of equation 4.1 per cell (|det| / 6).
+std::vector<double> pbvrCellVolumes(const TetraMesh &mesh);
 /// p_cell of equation 4.1 (0 for invisible or skipped cells).
 std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<uint8_t> &visible,
+                                       const PbvrSettings &settings);
+/// The same from the volumes of pbvrCellVolumes, which a renderer computes once per mesh.
+std::vector<double> pbvrExpectedCounts(const std::vector<double> &volumes, const std::vector<uint8_t> &visible,
                                        const PbvrSettings &settings);
 /// The integer counts of one repetition (random rounding of the expected counts). InputError if
 /// a cell would need 2^32 particles or more.
@@ -188,11 +200,20 @@ PbvrProjection makePbvrProjection(const PbvrSettings &settings);
 void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &table, const PbvrSettings &settings,
                      std::vector<glm::vec4> &sum);
 
+/// Where a frame's host time goes, in seconds (all repetitions and passes together).
+struct PbvrHostPhases {
+    double counts = 0.0;       ///< expected and per-cell counts, packages, prefix sums, spans
+    double dispatch = 0.0;     ///< Executor::run: uploads, launches and the kernels themselves
+    double readback = 0.0;     ///< z-buffer reads and the merges of several devices or passes
+    double superimpose = 0.0;  ///< subpixel averages into the image
+};
+
 struct PbvrStatistics {
     uint64_t particles = 0;        ///< generated (before rejection), all repetitions
     uint64_t cellsSkipped = 0;     ///< per repetition
     bool atomic64 = false;         ///< which depth test ran
     double seconds = 0.0;
+    PbvrHostPhases phases;
 };
 
 class PbvrRenderer {

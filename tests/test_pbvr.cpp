@@ -25,6 +25,10 @@
 //   budgets above 2^32                                  exact 64-bit prefix sums, |total - p_max|
 //                                                       below the cell count
 //   image border, camera inside the mesh's hull         kernel vs reference keys differ <= 1 %
+//   particles exactly on a subpixel corner              exact: the one subpixel right of and below
+//                                                       it (floor), in the kernel and the reference
+//   mesh past the right and bottom edges                kernel vs reference keys differ <= 1 %;
+//                                                       nothing wraps into column 0 or row 0
 //   two devices (POCL_DEVICES="pthread pthread")        identical z-buffers and images
 
 #include <doctest/doctest.h>
@@ -304,6 +308,24 @@ TEST_CASE("regrouping and depth-test variants give identical z-buffers" * doctes
     const RgbaImage flat = renderer.render(settings);
     CHECK(renderer.lastDepthBuffer() == offDepth);
     for (size_t i = 0; i < off.pixels.size(); ++i) CHECK(off.pixels[i] == flat.pixels[i]);
+    // Many spans, cut on the device: spans of 3 chunks (40 rounds down to 39 particles), of one
+    // chunk (a span below the chunk size is one chunk), and spans that leave a short last chunk.
+    for (uint32_t spanParticles : {40u, 1u, 100u}) {
+        CAPTURE(spanParticles);
+        settings.spanParticles = spanParticles;
+        RunReport flatReport;
+        PbvrStatistics stats;
+        const RgbaImage spanned = renderer.render(settings, &flatReport, &stats);
+        CHECK(renderer.lastDepthBuffer() == offDepth);
+        CHECK(spanned.pixels == off.pixels);
+        const uint64_t spanStep = std::max<uint64_t>(1, spanParticles / 13) * 13;
+        REQUIRE(flatReport.procedures.size() == 2);
+        CHECK(flatReport.procedures[0].name == "pbvr_span");
+        CHECK(flatReport.procedures[0].packages == (stats.particles + spanStep - 1) / spanStep);
+        CHECK(flatReport.procedures[1].packages == (stats.particles + 12) / 13);
+        CHECK(flatReport.procedures[0].packages > 100);
+    }
+    settings.spanParticles = PbvrSettings{}.spanParticles;
     settings.regrouping = PbvrRegrouping::Chunks;
     settings.generation = PbvrGeneration::Transformed;
     settings.regrouping = PbvrRegrouping::Off;
@@ -709,6 +731,106 @@ TEST_CASE("particles on and beyond the image border" * doctest::timeout(60)) {
     CHECK(double(differing) <= 0.01 * double(depth.size()));
 }
 
+TEST_CASE("particles exactly on a subpixel border go to the subpixel right of and below it" * doctest::timeout(30)) {
+    // Four needles along the view axis, each spreading 1e-20 to one side of x = 0 and of y = 0:
+    // x / z and y / z are below 1e-19, so in float and in double alike every particle projects
+    // to exactly (subWidth / 2, subHeight / 2), the corner of four subpixels, whichever side of
+    // the axis it lies on. The floor convention puts all of them in the subpixel to the right and
+    // below. That needs the projection's offsets to be exactly -width / 2 and -height / 2, which
+    // depends on how tan rounds the field of view: the test takes the first angle that gives it.
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 1.0};
+    settings.camera.target = {0.0, 0.0, 0.0};
+    settings.camera.up = {0.0, 1.0, 0.0};
+    bool exact = false;
+    for (double fov : {40.0, 50.0, 70.0, 20.0, 36.0, 90.0}) {
+        settings.camera.fovYDegrees = fov;
+        const PbvrProjection projection = makePbvrProjection(settings);
+        exact = projection.offsetX == -0.5 * settings.width && projection.offsetY == -0.5 * settings.height &&
+                projection.rightScaled.y == 0.0 && projection.rightScaled.z == 0.0 &&
+                projection.downScaled.x == 0.0 && projection.downScaled.z == 0.0;
+        if (exact) break;
+    }
+    REQUIRE_MESSAGE(exact, "no field of view gave exact projection offsets");
+    TetraMesh mesh;
+    const double spread = 1e-20;
+    for (double sx : {-1.0, 1.0})
+        for (double sy : {-1.0, 1.0}) {
+            const auto first = uint32_t(mesh.points.size());
+            mesh.points.insert(mesh.points.end(), {{0.0, 0.0, 0.0}, {sx * spread, 0.0, 0.0}, {0.0, sy * spread, 0.0},
+                                                   {0.0, 0.0, -0.5}});
+            mesh.scalars.insert(mesh.scalars.end(), {0.2f, 0.4f, 0.6f, 0.8f});
+            mesh.cells.push_back({first, first + 1, first + 2, first + 3});
+        }
+    const TransferFunction tf = rampTransferFunction(1.0, 1.0);
+    settings.particleBudget = 400;
+    const int l = settings.subpixelLevel;
+    const size_t subWidth = size_t(settings.width * l), corner = size_t(settings.height * l / 2) * subWidth + subWidth / 2;
+    std::vector<uint64_t> referenceDepth;
+    renderPbvrReference(mesh, tf, settings, &referenceDepth);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Flat})
+        for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            CAPTURE(to_string(regrouping));
+            CAPTURE(int(depthTest));
+            settings.regrouping = regrouping;
+            settings.depthTest = depthTest;
+            PbvrStatistics stats;
+            renderer.render(settings, nullptr, &stats);
+            REQUIRE(stats.particles > 300);
+            const std::vector<uint64_t> &depth = renderer.lastDepthBuffer();
+            REQUIRE(depth.size() == referenceDepth.size());
+            for (size_t i = 0; i < depth.size(); ++i) {
+                CAPTURE(i);
+                CHECK((depth[i] != UINT64_MAX) == (i == corner));
+                CHECK((referenceDepth[i] != UINT64_MAX) == (i == corner));
+            }
+        }
+}
+
+TEST_CASE("particles past the last column and row are dropped, not wrapped" * doctest::timeout(30)) {
+    // A box straddling the right and bottom image edges, far from the left and top ones: a
+    // projected x of subWidth or more that were written would land in column 0 of the next row,
+    // a y of subHeight or more past the buffer's end.
+    const TetraMesh mesh = makeBoxMesh({4, 4, 4}, {0.55, -1.25, -0.3}, {1.25, -0.55, 0.3},
+                                       [](glm::dvec3 p) { return 0.5 + 0.3 * p.x + 0.2 * p.y; });
+    const TransferFunction tf = rampTransferFunction(0.6, 0.9);
+    PbvrSettings settings = smallSettings();
+    settings.camera.eye = {0.0, 0.0, 3.0};
+    settings.camera.target = {0.0, 0.0, 0.0};
+    settings.camera.up = {0.0, 1.0, 0.0};
+    settings.particleBudget = 20000;
+    std::vector<uint64_t> referenceDepth;
+    renderPbvrReference(mesh, tf, settings, &referenceDepth);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    const size_t subWidth = size_t(settings.width * settings.subpixelLevel);
+    const size_t subHeight = size_t(settings.height * settings.subpixelLevel);
+    for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat}) {
+        CAPTURE(to_string(regrouping));
+        settings.regrouping = regrouping;
+        renderer.render(settings);
+        const std::vector<uint64_t> &depth = renderer.lastDepthBuffer();
+        REQUIRE(depth.size() == subWidth * subHeight);
+        size_t differing = 0, lastColumnHits = 0, lastRowHits = 0, firstColumnHits = 0, firstRowHits = 0;
+        for (size_t i = 0; i < depth.size(); ++i) {
+            const bool same = (depth[i] == UINT64_MAX) == (referenceDepth[i] == UINT64_MAX) &&
+                              (depth[i] & 0xFFFFFFFFu) == (referenceDepth[i] & 0xFFFFFFFFu);
+            differing += same ? 0 : 1;
+            if (depth[i] == UINT64_MAX) continue;
+            lastColumnHits += i % subWidth == subWidth - 1 ? 1 : 0;
+            lastRowHits += i / subWidth == subHeight - 1 ? 1 : 0;
+            firstColumnHits += i % subWidth == 0 ? 1 : 0;
+            firstRowHits += i < subWidth ? 1 : 0;
+        }
+        MESSAGE("last column hits " << lastColumnHits << ", last row hits " << lastRowHits << ", differing " << differing);
+        CHECK(lastColumnHits > subHeight / 8);  // the box covers the lower part of the last column
+        CHECK(lastRowHits > subWidth / 8);
+        CHECK(firstColumnHits == 0);
+        CHECK(firstRowHits == 0);
+        CHECK(double(differing) <= 0.01 * double(depth.size()));
+    }
+}
+
 // The ctest entry test_pbvr.two_pocl_devices runs this case with POCL_DEVICES="pthread pthread"
 // (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
 TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit for bit" * doctest::timeout(120)) {
@@ -725,6 +847,7 @@ TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit f
     PbvrSettings settings = smallSettings();
     settings.particleBudget = 60000;
     settings.repetitions = 2;
+    settings.spanParticles = 2000;  // flat: about 30 spans, so that tier one can split them
     for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
         for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
             CAPTURE(to_string(regrouping));
