@@ -3,12 +3,17 @@
 // density against the tetrahedral ray caster.
 //
 //   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
-//                       [--mesh NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
+//                       [--mesh NAME | NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
 //                       [--repeats N] [--width W] [--subpixel-level L] [--thesis] [--csv FILE] [--json FILE]
 //
-// regrouping  per grid and budget p_max: median host time and device time (profiling events) of
-//             a frame over N repeats after one warm-up, for off, chunks (K) and flat (K), their
-//             generations, and the speed-up over off; every mode must give the image of off.
+// regrouping  per grid and budget p_max, for off, chunks (K) and flat (K): the median frame time
+//             and kernel time (profiling events) over N repeats after one warm-up; the mean host
+//             time outside Executor::run (counts, packages, z-buffer readback, superimposition)
+//             and the time inside it (uploads, launches, kernels); generations and packages; the
+//             particles per work-item of the first generation (max, mean) and the warp
+//             divergence (mean over 32 consecutive packages of max / mean particles), which is
+//             what off pays on a 32-wide GPU for a graded grid; the speed-ups over off in frame
+//             and kernel time. Every mode must give the image of off.
 // chunk-size  the graded grid (the last --mesh) at the largest budget, chunks and flat over K.
 // accuracy    calibrated density on a small box mesh against renderTetraRaycastReference (rays at
 //             8 x 8 positions per pixel): time, RMSE and PSNR over subpixel level l and
@@ -32,7 +37,6 @@
 #include <filesystem>
 #include <sstream>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -89,12 +93,32 @@ TransferFunction heatTransferFunction() {
     return tf;
 }
 
+/// The grids of data/make-pbvr-meshes.sh, by name: the two head meshes (MRI transfer function)
+/// and the graded gmsh grid "ablation" (1,214,150 cells, volumes 4.3e6:1, heat transfer function).
+std::vector<GridSpec> generatedGrids() {
+    const fs::path data = dataFolder(), generated = data / "generated-meshes";
+    const fs::path head = data / "transfer-functions" / "mri-head.json";
+    return {{"head-300k", generated / "head-300k.vtu", head},
+            {"head-1250k", generated / "head-1250k.vtu", head},
+            {"ablation", generated / "ablation.vtk", fs::path()}};
+}
+
 std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
     std::vector<GridSpec> grids;
     for (const std::string &spec : options.meshes) {
         const size_t equals = spec.find('=');
-        if (equals == std::string::npos || equals == 0)
-            throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
+        if (equals == std::string::npos) {  // a generated grid by name
+            const std::vector<GridSpec> known = generatedGrids();
+            const auto found = std::find_if(known.begin(), known.end(), [&](const GridSpec &g) { return g.name == spec; });
+            if (found == known.end())
+                throw InputError("--mesh: '" + spec + "' is no generated grid (head-300k, head-1250k, ablation); "
+                                 "use NAME=FILE.vtu[@TF.json] or NAME=graded[:N]");
+            if (!fs::exists(found->file))
+                throw InputError("--mesh: " + found->file.string() + " is missing; run data/make-pbvr-meshes.sh");
+            grids.push_back(*found);
+            continue;
+        }
+        if (equals == 0) throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
         GridSpec grid{spec.substr(0, equals), spec.substr(equals + 1), {}};
         if (grid.file == "graded") grid.file.clear();  // the procedural graded grid
         if (grid.file.string().rfind("graded:", 0) == 0) {  // graded:N, N^3 cubes of 6 cells
@@ -114,12 +138,8 @@ std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
     if (!grids.empty()) return grids;
     // CI-sized: the procedural grid alone, even where the generated grids exist.
     if (options.quick) return {{"graded-25k", {}, {}}};
-    const fs::path data = dataFolder(), generated = data / "generated-meshes";
-    const fs::path head = data / "transfer-functions" / "mri-head.json";
-    for (auto [name, file, tf] : {std::tuple{"head-300k", generated / "head-300k.vtu", head},
-                                  std::tuple{"head-1250k", generated / "head-1250k.vtu", head},
-                                  std::tuple{"ablation", generated / "ablation.vtk", fs::path()}})
-        if (fs::exists(file)) grids.push_back({name, file, tf});
+    for (const GridSpec &grid : generatedGrids())
+        if (fs::exists(grid.file)) grids.push_back(grid);
     if (grids.empty()) grids.push_back({"graded-83k", {}, {}});  // 24^3 cubes
     return grids;
 }
@@ -152,11 +172,13 @@ struct FrameResult {
     RepeatedTiming timing;
     size_t generations = 0, packages = 0;
     uint64_t particles = 0;
+    PbvrHostPhases phases;  // mean over the timed runs
     RgbaImage image;
 };
 
 FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsigned repeats) {
     FrameResult result;
+    unsigned calls = 0;
     result.timing = timeRepeated(repeats, [&] {
         RunReport report;
         PbvrStatistics stats;
@@ -164,9 +186,59 @@ FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsi
         result.generations = report.generations;
         result.packages = report.packagesRun();
         result.particles = stats.particles;
+        if (calls++ > 0) {  // the first call is the warm-up
+            result.phases.counts += stats.phases.counts;
+            result.phases.dispatch += stats.phases.dispatch;
+            result.phases.readback += stats.phases.readback;
+            result.phases.superimpose += stats.phases.superimpose;
+        }
         return report;
     });
+    const double timed = double(std::max(calls, 2u) - 1);
+    result.phases = {result.phases.counts / timed, result.phases.dispatch / timed, result.phases.readback / timed,
+                     result.phases.superimpose / timed};
     return result;
+}
+
+/// The particles per work-item of the first generation as the dispatcher hands them out:
+/// work-item i takes package i, so 32 consecutive packages share a warp. `divergence` is the
+/// mean over warps of max / mean particles, the factor by which the warp's slowest item
+/// stretches its time over a balanced one (1 for equal loops).
+struct PackageBalance {
+    uint32_t maxParticles = 0;
+    double meanParticles = 0.0, divergence = 1.0;
+};
+
+PackageBalance packageBalance(const std::vector<uint32_t> &counts, PbvrRegrouping mode, uint32_t chunk) {
+    std::vector<uint32_t> work;
+    if (mode == PbvrRegrouping::Flat) {
+        uint64_t total = 0;
+        for (uint32_t c : counts) total += c;
+        for (uint64_t start = 0; start < total; start += chunk) work.push_back(uint32_t(std::min<uint64_t>(chunk, total - start)));
+    } else {
+        for (uint32_t c : counts)
+            if (c > 0) work.push_back(mode == PbvrRegrouping::Chunks ? std::min(c, chunk) : c);
+    }
+    PackageBalance balance;
+    if (work.empty()) return balance;
+    double sum = 0.0, divergenceSum = 0.0;
+    size_t warps = 0;
+    for (size_t begin = 0; begin < work.size(); begin += 32) {
+        const size_t end = std::min(work.size(), begin + 32);
+        uint32_t warpMax = 0;
+        double warpSum = 0.0;
+        for (size_t i = begin; i < end; ++i) {
+            warpMax = std::max(warpMax, work[i]);
+            warpSum += work[i];
+        }
+        sum += warpSum;
+        balance.maxParticles = std::max(balance.maxParticles, warpMax);
+        divergenceSum += double(warpMax) / (warpSum / double(end - begin));
+        ++warps;
+    }
+    balance.meanParticles = sum / double(work.size());
+    balance.divergence = divergenceSum / double(warps);
+    return balance;
 }
 
 double imageRmse(const RgbaImage &a, const RgbaImage &b) {
@@ -200,13 +272,30 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
         table.id = "regrouping_" + grid.name;
         table.title = "PBVR time per frame, " + grid.name + " (" + std::to_string(mesh.cellCount()) +
                       " cells), regrouping off vs chunks vs flat (thesis tables 6.3 to 6.5)";
-        table.columns = {"p_max", "mode", "host_ms", "device_ms", "generations", "packages", "particles", "speedup_vs_off",
-                         "same_image"};
+        table.columns = {"p_max",         "mode",         "frame_ms",     "kernel_ms",     "host_ms",
+                         "dispatch_ms",   "generations",  "packages",     "particles",     "item_max",
+                         "item_mean",     "warp_divergence", "speedup_vs_off", "kernel_speedup_vs_off", "same_image"};
         const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
+        const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, tf);
         for (double budget : options.particles) {
             settings.particleBudget = budget;
+            // The counts of repetition 0, as the renderer draws them, for the balance columns.
+            const std::vector<uint32_t> counts =
+                pbvrCellCounts(pbvrExpectedCounts(mesh, visible, settings), settings, 0);
+            uint32_t cellMax = 0;
+            uint64_t cellSum = 0, cellsWithParticles = 0;
+            for (uint32_t c : counts) {
+                cellMax = std::max(cellMax, c);
+                cellSum += c;
+                cellsWithParticles += c > 0 ? 1 : 0;
+            }
+            std::ostringstream cellNote;
+            cellNote << "p_max " << budget << ": particles per cell max " << cellMax << ", mean "
+                     << double(cellSum) / double(std::max<uint64_t>(cellsWithParticles, 1)) << " over the "
+                     << cellsWithParticles << " cells with particles";
+            table.notes.push_back(cellNote.str());
             RgbaImage offImage;
-            double offSeconds = 0.0;
+            double offSeconds = 0.0, offKernelSeconds = 0.0;
             for (PbvrRegrouping mode : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat}) {
                 settings.regrouping = mode;
                 settings.chunkParticles = k;
@@ -214,13 +303,23 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
                 if (mode == PbvrRegrouping::Off) {
                     offImage = frame.image;
                     offSeconds = frame.timing.wallSeconds;
+                    offKernelSeconds = frame.timing.deviceSeconds;
                 }
+                const PbvrHostPhases &phases = frame.phases;
+                const PackageBalance balance = packageBalance(counts, mode, k);
                 table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
+                           (phases.counts + phases.readback + phases.superimpose) * 1e3, phases.dispatch * 1e3,
                            int64_t(frame.generations), int64_t(frame.packages), int64_t(frame.particles),
+                           int64_t(balance.maxParticles), balance.meanParticles, balance.divergence,
                            offSeconds / frame.timing.wallSeconds,
+                           frame.timing.deviceSeconds > 0.0 ? offKernelSeconds / frame.timing.deviceSeconds : 0.0,
                            std::string(frame.image.pixels == offImage.pixels ? "yes" : "NO")});
-                std::fprintf(stderr, "  %s p_max %.3g %s: %.1f ms\n", grid.name.c_str(), budget, modeName(mode, k).c_str(),
-                             frame.timing.wallSeconds * 1e3);
+                std::fprintf(stderr,
+                             "  %s p_max %.3g %s: frame %.1f ms, kernels %.2f ms; host phases: counts %.2f, "
+                             "dispatch %.2f, readback %.2f, superimpose %.2f ms\n",
+                             grid.name.c_str(), budget, modeName(mode, k).c_str(), frame.timing.wallSeconds * 1e3,
+                             frame.timing.deviceSeconds * 1e3, phases.counts * 1e3, phases.dispatch * 1e3,
+                             phases.readback * 1e3, phases.superimpose * 1e3);
             }
         }
         std::ostringstream note;
@@ -345,8 +444,9 @@ int runPbvrBenchmark(int argc, char **argv) {
                  "the GPU-sized form of tables 6.3 to 6.5: p_max 5e7 to 4e9, 512 x 512, l = 3, 5 repeats "
                  "(explicit options still win)");
     app.add_option("--mesh", options.meshes,
-                   "NAME=FILE.vtu[@TF.json] or NAME=graded (procedural, 24^3 cubes, 1000:1), repeatable "
-                   "(default: data/generated-meshes)");
+                   "a generated grid by name (head-300k, head-1250k, ablation: the graded gmsh grid), "
+                   "NAME=FILE.vtu[@TF.json] or NAME=graded[:N] (procedural, N^3 cubes, 1000:1), repeatable "
+                   "(default: the generated grids that exist)");
     app.add_option("--particles", options.particles, "p_max values, comma-separated")->delimiter(',');
     app.add_option("--chunk-sizes", options.chunkSizes, "K values, comma-separated; the first is the regrouping table's")
         ->delimiter(',');
