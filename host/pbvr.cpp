@@ -572,12 +572,17 @@ struct PbvrRenderer::Impl {
                 // 64 work-items per span: two warps' worth of coalesced record stores, and a
                 // size every device takes (PoCL's CPU device included).
                 Procedure span("pbvr_span", std::string(cl_source::pbvr), "pbvr_span", sizeof(PbvrFlatPackage));
-                span.workGroupPerPackage(64).buildOptions(options).bind(
+                span.workGroupPerPackage(64).buildOptions(options).priority(0).bind(
                     [this](DeviceContext &, KernelArgs &args) { args.add(frame.flatChunk); });
                 graph->add(std::move(span));
             }
             Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
-            procedure.workItemPerPackage().buildOptions(options).bind(
+            // Flat: a higher priority than pbvr_span makes the graph ordered (tier two), which
+            // launches every generation for the count it has read back. The pipelined path
+            // launches ahead of its counts and would size the first pbvr_flat launch for a queue
+            // it saw empty (a few work-items striding over millions of packages); ordered, the
+            // frame is two generations: spans, then all flat packages in one full-size launch.
+            procedure.workItemPerPackage().buildOptions(options).priority(flat ? 1 : 0).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }

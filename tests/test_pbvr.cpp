@@ -324,6 +324,10 @@ TEST_CASE("regrouping and depth-test variants give identical z-buffers" * doctes
         CHECK(flatReport.procedures[0].packages == (stats.particles + spanStep - 1) / spanStep);
         CHECK(flatReport.procedures[1].packages == (stats.particles + 12) / 13);
         CHECK(flatReport.procedures[0].packages > 100);
+        // Spans in one generation, all their flat packages in the next, in one launch (the
+        // queues grew in the first flat frame above).
+        CHECK(flatReport.generations == 2);
+        CHECK(flatReport.procedures[1].launches == 1);
     }
     settings.spanParticles = PbvrSettings{}.spanParticles;
     settings.regrouping = PbvrRegrouping::Chunks;
