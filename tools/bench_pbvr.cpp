@@ -4,7 +4,8 @@
 //
 //   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
 //                       [--mesh NAME | NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
-//                       [--repeats N] [--width W] [--subpixel-level L] [--thesis] [--csv FILE] [--json FILE]
+//                       [--span-particles N] [--repeats N] [--width W] [--subpixel-level L] [--thesis]
+//                       [--csv FILE] [--json FILE]
 //
 // regrouping  per grid and budget p_max, for off, chunks (K) and flat (K): the median frame time
 //             and kernel time (profiling events) over N repeats after one warm-up; the mean host
@@ -73,6 +74,7 @@ struct PbvrBenchOptions {
     std::vector<double> particles;
     std::vector<unsigned> chunkSizes;
     unsigned repeats = 3;
+    uint32_t spanParticles = PbvrSettings{}.spanParticles;
     int width = 256;
     int subpixelLevel = 2;
     fs::path csv, json;
@@ -268,13 +270,19 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
         settings.width = settings.height = options.width;
         settings.subpixelLevel = options.subpixelLevel;
         settings.background = {0.0, 0.0, 0.0, 1.0};
+        settings.spanParticles = options.spanParticles;
         Table table;
         table.id = "regrouping_" + grid.name;
         table.title = "PBVR time per frame, " + grid.name + " (" + std::to_string(mesh.cellCount()) +
                       " cells), regrouping off vs chunks vs flat (thesis tables 6.3 to 6.5)";
-        table.columns = {"p_max",         "mode",         "frame_ms",     "kernel_ms",     "host_ms",
+        table.columns = {"p_max",         "mode",         "ms_per_frame", "kernel_ms",     "host_ms",
                          "dispatch_ms",   "generations",  "packages",     "particles",     "item_max",
                          "item_mean",     "warp_divergence", "speedup_vs_off", "kernel_speedup_vs_off", "same_image"};
+        table.notes.push_back("ms_per_frame: median wall time of a frame; kernel_ms: median kernel time (profiling "
+                              "events); host_ms: mean host time outside Executor::run (counts, packages, z-buffer "
+                              "readback, superimposition); dispatch_ms: mean time inside Executor::run (uploads, "
+                              "launches, kernels); item_max, item_mean: particles per work-item of the first "
+                              "generation; warp_divergence: their max / mean over 32 consecutive packages, averaged");
         const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
         const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, tf);
         for (double budget : options.particles) {
@@ -342,21 +350,26 @@ void chunkSizeSuite(Executor &executor, const PbvrBenchOptions &options, std::ve
     settings.width = settings.height = options.width;
     settings.subpixelLevel = options.subpixelLevel;
     settings.particleBudget = *std::max_element(options.particles.begin(), options.particles.end());
+    settings.spanParticles = options.spanParticles;
     Table table;
     table.id = "chunk_size_" + grid.name;
     table.title = "PBVR chunk size K, " + grid.name + ", p_max " + std::to_string(int64_t(settings.particleBudget));
-    table.columns = {"mode", "K", "host_ms", "device_ms", "generations", "packages"};
+    table.columns = {"mode", "K", "ms_per_frame", "kernel_ms", "host_ms", "generations", "packages"};
+    const auto hostSeconds = [](const FrameResult &frame) {
+        return frame.phases.counts + frame.phases.readback + frame.phases.superimpose;
+    };
     settings.regrouping = PbvrRegrouping::Off;
     const FrameResult off = timeFrame(renderer, settings, options.repeats);
     table.row({std::string("off"), int64_t(0), off.timing.wallSeconds * 1e3, off.timing.deviceSeconds * 1e3,
-               int64_t(off.generations), int64_t(off.packages)});
+               hostSeconds(off) * 1e3, int64_t(off.generations), int64_t(off.packages)});
     for (PbvrRegrouping mode : {PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
         for (unsigned k : options.chunkSizes) {
             settings.regrouping = mode;
             settings.chunkParticles = k;
             const FrameResult frame = timeFrame(renderer, settings, options.repeats);
             table.row({std::string(to_string(mode)), int64_t(k), frame.timing.wallSeconds * 1e3,
-                       frame.timing.deviceSeconds * 1e3, int64_t(frame.generations), int64_t(frame.packages)});
+                       frame.timing.deviceSeconds * 1e3, hostSeconds(frame) * 1e3, int64_t(frame.generations),
+                       int64_t(frame.packages)});
             std::fprintf(stderr, "  %s K=%u: %.1f ms\n", std::string(to_string(mode)).c_str(), k,
                          frame.timing.wallSeconds * 1e3);
         }
@@ -450,6 +463,8 @@ int runPbvrBenchmark(int argc, char **argv) {
     app.add_option("--particles", options.particles, "p_max values, comma-separated")->delimiter(',');
     app.add_option("--chunk-sizes", options.chunkSizes, "K values, comma-separated; the first is the regrouping table's")
         ->delimiter(',');
+    app.add_option("--span-particles", options.spanParticles,
+                   "flat: particles per span the host uploads (default 2^18; the device cuts spans into K-particle packages)");
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--width", options.width, "image width and height (default 256)");
     app.add_option("--subpixel-level", options.subpixelLevel, "l (default 2)");
@@ -476,6 +491,7 @@ int runPbvrBenchmark(int argc, char **argv) {
             if (!(p >= 0.0) || !std::isfinite(p)) throw InputError("--particles: budgets must be finite and >= 0");
         for (unsigned k : options.chunkSizes)
             if (k < 1) throw InputError("--chunk-sizes: K must be at least 1");
+        if (options.spanParticles < 1) throw InputError("--span-particles: must be at least 1");
         if (options.width < 1 || options.width > 16384) throw InputError("--width: must be in [1, 16384]");
         Executor executor(selectDevices(options.device));
         const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
