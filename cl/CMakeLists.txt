@@ -10,4 +10,5 @@ tierflow_embed_kernels(tierflow_host_kernels
   illumination.cl
   dykstra_project.cl
   mumford_shah.cl
-  pbvr.cl)
+  pbvr.cl
+  pbvr_superimpose.cl)

@@ -19,6 +19,7 @@
 #include "host/pbvr_rng.h"
 #include "host/scene_arguments.h"
 #include "tierflow/cl/pbvr.cl.h"
+#include "tierflow/cl/pbvr_superimpose.cl.h"
 
 namespace tierflow {
 
@@ -345,6 +346,8 @@ struct DeviceResources {
     Buffer points, cells, scalars, table;
     Buffer depthColour, depthOnly, colourOnly, dummy, prefix, cellTerms;
     uint64_t tableVersion = 0, prefixVersion = 0;
+    Buffer imageSum;                 // device superimposition: the repetitions' sum per pixel
+    Kernel superimpose[2];           // by TF_PBVR_PRE_CLASSIFICATION
 };
 
 /// What one pass passes to the kernel besides the per-device buffers.
@@ -416,6 +419,8 @@ struct PbvrRenderer::Impl {
     uint64_t cellsSkipped = 0;
     std::vector<RepetitionWork> repetitionWork;
     RepetitionWork uncachedWork;  // a repetition past cachedRepetitions, rebuilt per frame
+    // Device superimposition: the device whose z-buffer lastDepth has not been read from yet.
+    DeviceContext *depthPending = nullptr;
     // Scratch of the readback, kept so that frames do not reallocate subpixel-sized buffers.
     std::vector<uint64_t> part64;
     std::vector<uint32_t> part32, depthOnly, colourOnly;
@@ -555,6 +560,30 @@ struct PbvrRenderer::Impl {
         }
     }
 
+    /// Adds the superimposed z-buffer of `device` to its image sum (cl/pbvr_superimpose.cl).
+    void superimposeOnDevice(DeviceContext &device, const PbvrSettings &settings) {
+        DeviceResources &r = resources.at(&device);
+        const bool pre = settings.classification == PbvrClassification::Pre;
+        Kernel &kernel = r.superimpose[pre ? 1 : 0];
+        if (!kernel)
+            kernel = device.programs().createKernel(cl_source::pbvr_superimpose,
+                                                    "-DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre)),
+                                                    "pbvr_superimpose");
+        const int l = settings.subpixelLevel;
+        const cl_float4 background{{float(settings.background.r) * float(settings.background.a),
+                                    float(settings.background.g) * float(settings.background.a),
+                                    float(settings.background.b) * float(settings.background.a),
+                                    float(settings.background.a)}};
+        KernelArgs(kernel.get())
+            .add(r.depthColour).add(r.table).add(cl_uint(settings.width)).add(cl_uint(settings.height))
+            .add(cl_uint(l)).add(background).add(1.0f / float(l * l)).add(1.0f / 1023.0f).add(r.imageSum);
+        const size_t local[2] = {8, 8};
+        const size_t global[2] = {(size_t(settings.width) + 7) / 8 * 8, (size_t(settings.height) + 7) / 8 * 8};
+        const bool fits = device.caps().maxWorkGroupSize >= 64;
+        TF_CHECK_CL(clEnqueueNDRangeKernel(device.queue(), kernel.get(), 2, nullptr, global, fits ? local : nullptr, 0,
+                                           nullptr, nullptr));
+    }
+
     /// The graph of one variant and the task that takes its initial packages: pbvr_particles
     /// (off, chunks) or pbvr_span, which emits into pbvr_flat (flat).
     Task taskFor(int pass, bool flat, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
@@ -596,7 +625,15 @@ PbvrRenderer::PbvrRenderer(Executor &executor, const TetraMesh &mesh, const Tran
 
 PbvrRenderer::~PbvrRenderer() = default;
 
-const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const { return impl_->lastDepth; }
+const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const {
+    Impl &impl = *impl_;
+    if (DeviceContext *device = impl.depthPending) {
+        device->read(impl.resources.at(device).depthColour, impl.lastDepth.data(),
+                     impl.lastDepth.size() * sizeof(uint64_t));
+        impl.depthPending = nullptr;
+    }
+    return impl.lastDepth;
+}
 
 namespace {
 void addPass(RunReport &total, const RunReport &pass, bool first) {
@@ -664,6 +701,23 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     bool firstReport = true;
     std::vector<uint64_t> &depth = impl.lastDepth;
     depth.resize(f.subpixels);  // every repetition overwrites all of it
+    // One device and one pass: the z-buffer stays on the device, which superimposes it; only
+    // the image sum is read, and lastDepthBuffer() reads the z-buffer when asked. Depth
+    // weighting and late classification (per-pixel depth ranges, double sums) stay on the host,
+    // as does the merge of several devices or passes.
+    const bool superimposeOnDevice = impl.executor.deviceCount() == 1 && atomic64 && !settings.depthWeighting &&
+                                     settings.classification != PbvrClassification::Late;
+    impl.depthPending = nullptr;
+    DeviceContext *sumDevice = nullptr;
+    if (superimposeOnDevice) {
+        sumDevice = &impl.executor.device(0);
+        f.pass = 0;
+        DeviceResources &r = impl.resourcesFor(*sumDevice);
+        const size_t sumBytes = size_t(settings.width) * size_t(settings.height) * sizeof(cl_float4);
+        if (!r.imageSum || r.imageSum.bytes() != sumBytes) r.imageSum = sumDevice->createBuffer("pbvr image sum", sumBytes);
+        const float zero = 0.0f;
+        sumDevice->fill(r.imageSum, &zero, sizeof(zero), 0, sumBytes);
+    }
     for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
         const RepetitionWork &work = impl.workFor(settings, uint32_t(repetition), !calibrated);
         const uint64_t particles = work.particles;
@@ -677,7 +731,15 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
         }
         stats.particles += particles;
         clock.lap(stats.phases.counts);
-        if (particles == 0) std::fill(depth.begin(), depth.end(), UINT64_MAX);
+        if (particles == 0) {
+            if (superimposeOnDevice) {
+                const uint64_t empty64 = UINT64_MAX;
+                sumDevice->fill(impl.resources.at(sumDevice).depthColour, &empty64, sizeof(empty64), 0,
+                                f.subpixels * sizeof(cl_ulong));
+            } else {
+                std::fill(depth.begin(), depth.end(), UINT64_MAX);
+            }
+        }
         if (particles > 0) {
             for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
                 f.pass = pass;
@@ -708,7 +770,9 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                     DeviceContext *device = &impl.executor.device(record.device);
                     if (std::find(ran.begin(), ran.end(), device) == ran.end()) ran.push_back(device);
                 }
-                if (pass == 0) {
+                if (superimposeOnDevice) {
+                    if (ran.front() != sumDevice) throw std::runtime_error("pbvr: the one device's pass ran elsewhere");
+                } else if (pass == 0) {
                     // The first device's buffer lands in the result directly; others are merged.
                     if (ran.size() > 1) impl.part64.resize(f.subpixels);
                     for (size_t d = 0; d < ran.size(); ++d) {
@@ -760,7 +824,16 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
             }
         }
         clock.lap(stats.phases.readback);
-        pbvrSuperimpose(depth, impl.table, settings, sum);
+        if (superimposeOnDevice)
+            impl.superimposeOnDevice(*sumDevice, settings);
+        else
+            pbvrSuperimpose(depth, impl.table, settings, sum);
+        clock.lap(stats.phases.superimpose);
+    }
+    if (superimposeOnDevice) {
+        sum.resize(size_t(settings.width) * size_t(settings.height));
+        sumDevice->read(impl.resources.at(sumDevice).imageSum, sum.data(), sum.size() * sizeof(glm::vec4));
+        impl.depthPending = sumDevice;
         clock.lap(stats.phases.superimpose);
     }
     RgbaImage image(settings.width, settings.height);

@@ -14,6 +14,7 @@
 //                                                       subpixel borders and table boundaries)
 //                        mean |pixel difference|        <= 5e-3
 //   off vs chunks vs flat, 64-bit vs two-pass           identical z-buffers
+//   superimposition on the device vs on the host        identical images
 //   opacity 0 / opacity 1                               exact (background; alpha 1 inside)
 //   homogeneous box coverage vs 1 - exp(-lambda)        0.02 absolute (standard error ~0.006)
 //   classification, parity field                        pre: red exactly 0; post: hit colour within
@@ -347,6 +348,39 @@ TEST_CASE("regrouping and depth-test variants give identical z-buffers" * doctes
     renderer.render(settings, nullptr, &stats);
     CHECK_FALSE(stats.atomic64);
     CHECK(renderer.lastDepthBuffer() == offDepth);
+}
+
+TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(30)) {
+    // One device with 64-bit atomics superimposes on the device; the two-pass test and the CPU
+    // function pbvrSuperimpose superimpose on the host. l = 3 makes the weight 1/9 inexact, so
+    // a different order or a fused multiply-add would show.
+    const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 100.0,
+                                          [](glm::dvec3 p) { return 0.5 + p.x - 0.4 * p.z; });
+    const TransferFunction tf = rampTransferFunction(0.2, 0.7);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    const PbvrTable table = makePbvrTable(mesh, tf, PbvrSettings{}.tableEntries);
+    PbvrSettings settings = smallSettings();
+    settings.subpixelLevel = 3;
+    settings.particleBudget = 8000;  // partial coverage: both background and particles count
+    settings.background = {0.3, 0.2, 0.7, 0.6};
+    for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre}) {
+        CAPTURE(to_string(classification));
+        settings.classification = classification;
+        settings.repetitions = 1;
+        settings.depthTest = PbvrDepthTest::Auto;
+        PbvrStatistics stats;
+        const RgbaImage image = renderer.render(settings, nullptr, &stats);
+        std::vector<glm::vec4> sum;
+        pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
+        REQUIRE(sum.size() == image.pixels.size());
+        CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+        settings.repetitions = 3;
+        const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
+        settings.depthTest = PbvrDepthTest::TwoPass32;
+        const RgbaImage twoPass = renderer.render(settings);
+        CHECK(repeated.pixels == twoPass.pixels);
+        if (!stats.atomic64) MESSAGE("no 64-bit atomics: both images were superimposed on the host");
+    }
 }
 
 TEST_CASE("opacity 0 renders the background and opacity 1 a solid silhouette" * doctest::timeout(30)) {
