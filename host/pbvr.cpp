@@ -110,7 +110,9 @@ PbvrCalibration pbvrCalibrate(const TetraMesh &mesh, const TransferFunction &tra
     PbvrCalibration calibration;
     calibration.expected.assign(mesh.cellCount(), 0.0);
     calibration.cellTerms.assign(mesh.cellCount(), {0.0f, 1.0f});
-    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+    // Per frame (the density follows the camera), so over the host's cores; cells are independent.
+    parallelFor(mesh.cellCount(), [&](size_t begin, size_t end) {
+    for (size_t c = begin; c < end; ++c) {
         if (!visible[c]) continue;
         double lo = std::numeric_limits<double>::infinity(), hi = -lo, zMin = lo, zMax = -lo;
         for (uint32_t id : mesh.cells[c]) {
@@ -133,6 +135,7 @@ PbvrCalibration pbvrCalibrate(const TetraMesh &mesh, const TransferFunction &tra
         if (calibration.expected[c] < settings.skipThreshold) calibration.expected[c] = 0.0;
         calibration.cellTerms[c] = {float(extinction), float(zRef)};
     }
+    });
     return calibration;
 }
 
@@ -171,7 +174,8 @@ PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferF
 
 std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunction &transferFunction) {
     std::vector<uint8_t> visible(mesh.cellCount(), 0);
-    for (size_t c = 0; c < mesh.cellCount(); ++c) {
+    parallelFor(mesh.cellCount(), [&](size_t begin, size_t end) {
+    for (size_t c = begin; c < end; ++c) {
         double lo = std::numeric_limits<double>::infinity(), hi = -lo;
         for (uint32_t id : mesh.cells[c]) {
             lo = std::min(lo, double(mesh.scalars[id]));
@@ -183,6 +187,7 @@ std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunct
             if (point.x > lo && point.x < hi) peak = std::max(peak, transferFunction.evaluate(point.x).a);
         visible[c] = peak > 0.0 ? 1 : 0;
     }
+    });
     return visible;
 }
 

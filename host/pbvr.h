@@ -13,7 +13,10 @@
 //     that regenerate the same particles: 32-bit atomic_min on the depth, then atomic_min on the
 //     colour index of the particles whose depth equals the winner's. Both give the same buffer.
 //   - superimposition: each pixel averages its l x l subpixels, an empty one as the background;
-//     R repetitions (different random streams) are averaged in float.
+//     R repetitions (different random streams) are averaged in float. With one device and 64-bit
+//     atomics it runs on the device (cl/pbvr_superimpose.cl, the host's float operations in the
+//     host's order), so only the image comes back; depth weighting, late classification and
+//     the merges of several devices or passes superimpose on the host (pbvrSuperimpose).
 // Regrouping: `Off` is one work-item per cell looping over all its particles; `Chunks` lets a
 // package do at most `chunkParticles` particles and re-emit the rest of its cell, so each
 // generation runs short, even loops; `Flat` numbers the particles of all cells through a prefix
@@ -226,7 +229,8 @@ class PbvrRenderer {
 
     RgbaImage render(const PbvrSettings &settings, RunReport *report = nullptr, PbvrStatistics *statistics = nullptr);
     /// The resolved z-buffer of the last repetition rendered: (depth bits << 32 | colour index)
-    /// per subpixel, row-major, UINT64_MAX where empty. For tests.
+    /// per subpixel, row-major, UINT64_MAX where empty. For tests; after a frame superimposed
+    /// on the device, the first call reads it from there.
     const std::vector<uint64_t> &lastDepthBuffer() const;
 
   private:
