@@ -275,13 +275,15 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
         table.id = "regrouping_" + grid.name;
         table.title = "PBVR time per frame, " + grid.name + " (" + std::to_string(mesh.cellCount()) +
                       " cells), regrouping off vs chunks vs flat (thesis tables 6.3 to 6.5)";
-        table.columns = {"p_max",         "mode",         "ms_per_frame", "kernel_ms",     "host_ms",
-                         "dispatch_ms",   "generations",  "packages",     "particles",     "item_max",
-                         "item_mean",     "warp_divergence", "speedup_vs_off", "kernel_speedup_vs_off", "same_image"};
+        table.columns = {"p_max",          "mode",           "ms_per_frame", "kernel_ms",      "host_ms",
+                         "counts_ms",      "readback_ms",    "superimpose_ms", "dispatch_ms",  "generations",
+                         "packages",       "particles",      "item_max",     "item_mean",      "warp_divergence",
+                         "speedup_vs_off", "kernel_speedup_vs_off", "same_image"};
         table.notes.push_back("ms_per_frame: median wall time of a frame; kernel_ms: median kernel time (profiling "
                               "events); host_ms: mean host time outside Executor::run (counts, packages, z-buffer "
                               "readback, superimposition); dispatch_ms: mean time inside Executor::run (uploads, "
-                              "launches, kernels); item_max, item_mean: particles per work-item of the first "
+                              "launches, kernels); counts_ms, readback_ms, superimpose_ms: the parts of host_ms (superimpose_ms "
+                              "holds the image read after a device superimposition); item_max, item_mean: particles per work-item of the first "
                               "generation; warp_divergence: their max / mean over 32 consecutive packages, averaged");
         const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
         const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, tf);
@@ -316,7 +318,8 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
                 const PbvrHostPhases &phases = frame.phases;
                 const PackageBalance balance = packageBalance(counts, mode, k);
                 table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
-                           (phases.counts + phases.readback + phases.superimpose) * 1e3, phases.dispatch * 1e3,
+                           (phases.counts + phases.readback + phases.superimpose) * 1e3, phases.counts * 1e3,
+                           phases.readback * 1e3, phases.superimpose * 1e3, phases.dispatch * 1e3,
                            int64_t(frame.generations), int64_t(frame.packages), int64_t(frame.particles),
                            int64_t(balance.maxParticles), balance.meanParticles, balance.divergence,
                            offSeconds / frame.timing.wallSeconds,
