@@ -3,7 +3,7 @@
 // density against the tetrahedral ray caster.
 //
 //   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
-//                       [--mesh NAME | NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
+//                       [--mesh NAME | FILE | NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
 //                       [--span-particles N] [--repeats N] [--width W] [--subpixel-level L] [--thesis]
 //                       [--csv FILE] [--json FILE]
 //
@@ -109,12 +109,16 @@ std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
     std::vector<GridSpec> grids;
     for (const std::string &spec : options.meshes) {
         const size_t equals = spec.find('=');
-        if (equals == std::string::npos) {  // a generated grid by name
+        if (equals == std::string::npos) {  // a generated grid by name, or a mesh file named by its stem
             const std::vector<GridSpec> known = generatedGrids();
             const auto found = std::find_if(known.begin(), known.end(), [&](const GridSpec &g) { return g.name == spec; });
+            if (found == known.end() && fs::is_regular_file(spec)) {
+                grids.push_back({fs::path(spec).stem().string(), spec, {}});
+                continue;
+            }
             if (found == known.end())
-                throw InputError("--mesh: '" + spec + "' is no generated grid (head-300k, head-1250k, ablation); "
-                                 "use NAME=FILE.vtu[@TF.json] or NAME=graded[:N]");
+                throw InputError("--mesh: '" + spec + "' is neither a generated grid (head-300k, head-1250k, ablation) "
+                                 "nor a mesh file; or use NAME=FILE.vtu[@TF.json] or NAME=graded[:N]");
             if (!fs::exists(found->file))
                 throw InputError("--mesh: " + found->file.string() + " is missing; run data/make-pbvr-meshes.sh");
             grids.push_back(*found);
@@ -460,8 +464,8 @@ int runPbvrBenchmark(int argc, char **argv) {
                  "the GPU-sized form of tables 6.3 to 6.5: p_max 5e7 to 4e9, 512 x 512, l = 3, 5 repeats "
                  "(explicit options still win)");
     app.add_option("--mesh", options.meshes,
-                   "a generated grid by name (head-300k, head-1250k, ablation: the graded gmsh grid), "
-                   "NAME=FILE.vtu[@TF.json] or NAME=graded[:N] (procedural, N^3 cubes, 1000:1), repeatable "
+                   "a generated grid by name (head-300k, head-1250k, ablation: the graded gmsh grid), a mesh "
+                   "FILE, NAME=FILE.vtu[@TF.json] or NAME=graded[:N] (procedural, N^3 cubes, 1000:1), repeatable "
                    "(default: the generated grids that exist)");
     app.add_option("--particles", options.particles, "p_max values, comma-separated")->delimiter(',');
     app.add_option("--chunk-sizes", options.chunkSizes, "K values, comma-separated; the first is the regrouping table's")
