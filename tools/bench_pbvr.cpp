@@ -3,12 +3,18 @@
 // density against the tetrahedral ray caster.
 //
 //   tierflow_bench_pbvr [--suite regrouping|chunk-size|accuracy|all] [--device D] [--quick]
-//                       [--mesh NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
-//                       [--repeats N] [--width W] [--subpixel-level L] [--thesis] [--csv FILE] [--json FILE]
+//                       [--mesh NAME | FILE | NAME=FILE.vtu[@TF.json] | NAME=graded[:N]]... [--particles 1e6,4e6] [--chunk-sizes 64,256]
+//                       [--span-particles N] [--repeats N] [--width W] [--subpixel-level L] [--thesis]
+//                       [--csv FILE] [--json FILE]
 //
-// regrouping  per grid and budget p_max: median host time and device time (profiling events) of
-//             a frame over N repeats after one warm-up, for off, chunks (K) and flat (K), their
-//             generations, and the speed-up over off; every mode must give the image of off.
+// regrouping  per grid and budget p_max, for off, chunks (K) and flat (K): the median frame time
+//             and kernel time (profiling events) over N repeats after one warm-up; the mean host
+//             time outside Executor::run (counts, packages, z-buffer readback, superimposition)
+//             and the time inside it (uploads, launches, kernels); generations and packages; the
+//             particles per work-item of the first generation (max, mean) and the warp
+//             divergence (mean over 32 consecutive packages of max / mean particles), which is
+//             what off pays on a 32-wide GPU for a graded grid; the speed-ups over off in frame
+//             and kernel time. Every mode must give the image of off.
 // chunk-size  the graded grid (the last --mesh) at the largest budget, chunks and flat over K.
 // accuracy    calibrated density on a small box mesh against renderTetraRaycastReference (rays at
 //             8 x 8 positions per pixel): time, RMSE and PSNR over subpixel level l and
@@ -32,7 +38,6 @@
 #include <filesystem>
 #include <sstream>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -69,6 +74,7 @@ struct PbvrBenchOptions {
     std::vector<double> particles;
     std::vector<unsigned> chunkSizes;
     unsigned repeats = 3;
+    uint32_t spanParticles = PbvrSettings{}.spanParticles;
     int width = 256;
     int subpixelLevel = 2;
     fs::path csv, json;
@@ -89,12 +95,36 @@ TransferFunction heatTransferFunction() {
     return tf;
 }
 
+/// The grids of data/make-pbvr-meshes.sh, by name: the two head meshes (MRI transfer function)
+/// and the graded gmsh grid "ablation" (1,214,150 cells, volumes 4.3e6:1, heat transfer function).
+std::vector<GridSpec> generatedGrids() {
+    const fs::path data = dataFolder(), generated = data / "generated-meshes";
+    const fs::path head = data / "transfer-functions" / "mri-head.json";
+    return {{"head-300k", generated / "head-300k.vtu", head},
+            {"head-1250k", generated / "head-1250k.vtu", head},
+            {"ablation", generated / "ablation.vtk", fs::path()}};
+}
+
 std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
     std::vector<GridSpec> grids;
     for (const std::string &spec : options.meshes) {
         const size_t equals = spec.find('=');
-        if (equals == std::string::npos || equals == 0)
-            throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
+        if (equals == std::string::npos) {  // a generated grid by name, or a mesh file named by its stem
+            const std::vector<GridSpec> known = generatedGrids();
+            const auto found = std::find_if(known.begin(), known.end(), [&](const GridSpec &g) { return g.name == spec; });
+            if (found == known.end() && fs::is_regular_file(spec)) {
+                grids.push_back({fs::path(spec).stem().string(), spec, {}});
+                continue;
+            }
+            if (found == known.end())
+                throw InputError("--mesh: '" + spec + "' is neither a generated grid (head-300k, head-1250k, ablation) "
+                                 "nor a mesh file; or use NAME=FILE.vtu[@TF.json] or NAME=graded[:N]");
+            if (!fs::exists(found->file))
+                throw InputError("--mesh: " + found->file.string() + " is missing; run data/make-pbvr-meshes.sh");
+            grids.push_back(*found);
+            continue;
+        }
+        if (equals == 0) throw InputError("--mesh: expected NAME=FILE.vtu[@TF.json], got '" + spec + "'");
         GridSpec grid{spec.substr(0, equals), spec.substr(equals + 1), {}};
         if (grid.file == "graded") grid.file.clear();  // the procedural graded grid
         if (grid.file.string().rfind("graded:", 0) == 0) {  // graded:N, N^3 cubes of 6 cells
@@ -114,12 +144,8 @@ std::vector<GridSpec> gridsOf(const PbvrBenchOptions &options) {
     if (!grids.empty()) return grids;
     // CI-sized: the procedural grid alone, even where the generated grids exist.
     if (options.quick) return {{"graded-25k", {}, {}}};
-    const fs::path data = dataFolder(), generated = data / "generated-meshes";
-    const fs::path head = data / "transfer-functions" / "mri-head.json";
-    for (auto [name, file, tf] : {std::tuple{"head-300k", generated / "head-300k.vtu", head},
-                                  std::tuple{"head-1250k", generated / "head-1250k.vtu", head},
-                                  std::tuple{"ablation", generated / "ablation.vtk", fs::path()}})
-        if (fs::exists(file)) grids.push_back({name, file, tf});
+    for (const GridSpec &grid : generatedGrids())
+        if (fs::exists(grid.file)) grids.push_back(grid);
     if (grids.empty()) grids.push_back({"graded-83k", {}, {}});  // 24^3 cubes
     return grids;
 }
@@ -152,11 +178,13 @@ struct FrameResult {
     RepeatedTiming timing;
     size_t generations = 0, packages = 0;
     uint64_t particles = 0;
+    PbvrHostPhases phases;  // mean over the timed runs
     RgbaImage image;
 };
 
 FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsigned repeats) {
     FrameResult result;
+    unsigned calls = 0;
     result.timing = timeRepeated(repeats, [&] {
         RunReport report;
         PbvrStatistics stats;
@@ -164,9 +192,59 @@ FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsi
         result.generations = report.generations;
         result.packages = report.packagesRun();
         result.particles = stats.particles;
+        if (calls++ > 0) {  // the first call is the warm-up
+            result.phases.counts += stats.phases.counts;
+            result.phases.dispatch += stats.phases.dispatch;
+            result.phases.readback += stats.phases.readback;
+            result.phases.superimpose += stats.phases.superimpose;
+        }
         return report;
     });
+    const double timed = double(std::max(calls, 2u) - 1);
+    result.phases = {result.phases.counts / timed, result.phases.dispatch / timed, result.phases.readback / timed,
+                     result.phases.superimpose / timed};
     return result;
+}
+
+/// The particles per work-item of the first generation as the dispatcher hands them out:
+/// work-item i takes package i, so 32 consecutive packages share a warp. `divergence` is the
+/// mean over warps of max / mean particles, the factor by which the warp's slowest item
+/// stretches its time over a balanced one (1 for equal loops).
+struct PackageBalance {
+    uint32_t maxParticles = 0;
+    double meanParticles = 0.0, divergence = 1.0;
+};
+
+PackageBalance packageBalance(const std::vector<uint32_t> &counts, PbvrRegrouping mode, uint32_t chunk) {
+    std::vector<uint32_t> work;
+    if (mode == PbvrRegrouping::Flat) {
+        uint64_t total = 0;
+        for (uint32_t c : counts) total += c;
+        for (uint64_t start = 0; start < total; start += chunk) work.push_back(uint32_t(std::min<uint64_t>(chunk, total - start)));
+    } else {
+        for (uint32_t c : counts)
+            if (c > 0) work.push_back(mode == PbvrRegrouping::Chunks ? std::min(c, chunk) : c);
+    }
+    PackageBalance balance;
+    if (work.empty()) return balance;
+    double sum = 0.0, divergenceSum = 0.0;
+    size_t warps = 0;
+    for (size_t begin = 0; begin < work.size(); begin += 32) {
+        const size_t end = std::min(work.size(), begin + 32);
+        uint32_t warpMax = 0;
+        double warpSum = 0.0;
+        for (size_t i = begin; i < end; ++i) {
+            warpMax = std::max(warpMax, work[i]);
+            warpSum += work[i];
+        }
+        sum += warpSum;
+        balance.maxParticles = std::max(balance.maxParticles, warpMax);
+        divergenceSum += double(warpMax) / (warpSum / double(end - begin));
+        ++warps;
+    }
+    balance.meanParticles = sum / double(work.size());
+    balance.divergence = divergenceSum / double(warps);
+    return balance;
 }
 
 double imageRmse(const RgbaImage &a, const RgbaImage &b) {
@@ -196,17 +274,42 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
         settings.width = settings.height = options.width;
         settings.subpixelLevel = options.subpixelLevel;
         settings.background = {0.0, 0.0, 0.0, 1.0};
+        settings.spanParticles = options.spanParticles;
         Table table;
         table.id = "regrouping_" + grid.name;
         table.title = "PBVR time per frame, " + grid.name + " (" + std::to_string(mesh.cellCount()) +
                       " cells), regrouping off vs chunks vs flat (thesis tables 6.3 to 6.5)";
-        table.columns = {"p_max", "mode", "host_ms", "device_ms", "generations", "packages", "particles", "speedup_vs_off",
-                         "same_image"};
+        table.columns = {"p_max",          "mode",           "ms_per_frame", "kernel_ms",      "host_ms",
+                         "counts_ms",      "readback_ms",    "superimpose_ms", "dispatch_ms",  "generations",
+                         "packages",       "particles",      "item_max",     "item_mean",      "warp_divergence",
+                         "speedup_vs_off", "kernel_speedup_vs_off", "same_image"};
+        table.notes.push_back("ms_per_frame: median wall time of a frame; kernel_ms: median kernel time (profiling "
+                              "events); host_ms: mean host time outside Executor::run (counts, packages, z-buffer "
+                              "readback, superimposition); dispatch_ms: mean time inside Executor::run (uploads, "
+                              "launches, kernels); counts_ms, readback_ms, superimpose_ms: the parts of host_ms (superimpose_ms "
+                              "holds the image read after a device superimposition); item_max, item_mean: particles per work-item of the first "
+                              "generation; warp_divergence: their max / mean over 32 consecutive packages, averaged");
         const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
+        const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, tf);
         for (double budget : options.particles) {
             settings.particleBudget = budget;
+            // The counts of repetition 0, as the renderer draws them, for the balance columns.
+            const std::vector<uint32_t> counts =
+                pbvrCellCounts(pbvrExpectedCounts(mesh, visible, settings), settings, 0);
+            uint32_t cellMax = 0;
+            uint64_t cellSum = 0, cellsWithParticles = 0;
+            for (uint32_t c : counts) {
+                cellMax = std::max(cellMax, c);
+                cellSum += c;
+                cellsWithParticles += c > 0 ? 1 : 0;
+            }
+            std::ostringstream cellNote;
+            cellNote << "p_max " << budget << ": particles per cell max " << cellMax << ", mean "
+                     << double(cellSum) / double(std::max<uint64_t>(cellsWithParticles, 1)) << " over the "
+                     << cellsWithParticles << " cells with particles";
+            table.notes.push_back(cellNote.str());
             RgbaImage offImage;
-            double offSeconds = 0.0;
+            double offSeconds = 0.0, offKernelSeconds = 0.0;
             for (PbvrRegrouping mode : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat}) {
                 settings.regrouping = mode;
                 settings.chunkParticles = k;
@@ -214,13 +317,24 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
                 if (mode == PbvrRegrouping::Off) {
                     offImage = frame.image;
                     offSeconds = frame.timing.wallSeconds;
+                    offKernelSeconds = frame.timing.deviceSeconds;
                 }
+                const PbvrHostPhases &phases = frame.phases;
+                const PackageBalance balance = packageBalance(counts, mode, k);
                 table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
+                           (phases.counts + phases.readback + phases.superimpose) * 1e3, phases.counts * 1e3,
+                           phases.readback * 1e3, phases.superimpose * 1e3, phases.dispatch * 1e3,
                            int64_t(frame.generations), int64_t(frame.packages), int64_t(frame.particles),
+                           int64_t(balance.maxParticles), balance.meanParticles, balance.divergence,
                            offSeconds / frame.timing.wallSeconds,
+                           frame.timing.deviceSeconds > 0.0 ? offKernelSeconds / frame.timing.deviceSeconds : 0.0,
                            std::string(frame.image.pixels == offImage.pixels ? "yes" : "NO")});
-                std::fprintf(stderr, "  %s p_max %.3g %s: %.1f ms\n", grid.name.c_str(), budget, modeName(mode, k).c_str(),
-                             frame.timing.wallSeconds * 1e3);
+                std::fprintf(stderr,
+                             "  %s p_max %.3g %s: frame %.1f ms, kernels %.2f ms; host phases: counts %.2f, "
+                             "dispatch %.2f, readback %.2f, superimpose %.2f ms\n",
+                             grid.name.c_str(), budget, modeName(mode, k).c_str(), frame.timing.wallSeconds * 1e3,
+                             frame.timing.deviceSeconds * 1e3, phases.counts * 1e3, phases.dispatch * 1e3,
+                             phases.readback * 1e3, phases.superimpose * 1e3);
             }
         }
         std::ostringstream note;
@@ -243,21 +357,26 @@ void chunkSizeSuite(Executor &executor, const PbvrBenchOptions &options, std::ve
     settings.width = settings.height = options.width;
     settings.subpixelLevel = options.subpixelLevel;
     settings.particleBudget = *std::max_element(options.particles.begin(), options.particles.end());
+    settings.spanParticles = options.spanParticles;
     Table table;
     table.id = "chunk_size_" + grid.name;
     table.title = "PBVR chunk size K, " + grid.name + ", p_max " + std::to_string(int64_t(settings.particleBudget));
-    table.columns = {"mode", "K", "host_ms", "device_ms", "generations", "packages"};
+    table.columns = {"mode", "K", "ms_per_frame", "kernel_ms", "host_ms", "generations", "packages"};
+    const auto hostSeconds = [](const FrameResult &frame) {
+        return frame.phases.counts + frame.phases.readback + frame.phases.superimpose;
+    };
     settings.regrouping = PbvrRegrouping::Off;
     const FrameResult off = timeFrame(renderer, settings, options.repeats);
     table.row({std::string("off"), int64_t(0), off.timing.wallSeconds * 1e3, off.timing.deviceSeconds * 1e3,
-               int64_t(off.generations), int64_t(off.packages)});
+               hostSeconds(off) * 1e3, int64_t(off.generations), int64_t(off.packages)});
     for (PbvrRegrouping mode : {PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
         for (unsigned k : options.chunkSizes) {
             settings.regrouping = mode;
             settings.chunkParticles = k;
             const FrameResult frame = timeFrame(renderer, settings, options.repeats);
             table.row({std::string(to_string(mode)), int64_t(k), frame.timing.wallSeconds * 1e3,
-                       frame.timing.deviceSeconds * 1e3, int64_t(frame.generations), int64_t(frame.packages)});
+                       frame.timing.deviceSeconds * 1e3, hostSeconds(frame) * 1e3, int64_t(frame.generations),
+                       int64_t(frame.packages)});
             std::fprintf(stderr, "  %s K=%u: %.1f ms\n", std::string(to_string(mode)).c_str(), k,
                          frame.timing.wallSeconds * 1e3);
         }
@@ -345,11 +464,14 @@ int runPbvrBenchmark(int argc, char **argv) {
                  "the GPU-sized form of tables 6.3 to 6.5: p_max 5e7 to 4e9, 512 x 512, l = 3, 5 repeats "
                  "(explicit options still win)");
     app.add_option("--mesh", options.meshes,
-                   "NAME=FILE.vtu[@TF.json] or NAME=graded (procedural, 24^3 cubes, 1000:1), repeatable "
-                   "(default: data/generated-meshes)");
+                   "a generated grid by name (head-300k, head-1250k, ablation: the graded gmsh grid), a mesh "
+                   "FILE, NAME=FILE.vtu[@TF.json] or NAME=graded[:N] (procedural, N^3 cubes, 1000:1), repeatable "
+                   "(default: the generated grids that exist)");
     app.add_option("--particles", options.particles, "p_max values, comma-separated")->delimiter(',');
     app.add_option("--chunk-sizes", options.chunkSizes, "K values, comma-separated; the first is the regrouping table's")
         ->delimiter(',');
+    app.add_option("--span-particles", options.spanParticles,
+                   "flat: particles per span the host uploads (default 2^18; the device cuts spans into K-particle packages)");
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--width", options.width, "image width and height (default 256)");
     app.add_option("--subpixel-level", options.subpixelLevel, "l (default 2)");
@@ -376,6 +498,7 @@ int runPbvrBenchmark(int argc, char **argv) {
             if (!(p >= 0.0) || !std::isfinite(p)) throw InputError("--particles: budgets must be finite and >= 0");
         for (unsigned k : options.chunkSizes)
             if (k < 1) throw InputError("--chunk-sizes: K must be at least 1");
+        if (options.spanParticles < 1) throw InputError("--span-particles: must be at least 1");
         if (options.width < 1 || options.width > 16384) throw InputError("--width: must be in [1, 16384]");
         Executor executor(selectDevices(options.device));
         const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
