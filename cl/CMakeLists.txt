@@ -9,5 +9,6 @@ tierflow_embed_kernels(tierflow_host_kernels
   raycast.cl
   illumination.cl
   dykstra_project.cl
+  dykstra_sparse.cl
   mumford_shah.cl
   pbvr.cl)

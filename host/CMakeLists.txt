@@ -16,6 +16,7 @@ add_library(tierflow_lib SHARED
   illumination_reference.cpp
   illumination_setup.cpp
   dykstra.cpp
+  dykstra_sparse.cpp
   mumford_shah.cpp
   channel_png.cpp
   npy.cpp

@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "dispatcher/executor.h"
+#include "host/dykstra_sparse.h"
 #include "host/input_error.h"
 #include "tierflow/cl/dykstra_project.cl.h"
 
@@ -35,6 +36,16 @@ DykstraMethod parseDykstraMethod(std::string_view name, std::string_view option)
         if (name == to_string(method)) return method;
     throw InputError(std::string(option) + ": unknown method '" + std::string(name) +
                      "' (use cpu, linear, fast or parallel)");
+}
+
+std::string_view to_string(DykstraStorage storage) {
+    return storage == DykstraStorage::Dense ? "dense" : "sparse";
+}
+
+DykstraStorage parseDykstraStorage(std::string_view name, std::string_view option) {
+    for (DykstraStorage storage : {DykstraStorage::Dense, DykstraStorage::Sparse})
+        if (name == to_string(storage)) return storage;
+    throw InputError(std::string(option) + ": unknown storage '" + std::string(name) + "' (use dense or sparse)");
 }
 
 void KSet::validate() const {
@@ -209,6 +220,49 @@ Certificate certificate(const PixelState &state, double f, const KSet &set) {
     return out;
 }
 
+double pixelThreshold(const double *x0, size_t labels, double tolerance) {
+    double norm2 = 0.0;
+    for (size_t i = 0; i < 3 * labels; ++i) norm2 += x0[i] * x0[i];
+    const double bound = tolerance * (1.0 + std::sqrt(norm2));
+    return bound * bound;
+}
+
+void finishCertificates(ProjectionStatistics &stats, const std::vector<Certificate> &certificates) {
+    stats.gap = 0.0;
+    stats.maxPixelGap = 0.0;
+    stats.maxViolation = 0.0;
+    for (const Certificate &c : certificates) {
+        stats.gap += c.gap;
+        stats.maxPixelGap = std::max(stats.maxPixelGap, c.gap);
+        stats.maxViolation = std::max(stats.maxViolation, c.violation);
+    }
+}
+
+void accumulateReport(RunReport &total, const RunReport &part, bool first) {
+    if (first) {
+        total = part;
+        return;
+    }
+    total.generations += part.generations;
+    total.queueGrowths += part.queueGrowths;
+    total.wallSeconds += part.wallSeconds;
+    total.setupSeconds += part.setupSeconds;
+    total.deviceSeconds += part.deviceSeconds;
+    for (size_t p = 0; p < total.procedures.size() && p < part.procedures.size(); ++p) {
+        total.procedures[p].packages += part.procedures[p].packages;
+        total.procedures[p].launches += part.procedures[p].launches;
+        total.procedures[p].deferred += part.procedures[p].deferred;
+        total.procedures[p].deviceSeconds += part.procedures[p].deviceSeconds;
+    }
+}
+
+void requireDeviceDouble(Executor &executor, const DykstraSettings &settings) {
+    // Tier one places each chunk's event on any of the executor's devices: every one must do.
+    for (size_t d = 0; d < executor.deviceCount(); ++d)
+        if (settings.deviceDouble && !executor.device(d).caps().fp64)
+            throw InputError("--precision: device '" + executor.device(d).caps().name + "' has no cl_khr_fp64");
+}
+
 }  // namespace dykstra_detail
 
 using namespace dykstra_detail;
@@ -216,14 +270,6 @@ using namespace dykstra_detail;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-/// (tolerance * (1 + |x0|))^2 for one pixel.
-double pixelThreshold(const double *x0, size_t labels, double tolerance) {
-    double norm2 = 0.0;
-    for (size_t i = 0; i < 3 * labels; ++i) norm2 += x0[i] * x0[i];
-    const double bound = tolerance * (1.0 + std::sqrt(norm2));
-    return bound * bound;
-}
 
 void validateInputs(const std::vector<double> &x, const std::vector<double> &data, const KSet &set,
                     const DykstraSettings &settings) {
@@ -236,6 +282,8 @@ void validateInputs(const std::vector<double> &x, const std::vector<double> &dat
         throw InputError("--tolerance: must be a finite number >= 0");
     if (settings.maxSweeps < 1) throw InputError("--max-sweeps: must be at least 1");
     if (settings.sweepsPerPackage < 0) throw InputError("sweeps per package: must be >= 0");
+    if (settings.sparseFirstCapacity < 1) throw InputError("--sparse-first-capacity: must be at least 1");
+    if (settings.sparseGrowth < 2) throw InputError("--sparse-growth: must be at least 2");
     for (double value : x)
         if (!std::isfinite(value)) throw InputError("input: contains a NaN or infinite value");
     for (double value : data)
@@ -248,17 +296,6 @@ PixelState zeroState(size_t labels) {
     state.parabola.assign(3 * labels, 0.0);
     state.range.assign(2 * (labels * (labels + 1) / 2), 0.0);
     return state;
-}
-
-void finishCertificates(ProjectionStatistics &stats, const std::vector<Certificate> &certificates) {
-    stats.gap = 0.0;
-    stats.maxPixelGap = 0.0;
-    stats.maxViolation = 0.0;
-    for (const Certificate &c : certificates) {
-        stats.gap += c.gap;
-        stats.maxPixelGap = std::max(stats.maxPixelGap, c.gap);
-        stats.maxViolation = std::max(stats.maxViolation, c.violation);
-    }
 }
 
 ProjectionStatistics projectCpu(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
@@ -469,7 +506,7 @@ struct DeviceProjector {
         if (report.outcome != RunOutcome::Drained)
             throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(report.outcome) + ")");
         if (!device) throw std::runtime_error("project-k: the dispatcher ran no package");
-        accumulate(stats.dispatcher, report, stats.chunks == 0);
+        accumulateReport(stats.dispatcher, report, stats.chunks == 0);
         stats.device = device->caps().name;
         stats.layout = pixelMinor ? "pixel-minor" : "pixel-major";
         ++stats.chunks;
@@ -507,23 +544,6 @@ struct DeviceProjector {
         }
     }
 
-    static void accumulate(RunReport &total, const RunReport &part, bool first) {
-        if (first) {
-            total = part;
-            return;
-        }
-        total.generations += part.generations;
-        total.queueGrowths += part.queueGrowths;
-        total.wallSeconds += part.wallSeconds;
-        total.setupSeconds += part.setupSeconds;
-        total.deviceSeconds += part.deviceSeconds;
-        for (size_t p = 0; p < total.procedures.size() && p < part.procedures.size(); ++p) {
-            total.procedures[p].packages += part.procedures[p].packages;
-            total.procedures[p].launches += part.procedures[p].launches;
-            total.procedures[p].deferred += part.procedures[p].deferred;
-            total.procedures[p].deviceSeconds += part.procedures[p].deviceSeconds;
-        }
-    }
 };
 
 ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<double> &data, const KSet &set,
@@ -533,10 +553,7 @@ ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<dou
     stats.sweeps.assign(pixels, 0);
     stats.converged.assign(pixels, 0);
     std::vector<Certificate> certificates(pixels);
-    // Tier one places each chunk's event on any of the executor's devices: every one must do.
-    for (size_t d = 0; d < executor.deviceCount(); ++d)
-        if (settings.deviceDouble && !executor.device(d).caps().fp64)
-            throw InputError("--precision: device '" + executor.device(d).caps().name + "' has no cl_khr_fp64");
+    requireDeviceDouble(executor, settings);
     if (settings.method == DykstraMethod::Parallel) {
         const size_t needed = parallelLocalBytes(set, settings);
         for (size_t d = 0; d < executor.deviceCount(); ++d) {
@@ -575,13 +592,17 @@ ProjectionStatistics projectDevice(std::vector<double> &x, const std::vector<dou
     for (size_t first = 0; first < pixels; first += chunkPixels)
         projector.runChunk(x, data, first, std::min(chunkPixels, pixels - first), stats, certificates, warm);
     finishCertificates(stats, certificates);
+    if (settings.method == DykstraMethod::Fast) stats.storage = to_string(DykstraStorage::Dense);
+    stats.deviceBytes = size_t(totalBytesPerPixel) * chunkPixels;
     return stats;
 }
 
 }  // namespace
 
-size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings) {
+size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings, size_t localMemBytes) {
     if (settings.method == DykstraMethod::Cpu) return 0;
+    if (settings.method == DykstraMethod::Fast && settings.storage == DykstraStorage::Sparse)
+        return sparseBytesPerPixel(set, settings, sparseTierCapacities(set, settings).front(), localMemBytes);
     const size_t real = settings.deviceDouble ? sizeof(double) : sizeof(float);
     const size_t shifts = settings.method == DykstraMethod::Fast ? 2 * set.labels : 0;
     return real * (6 * set.labels + 2 * set.rangeSets() + shifts + 2) + 2 * sizeof(cl_uint);
@@ -605,7 +626,10 @@ ProjectionStatistics projectOntoK(std::vector<double> &x, const std::vector<doub
         stats = projectCpu(x, data, set, settings, warmStart);
     } else {
         if (!executor) throw InputError("--method: " + std::string(to_string(settings.method)) + " needs a device");
-        stats = projectDevice(x, data, set, settings, *executor, warmStart);
+        if (settings.method == DykstraMethod::Fast && settings.storage == DykstraStorage::Sparse)
+            stats = projectDeviceSparse(x, data, set, settings, *executor, warmStart);
+        else
+            stats = projectDevice(x, data, set, settings, *executor, warmStart);
     }
     stats.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return stats;
@@ -638,7 +662,17 @@ std::string ProjectionStatistics::toJson() const {
         {"pixels", sweeps.size()}, {"sweeps", sweepStats}, {"unconverged", unconverged},
         {"max_violation", maxViolation}, {"duality_gap", gap}, {"max_pixel_duality_gap", maxPixelGap},
         {"seconds", seconds}, {"device", device}, {"layout", layout}, {"chunks", chunks},
+        {"device_bytes", deviceBytes},
     };
+    if (!storage.empty()) out["storage"] = storage;
+    if (!tiers.empty()) {
+        nlohmann::json list = nlohmann::json::array();
+        for (const SparseTierReport &tier : tiers)
+            list.push_back({{"capacity", tier.capacity}, {"pixels", tier.pixels}, {"overflowed", tier.overflowed},
+                            {"demoted", tier.demoted}, {"max_slots", tier.maxSlots}, {"bytes", tier.bytes}, {"bytes_per_pixel", tier.bytesPerPixel}});
+        out["tiers"] = list;
+        out["active_sets"] = activeSets;
+    }
     if (chunks) out["dispatcher"] = nlohmann::json::parse(dispatcher.toJson());
     return out.dump(2);
 }

@@ -24,7 +24,10 @@
 // weights, 1/2 parabola and 1/(2m) per range set, which converges to the same projection but
 // needs many more sweeps; local memory grows as L^2 and caps L, see parallelLocalBytes). Device
 // methods run in float32, or in float64 on request where the device reports cl_khr_fp64.
-// Device memory per pixel: 4 (8L + L(L+1) + 4) bytes in float32; larger inputs run in chunks.
+// fast stores the range sets' increments densely (DykstraStorage::Dense: 2 numbers per set,
+// 4 (8L + L(L+1) + 4) bytes per pixel in float32) or, by default, sparsely (host/dykstra_sparse.h:
+// a sorted slot list of the sets with a non-zero increment, in tiers of growing capacity, so that
+// memory follows the active sets, not L^2). Larger inputs run in chunks.
 
 #include <algorithm>
 #include <cmath>
@@ -54,6 +57,13 @@ struct KSet {
     void validate() const;
 };
 
+/// fast: how the range sets' increments are stored (host/dykstra_sparse.h). Both give the same
+/// iterates: the sparse sweep skips only the storage of sets whose increment is exactly zero.
+enum class DykstraStorage { Dense, Sparse };
+std::string_view to_string(DykstraStorage storage);
+/// "dense", "sparse"; throws InputError naming `option` otherwise.
+DykstraStorage parseDykstraStorage(std::string_view name, std::string_view option = "--storage");
+
 /// Device state layout. Pixel-minor (constraint-major) lets neighbouring work-items of a GPU read
 /// neighbouring addresses; on a CPU device a work-item runs alone on a core, where per-pixel
 /// blocks keep its state in few cache lines (pixel-minor ran 4-15x slower on PoCL at L >= 64).
@@ -75,6 +85,23 @@ struct DykstraSettings {
     DykstraLayout layout = DykstraLayout::Auto;
     /// Device methods: pixels per chunk (one event each) at most; 0: as many as memory allows.
     size_t chunkPixels = 0;
+    /// fast: dense or sparse increments (sparse by default on every device).
+    DykstraStorage storage = DykstraStorage::Sparse;
+    /// Sparse: slots per pixel of the first tier; each further tier has `sparseGrowth` times
+    /// more, up to L(L+1)/2 (every set: it cannot overflow).
+    size_t sparseFirstCapacity = 32;
+    size_t sparseGrowth = 4;
+};
+
+/// One tier of the sparse storage in a projection: the pixels that reached it and its memory.
+struct SparseTierReport {
+    size_t capacity = 0;      ///< slots per pixel
+    size_t pixels = 0;        ///< times a pixel entered this tier
+    size_t overflowed = 0;    ///< times a pixel moved on to the next tier
+    size_t demoted = 0;       ///< times a pixel moved down to a smaller tier
+    size_t maxSlots = 0;      ///< most slots a pixel of this tier held at the end of a sweep
+    size_t bytes = 0;         ///< device bytes of this tier's largest chunk (chunks run one at a time)
+    size_t bytesPerPixel = 0;
 };
 
 struct ProjectionStatistics {
@@ -88,6 +115,14 @@ struct ProjectionStatistics {
     std::string layout;           ///< device methods: "pixel-minor" or "pixel-major"
     RunReport dispatcher;         ///< device methods, accumulated over chunks
     size_t chunks = 0;
+    std::string storage;          ///< fast: "dense" or "sparse"; empty otherwise
+    /// Sparse: the tiers that ran, smallest capacity first.
+    std::vector<SparseTierReport> tiers;
+    /// Device bytes of the projection's state at the most (its largest chunk: chunks and tiers
+    /// run one after another).
+    size_t deviceBytes = 0;
+    /// Sparse: range sets with a non-zero increment at the end, summed over pixels.
+    size_t activeSets = 0;
     /// {"sweeps": {min, max, mean, p50, p90, p99, histogram}, "unconverged", "max_violation", "gap", ...}
     std::string toJson() const;
 };
@@ -95,8 +130,9 @@ struct ProjectionStatistics {
 /// Device bytes a pixel needs under `settings` (thesis eq. 6.2 for this implementation): x and
 /// the parabola increment 3L each, 2 per range set (no index lists: the sets are implicit), the
 /// carried sweep's 2L row shifts (fast only), data, threshold, sweep count and flag; 4 or 8 bytes
-/// per number (deviceDouble). 0 for cpu.
-size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings);
+/// per number (deviceDouble). 0 for cpu. fast with sparse storage: the first tier's bytes on a
+/// device with `localMemBytes` of local memory (host/dykstra_sparse.h sparseBytesPerPixel).
+size_t deviceBytesPerPixel(const KSet &set, const DykstraSettings &settings, size_t localMemBytes = 48 * 1024);
 
 /// parallel: work-items per work-group (a power of two, the reduction's).
 inline constexpr size_t kDykstraParallelGroup = 64;

@@ -19,6 +19,11 @@
 //                                                                  sweep leaves more error; <= 3.3e-6
 //                                                                  measured on PoCL)
 //   reference certificates: gap and violation                     1e-7 (scaled as above)
+//   sparse sweep vs dense sweepFast, float64                      bit for bit (same arithmetic;
+//                                                                  only exact no-ops are skipped)
+//   device sparse vs device dense fast, float32, same sweeps      1e-6 (same operations; only the
+//                                                                  compilers' contraction may differ;
+//                                                                  0 measured on PoCL)
 // Seeds are fixed; every case keeps under a few seconds on two cores after PoCL's kernel build.
 
 #include <doctest/doctest.h>
@@ -32,6 +37,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/dykstra.h"
+#include "host/dykstra_sparse.h"
 #include "host/input_error.h"
 
 using namespace tierflow;
@@ -349,10 +355,11 @@ TEST_CASE("dykstra: chunked device runs give the unchunked result" * doctest::ti
 }
 
 TEST_CASE("dykstra: bytes per pixel against the thesis' table 6.6" * doctest::timeout(5)) {
-    DykstraSettings fast, linear;
+    DykstraSettings fast, linear, sparse;
     fast.method = DykstraMethod::Fast;
+    fast.storage = DykstraStorage::Dense;
     linear.method = DykstraMethod::Linear;
-    std::string table = "L, thesis eq. 6.2 (float), linear, fast, fast in float64\n";
+    std::string table = "L, thesis eq. 6.2 (float), linear, fast, fast in float64, sparse first tier (32 slots)\n";
     for (size_t labels = 2; labels <= 512; labels *= 2) {
         KSet set;
         set.labels = labels;
@@ -362,9 +369,14 @@ TEST_CASE("dykstra: bytes per pixel against the thesis' table 6.6" * doctest::ti
         fast.deviceDouble = true;
         const size_t fastDouble = deviceBytesPerPixel(set, fast);
         const size_t linearBytes = deviceBytesPerPixel(set, linear);
+        const size_t sparseBytes = deviceBytesPerPixel(set, sparse);
         table += std::to_string(labels) + ", " + std::to_string(thesis) + ", " + std::to_string(linearBytes) + ", " +
-                 std::to_string(fastBytes) + ", " + std::to_string(fastDouble) + "\n";
+                 std::to_string(fastBytes) + ", " + std::to_string(fastDouble) + ", " + std::to_string(sparseBytes) + "\n";
         CHECK(fastBytes == 4 * (8 * labels + labels * (labels + 1) + 4));
+        // Two copies of x, the parabola increment and 32 slots (2 floats and an index each) against
+        // one increment per set; from L = 16 on (136 sets) the list is the smaller.
+        if (labels >= 16) CHECK(sparseBytes < fastBytes);
+        if (labels >= 128) CHECK(sparseBytes < fastBytes / 5);
         if (labels >= 8) CHECK(fastBytes < thesis);  // 2 numbers per set, not 4 (no index lists)
     }
     MESSAGE(table);
@@ -711,4 +723,200 @@ TEST_CASE("dykstra: a warm-started projection gives the cold-started one in fewe
         CHECK(total(warmStats) < total(coldStats));
         CHECK(warmStats.maxViolation <= margin * (1.0 + maxNorm(moved.x, 8)));
     }
+}
+
+namespace {
+
+std::vector<double> projectFast(const Problem &problem, DykstraStorage storage, ProjectionStatistics *stats,
+                                size_t firstCapacity = 32, size_t growth = 4, double tolerance = 1e-5,
+                                int maxSweeps = 20000) {
+    std::vector<double> x = problem.x;
+    DykstraSettings settings;
+    settings.method = DykstraMethod::Fast;
+    settings.storage = storage;
+    settings.tolerance = tolerance;
+    settings.maxSweeps = maxSweeps;
+    settings.sparseFirstCapacity = firstCapacity;
+    settings.sparseGrowth = growth;
+    *stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
+    return x;
+}
+
+double maxAbsDifference(const std::vector<double> &a, const std::vector<double> &b) {
+    double worst = 0.0;
+    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
+    return worst;
+}
+
+}  // namespace
+
+TEST_CASE("dykstra: the sparse sweep gives sweepFast's iterates bit for bit in float64" * doctest::timeout(20)) {
+    for (size_t labels : {size_t(1), size_t(2), size_t(3), size_t(8), size_t(33)}) {
+        Problem problem = randomProblem(4, labels, 51 + unsigned(labels), 4.0, 0.3);
+        size_t peakSlots = 0;
+        for (size_t pixel = 0; pixel < problem.pixels; ++pixel) {
+            PixelState dense;
+            dense.x.assign(&problem.x[pixel * 3 * labels], &problem.x[(pixel + 1) * 3 * labels]);
+            dense.parabola.assign(3 * labels, 0.0);
+            dense.range.assign(2 * problem.set.rangeSets(), 0.0);
+            SparsePixelState sparse = toSparse(dense);
+            CHECK(sparse.slots.empty());
+            for (int sweep = 0; sweep < 30; ++sweep) {
+                const double changeDense = sweepFast(dense, problem.data[pixel], problem.set);
+                const SparseSweepResult result = sweepSparse(sparse, problem.data[pixel], problem.set);
+                REQUIRE_FALSE(result.overflow);
+                CHECK(result.change == changeDense);
+                const PixelState expanded = toDense(sparse, labels);
+                CHECK(expanded.x == dense.x);
+                CHECK(expanded.parabola == dense.parabola);
+                CHECK(expanded.range == dense.range);
+                // The list holds exactly the non-zero increments, in sweep order.
+                CHECK(toSparse(dense).slots == sparse.slots);
+                peakSlots = std::max(peakSlots, sparse.slots.size());
+            }
+        }
+        MESSAGE("L = " << labels << ": at most " << peakSlots << " of " << problem.set.rangeSets()
+                       << " range sets held a slot");
+        if (labels >= 8) CHECK(peakSlots > 0);
+    }
+}
+
+TEST_CASE("dykstra: a sparse sweep that needs more slots than its capacity changes nothing" * doctest::timeout(10)) {
+    Problem problem = randomProblem(1, 8, 57, 4.0, 0.3);
+    PixelState dense;
+    dense.x = problem.x;
+    dense.parabola.assign(3 * 8, 0.0);
+    dense.range.assign(2 * problem.set.rangeSets(), 0.0);
+    SparsePixelState sparse = toSparse(dense);
+    SparsePixelState unlimited = sparse;
+    const SparseSweepResult first = sweepSparse(unlimited, problem.data[0], problem.set);
+    REQUIRE(unlimited.slots.size() >= 2);
+    const SparsePixelState before = sparse;
+    const SparseSweepResult tooSmall =
+        sweepSparse(sparse, problem.data[0], problem.set, unlimited.slots.size() - 1);
+    CHECK(tooSmall.overflow);
+    CHECK(sparse.x == before.x);
+    CHECK(sparse.parabola == before.parabola);
+    CHECK(sparse.slots == before.slots);
+    const SparseSweepResult exact = sweepSparse(sparse, problem.data[0], problem.set, unlimited.slots.size());
+    CHECK_FALSE(exact.overflow);
+    CHECK(exact.change == first.change);
+    CHECK(sparse.slots == unlimited.slots);
+}
+
+TEST_CASE("dykstra: tier capacities climb to every set" * doctest::timeout(5)) {
+    KSet set;
+    set.labels = 64;  // 2080 sets
+    DykstraSettings settings;
+    CHECK(sparseTierCapacities(set, settings) == std::vector<size_t>{32, 128, 512, 2048, 2080});
+    settings.sparseFirstCapacity = 5000;
+    CHECK(sparseTierCapacities(set, settings) == std::vector<size_t>{2080});
+    set.labels = 1;
+    settings.sparseFirstCapacity = 32;
+    CHECK(sparseTierCapacities(set, settings) == std::vector<size_t>{1});
+    settings.sparseGrowth = 1;
+    std::vector<double> x(3, 0.0), data(1, 0.5);
+    CHECK_THROWS_AS(projectOntoK(x, data, set, settings, &testExecutor()), InputError);
+    CHECK_THROWS_AS(parseDykstraStorage("sparce"), InputError);
+    CHECK(parseDykstraStorage("dense") == DykstraStorage::Dense);
+}
+
+TEST_CASE("dykstra: the device's sparse storage gives the dense fast method's iterates" * doctest::timeout(120)) {
+    struct Case {
+        size_t labels, pixels, firstCapacity, growth;
+    };
+    // L = 1 and 2 (a single tier); 7 and 16 with the default ladder; 12 with a first tier of 2
+    // slots doubling (overflow through several tiers); 70 pixels leave a partial tile.
+    for (Case c : {Case{1, 40, 32, 4}, Case{2, 40, 32, 4}, Case{7, 70, 32, 4}, Case{16, 40, 32, 4},
+                   Case{12, 70, 2, 2}}) {
+        Problem problem = randomProblem(c.pixels, c.labels, 400 + unsigned(c.labels));
+        ProjectionStatistics denseStats, sparseStats;
+        const std::vector<double> dense = projectFast(problem, DykstraStorage::Dense, &denseStats);
+        const std::vector<double> sparse = projectFast(problem, DykstraStorage::Sparse, &sparseStats, c.firstCapacity, c.growth);
+        const double difference = maxAbsDifference(dense, sparse);
+        std::string tiers;
+        for (const SparseTierReport &tier : sparseStats.tiers)
+            tiers += " " + std::to_string(tier.capacity) + ":" + std::to_string(tier.pixels) + "/" +
+                     std::to_string(tier.overflowed);
+        MESSAGE("L = " << c.labels << ": sparse vs dense max difference " << difference << "; tiers (capacity:pixels/"
+                       << "overflowed)" << tiers);
+        INFO("L = " << c.labels);
+        CHECK(sparseStats.storage == "sparse");
+        CHECK(denseStats.storage == "dense");
+        CHECK(difference <= 1e-6 * (1.0 + maxNorm(problem.x, c.labels)));
+        CHECK(sparseStats.sweeps == denseStats.sweeps);
+        CHECK(sparseStats.converged == denseStats.converged);
+        CHECK(sparseStats.gap == doctest::Approx(denseStats.gap).epsilon(1e-4).scale(1.0));
+        if (c.firstCapacity == 2) {
+            REQUIRE(sparseStats.tiers.size() >= 3);
+            CHECK(sparseStats.tiers[0].overflowed > 0);
+            CHECK(sparseStats.tiers[1].overflowed > 0);
+            CHECK(sparseStats.tiers[1].pixels >= sparseStats.tiers[0].overflowed);
+        }
+    }
+}
+
+TEST_CASE("dykstra: sparse storage at L = 128 with few pixels" * doctest::timeout(120)) {
+    const size_t labels = 128;
+    Problem problem = randomProblem(6, labels, 501, 4.0, 0.5);
+    ProjectionStatistics denseStats, sparseStats;
+    const std::vector<double> dense = projectFast(problem, DykstraStorage::Dense, &denseStats, 32, 4, 1e-4, 3000);
+    const std::vector<double> sparse = projectFast(problem, DykstraStorage::Sparse, &sparseStats, 32, 4, 1e-4, 3000);
+    const double difference = maxAbsDifference(dense, sparse);
+    MESSAGE("L = 128: sparse vs dense max difference " << difference << ", max sweeps "
+                                                        << *std::max_element(sparseStats.sweeps.begin(), sparseStats.sweeps.end()));
+    CHECK(difference <= 1e-6 * (1.0 + maxNorm(problem.x, labels)));
+    CHECK(sparseStats.sweeps == denseStats.sweeps);
+    CHECK(sparseStats.tiers.size() >= 2);
+}
+
+TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets are active" * doctest::timeout(120)) {
+    // 256 pixels: enough that the larger tiers' batches (at least a tile) stay within the
+    // first tier's budget, as they do at image sizes.
+    const size_t labels = 32;
+    Problem problem = randomProblem(256, labels, 503, 4.0, 0.5);
+    ProjectionStatistics denseStats, sparseStats;
+    projectFast(problem, DykstraStorage::Dense, &denseStats, 32, 4, 1e-4);
+    projectFast(problem, DykstraStorage::Sparse, &sparseStats, 32, 4, 1e-4);
+    const double activeShare = double(sparseStats.activeSets) / double(problem.pixels * problem.set.rangeSets());
+    MESSAGE("L = 32: active sets at the end " << 100.0 * activeShare << "%, device bytes sparse "
+                                             << sparseStats.deviceBytes << ", dense " << denseStats.deviceBytes);
+    for (const SparseTierReport &tier : sparseStats.tiers)
+        MESSAGE("tier " << tier.capacity << ": " << tier.pixels << " entries, " << tier.overflowed << " overflowed, "
+                        << tier.demoted << " demoted, max slots " << tier.maxSlots << ", " << tier.bytesPerPixel
+                        << " B/pixel, largest chunk " << tier.bytes << " B");
+    CHECK(sparseStats.sweeps == denseStats.sweeps);
+    CHECK(activeShare < 0.2);
+    CHECK(sparseStats.deviceBytes < denseStats.deviceBytes);
+    CHECK(sparseStats.deviceBytes == sparseStats.tiers.front().bytes);  // the first tier's budget holds
+    KSet set = problem.set;
+    set.labels = 128;
+    DykstraSettings settings;
+    settings.storage = DykstraStorage::Dense;
+    const size_t denseBytes = deviceBytesPerPixel(set, settings);
+    settings.storage = DykstraStorage::Sparse;
+    CHECK(deviceBytesPerPixel(set, settings) < denseBytes / 5);
+}
+
+TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts and in chunks" * doctest::timeout(60)) {
+    Problem problem = randomProblem(70, 6, 43);
+    std::vector<std::vector<double>> results;
+    std::vector<std::vector<int>> sweeps;
+    for (DykstraLayout layout : {DykstraLayout::PixelMinor, DykstraLayout::PixelMajor, DykstraLayout::Auto}) {
+        std::vector<double> x = problem.x;
+        DykstraSettings settings;
+        settings.layout = layout;
+        settings.sparseFirstCapacity = 4;
+        if (layout == DykstraLayout::Auto) settings.chunkPixels = 20;  // 20, 20, 20, 10
+        const ProjectionStatistics stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
+        if (layout == DykstraLayout::PixelMinor) CHECK(stats.layout == "pixel-minor");
+        if (layout == DykstraLayout::PixelMajor) CHECK(stats.layout == "pixel-major");
+        if (layout == DykstraLayout::Auto) CHECK(stats.chunks >= 4);
+        results.push_back(x);
+        sweeps.push_back(stats.sweeps);
+    }
+    CHECK(results[0] == results[1]);
+    CHECK(results[0] == results[2]);
+    CHECK(sweeps[0] == sweeps[1]);
+    CHECK(sweeps[0] == sweeps[2]);
 }

@@ -1,0 +1,233 @@
+// Dykstra's projection onto the Mumford-Shah set K with sparse range increments (fast,
+// DykstraStorage::Sparse; the storage, tiers and layouts are described in host/dykstra_sparse.h).
+// Built after cl/dykstra_project.cl with TF_DYKSTRA_FUNCTIONS_ONLY=1, which gives `real`,
+// dk_project_parabola and the dense sweep dk_sweep whose arithmetic this sweep repeats operation
+// for operation (so that both give the same iterates), and after cl/dispatcher_queue.cl.
+//
+// Kernel dykstra_sparse_tiles: one work-group of DS_GROUP work-items per package, a tile of
+// DS_GROUP consecutive pixels of this tier (package.pixel is the tile's first). Every work-item
+// visits every range set in the same order, so the O(L^2) scan runs in lockstep across the warp
+// and only the slot handling diverges. The scan reads the pixel's px values and writes the row's
+// shifts in local memory (DS_WORK_LOCAL, DS_SHIFT_LOCAL; global scratch where they do not fit),
+// so global memory sees the parabola block (O(L)) and the slots of the active sets per sweep.
+//
+// Two copies of the state (x, parabola increment, slots); a sweep reads copy `parity` and writes
+// the other, and commits by flipping the parity. A sweep that needs more than `capacity` slots is
+// abandoned uncommitted: the pixel keeps the state at the start of that sweep and leaves with
+// status DS_OVERFLOW, for the next tier (the host moves it). A committed sweep that leaves fewer
+// than `demoteBelow` slots (0: never) stops the pixel with status DS_DEMOTE, for a smaller tier:
+// the first sweeps from zero increments activate most sets, the later ones a few percent. A tile
+// re-emits itself while any of its pixels is still running, as dykstra_project_tiles does.
+
+#ifndef DS_LABELS
+#define DS_LABELS 1
+#endif
+#ifndef DS_GROUP
+#define DS_GROUP 32
+#endif
+// 1: constraint-major, pixel-minor (GPUs); 0: per-pixel blocks (CPUs).
+#ifndef DS_PIXEL_MINOR
+#define DS_PIXEL_MINOR 1
+#endif
+#ifndef DS_WORK_LOCAL
+#define DS_WORK_LOCAL 1
+#endif
+#ifndef DS_SHIFT_LOCAL
+#define DS_SHIFT_LOCAL 1
+#endif
+
+#if TF_DYKSTRA_DOUBLE
+typedef double2 real2;
+#else
+typedef float2 real2;
+#endif
+
+// Status per pixel (host: SparseStatus in host/dykstra_sparse.cpp).
+#define DS_RUNNING 0u
+#define DS_CONVERGED 1u
+#define DS_OUT_OF_SWEEPS 2u
+#define DS_OVERFLOW 3u
+#define DS_DEMOTE 4u
+#define DS_NO_SET 0xffffffffu
+
+#if DS_PIXEL_MINOR
+#define DS_X(c, k, comp) x[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
+#define DS_PARABOLA(c, k, comp) parabola[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
+// Slot-major, pixel-minor within a tile: slot j of the tile's work-items is one run of DS_GROUP.
+#define DS_SLOT(c, j) ((((ulong)(p / DS_GROUP) * 2 + (c)) * capacity + (j)) * DS_GROUP + p % DS_GROUP)
+#define DS_WORK_GLOBAL(k) work[(ulong)(k) * pixels + p]
+#define DS_SHIFT_GLOBAL(k) shift[(ulong)(k) * pixels + p]
+// Interleaved by work-item: the warp's reads of one label hit distinct banks.
+#define DS_WORK_LOCAL_AT(k) workLocal[(k) * DS_GROUP + lid]
+#define DS_SHIFT_LOCAL_AT(k) shiftLocal[(k) * DS_GROUP + lid]
+#else
+#define DS_X(c, k, comp) x[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
+#define DS_PARABOLA(c, k, comp) parabola[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
+#define DS_SLOT(c, j) (((ulong)p * 2 + (c)) * capacity + (j))
+#define DS_WORK_GLOBAL(k) work[(ulong)p * labels + (k)]
+#define DS_SHIFT_GLOBAL(k) shift[(ulong)p * labels + (k)]
+// A work-item's arrays contiguous: on a CPU it runs alone through its pixel.
+#define DS_WORK_LOCAL_AT(k) workLocal[lid * DS_LABELS + (k)]
+#define DS_SHIFT_LOCAL_AT(k) shiftLocal[lid * DS_LABELS + (k)]
+#endif
+
+#if DS_WORK_LOCAL
+#define DS_WORK(k) DS_WORK_LOCAL_AT(k)
+#else
+#define DS_WORK(k) DS_WORK_GLOBAL(k)
+#endif
+#if DS_SHIFT_LOCAL
+#define DS_SHIFT(k) DS_SHIFT_LOCAL_AT(k)
+#else
+#define DS_SHIFT(k) DS_SHIFT_GLOBAL(k)
+#endif
+
+__kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __global real *parabola,
+                                   __global uint *slotSet, __global real2 *slotValue, __global uint *slotCount,
+                                   __global uint *parity, __global real2 *work, __global real2 *shift,
+                                   __global const real *data, __global const real *threshold,
+                                   __global uint *sweeps, __global uint *status, const uint pixels,
+                                   const uint labels, const uint capacity, const uint demoteBelow,
+                                   const real lambda, const real nu, const real alpha, const uint maxSweeps,
+                                   const uint sweepsPerPackage) {
+    TF_CONTEXT(tf);
+    // Each placement uses only one of the local and global forms.
+    (void)work;
+    (void)shift;
+    __local uint scratch[2];
+    __local uint unfinished;
+#if DS_WORK_LOCAL
+    __local real2 workLocal[DS_LABELS * DS_GROUP];
+#endif
+#if DS_SHIFT_LOCAL
+    __local real2 shiftLocal[DS_LABELS * DS_GROUP];
+#endif
+    const uint lid = get_local_id(0);
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        const DykstraPackage package = *(__global const DykstraPackage *)tf_package(&tf, i);
+        const uint p = package.pixel + lid;
+        barrier(CLK_LOCAL_MEM_FENCE);  // the previous package's readers of `unfinished` are done
+        if (lid == 0) unfinished = 0;
+        barrier(CLK_LOCAL_MEM_FENCE);
+        if (p < pixels && status[p] == DS_RUNNING) {
+            const real f = data[p];
+            const real limit = threshold[p];
+            uint c = parity[p], count = slotCount[p], done = sweeps[p];
+            const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
+            uint state = DS_RUNNING;
+            for (uint k = 0; k < labels; ++k) DS_WORK(k) = (real2)(DS_X(c, k, 0), DS_X(c, k, 1));
+            while (done < budget) {
+                const uint next = 1 - c;
+                real change = (real)0;
+                // The parabola block (dk_sweep's first loop).
+                for (uint k = 0; k < labels; ++k) {
+                    const real t = ((real)k + (real)0.5) / (real)labels;
+                    const real cost = lambda * (t - f) * (t - f);
+                    const real ix = DS_PARABOLA(c, k, 0), iy = DS_PARABOLA(c, k, 1), it = DS_PARABOLA(c, k, 2);
+                    const real2 w = DS_WORK(k);
+                    const real yx = w.x + ix, yy = w.y + iy, yt = DS_X(c, k, 2) + it;
+                    real px = yx, py = yy, pt = yt;
+                    dk_project_parabola(&px, &py, &pt, alpha, cost);
+                    const real nx = yx - px, ny = yy - py, nt = yt - pt;
+                    change += (nx - ix) * (nx - ix) + (ny - iy) * (ny - iy) + (nt - it) * (nt - it);
+                    DS_PARABOLA(next, k, 0) = nx;
+                    DS_PARABOLA(next, k, 1) = ny;
+                    DS_PARABOLA(next, k, 2) = nt;
+                    DS_WORK(k) = (real2)(px, py);
+                    DS_X(next, k, 2) = pt;
+                }
+                // The range sets in sweep order; the old list is read and the new one written
+                // in that order (a merge).
+                uint read = 0, written = 0;
+                uint nextSet = count > 0 ? slotSet[DS_SLOT(c, 0)] : DS_NO_SET;
+                bool overflow = false;
+                uint s = 0;
+                for (uint k1 = 0; k1 < labels; ++k1) {
+                    real prefixX = (real)0, prefixY = (real)0, massX = (real)0, massY = (real)0;
+                    for (uint k2 = k1; k2 < labels; ++k2, ++s) {
+                        const real n = (real)(k2 - k1 + 1);
+                        real qx = (real)0, qy = (real)0;
+                        if (s == nextSet) {
+                            const real2 q = slotValue[DS_SLOT(c, read)];
+                            qx = q.x;
+                            qy = q.y;
+                            ++read;
+                            nextSet = read < count ? slotSet[DS_SLOT(c, read)] : DS_NO_SET;
+                        }
+                        const real2 w = DS_WORK(k2);
+                        prefixX += w.x;
+                        prefixY += w.y;
+                        const real sumX = prefixX + massX + n * qx, sumY = prefixY + massY + n * qy;
+                        const real norm = sqrt(sumX * sumX + sumY * sumY);
+                        real dx = (real)0, dy = (real)0;
+                        if (norm > nu) {
+                            const real factor = ((real)1 - nu / norm) / n;
+                            dx = sumX * factor;
+                            dy = sumY * factor;
+                        }
+                        const real ex = qx - dx, ey = qy - dy;
+                        change += n * (ex * ex + ey * ey);
+                        if (dx != (real)0 || dy != (real)0) {
+                            if (written == capacity) {
+                                overflow = true;
+                                break;
+                            }
+                            slotSet[DS_SLOT(next, written)] = s;
+                            slotValue[DS_SLOT(next, written)] = (real2)(dx, dy);
+                            ++written;
+                        }
+                        DS_SHIFT(k2) = (real2)(ex, ey);
+                        massX += n * ex;
+                        massY += n * ey;
+                    }
+                    if (overflow) break;
+                    real shiftX = (real)0, shiftY = (real)0;
+                    for (uint k2 = labels; k2-- > k1;) {
+                        const real2 e = DS_SHIFT(k2);
+                        shiftX += e.x;
+                        shiftY += e.y;
+                        real2 w = DS_WORK(k2);
+                        w.x += shiftX;
+                        w.y += shiftY;
+                        DS_WORK(k2) = w;
+                    }
+                }
+                if (overflow) {
+                    state = DS_OVERFLOW;
+                    break;
+                }
+                for (uint k = 0; k < labels; ++k) {
+                    const real2 w = DS_WORK(k);
+                    DS_X(next, k, 0) = w.x;
+                    DS_X(next, k, 1) = w.y;
+                }
+                c = next;
+                count = written;
+                ++done;
+                if (change <= limit) {
+                    state = DS_CONVERGED;
+                    break;
+                }
+                if (count < demoteBelow) {
+                    state = DS_DEMOTE;
+                    break;
+                }
+            }
+            if (state == DS_RUNNING && done >= maxSweeps) state = DS_OUT_OF_SWEEPS;
+            parity[p] = c;
+            slotCount[p] = count;
+            sweeps[p] = done;
+            status[p] = state;
+            if (state == DS_RUNNING) atomic_or(&unfinished, 1u);
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        if (unfinished) {
+            uint base;
+            if (!tf_reserve_group(&tf, TF_PROC_dykstra_sparse, 1, &base, scratch)) {
+                tf_defer_group(&tf, i, scratch);
+                continue;
+            }
+            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, TF_PROC_dykstra_sparse, base) = package;
+        }
+    }
+}
