@@ -164,18 +164,19 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                             const real factor = ((real)1 - nu / norm) / n;
                             dx = sumX * factor;
                             dy = sumY * factor;
+                            // A violated set keeps a slot unless its increment rounds to zero.
+                            if (dx != (real)0 || dy != (real)0) {
+                                if (written == capacity) {
+                                    overflow = true;
+                                    break;
+                                }
+                                slotSet[DS_SLOT(next, written)] = s;
+                                slotValue[DS_SLOT(next, written)] = (real2)(dx, dy);
+                                ++written;
+                            }
                         }
                         const real ex = qx - dx, ey = qy - dy;
                         change += n * (ex * ex + ey * ey);
-                        if (dx != (real)0 || dy != (real)0) {
-                            if (written == capacity) {
-                                overflow = true;
-                                break;
-                            }
-                            slotSet[DS_SLOT(next, written)] = s;
-                            slotValue[DS_SLOT(next, written)] = (real2)(dx, dy);
-                            ++written;
-                        }
                         DS_SHIFT(k2) = (real2)(ex, ey);
                         massX += n * ex;
                         massY += n * ey;

@@ -9,6 +9,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/input_error.h"
+#include "host/parallel_for.h"
 #include "tierflow/cl/dykstra_project.cl.h"
 #include "tierflow/cl/dykstra_sparse.cl.h"
 
@@ -272,26 +273,11 @@ class SparseTierRunner {
         status_.assign(pixels_, Converged);  // padding
         data_.assign(pixels_ * realBytes_, 0);
         threshold_.assign(pixels_ * realBytes_, 0);
-        for (size_t i = 0; i < P; ++i) {
-            const size_t pixel = pixels[i];
-            for (size_t k = 0; k < L; ++k)
-                for (size_t c = 0; c < 3; ++c) {
-                    store(x_, xIndex(i, 0, k, c), values[pixel * 3 * L + 3 * k + c]);
-                    store(parabola_, xIndex(i, 0, k, c), state.parabola[pixel * 3 * L + 3 * k + c]);
-                }
-            const std::vector<SparseSlot> &slots = state.slots[pixel];
-            if (slots.size() > capacity_) throw std::logic_error("dykstra sparse: a pixel's slots exceed its tier");
-            for (size_t j = 0; j < slots.size(); ++j) {
-                slotSet_[slotIndex(i, 0, j)] = slots[j].set;
-                store(slotValue_, 2 * slotIndex(i, 0, j), slots[j].dx);
-                store(slotValue_, 2 * slotIndex(i, 0, j) + 1, slots[j].dy);
-            }
-            slotCount_[i] = cl_uint(slots.size());
-            sweeps_[i] = cl_uint(state.sweeps[pixel]);
-            status_[i] = Running;
-            store(data_, i, allData[pixel]);
-            store(threshold_, i, state.threshold[pixel]);
-        }
+        // Host loops over the chunk's pixels on the host's cores: beside a GPU, one core converting
+        // and certifying 250,000 pixels would take longer than the kernels.
+        parallelFor(P, [&](size_t begin, size_t end) {
+            for (size_t i = begin; i < end; ++i) upload(i, pixels[i], values, allData, state);
+        }, 256);
         std::vector<DykstraPackage> packages(pixels_ / kSparseTilePixels);
         for (size_t t = 0; t < packages.size(); ++t) packages[t].pixel = cl_uint(t * kSparseTilePixels);
         Event event(graph_, "project-k sparse");
@@ -315,24 +301,54 @@ class SparseTierRunner {
         device_->read(buffers_.sweeps, sweeps_.data(), sweeps_.size() * sizeof(cl_uint));
         device_->read(buffers_.status, status_.data(), status_.size() * sizeof(cl_uint));
         buffers_ = Buffers{};
+        parallelFor(P, [&](size_t begin, size_t end) {
+            for (size_t i = begin; i < end; ++i) readBack(i, pixels[i], parity[i], values, state);
+        }, 256);
         for (size_t i = 0; i < P; ++i) {
-            const size_t pixel = pixels[i], copy = parity[i];
-            for (size_t k = 0; k < L; ++k)
-                for (size_t c = 0; c < 3; ++c) {
-                    values[pixel * 3 * L + 3 * k + c] = load(x_, xIndex(i, copy, k, c));
-                    state.parabola[pixel * 3 * L + 3 * k + c] = load(parabola_, xIndex(i, copy, k, c));
-                }
-            std::vector<SparseSlot> &slots = state.slots[pixel];
-            slots.resize(slotCount_[i]);
-            for (size_t j = 0; j < slots.size(); ++j)
-                slots[j] = {slotSet_[slotIndex(i, copy, j)], load(slotValue_, 2 * slotIndex(i, copy, j)),
-                            load(slotValue_, 2 * slotIndex(i, copy, j) + 1)};
-            state.sweeps[pixel] = int(sweeps_[i]);
-            state.status[pixel] = status_[i];
-            report.maxSlots = std::max(report.maxSlots, slots.size());
+            report.maxSlots = std::max<size_t>(report.maxSlots, slotCount_[i]);
             if (status_[i] == Overflow) ++report.overflowed;
             if (status_[i] == Demote) ++report.demoted;
         }
+    }
+
+    /// Writes pixel `pixel`'s committed state into chunk position `i` (copy 0).
+    void upload(size_t i, size_t pixel, const std::vector<double> &values, const std::vector<double> &allData,
+                const HostSparseState &state) {
+        const size_t L = set_.labels;
+        for (size_t k = 0; k < L; ++k)
+            for (size_t c = 0; c < 3; ++c) {
+                store(x_, xIndex(i, 0, k, c), values[pixel * 3 * L + 3 * k + c]);
+                store(parabola_, xIndex(i, 0, k, c), state.parabola[pixel * 3 * L + 3 * k + c]);
+            }
+        const std::vector<SparseSlot> &slots = state.slots[pixel];
+        if (slots.size() > capacity_) throw std::logic_error("dykstra sparse: a pixel's slots exceed its tier");
+        for (size_t j = 0; j < slots.size(); ++j) {
+            slotSet_[slotIndex(i, 0, j)] = slots[j].set;
+            store(slotValue_, 2 * slotIndex(i, 0, j), slots[j].dx);
+            store(slotValue_, 2 * slotIndex(i, 0, j) + 1, slots[j].dy);
+        }
+        slotCount_[i] = cl_uint(slots.size());
+        sweeps_[i] = cl_uint(state.sweeps[pixel]);
+        status_[i] = Running;
+        store(data_, i, allData[pixel]);
+        store(threshold_, i, state.threshold[pixel]);
+    }
+
+    /// Reads chunk position `i`'s committed state (copy `copy`) back into pixel `pixel`.
+    void readBack(size_t i, size_t pixel, size_t copy, std::vector<double> &values, HostSparseState &state) const {
+        const size_t L = set_.labels;
+        for (size_t k = 0; k < L; ++k)
+            for (size_t c = 0; c < 3; ++c) {
+                values[pixel * 3 * L + 3 * k + c] = load(x_, xIndex(i, copy, k, c));
+                state.parabola[pixel * 3 * L + 3 * k + c] = load(parabola_, xIndex(i, copy, k, c));
+            }
+        std::vector<SparseSlot> &slots = state.slots[pixel];
+        slots.resize(slotCount_[i]);
+        for (size_t j = 0; j < slots.size(); ++j)
+            slots[j] = {slotSet_[slotIndex(i, copy, j)], load(slotValue_, 2 * slotIndex(i, copy, j)),
+                        load(slotValue_, 2 * slotIndex(i, copy, j) + 1)};
+        state.sweeps[pixel] = int(sweeps_[i]);
+        state.status[pixel] = status_[i];
     }
 
     void bind(DeviceContext &context, KernelArgs &args) {
@@ -415,10 +431,10 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
     state.status.assign(pixels, Running);
     // Each pixel starts in the first tier its (warm-start) slots fit.
     std::vector<std::vector<size_t>> tierPixels(capacities.size());
-    {
+    parallelFor(pixels, [&](size_t begin, size_t end) {
         PixelState start;
         start.x.assign(3 * L, 0.0);
-        for (size_t pixel = 0; pixel < pixels; ++pixel) {
+        for (size_t pixel = begin; pixel < end; ++pixel) {
             double *xp = &x[pixel * 3 * L];
             state.threshold[pixel] = pixelThreshold(xp, L, settings.tolerance);
             if (warm) {
@@ -431,10 +447,12 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
                 std::copy(sparse.parabola.begin(), sparse.parabola.end(), &state.parabola[pixel * 3 * L]);
                 state.slots[pixel] = std::move(sparse.slots);
             }
-            size_t tier = 0;
-            while (capacities[tier] < state.slots[pixel].size()) ++tier;
-            tierPixels[tier].push_back(pixel);
         }
+    }, 256);
+    for (size_t pixel = 0; pixel < pixels; ++pixel) {
+        size_t tier = 0;
+        while (capacities[tier] < state.slots[pixel].size()) ++tier;
+        tierPixels[tier].push_back(pixel);
     }
     // Memory follows the steady state: every tier's chunks stay within what the first tier needs
     // for all pixels, so the first sweeps' many active sets (from zero increments most sets are
@@ -483,22 +501,26 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
     stats.sweeps = state.sweeps;
     stats.converged.assign(pixels, 0);
     std::vector<Certificate> certificates(pixels);
-    SparsePixelState pixelState;
     for (size_t pixel = 0; pixel < pixels; ++pixel) {
         if (state.status[pixel] == Overflow || state.status[pixel] == Running)
             throw std::logic_error("dykstra sparse: a pixel ended in no tier");
         stats.converged[pixel] = state.status[pixel] == Converged;
         stats.activeSets += state.slots[pixel].size();
-        pixelState.x.assign(&x[pixel * 3 * L], &x[(pixel + 1) * 3 * L]);
-        pixelState.parabola.assign(&state.parabola[pixel * 3 * L], &state.parabola[(pixel + 1) * 3 * L]);
-        pixelState.slots = std::move(state.slots[pixel]);
-        const PixelState dense = toDense(pixelState, L);
-        certificates[pixel] = certificate(dense, data[pixel], set);
-        if (warm) {
-            std::copy(dense.parabola.begin(), dense.parabola.end(), &warm->parabola[pixel * 3 * L]);
-            std::copy(dense.range.begin(), dense.range.end(), &warm->range[pixel * 2 * set.rangeSets()]);
-        }
     }
+    parallelFor(pixels, [&](size_t begin, size_t end) {
+        SparsePixelState pixelState;
+        for (size_t pixel = begin; pixel < end; ++pixel) {
+            pixelState.x.assign(&x[pixel * 3 * L], &x[(pixel + 1) * 3 * L]);
+            pixelState.parabola.assign(&state.parabola[pixel * 3 * L], &state.parabola[(pixel + 1) * 3 * L]);
+            pixelState.slots = std::move(state.slots[pixel]);
+            const PixelState dense = toDense(pixelState, L);
+            certificates[pixel] = certificate(dense, data[pixel], set);
+            if (warm) {
+                std::copy(dense.parabola.begin(), dense.parabola.end(), &warm->parabola[pixel * 3 * L]);
+                std::copy(dense.range.begin(), dense.range.end(), &warm->range[pixel * 2 * set.rangeSets()]);
+            }
+        }
+    }, 64);
     finishCertificates(stats, certificates);
     return stats;
 }

@@ -1,18 +1,25 @@
 // The Dykstra projection and Mumford-Shah solver benchmark:
-//   tierflow_bench_dykstra [--device D] [--quick] [--pixels N] [--max-labels L] [--methods M,...] [--repeats R]
-//                          [--solver-size W] [--solver-labels L] [--csv FILE] [--json FILE]
+//   tierflow_bench_dykstra [--device D] [--quick] [--pixels N] [--cpu-pixels N] [--max-labels L]
+//                          [--methods M,...] [--repeats R] [--time-limit S] [--memory-labels L]
+//                          [--tables T,...] [--solver-size W] [--solver-labels L] [--csv FILE] [--json FILE]
 // Tables:
 //   memory       thesis table 6.6 (eq. 6.2: 7 L + 4 L (L - 1) / 2 numbers) beside this
 //                implementation's dense bytes per pixel (host/dykstra.h deviceBytesPerPixel; the
-//                solver's, host/mumford_shah.h) and the sparse form's, from the share of range sets
-//                active (non-zero increment) at the projection's solution, measured on random
-//                inputs (a set costs 2 numbers and a 4-byte index once active)
+//                solver's, host/mumford_shah.h) and the sparse storage's (host/dykstra_sparse.h),
+//                measured: the fast method with sparse storage projects random inputs on the device
+//                (up to --memory-labels) and reports the device bytes its largest chunk allocated,
+//                per pixel, the share of range sets active (non-zero increment) at the end and how
+//                many pixels climbed past the first tier
 //   projection   time per projection of N pixels (default 500 x 500; --quick 1000) for L = 2, 4, ...
 //                up to --max-labels and as far as the device's memory allows, per method (cpu,
-//                linear, fast, parallel), medians of --repeats runs after a warm-up (a run over a
-//                tenth of --time-limit is the only sample; once a run took a quarter of it, doubling
-//                L would pass it, so the method's larger L are skipped); wall and
-//                device (kernel, from profiling events) seconds, sweeps p50 / p90 / max
+//                linear, fast-dense, fast (sparse storage), parallel), medians of --repeats runs after
+//                a warm-up (a run over a tenth of --time-limit is the only sample; once a run took a
+//                quarter of it, doubling L would pass it, so the method's larger L are skipped); wall
+//                and device (kernel, from profiling events) seconds, sweeps p50 / p90 / max, ns per
+//                pixel-sweep. cpu runs on the first --cpu-pixels pixels only (default all) and its
+//                seconds for all N pixels are extrapolated (labelled so)
+//   speedup      per L and device method, cpu ns per pixel-sweep over the method's (wall, and kernel
+//                time), and the cpu's (extrapolated) seconds over the method's wall seconds
 //   sweeps       the fast method's sweeps-to-tolerance distribution (power-of-two bins) at one L
 //   solver_accuracy  the solver's residual tolerance against the distance of u from a 1e-5 solve
 //   accuracy     speed for accuracy: the fast method over the stopping tolerance (1e-2 .. 1e-6) in
@@ -24,6 +31,7 @@
 // Inputs: random points as in tests/test_dykstra.cpp (|px| ~ nu / 2, pt ~ N(0, 1), lambda 4,
 // nu 0.5, fixed seed); the solver's image is a noisy disc and square (fixed seed). --csv writes
 // every table to one file, --json one document; both carry device, driver and build type.
+// The thesis' lazy loading (Algorithm 8) and its error are measured in tests/test_dykstra.cpp.
 
 #include "tools/bench_dykstra.h"
 
@@ -56,13 +64,16 @@ using Clock = std::chrono::steady_clock;
 struct DykstraBenchOptions {
     std::string device;
     bool quick = false;
-    size_t pixels = 0;       // 0: 250000, --quick 2500
+    size_t pixels = 0;       // 0: 250000, --quick 1000
+    size_t cpuPixels = 0;    // 0: all of `pixels`
     size_t maxLabels = 0;    // 0: 512, --quick 16
+    size_t memoryLabels = 0; // 0: 64, --quick 16
     unsigned repeats = 3;
     double timeLimit = 120.0;  // seconds a projection may take (see the header)
-    std::vector<std::string> methods{"cpu", "linear", "fast", "parallel"};
+    std::vector<std::string> methods{"cpu", "linear", "fast-dense", "fast", "parallel"};
     int solverSize = 0;      // 0: 512, --quick 64
     size_t solverLabels = 0; // 0: 32, --quick 8
+    std::vector<std::string> tables{"memory", "projection", "accuracy", "solver"};
     fs::path csv, json;
 };
 
@@ -93,103 +104,137 @@ double quantile(std::vector<int> values, double q) {
     return values[std::min(values.size() - 1, size_t(q * double(values.size())))];
 }
 
-/// Share of range sets with a non-zero increment at the solution (cpu, tight tolerance).
-double activeShare(size_t labels, size_t pixels) {
-    RandomInput input = randomInput(pixels, labels, 17);
-    DykstraSettings settings;
-    settings.method = DykstraMethod::Cpu;
-    settings.tolerance = 1e-8;
-    settings.maxSweeps = 20000;
-    DykstraState state;
-    projectOntoK(input.x, input.data, input.set, settings, nullptr, &state);
-    size_t active = 0;
-    for (size_t s = 0; s < state.range.size() / 2; ++s) active += (state.range[2 * s] != 0.0 || state.range[2 * s + 1] != 0.0);
-    return double(active) / double(state.range.size() / 2);
+/// A projection method of the benchmark: a DykstraMethod, and for fast the storage.
+struct BenchMethod {
+    std::string name;
+    DykstraMethod method = DykstraMethod::Fast;
+    DykstraStorage storage = DykstraStorage::Sparse;
+};
+
+BenchMethod parseBenchMethod(const std::string &name) {
+    if (name == "fast-dense") return {name, DykstraMethod::Fast, DykstraStorage::Dense};
+    if (name == "fast" || name == "fast-sparse") return {"fast", DykstraMethod::Fast, DykstraStorage::Sparse};
+    try {
+        return {name, parseDykstraMethod(name, "--methods")};
+    } catch (const InputError &) {
+        throw InputError("--methods: unknown method '" + name + "' (use cpu, linear, fast, fast-dense or parallel)");
+    }
 }
 
-void memoryTable(const DykstraBenchOptions &options, std::vector<Table> &tables) {
+void memoryTable(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables) {
     Table table;
     table.id = "memory";
     table.title = "Memory per pixel over L (thesis table 6.6 beside this implementation)";
-    table.columns = {"L", "thesis values", "thesis float B", "thesis double B", "dense fast float B", "dense fast double B",
-                     "solver float B", "active share", "sparse fast float B"};
-    const size_t measureUpTo = options.quick ? 16 : 64;
+    table.columns = {"L", "thesis values", "thesis float B", "thesis double B", "dense fast float B",
+                     "dense fast double B", "solver float B", "sparse first tier B", "sparse measured B",
+                     "active share", "past first tier"};
+    const size_t pixels = options.quick ? 256 : 4096;
+    const size_t localMem = executor.device(0).caps().localMemBytes;
     for (size_t L = 2; L <= 512; L *= 2) {
         const int64_t values = int64_t(7 * L + 4 * L * (L - 1) / 2);
         KSet set;
         set.labels = L;
         DykstraSettings dense;
         dense.method = DykstraMethod::Fast;
+        dense.storage = DykstraStorage::Dense;
         const size_t denseFloat = deviceBytesPerPixel(set, dense);
         dense.deviceDouble = true;
         const size_t denseDouble = deviceBytesPerPixel(set, dense);
-        Cell share = std::string("not measured");
-        Cell sparse = std::string("-");
-        if (L <= measureUpTo) {
-            const double measured = activeShare(L, options.quick ? 50 : 200);
-            share = measured;
-            // Dense minus the range increments, plus 2 floats and a 4-byte index per active set.
-            const double rangeSets = double(set.rangeSets());
-            sparse = double(denseFloat) - 8.0 * rangeSets + measured * rangeSets * 12.0;
+        DykstraSettings sparse;
+        sparse.tolerance = 1e-5;
+        sparse.maxSweeps = 10000;
+        const size_t firstTier = deviceBytesPerPixel(set, sparse, localMem);
+        Cell measured = std::string("not measured"), share = std::string("-"), climbed = std::string("-");
+        if (L <= options.memoryLabels) {
+            RandomInput input = randomInput(pixels, L, 17);
+            const ProjectionStatistics stats = projectOntoK(input.x, input.data, input.set, sparse, &executor);
+            measured = double(stats.deviceBytes) / double(pixels);
+            share = double(stats.activeSets) / (double(pixels) * double(set.rangeSets()));
+            size_t entered = 0;
+            for (size_t t = 1; t < stats.tiers.size(); ++t) entered += stats.tiers[t].pixels;
+            climbed = std::to_string(entered) + " entries of " + std::to_string(pixels) + " pixels";
+            std::fflush(stdout);
         }
         table.row({int64_t(L), values, values * 4, values * 8, int64_t(denseFloat), int64_t(denseDouble),
-                   int64_t(mumfordShahBytesPerPixel(L)), share, sparse});
+                   int64_t(mumfordShahBytesPerPixel(L)), int64_t(firstTier), measured, share, climbed});
     }
     table.notes.push_back("thesis: eq. 6.2 (points, f, working copies, auxiliaries and constraint indices); dense: x and "
                           "the parabola increment 3L each, 2 per range set, 2L row shifts, f, threshold, counters");
-    table.notes.push_back("sparse: measured share of range sets with a non-zero increment at the solution of random "
-                          "inputs (lambda 4, nu 0.5), each costing 2 floats and a 4-byte index; not implemented as a "
-                          "method (issue 5 (c))");
+    table.notes.push_back("sparse first tier: two copies of x, the parabola increment and 32 slots (2 floats and an index "
+                          "each), f, threshold, counters, and 2L scratch where local memory is short (" +
+                          std::to_string(localMem) + " B here); measured: the fast method's largest chunk in bytes "
+                          "over " + std::to_string(pixels) + " random pixels (lambda 4, nu 0.5, tolerance 1e-5); "
+                          "active share: range sets with a non-zero increment at the end; entries past the first "
+                          "tier count a pixel once per climb");
     tables.push_back(std::move(table));
 }
+
+/// One measured row of the projection table, kept for the speedup table.
+struct ProjectionTiming {
+    std::string method;
+    size_t labels = 0;
+    double wallSeconds = 0.0, deviceSeconds = 0.0;
+    double sweeps = 0.0;          ///< summed over the pixels that ran
+    double extrapolatedSeconds = 0.0;  ///< for all of the table's pixels
+};
 
 void projectionTable(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables,
                      std::vector<int> &sweepsAtReference, size_t &referenceLabels) {
     Table table;
     table.id = "projection";
     const size_t pixels = options.pixels;
+    const size_t cpuPixels = std::min(pixels, options.cpuPixels ? options.cpuPixels : pixels);
     table.title = "Time per projection of " + std::to_string(pixels) + " pixels (tolerance 1e-5)";
-    table.columns = {"method", "L", "wall s", "device s", "sweeps p50", "sweeps p90", "sweeps max", "unconverged",
-                     "ns per pixel-sweep"};
+    table.columns = {"method", "L", "pixels run", "wall s", "device s", "s for all pixels", "sweeps p50", "sweeps p90",
+                     "sweeps max", "unconverged", "ns per pixel-sweep", "device ns per pixel-sweep", "device MB"};
     const DeviceCapabilities &caps = executor.device(0).caps();
     referenceLabels = std::min<size_t>(options.maxLabels, 32);
+    std::vector<ProjectionTiming> timings;
+    const auto skipped = [&](const std::string &name, size_t L, const std::string &why) {
+        table.row({name, int64_t(L), std::string("-"), why, std::string("-"), std::string("-"), std::string("-"),
+                   std::string("-"), std::string("-"), std::string("-"), std::string("-"), std::string("-"),
+                   std::string("-")});
+    };
     for (const std::string &methodName : options.methods) {
-        const DykstraMethod method = parseDykstraMethod(methodName, "--methods");
+        const BenchMethod bench = parseBenchMethod(methodName);
+        const DykstraMethod method = bench.method;
+        const std::string &name = bench.name;
+        const bool cpu = method == DykstraMethod::Cpu;
+        const size_t runPixels = cpu ? cpuPixels : pixels;
         bool overTime = false;
         for (size_t L = 2; L <= options.maxLabels; L *= 2) {
             if (overTime) {
-                table.row({methodName, int64_t(L), std::string("time limit"), std::string("-"), std::string("-"),
-                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                skipped(name, L, "time limit");
                 continue;
             }
             KSet set;
             set.labels = L;
             DykstraSettings settings;
             settings.method = method;
+            settings.storage = bench.storage;
             settings.tolerance = 1e-5;
             settings.maxSweeps = options.quick ? 500 : 10000;
-            const std::string name(to_string(method));
             // Quick: the parallel form needs thousands of sweeps from L = 8 on (measured), minutes on PoCL.
             if (method == DykstraMethod::Parallel && options.quick && L > 4) continue;
             if (method == DykstraMethod::Parallel && parallelLocalBytes(set, settings) > caps.localMemBytes) {
-                table.row({name, int64_t(L), std::string("local memory"), std::string("-"), std::string("-"),
-                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                skipped(name, L, "local memory");
                 continue;
             }
             // The host copy in double, and the device's chunks, must fit.
-            const double hostBytes = double(pixels) * double(L) * 3.0 * 8.0 * 3.0;
+            const double hostBytes = double(runPixels) * double(L) * 3.0 * 8.0 * 3.0;
             if (hostBytes > 8e9) {
-                table.row({name, int64_t(L), std::string("host memory"), std::string("-"), std::string("-"),
-                           std::string("-"), std::string("-"), std::string("-"), std::string("-")});
+                skipped(name, L, "host memory");
                 continue;
             }
-            const RandomInput input = randomInput(pixels, L, 11);
+            // The first runPixels pixels of the table's input: cpu's subset is the device's.
+            RandomInput input = randomInput(pixels, L, 11);
+            input.x.resize(runPixels * 3 * L);
+            input.data.resize(runPixels);
             std::vector<double> wall, device;
             ProjectionStatistics last;
             for (unsigned run = 0; run <= options.repeats; ++run) {
                 std::vector<double> x = input.x;
-                ProjectionStatistics stats = projectOntoK(x, input.data, input.set, settings,
-                                                          method == DykstraMethod::Cpu ? nullptr : &executor);
+                ProjectionStatistics stats = projectOntoK(x, input.data, input.set, settings, cpu ? nullptr : &executor);
                 // The warm-up (kernel builds, first allocations) is dropped, unless it alone took
                 // a tenth of the limit: then it is the only sample (a build is short beside it).
                 const bool onlySample = run == 0 && stats.seconds > 0.1 * options.timeLimit;
@@ -208,17 +253,59 @@ void projectionTable(Executor &executor, const DykstraBenchOptions &options, std
                 unconverged += last.converged[p] ? 0 : 1;
                 sweepSum += last.sweeps[p];
             }
-            const double wallMedian = median(wall);
-            table.row({name, int64_t(L), wallMedian, method == DykstraMethod::Cpu ? Cell(std::string("-")) : Cell(median(device)),
-                       quantile(last.sweeps, 0.5), quantile(last.sweeps, 0.9), quantile(last.sweeps, 1.0),
-                       int64_t(unconverged), 1e9 * wallMedian / std::max(1.0, sweepSum)});
-            if (method == DykstraMethod::Fast && L == referenceLabels) sweepsAtReference = last.sweeps;
+            ProjectionTiming timing;
+            timing.method = name;
+            timing.labels = L;
+            timing.wallSeconds = median(wall);
+            timing.deviceSeconds = cpu ? 0.0 : median(device);
+            timing.sweeps = sweepSum;
+            timing.extrapolatedSeconds = timing.wallSeconds * double(pixels) / double(runPixels);
+            timings.push_back(timing);
+            const Cell dash = std::string("-");
+            const Cell forAll = runPixels == pixels ? Cell(timing.wallSeconds)
+                                                    : Cell(std::to_string(timing.extrapolatedSeconds) + " (extrapolated)");
+            table.row({name, int64_t(L), int64_t(runPixels), timing.wallSeconds, cpu ? dash : Cell(timing.deviceSeconds),
+                       forAll, quantile(last.sweeps, 0.5), quantile(last.sweeps, 0.9), quantile(last.sweeps, 1.0),
+                       int64_t(unconverged), 1e9 * timing.wallSeconds / std::max(1.0, sweepSum),
+                       cpu ? dash : Cell(1e9 * timing.deviceSeconds / std::max(1.0, sweepSum)),
+                       cpu ? dash : Cell(double(last.deviceBytes) / 1e6)});
+            if (name == "fast" && L == referenceLabels) sweepsAtReference = last.sweeps;
             std::fflush(stdout);
         }
     }
     table.notes.push_back("random inputs as tests/test_dykstra.cpp; wall includes upload, readback and the host-side "
-                          "certificate; device is kernel time from profiling events");
+                          "certificate; device is kernel time from profiling events; device MB: the state's largest "
+                          "allocation at one time");
+    if (cpuPixels < pixels)
+        table.notes.push_back("cpu ran the first " + std::to_string(cpuPixels) + " pixels; its seconds for all " +
+                              std::to_string(pixels) + " are extrapolated linearly (pixels are independent)");
     tables.push_back(std::move(table));
+
+    Table speedup;
+    speedup.id = "speedup";
+    speedup.title = "Device methods against the cpu reference (" + std::to_string(cpuPixels) + " cpu pixels, " +
+                    std::to_string(pixels) + " device pixels)";
+    speedup.columns = {"method", "L", "cpu ns per pixel-sweep", "ns per pixel-sweep", "ratio (wall)",
+                       "ratio (device kernels)", "cpu s for all pixels", "method wall s", "ratio of seconds"};
+    for (const ProjectionTiming &timing : timings) {
+        if (timing.method == "cpu") continue;
+        const auto reference = std::find_if(timings.begin(), timings.end(), [&](const ProjectionTiming &t) {
+            return t.method == "cpu" && t.labels == timing.labels;
+        });
+        if (reference == timings.end()) continue;
+        const double cpuNs = 1e9 * reference->wallSeconds / std::max(1.0, reference->sweeps);
+        const double wallNs = 1e9 * timing.wallSeconds / std::max(1.0, timing.sweeps);
+        const double deviceNs = 1e9 * timing.deviceSeconds / std::max(1.0, timing.sweeps);
+        speedup.row({timing.method, int64_t(timing.labels), cpuNs, wallNs, cpuNs / wallNs,
+                     deviceNs > 0.0 ? Cell(cpuNs / deviceNs) : Cell(std::string("-")),
+                     std::string(reference->extrapolatedSeconds == reference->wallSeconds ? "" : "~") +
+                         std::to_string(reference->extrapolatedSeconds),
+                     timing.wallSeconds, reference->extrapolatedSeconds / timing.wallSeconds});
+    }
+    speedup.notes.push_back("ratio > 1: the device method is faster; ns per pixel-sweep divides by the sweeps each "
+                            "method ran (float32 on the device, float64 on the cpu: nearly the same counts); ~: "
+                            "extrapolated from the cpu's subset");
+    tables.push_back(std::move(speedup));
 }
 
 void sweepsTable(const std::vector<int> &sweeps, size_t labels, std::vector<Table> &tables) {
@@ -401,8 +488,18 @@ int runDykstraBenchmark(int argc, char **argv) {
     cli::addDeviceOption(app, options.device);
     app.add_flag("--quick", options.quick, "CI-sized: 1000 pixels, L <= 16 (parallel L <= 4), a 64 x 64 solve at 8 labels");
     app.add_option("--pixels", options.pixels, "pixels per projection (default 250000)");
+    app.add_option("--cpu-pixels", options.cpuPixels,
+                   "cpu method: project only the first N pixels and extrapolate its seconds (default all)");
+    app.add_option("--memory-labels", options.memoryLabels,
+                   "largest L whose sparse memory the memory table measures on the device (default 64)");
     app.add_option("--max-labels", options.maxLabels, "largest L of the projection table (default 512)");
-    app.add_option("--methods", options.methods, "projection methods, comma-separated (default cpu,linear,fast,parallel)")
+    app.add_option("--methods", options.methods,
+                   "projection methods, comma-separated: cpu, linear, fast (sparse storage), fast-dense, parallel "
+                   "(default all)")
+        ->delimiter(',');
+    app.add_option("--tables", options.tables,
+                   "table groups, comma-separated: memory, projection (with speedup and sweeps), accuracy, solver "
+                   "(with warm_start and solver_accuracy) (default all)")
         ->delimiter(',');
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--time-limit", options.timeLimit,
@@ -420,6 +517,11 @@ int runDykstraBenchmark(int argc, char **argv) {
     try {
         if (!options.pixels) options.pixels = options.quick ? 1000 : 250000;
         if (!options.maxLabels) options.maxLabels = options.quick ? 16 : 512;
+        if (!options.memoryLabels) options.memoryLabels = options.quick ? 16 : 64;
+        for (const std::string &method : options.methods) parseBenchMethod(method);
+        for (const std::string &name : options.tables)
+            if (name != "memory" && name != "projection" && name != "accuracy" && name != "solver")
+                throw InputError("--tables: unknown table group '" + name + "' (use memory, projection, accuracy, solver)");
         if (!options.solverSize) options.solverSize = options.quick ? 64 : 512;
         if (!options.solverLabels) options.solverLabels = options.quick ? 8 : 32;
         if (options.quick) options.repeats = std::min(options.repeats, 1u);
@@ -431,13 +533,18 @@ int runDykstraBenchmark(int argc, char **argv) {
         std::printf("Dykstra benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
                     metadata.buildType.c_str());
         std::vector<Table> tables;
-        memoryTable(options, tables);
-        std::vector<int> sweeps;
-        size_t sweepLabels = 0;
-        projectionTable(executor, options, tables, sweeps, sweepLabels);
-        sweepsTable(sweeps, sweepLabels, tables);
-        accuracyTable(executor, options, tables);
-        solverTables(executor, options, tables);
+        const auto wanted = [&](const char *name) {
+            return std::find(options.tables.begin(), options.tables.end(), name) != options.tables.end();
+        };
+        if (wanted("memory")) memoryTable(executor, options, tables);
+        if (wanted("projection")) {
+            std::vector<int> sweeps;
+            size_t sweepLabels = 0;
+            projectionTable(executor, options, tables, sweeps, sweepLabels);
+            if (!sweeps.empty()) sweepsTable(sweeps, sweepLabels, tables);
+        }
+        if (wanted("accuracy")) accuracyTable(executor, options, tables);
+        if (wanted("solver")) solverTables(executor, options, tables);
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "dykstra", options.csv, options.json);
         return 0;

@@ -1,6 +1,6 @@
 // `tierflow project-k IN.npy --data F.npy --lambda A --nu B [--alpha C] -o OUT.npy [--method M]
 //                    [--tolerance E] [--max-sweeps N] [--sweeps-per-package S] [--precision float|double]
-//                    [--device D] [--stats S.json]`
+//                    [--storage dense|sparse] [--device D] [--stats S.json]`
 // Projects each pixel's (L, 3) block of IN (float32 or float64, shape (P, L, 3)) onto the set K of
 // host/dykstra.h with the data F (shape (P,)); OUT has IN's shape and dtype.
 
@@ -32,6 +32,7 @@ struct ProjectKOptions {
     int sweepsPerPackage = 32;
     std::string device;
     std::string precision = "float";
+    std::string storage = "sparse";
 };
 
 int projectK(const ProjectKOptions &options) {
@@ -45,6 +46,7 @@ int projectK(const ProjectKOptions &options) {
     if (options.precision != "float" && options.precision != "double")
         throw InputError("--precision: expected float or double, got '" + options.precision + "'");
     settings.deviceDouble = options.precision == "double";
+    settings.storage = parseDykstraStorage(options.storage);
     if (!(settings.tolerance >= 0.0)) throw InputError("--tolerance: must be >= 0");
     if (settings.maxSweeps < 1) throw InputError("--max-sweeps: must be at least 1");
     if (settings.sweepsPerPackage < 0) throw InputError("--sweeps-per-package: must be >= 0");
@@ -95,6 +97,7 @@ int projectK(const ProjectKOptions &options) {
             {"max_sweeps", settings.maxSweeps},
             {"sweeps_per_package", settings.sweepsPerPackage},
             {"precision", settings.method == DykstraMethod::Cpu || settings.deviceDouble ? "double" : "float"},
+            {"storage", settings.method == DykstraMethod::Fast ? std::string(to_string(settings.storage)) : "dense"},
             {"projection", nlohmann::json::parse(stats.toJson())},
         };
         createParentFolder(options.stats);
@@ -134,6 +137,9 @@ Command addProjectKCommand(CLI::App &app) {
                     "Device methods: sweeps before an unconverged pixel is re-emitted; 0: one launch (default 32)");
     sub->add_option("--precision", options->precision,
                     "Device methods: float (default) or double (needs cl_khr_fp64); cpu is always double");
+    sub->add_option("--storage", options->storage,
+                    "fast: sparse (default: per pixel only the range sets with a non-zero increment, in tiers "
+                    "of 32, 128, ... slots) or dense (every set)");
     addDeviceOption(*sub, options->device);
     sub->add_option("--stats", options->stats, "Write statistics as JSON");
     command.app = sub;
