@@ -138,8 +138,15 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                 }
                 // The range sets in sweep order; the old list is read and the new one written
                 // in that order (a merge).
+                // The next stored set and its increment are loaded one hit ahead, so that a hit
+                // does not wait for global memory.
                 uint read = 0, written = 0;
-                uint nextSet = count > 0 ? slotSet[DS_SLOT(c, 0)] : DS_NO_SET;
+                uint nextSet = DS_NO_SET;
+                real2 nextValue = (real2)((real)0, (real)0);
+                if (count > 0) {
+                    nextSet = slotSet[DS_SLOT(c, 0)];
+                    nextValue = slotValue[DS_SLOT(c, 0)];
+                }
                 bool overflow = false;
                 uint s = 0;
                 for (uint k1 = 0; k1 < labels; ++k1) {
@@ -148,11 +155,14 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                         const real n = (real)(k2 - k1 + 1);
                         real qx = (real)0, qy = (real)0;
                         if (s == nextSet) {
-                            const real2 q = slotValue[DS_SLOT(c, read)];
-                            qx = q.x;
-                            qy = q.y;
+                            qx = nextValue.x;
+                            qy = nextValue.y;
                             ++read;
-                            nextSet = read < count ? slotSet[DS_SLOT(c, read)] : DS_NO_SET;
+                            nextSet = DS_NO_SET;
+                            if (read < count) {
+                                nextSet = slotSet[DS_SLOT(c, read)];
+                                nextValue = slotValue[DS_SLOT(c, read)];
+                            }
                         }
                         const real2 w = DS_WORK(k2);
                         prefixX += w.x;

@@ -48,6 +48,22 @@ DykstraStorage parseDykstraStorage(std::string_view name, std::string_view optio
     throw InputError(std::string(option) + ": unknown storage '" + std::string(name) + "' (use dense or sparse)");
 }
 
+std::string_view to_string(DykstraScratch scratch) {
+    switch (scratch) {
+    case DykstraScratch::Local: return "local";
+    case DykstraScratch::ShiftsGlobal: return "shifts-global";
+    case DykstraScratch::Global: return "global";
+    }
+    return "unknown";
+}
+
+DykstraScratch parseDykstraScratch(std::string_view name, std::string_view option) {
+    for (DykstraScratch scratch : {DykstraScratch::Local, DykstraScratch::ShiftsGlobal, DykstraScratch::Global})
+        if (name == to_string(scratch)) return scratch;
+    throw InputError(std::string(option) + ": unknown placement '" + std::string(name) +
+                     "' (use local, shifts-global or global)");
+}
+
 void KSet::validate() const {
     if (labels == 0) throw InputError("labels: L must be at least 1");
     // The device indexes range sets with 32-bit counts.

@@ -64,6 +64,16 @@ std::string_view to_string(DykstraStorage storage);
 /// "dense", "sparse"; throws InputError naming `option` otherwise.
 DykstraStorage parseDykstraStorage(std::string_view name, std::string_view option = "--storage");
 
+/// Sparse storage: where a work-item's scratch of the sweep lives, its px values and its row's
+/// shifts (2L numbers each). Local: both in local memory where they fit the device's (px first);
+/// ShiftsGlobal: the shifts in global memory, which halves a work-group's local memory (more
+/// work-groups per compute unit on a GPU, for global traffic per set); Global: both in global
+/// memory (what Local falls back to where local memory is short).
+enum class DykstraScratch { Local, ShiftsGlobal, Global };
+std::string_view to_string(DykstraScratch scratch);
+/// "local", "shifts-global", "global"; throws InputError naming `option` otherwise.
+DykstraScratch parseDykstraScratch(std::string_view name, std::string_view option = "--sparse-scratch");
+
 /// Device state layout. Pixel-minor (constraint-major) lets neighbouring work-items of a GPU read
 /// neighbouring addresses; on a CPU device a work-item runs alone on a core, where per-pixel
 /// blocks keep its state in few cache lines (pixel-minor ran 4-15x slower on PoCL at L >= 64).
@@ -91,6 +101,8 @@ struct DykstraSettings {
     /// more, up to L(L+1)/2 (every set: it cannot overflow).
     size_t sparseFirstCapacity = 32;
     size_t sparseGrowth = 4;
+    /// Sparse: where the sweep keeps its scratch (host/dykstra_sparse.h sparseScratchPlacement).
+    DykstraScratch sparseScratch = DykstraScratch::Local;
 };
 
 /// One tier of the sparse storage in a projection: the pixels that reached it and its memory.

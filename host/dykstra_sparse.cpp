@@ -116,21 +116,22 @@ std::vector<size_t> sparseTierCapacities(const KSet &set, const DykstraSettings 
     return capacities;
 }
 
-SparseScratchPlacement sparseScratchPlacement(size_t labels, size_t realBytes, size_t localMemBytes) {
+SparseScratchPlacement sparseScratchPlacement(size_t labels, size_t realBytes, size_t localMemBytes,
+                                              DykstraScratch scratch) {
     // A tile's arrays: kSparseTilePixels work-items of L 2-vectors each; the kernel's own local
     // words (reservation scratch, the tile flag) and the runtime's take a little more.
     const size_t array = kSparseTilePixels * labels * 2 * realBytes;
     const size_t reserve = 256;
     SparseScratchPlacement placement;
-    placement.workInLocal = array + reserve <= localMemBytes;
-    placement.shiftInLocal = 2 * array + reserve <= localMemBytes;
+    placement.workInLocal = scratch != DykstraScratch::Global && array + reserve <= localMemBytes;
+    placement.shiftInLocal = scratch == DykstraScratch::Local && 2 * array + reserve <= localMemBytes;
     return placement;
 }
 
 size_t sparseBytesPerPixel(const KSet &set, const DykstraSettings &settings, size_t capacity, size_t localMemBytes) {
     const size_t r = settings.deviceDouble ? sizeof(double) : sizeof(float);
     const size_t L = set.labels;
-    const SparseScratchPlacement placement = sparseScratchPlacement(L, r, localMemBytes);
+    const SparseScratchPlacement placement = sparseScratchPlacement(L, r, localMemBytes, settings.sparseScratch);
     const size_t numbers = 2 * 3 * L               // x, two copies
                            + 2 * 3 * L             // parabola increment, two copies
                            + 2 * 2 * capacity      // slot values, two copies
@@ -419,8 +420,8 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
     size_t localMem = caps.localMemBytes;
     for (size_t d = 1; d < executor.deviceCount(); ++d)
         localMem = std::min<size_t>(localMem, executor.device(d).caps().localMemBytes);
-    const SparseScratchPlacement placement =
-        sparseScratchPlacement(L, settings.deviceDouble ? sizeof(double) : sizeof(float), localMem);
+    const SparseScratchPlacement placement = sparseScratchPlacement(
+        L, settings.deviceDouble ? sizeof(double) : sizeof(float), localMem, settings.sparseScratch);
     const std::vector<size_t> capacities = sparseTierCapacities(set, settings);
 
     HostSparseState state;

@@ -82,13 +82,14 @@ SparsePixelState toSparse(const PixelState &state);
 /// Slots per pixel of each tier, first to last; the last is L(L+1)/2 (never overflows).
 std::vector<size_t> sparseTierCapacities(const KSet &set, const DykstraSettings &settings);
 
-/// Where the sweep keeps a work-item's px values (`work`) and its row's shifts (`shift`):
-/// local memory when kSparseTilePixels work-items' arrays fit `localMemBytes` (px first: it is read
-/// twice per set, the shifts once), else global scratch.
+/// Where the sweep keeps a work-item's px values (`work`) and its row's shifts (`shift`) under
+/// `scratch`: local memory when kSparseTilePixels work-items' arrays fit `localMemBytes` (px first:
+/// it is read twice per set, the shifts once), else global scratch.
 struct SparseScratchPlacement {
     bool workInLocal = true, shiftInLocal = true;
 };
-SparseScratchPlacement sparseScratchPlacement(size_t labels, size_t realBytes, size_t localMemBytes);
+SparseScratchPlacement sparseScratchPlacement(size_t labels, size_t realBytes, size_t localMemBytes,
+                                              DykstraScratch scratch = DykstraScratch::Local);
 
 /// Device bytes per pixel of a tier with `capacity` slots (see the file comment).
 size_t sparseBytesPerPixel(const KSet &set, const DykstraSettings &settings, size_t capacity, size_t localMemBytes);

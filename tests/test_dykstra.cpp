@@ -898,14 +898,27 @@ TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets a
     CHECK(deviceBytesPerPixel(set, settings) < denseBytes / 5);
 }
 
-TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts and in chunks" * doctest::timeout(60)) {
+TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts, every scratch placement and in chunks" * doctest::timeout(60)) {
     Problem problem = randomProblem(70, 6, 43);
     std::vector<std::vector<double>> results;
     std::vector<std::vector<int>> sweeps;
-    for (DykstraLayout layout : {DykstraLayout::PixelMinor, DykstraLayout::PixelMajor, DykstraLayout::Auto}) {
+    struct Variant {
+        DykstraLayout layout;
+        DykstraScratch scratch;
+    };
+    // The scratch placements in both layouts; Auto in chunks.
+    for (Variant variant : {Variant{DykstraLayout::PixelMinor, DykstraScratch::Local},
+                            Variant{DykstraLayout::PixelMajor, DykstraScratch::Local},
+                            Variant{DykstraLayout::Auto, DykstraScratch::Local},
+                            Variant{DykstraLayout::PixelMinor, DykstraScratch::ShiftsGlobal},
+                            Variant{DykstraLayout::PixelMinor, DykstraScratch::Global},
+                            Variant{DykstraLayout::PixelMajor, DykstraScratch::Global}}) {
+        const DykstraLayout layout = variant.layout;
+        CAPTURE(to_string(variant.scratch));
         std::vector<double> x = problem.x;
         DykstraSettings settings;
         settings.layout = layout;
+        settings.sparseScratch = variant.scratch;
         settings.sparseFirstCapacity = 4;
         if (layout == DykstraLayout::Auto) settings.chunkPixels = 20;  // 20, 20, 20, 10
         const ProjectionStatistics stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
@@ -915,8 +928,17 @@ TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts and i
         results.push_back(x);
         sweeps.push_back(stats.sweeps);
     }
-    CHECK(results[0] == results[1]);
-    CHECK(results[0] == results[2]);
-    CHECK(sweeps[0] == sweeps[1]);
-    CHECK(sweeps[0] == sweeps[2]);
+    for (size_t i = 1; i < results.size(); ++i) {
+        CHECK(results[0] == results[i]);
+        CHECK(sweeps[0] == sweeps[i]);
+    }
+    CHECK_THROWS_AS(parseDykstraScratch("shared"), InputError);
+    KSet set;
+    set.labels = 64;
+    const size_t nvidiaLocal = 48 * 1024;  // 32 work-items x 64 labels x 8 bytes = 16 KiB per array
+    CHECK(sparseScratchPlacement(64, 4, nvidiaLocal).shiftInLocal);
+    CHECK_FALSE(sparseScratchPlacement(128, 4, nvidiaLocal).shiftInLocal);
+    CHECK(sparseScratchPlacement(128, 4, nvidiaLocal).workInLocal);
+    CHECK_FALSE(sparseScratchPlacement(256, 4, nvidiaLocal).workInLocal);
+    CHECK_FALSE(sparseScratchPlacement(64, 4, nvidiaLocal, DykstraScratch::ShiftsGlobal).shiftInLocal);
 }

@@ -1,6 +1,7 @@
 // The Dykstra projection and Mumford-Shah solver benchmark:
 //   tierflow_bench_dykstra [--device D] [--quick] [--pixels N] [--cpu-pixels N] [--max-labels L]
 //                          [--methods M,...] [--repeats R] [--time-limit S] [--memory-labels L]
+//                          [--sparse-scratch local|shifts-global|global]
 //                          [--tables T,...] [--solver-size W] [--solver-labels L] [--csv FILE] [--json FILE]
 // Tables:
 //   memory       thesis table 6.6 (eq. 6.2: 7 L + 4 L (L - 1) / 2 numbers) beside this
@@ -74,6 +75,7 @@ struct DykstraBenchOptions {
     int solverSize = 0;      // 0: 512, --quick 64
     size_t solverLabels = 0; // 0: 32, --quick 8
     std::vector<std::string> tables{"memory", "projection", "accuracy", "solver"};
+    std::string sparseScratch = "local";  // the fast method's scratch (DykstraScratch)
     fs::path csv, json;
 };
 
@@ -212,6 +214,7 @@ void projectionTable(Executor &executor, const DykstraBenchOptions &options, std
             DykstraSettings settings;
             settings.method = method;
             settings.storage = bench.storage;
+            settings.sparseScratch = parseDykstraScratch(options.sparseScratch);
             settings.tolerance = 1e-5;
             settings.maxSweeps = options.quick ? 500 : 10000;
             // Quick: the parallel form needs thousands of sweeps from L = 8 on (measured), minutes on PoCL.
@@ -501,6 +504,10 @@ int runDykstraBenchmark(int argc, char **argv) {
                    "table groups, comma-separated: memory, projection (with speedup and sweeps), accuracy, solver "
                    "(with warm_start and solver_accuracy) (default all)")
         ->delimiter(',');
+    app.add_option("--sparse-scratch", options.sparseScratch,
+                   "fast (sparse): the sweep's px values and row shifts in local memory where they fit (local, "
+                   "default), the shifts in global memory (shifts-global: half the local memory per work-group), "
+                   "or both in global memory (global)");
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--time-limit", options.timeLimit,
                    "seconds a projection may take: a method's larger L are skipped once a run took a quarter "
@@ -519,6 +526,7 @@ int runDykstraBenchmark(int argc, char **argv) {
         if (!options.maxLabels) options.maxLabels = options.quick ? 16 : 512;
         if (!options.memoryLabels) options.memoryLabels = options.quick ? 16 : 64;
         for (const std::string &method : options.methods) parseBenchMethod(method);
+        parseDykstraScratch(options.sparseScratch);
         for (const std::string &name : options.tables)
             if (name != "memory" && name != "projection" && name != "accuracy" && name != "solver")
                 throw InputError("--tables: unknown table group '" + name + "' (use memory, projection, accuracy, solver)");
