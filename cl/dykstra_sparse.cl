@@ -16,8 +16,10 @@
 // abandoned uncommitted: the pixel keeps the state at the start of that sweep and leaves with
 // status DS_OVERFLOW, for the next tier (the host moves it). A committed sweep that leaves fewer
 // than `demoteBelow` slots (0: never) stops the pixel with status DS_DEMOTE, for a smaller tier:
-// the first sweeps from zero increments activate most sets, the later ones a few percent. A tile
-// re-emits itself while any of its pixels is still running, as dykstra_project_tiles does.
+// the first sweeps from zero increments activate most sets, the later ones a few percent. A pixel
+// that reaches pauseAt[p] sweeps stops with status DS_PAUSED, so that one event's slowest pixels
+// do not hold back the pixels that wait for another tier (the host runs the tiers in rounds). A
+// tile re-emits itself while any of its pixels is still running, as dykstra_project_tiles does.
 
 #ifndef DS_LABELS
 #define DS_LABELS 1
@@ -48,6 +50,7 @@ typedef float2 real2;
 #define DS_OUT_OF_SWEEPS 2u
 #define DS_OVERFLOW 3u
 #define DS_DEMOTE 4u
+#define DS_PAUSED 5u
 #define DS_NO_SET 0xffffffffu
 
 #if DS_PIXEL_MINOR
@@ -86,7 +89,8 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                                    __global uint *slotSet, __global real2 *slotValue, __global uint *slotCount,
                                    __global uint *parity, __global real2 *work, __global real2 *shift,
                                    __global const real *data, __global const real *threshold,
-                                   __global uint *sweeps, __global uint *status, const uint pixels,
+                                   __global uint *sweeps, __global const uint *pauseAt, __global uint *status,
+                                   const uint pixels,
                                    const uint labels, const uint capacity, const uint demoteBelow,
                                    const real lambda, const real nu, const real alpha, const uint maxSweeps,
                                    const uint sweepsPerPackage) {
@@ -113,7 +117,8 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
             const real f = data[p];
             const real limit = threshold[p];
             uint c = parity[p], count = slotCount[p], done = sweeps[p];
-            const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
+            const uint sweepLimit = min(maxSweeps, pauseAt[p]);
+            const uint budget = sweepsPerPackage == 0 ? sweepLimit : min(sweepLimit, done + sweepsPerPackage);
             uint state = DS_RUNNING;
             for (uint k = 0; k < labels; ++k) DS_WORK(k) = (real2)(DS_X(c, k, 0), DS_X(c, k, 1));
             while (done < budget) {
@@ -225,6 +230,7 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                 }
             }
             if (state == DS_RUNNING && done >= maxSweeps) state = DS_OUT_OF_SWEEPS;
+            if (state == DS_RUNNING && done >= sweepLimit) state = DS_PAUSED;
             parity[p] = c;
             slotCount[p] = count;
             sweeps[p] = done;

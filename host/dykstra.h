@@ -101,6 +101,9 @@ struct DykstraSettings {
     /// more, up to L(L+1)/2 (every set: it cannot overflow).
     size_t sparseFirstCapacity = 32;
     size_t sparseGrowth = 4;
+    /// Sparse: sweeps a pixel runs in one round of the tiers at most (0: no limit), so that one
+    /// tier's slowest pixels do not hold back the pixels waiting for another tier.
+    size_t sparseRoundSweeps = 256;
     /// Sparse: where the sweep keeps its scratch (host/dykstra_sparse.h sparseScratchPlacement).
     DykstraScratch sparseScratch = DykstraScratch::Local;
 };

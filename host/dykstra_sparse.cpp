@@ -149,7 +149,7 @@ struct DykstraPackage {
 };
 
 // cl/dykstra_sparse.cl's DS_RUNNING ... DS_OVERFLOW.
-enum SparseStatus : cl_uint { Running = 0, Converged = 1, OutOfSweeps = 2, Overflow = 3, Demote = 4 };
+enum SparseStatus : cl_uint { Running = 0, Converged = 1, OutOfSweeps = 2, Overflow = 3, Demote = 4, Paused = 5 };
 
 /// The whole projection's state on the host between tiers (double; the device's float values
 /// convert exactly both ways, so a pixel continues bit for bit in the next tier).
@@ -167,6 +167,7 @@ class SparseTierRunner {
     SparseTierRunner(Executor &executor, const KSet &set, const DykstraSettings &settings, size_t capacity,
                      size_t demoteBelow, bool pixelMinor, SparseScratchPlacement placement)
         : executor_(executor), set_(set), settings_(settings), capacity_(capacity), demoteBelow_(demoteBelow),
+          roundSweeps_(settings.sparseRoundSweeps == 0 ? size_t(UINT32_MAX) : settings.sparseRoundSweeps),
           pixelMinor_(pixelMinor),
           placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
         const std::string source = std::string(cl_source::dykstra_project) + "\n" + std::string(cl_source::dykstra_sparse);
@@ -271,6 +272,7 @@ class SparseTierRunner {
         slotValue_.assign(2 * 2 * capacity_ * pixels_ * realBytes_, 0);
         slotCount_.assign(pixels_, 0);
         sweeps_.assign(pixels_, 0);
+        pauseAt_.assign(pixels_, 0);
         status_.assign(pixels_, Converged);  // padding
         data_.assign(pixels_ * realBytes_, 0);
         threshold_.assign(pixels_ * realBytes_, 0);
@@ -330,6 +332,7 @@ class SparseTierRunner {
         }
         slotCount_[i] = cl_uint(slots.size());
         sweeps_[i] = cl_uint(state.sweeps[pixel]);
+        pauseAt_[i] = cl_uint(std::min<size_t>(size_t(state.sweeps[pixel]) + roundSweeps_, UINT32_MAX));
         status_[i] = Running;
         store(data_, i, allData[pixel]);
         store(threshold_, i, state.threshold[pixel]);
@@ -372,10 +375,11 @@ class SparseTierRunner {
         buffers_.data = numbers("data", data_.size(), data_.data());
         buffers_.threshold = numbers("thresholds", threshold_.size(), threshold_.data());
         buffers_.sweeps = numbers("sweeps", sweeps_.size() * sizeof(cl_uint), sweeps_.data());
+        buffers_.pauseAt = numbers("pause points", pauseAt_.size() * sizeof(cl_uint), pauseAt_.data());
         buffers_.status = numbers("status", status_.size() * sizeof(cl_uint), status_.data());
         args.add(buffers_.x).add(buffers_.parabola).add(buffers_.slotSet).add(buffers_.slotValue);
         args.add(buffers_.slotCount).add(buffers_.parity).add(buffers_.work).add(buffers_.shift);
-        args.add(buffers_.data).add(buffers_.threshold).add(buffers_.sweeps).add(buffers_.status);
+        args.add(buffers_.data).add(buffers_.threshold).add(buffers_.sweeps).add(buffers_.pauseAt).add(buffers_.status);
         args.add(cl_uint(pixels_)).add(cl_uint(L)).add(cl_uint(capacity_)).add(cl_uint(demoteBelow_));
         if (realBytes_ == sizeof(float))
             args.add(cl_float(set_.lambda)).add(cl_float(set_.nu)).add(cl_float(set_.alpha));
@@ -385,13 +389,13 @@ class SparseTierRunner {
     }
 
     struct Buffers {
-        Buffer x, parabola, slotSet, slotValue, slotCount, parity, work, shift, data, threshold, sweeps, status;
+        Buffer x, parabola, slotSet, slotValue, slotCount, parity, work, shift, data, threshold, sweeps, pauseAt, status;
     };
 
     Executor &executor_;
     KSet set_;
     DykstraSettings settings_;
-    size_t capacity_, demoteBelow_;
+    size_t capacity_, demoteBelow_, roundSweeps_;
     bool pixelMinor_;
     SparseScratchPlacement placement_;
     size_t realBytes_;
@@ -402,7 +406,7 @@ class SparseTierRunner {
     size_t pixels_ = 0;  // of the current chunk, whole tiles
     // The chunk's state in the tier's layout (`real` bytes, or uints).
     std::vector<unsigned char> x_, parabola_, slotValue_, data_, threshold_;
-    std::vector<cl_uint> slotSet_, slotCount_, sweeps_, status_;
+    std::vector<cl_uint> slotSet_, slotCount_, sweeps_, pauseAt_, status_;
 };
 
 }  // namespace
@@ -469,9 +473,10 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
         return *runners[tier];
     };
     const size_t budget = runner(0).bytesPerPixel() * std::max(pixels, kSparseTilePixels);
-    // Each round runs the tiers in ascending order: overflow moves a pixel up within the round,
-    // demotion down to the next round. Every demotion follows a committed sweep and a pixel
-    // climbs at most the ladder without one, so the rounds end within maxSweeps.
+    // Each round runs the tiers in ascending order, each pixel for at most sparseRoundSweeps
+    // sweeps: overflow moves a pixel up within the round, demotion and pauses to the next round
+    // (down where its slots fit a smaller tier). Every demotion or pause follows a committed
+    // sweep and a pixel climbs at most the ladder without one, so the rounds end within maxSweeps.
     for (bool pending = true; pending;) {
         pending = false;
         for (size_t tier = 0; tier < capacities.size(); ++tier) {
@@ -483,11 +488,13 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
                 if (state.status[pixel] == Overflow) {
                     state.status[pixel] = Running;
                     tierPixels[tier + 1].push_back(pixel);
-                } else if (state.status[pixel] == Demote) {
-                    state.status[pixel] = Running;
+                } else if (state.status[pixel] == Demote || state.status[pixel] == Paused) {
+                    // Down to the smallest tier holding twice its slots (demotion asks for a lower one).
                     size_t target = 0;
                     while (capacities[target] < 2 * state.slots[pixel].size()) ++target;
-                    tierPixels[std::min(target, tier - 1)].push_back(pixel);
+                    if (state.status[pixel] == Demote) target = std::min(target, tier - 1);
+                    state.status[pixel] = Running;
+                    tierPixels[std::min(target, tier)].push_back(pixel);
                     pending = true;
                 }
             }

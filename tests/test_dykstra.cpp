@@ -341,6 +341,7 @@ TEST_CASE("dykstra: chunked device runs give the unchunked result" * doctest::ti
     for (DykstraMethod method : {DykstraMethod::Linear, DykstraMethod::Fast}) {
         DykstraSettings settings;
         settings.method = method;
+        settings.storage = DykstraStorage::Dense;  // sparse chunks: the sparse layouts' test
         std::vector<double> whole = problem.x, chunked = problem.x;
         ProjectionStatistics wholeStats = projectOntoK(whole, problem.data, problem.set, settings, &testExecutor());
         settings.chunkPixels = 40;  // 40, 40, 20

@@ -1,6 +1,7 @@
 // `tierflow project-k IN.npy --data F.npy --lambda A --nu B [--alpha C] -o OUT.npy [--method M]
 //                    [--tolerance E] [--max-sweeps N] [--sweeps-per-package S] [--precision float|double]
-//                    [--storage dense|sparse] [--device D] [--stats S.json]`
+//                    [--storage dense|sparse] [--sparse-first-capacity S] [--sparse-growth G]
+//                    [--device D] [--stats S.json]`
 // Projects each pixel's (L, 3) block of IN (float32 or float64, shape (P, L, 3)) onto the set K of
 // host/dykstra.h with the data F (shape (P,)); OUT has IN's shape and dtype.
 
@@ -33,6 +34,8 @@ struct ProjectKOptions {
     std::string device;
     std::string precision = "float";
     std::string storage = "sparse";
+    size_t sparseFirstCapacity = 32;
+    size_t sparseGrowth = 4;
 };
 
 int projectK(const ProjectKOptions &options) {
@@ -47,6 +50,8 @@ int projectK(const ProjectKOptions &options) {
         throw InputError("--precision: expected float or double, got '" + options.precision + "'");
     settings.deviceDouble = options.precision == "double";
     settings.storage = parseDykstraStorage(options.storage);
+    settings.sparseFirstCapacity = options.sparseFirstCapacity;
+    settings.sparseGrowth = options.sparseGrowth;
     if (!(settings.tolerance >= 0.0)) throw InputError("--tolerance: must be >= 0");
     if (settings.maxSweeps < 1) throw InputError("--max-sweeps: must be at least 1");
     if (settings.sweepsPerPackage < 0) throw InputError("--sweeps-per-package: must be >= 0");
@@ -98,6 +103,8 @@ int projectK(const ProjectKOptions &options) {
             {"sweeps_per_package", settings.sweepsPerPackage},
             {"precision", settings.method == DykstraMethod::Cpu || settings.deviceDouble ? "double" : "float"},
             {"storage", settings.method == DykstraMethod::Fast ? std::string(to_string(settings.storage)) : "dense"},
+            {"sparse_first_capacity", settings.sparseFirstCapacity},
+            {"sparse_growth", settings.sparseGrowth},
             {"projection", nlohmann::json::parse(stats.toJson())},
         };
         createParentFolder(options.stats);
@@ -140,6 +147,10 @@ Command addProjectKCommand(CLI::App &app) {
     sub->add_option("--storage", options->storage,
                     "fast: sparse (default: per pixel only the range sets with a non-zero increment, in tiers "
                     "of 32, 128, ... slots) or dense (every set)");
+    sub->add_option("--sparse-first-capacity", options->sparseFirstCapacity,
+                    "fast, sparse: slots per pixel of the first tier (default 32)");
+    sub->add_option("--sparse-growth", options->sparseGrowth,
+                    "fast, sparse: each further tier has G times the slots, up to every set (default 4)");
     addDeviceOption(*sub, options->device);
     sub->add_option("--stats", options->stats, "Write statistics as JSON");
     command.app = sub;
