@@ -104,6 +104,9 @@ struct DykstraSettings {
     /// Sparse: sweeps a pixel runs in one round of the tiers at most (0: no limit), so that one
     /// tier's slowest pixels do not hold back the pixels waiting for another tier.
     size_t sparseRoundSweeps = 256;
+    /// Sparse: pixels a chunk of a larger tier may hold even beyond the first tier's memory
+    /// budget; 0: 8 tiles per compute unit of the device (enough to fill it).
+    size_t sparseMinimumChunk = 0;
     /// Sparse: where the sweep keeps its scratch (host/dykstra_sparse.h sparseScratchPlacement).
     DykstraScratch sparseScratch = DykstraScratch::Local;
 };

@@ -187,15 +187,17 @@ class SparseTierRunner {
     size_t bytesPerPixel() const { return sparseBytesPerPixel(set_, settings_, capacity_, localMemBytes()); }
 
     /// Runs `pixels` (indices into `values` and `state`) until each converged, ran out of sweeps,
-    /// overflowed or asked for demotion, in chunks of at most `budgetBytes` (and what the devices
+    /// overflowed, asked for demotion or paused, in chunks of at most `budgetBytes` but at least
+    /// `minimumChunk` pixels (and what the devices
     /// hold); updates their committed state and adds to `report`.
     void run(const std::vector<size_t> &pixels, std::vector<double> &values, const std::vector<double> &data,
-             HostSparseState &state, ProjectionStatistics &stats, SparseTierReport &report, size_t budgetBytes) {
+             HostSparseState &state, ProjectionStatistics &stats, SparseTierReport &report, size_t budgetBytes,
+             size_t minimumChunk) {
         report.capacity = capacity_;
         report.pixels += pixels.size();
         report.bytesPerPixel = bytesPerPixel();
         const size_t chunk = std::min(chunkPixels(report.bytesPerPixel),
-                                      std::max(kSparseTilePixels, budgetBytes / report.bytesPerPixel));
+                                      std::max(minimumChunk, budgetBytes / report.bytesPerPixel));
         for (size_t first = 0; first < pixels.size(); first += chunk) {
             const std::vector<size_t> part(pixels.begin() + std::ptrdiff_t(first),
                                            pixels.begin() + std::ptrdiff_t(std::min(pixels.size(), first + chunk)));
@@ -460,8 +462,9 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
         tierPixels[tier].push_back(pixel);
     }
     // Memory follows the steady state: every tier's chunks stay within what the first tier needs
-    // for all pixels, so the first sweeps' many active sets (from zero increments most sets are
-    // violated once) run in batches through the larger tiers and come back down (demotion).
+    // for all pixels (or sparseMinimumChunk pixels), so the first sweeps' many active sets (from
+    // zero increments most sets are violated once) run in batches through the larger tiers and
+    // come back down (demotion).
     std::vector<std::unique_ptr<SparseTierRunner>> runners(capacities.size());
     std::vector<SparseTierReport> reports(capacities.size());
     const auto runner = [&](size_t tier) -> SparseTierRunner & {
@@ -473,6 +476,11 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
         return *runners[tier];
     };
     const size_t budget = runner(0).bytesPerPixel() * std::max(pixels, kSparseTilePixels);
+    // A chunk of a large tier still fills the device (a few tiles per compute unit): the budget
+    // alone would leave a GPU with one work-group at L = 512.
+    size_t minimumChunk = settings.sparseMinimumChunk;
+    if (minimumChunk == 0) minimumChunk = 8 * kSparseTilePixels * std::max<size_t>(1, caps.computeUnits);
+    minimumChunk = std::max(minimumChunk, kSparseTilePixels);
     // Each round runs the tiers in ascending order, each pixel for at most sparseRoundSweeps
     // sweeps: overflow moves a pixel up within the round, demotion and pauses to the next round
     // (down where its slots fit a smaller tier). Every demotion or pause follows a committed
@@ -483,7 +491,7 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
             if (tierPixels[tier].empty()) continue;
             const std::vector<size_t> list = std::move(tierPixels[tier]);
             tierPixels[tier].clear();
-            runner(tier).run(list, x, data, state, stats, reports[tier], budget);
+            runner(tier).run(list, x, data, state, stats, reports[tier], budget, minimumChunk);
             for (size_t pixel : list) {
                 if (state.status[pixel] == Overflow) {
                     state.status[pixel] = Running;

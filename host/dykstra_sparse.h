@@ -21,9 +21,18 @@
 // of that sweep) and the pixel leaves the tier. Once a tier's event has drained, the overflowed
 // pixels, with their committed state (x, parabola increment, slots, sweeps done), form the next
 // tier's input: the next tier's procedure takes them over in tiles of its own, and its memory is
-// allocated for exactly the pixels that reached it. (Regrouping on the host between tiers, not by
+// allocated for the pixels that reached it. (Regrouping on the host between tiers, not by
 // re-emission inside one event, is what makes that allocation exact: inside an event the next
 // tier's storage would have to be sized before anyone knows how many pixels reach it.)
+//
+// Down again. From zero increments the first sweeps violate most sets (each projection leaves its
+// sum at nu, so the next longer range is over it again), the later ones a few percent: at L = 64
+// every pixel of random inputs climbs to 512 slots in its first sweep and needs about 60 at the end.
+// A pixel whose committed slots fit half of the next smaller tier leaves its tier (demotion), and
+// the larger tiers run in chunks within the first tier's budget (its bytes for all pixels), so
+// memory follows the steady state, not the first sweeps. The host runs the tiers in rounds, each
+// pixel for at most sparseRoundSweeps sweeps per round (then it pauses and is re-tiered), so that
+// one tier's slowest pixels do not hold back pixels that wait for another tier.
 //
 // Device state of one tier, per pixel, 4 or 8 bytes per number r: x and the parabola increment
 // 2 x 3L each, the slot values 2 x 2S, the slot set indices 2 x S uints, data, threshold; slot

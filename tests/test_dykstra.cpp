@@ -730,7 +730,7 @@ namespace {
 
 std::vector<double> projectFast(const Problem &problem, DykstraStorage storage, ProjectionStatistics *stats,
                                 size_t firstCapacity = 32, size_t growth = 4, double tolerance = 1e-5,
-                                int maxSweeps = 20000) {
+                                int maxSweeps = 20000, size_t minimumChunk = 0) {
     std::vector<double> x = problem.x;
     DykstraSettings settings;
     settings.method = DykstraMethod::Fast;
@@ -739,6 +739,7 @@ std::vector<double> projectFast(const Problem &problem, DykstraStorage storage, 
     settings.maxSweeps = maxSweeps;
     settings.sparseFirstCapacity = firstCapacity;
     settings.sparseGrowth = growth;
+    settings.sparseMinimumChunk = minimumChunk;
     *stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
     return x;
 }
@@ -872,13 +873,13 @@ TEST_CASE("dykstra: sparse storage at L = 128 with few pixels" * doctest::timeou
 }
 
 TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets are active" * doctest::timeout(120)) {
-    // 256 pixels: enough that the larger tiers' batches (at least a tile) stay within the
-    // first tier's budget, as they do at image sizes.
+    // 256 pixels: enough that the larger tiers' batches (here at least a tile; by default enough
+    // to fill the device) stay within the first tier's budget, as they do at image sizes.
     const size_t labels = 32;
     Problem problem = randomProblem(256, labels, 503, 4.0, 0.5);
     ProjectionStatistics denseStats, sparseStats;
     projectFast(problem, DykstraStorage::Dense, &denseStats, 32, 4, 1e-4);
-    projectFast(problem, DykstraStorage::Sparse, &sparseStats, 32, 4, 1e-4);
+    projectFast(problem, DykstraStorage::Sparse, &sparseStats, 32, 4, 1e-4, 20000, kSparseTilePixels);
     const double activeShare = double(sparseStats.activeSets) / double(problem.pixels * problem.set.rangeSets());
     MESSAGE("L = 32: active sets at the end " << 100.0 * activeShare << "%, device bytes sparse "
                                              << sparseStats.deviceBytes << ", dense " << denseStats.deviceBytes);

@@ -50,6 +50,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/dykstra.h"
+#include "host/dykstra_sparse.h"
 #include "host/input_error.h"
 #include "host/mumford_shah.h"
 #include "tools/bench_report.h"
@@ -145,6 +146,7 @@ void memoryTable(Executor &executor, const DykstraBenchOptions &options, std::ve
         DykstraSettings sparse;
         sparse.tolerance = 1e-5;
         sparse.maxSweeps = 10000;
+        sparse.sparseMinimumChunk = 8 * dykstra_detail::kSparseTilePixels;
         const size_t firstTier = deviceBytesPerPixel(set, sparse, localMem);
         Cell measured = std::string("not measured"), share = std::string("-"), climbed = std::string("-");
         if (L <= options.memoryLabels) {
@@ -165,7 +167,8 @@ void memoryTable(Executor &executor, const DykstraBenchOptions &options, std::ve
     table.notes.push_back("sparse first tier: two copies of x, the parabola increment and 32 slots (2 floats and an index "
                           "each), f, threshold, counters, and 2L scratch where local memory is short (" +
                           std::to_string(localMem) + " B here); measured: the fast method's largest chunk in bytes "
-                          "over " + std::to_string(pixels) + " random pixels (lambda 4, nu 0.5, tolerance 1e-5); "
+                          "over " + std::to_string(pixels) + " random pixels (lambda 4, nu 0.5, tolerance 1e-5; the larger tiers in "
+                          "chunks of at least 256 pixels, else within the first tier's bytes for all pixels); "
                           "active share: range sets with a non-zero increment at the end; entries past the first "
                           "tier count a pixel once per climb");
     tables.push_back(std::move(table));
