@@ -103,7 +103,7 @@ struct DykstraSettings {
     size_t sparseGrowth = 4;
     /// Sparse: sweeps a pixel runs in one round of the tiers at most (0: no limit), so that one
     /// tier's slowest pixels do not hold back the pixels waiting for another tier.
-    size_t sparseRoundSweeps = 256;
+    size_t sparseRoundSweeps = 1024;
     /// Sparse: pixels a chunk of a larger tier may hold even beyond the first tier's memory
     /// budget; 0: 8 tiles per compute unit of the device (enough to fill it).
     size_t sparseMinimumChunk = 0;

@@ -366,8 +366,16 @@ class SparseTierRunner {
         };
         const std::vector<cl_uint> zeros(pixels_, 0);
         const size_t scratchBytes = 2 * L * pixels_ * realBytes_;
-        buffers_.x = numbers("x", x_.size(), x_.data());
-        buffers_.parabola = numbers("parabola increments", parabola_.size(), parabola_.data());
+        // Pixel-minor, the second copies of x and the parabola increment are the buffers' second
+        // halves, written by the first sweep: only the first halves travel.
+        const auto firstCopy = [&](const char *name, const std::vector<unsigned char> &bytes) {
+            if (!pixelMinor_) return numbers(name, bytes.size(), bytes.data());
+            Buffer buffer = numbers(name, bytes.size(), nullptr);
+            context.write(buffer, bytes.data(), bytes.size() / 2);
+            return buffer;
+        };
+        buffers_.x = firstCopy("x", x_);
+        buffers_.parabola = firstCopy("parabola increments", parabola_);
         buffers_.slotSet = numbers("slot sets", slotSet_.size() * sizeof(cl_uint), slotSet_.data());
         buffers_.slotValue = numbers("slot increments", slotValue_.size(), slotValue_.data());
         buffers_.slotCount = numbers("slot counts", slotCount_.size() * sizeof(cl_uint), slotCount_.data());
