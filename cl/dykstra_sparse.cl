@@ -57,7 +57,8 @@ typedef float2 real2;
 #define DS_X(c, k, comp) x[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
 #define DS_PARABOLA(c, k, comp) parabola[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
 // Slot-major, pixel-minor within a tile: slot j of the tile's work-items is one run of DS_GROUP.
-#define DS_SLOT(c, j) ((((ulong)(p / DS_GROUP) * 2 + (c)) * capacity + (j)) * DS_GROUP + p % DS_GROUP)
+#define DS_SLOT_BASE(c) ((((ulong)(p / DS_GROUP) * 2 + (c)) * capacity) * DS_GROUP + p % DS_GROUP)
+#define DS_SLOT_STRIDE DS_GROUP
 #define DS_WORK_GLOBAL(k) work[(ulong)(k) * pixels + p]
 #define DS_SHIFT_GLOBAL(k) shift[(ulong)(k) * pixels + p]
 // Interleaved by work-item: the warp's reads of one label hit distinct banks.
@@ -66,7 +67,8 @@ typedef float2 real2;
 #else
 #define DS_X(c, k, comp) x[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
 #define DS_PARABOLA(c, k, comp) parabola[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
-#define DS_SLOT(c, j) (((ulong)p * 2 + (c)) * capacity + (j))
+#define DS_SLOT_BASE(c) (((ulong)p * 2 + (c)) * capacity)
+#define DS_SLOT_STRIDE 1
 #define DS_WORK_GLOBAL(k) work[(ulong)p * labels + (k)]
 #define DS_SHIFT_GLOBAL(k) shift[(ulong)p * labels + (k)]
 // A work-item's arrays contiguous: on a CPU it runs alone through its pixel.
@@ -115,7 +117,7 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
         barrier(CLK_LOCAL_MEM_FENCE);
         if (p < pixels && status[p] == DS_RUNNING) {
             const real f = data[p];
-            const real limit = threshold[p];
+            const real changeLimit = threshold[p];
             uint c = parity[p], count = slotCount[p], done = sweeps[p];
             const uint sweepLimit = min(maxSweeps, pauseAt[p]);
             const uint budget = sweepsPerPackage == 0 ? sweepLimit : min(sweepLimit, done + sweepsPerPackage);
@@ -145,12 +147,16 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                 // in that order (a merge).
                 // The next stored set and its increment are loaded one hit ahead, so that a hit
                 // does not wait for global memory.
+                __global const uint *readSet = slotSet + DS_SLOT_BASE(c);
+                __global const real2 *readValue = slotValue + DS_SLOT_BASE(c);
+                __global uint *writeSet = slotSet + DS_SLOT_BASE(next);
+                __global real2 *writeValue = slotValue + DS_SLOT_BASE(next);
                 uint read = 0, written = 0;
                 uint nextSet = DS_NO_SET;
                 real2 nextValue = (real2)((real)0, (real)0);
                 if (count > 0) {
-                    nextSet = slotSet[DS_SLOT(c, 0)];
-                    nextValue = slotValue[DS_SLOT(c, 0)];
+                    nextSet = readSet[0];
+                    nextValue = readValue[0];
                 }
                 bool overflow = false;
                 uint s = 0;
@@ -165,8 +171,8 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                             ++read;
                             nextSet = DS_NO_SET;
                             if (read < count) {
-                                nextSet = slotSet[DS_SLOT(c, read)];
-                                nextValue = slotValue[DS_SLOT(c, read)];
+                                nextSet = readSet[read * DS_SLOT_STRIDE];
+                                nextValue = readValue[read * DS_SLOT_STRIDE];
                             }
                         }
                         const real2 w = DS_WORK(k2);
@@ -179,16 +185,17 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                             const real factor = ((real)1 - nu / norm) / n;
                             dx = sumX * factor;
                             dy = sumY * factor;
-                            // A violated set keeps a slot unless its increment rounds to zero.
-                            if (dx != (real)0 || dy != (real)0) {
-                                if (written == capacity) {
-                                    overflow = true;
-                                    break;
-                                }
-                                slotSet[DS_SLOT(next, written)] = s;
-                                slotValue[DS_SLOT(next, written)] = (real2)(dx, dy);
-                                ++written;
+                        }
+                        // A violated set keeps a slot unless its increment rounds to zero.
+                        const bool active = dx != (real)0 || dy != (real)0;
+                        if (active) {
+                            if (written == capacity) {
+                                overflow = true;
+                                break;
                             }
+                            writeSet[written * DS_SLOT_STRIDE] = s;
+                            writeValue[written * DS_SLOT_STRIDE] = (real2)(dx, dy);
+                            ++written;
                         }
                         const real ex = qx - dx, ey = qy - dy;
                         change += n * (ex * ex + ey * ey);
@@ -220,7 +227,7 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                 c = next;
                 count = written;
                 ++done;
-                if (change <= limit) {
+                if (change <= changeLimit) {
                     state = DS_CONVERGED;
                     break;
                 }

@@ -900,27 +900,31 @@ TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets a
     CHECK(deviceBytesPerPixel(set, settings) < denseBytes / 5);
 }
 
-TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts, every scratch placement and in chunks" * doctest::timeout(60)) {
+TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts, every scratch placement, in chunks and rounds" * doctest::timeout(60)) {
     Problem problem = randomProblem(70, 6, 43);
     std::vector<std::vector<double>> results;
     std::vector<std::vector<int>> sweeps;
     struct Variant {
         DykstraLayout layout;
         DykstraScratch scratch;
+        size_t roundSweeps = 1024;
     };
-    // The scratch placements in both layouts; Auto in chunks.
+    // The scratch placements in both layouts; Auto in chunks; rounds of 5 sweeps (every pixel
+    // pauses and resumes in another event many times).
     for (Variant variant : {Variant{DykstraLayout::PixelMinor, DykstraScratch::Local},
                             Variant{DykstraLayout::PixelMajor, DykstraScratch::Local},
                             Variant{DykstraLayout::Auto, DykstraScratch::Local},
                             Variant{DykstraLayout::PixelMinor, DykstraScratch::ShiftsGlobal},
                             Variant{DykstraLayout::PixelMinor, DykstraScratch::Global},
-                            Variant{DykstraLayout::PixelMajor, DykstraScratch::Global}}) {
+                            Variant{DykstraLayout::PixelMajor, DykstraScratch::Global},
+                            Variant{DykstraLayout::PixelMinor, DykstraScratch::Local, 5}}) {
         const DykstraLayout layout = variant.layout;
         CAPTURE(to_string(variant.scratch));
         std::vector<double> x = problem.x;
         DykstraSettings settings;
         settings.layout = layout;
         settings.sparseScratch = variant.scratch;
+        settings.sparseRoundSweeps = variant.roundSweeps;
         settings.sparseFirstCapacity = 4;
         if (layout == DykstraLayout::Auto) settings.chunkPixels = 20;  // 20, 20, 20, 10
         const ProjectionStatistics stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
