@@ -148,7 +148,7 @@ struct DykstraPackage {
     cl_uint pixel;
 };
 
-// cl/dykstra_sparse.cl's DS_RUNNING ... DS_OVERFLOW.
+// cl/dykstra_sparse.cl's DS_RUNNING ... DS_PAUSED.
 enum SparseStatus : cl_uint { Running = 0, Converged = 1, OutOfSweeps = 2, Overflow = 3, Demote = 4, Paused = 5 };
 
 /// The whole projection's state on the host between tiers (double; the device's float values
@@ -168,8 +168,7 @@ class SparseTierRunner {
                      size_t demoteBelow, bool pixelMinor, SparseScratchPlacement placement)
         : executor_(executor), set_(set), settings_(settings), capacity_(capacity), demoteBelow_(demoteBelow),
           roundSweeps_(settings.sparseRoundSweeps == 0 ? size_t(UINT32_MAX) : settings.sparseRoundSweeps),
-          pixelMinor_(pixelMinor),
-          placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
+          pixelMinor_(pixelMinor), placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
         const std::string source = std::string(cl_source::dykstra_project) + "\n" + std::string(cl_source::dykstra_sparse);
         const std::string options = std::string("-DTF_DYKSTRA_FUNCTIONS_ONLY=1 -DTF_DYKSTRA_CARRIED=1") +
                                     " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0") +
@@ -188,8 +187,8 @@ class SparseTierRunner {
 
     /// Runs `pixels` (indices into `values` and `state`) until each converged, ran out of sweeps,
     /// overflowed, asked for demotion or paused, in chunks of at most `budgetBytes` but at least
-    /// `minimumChunk` pixels (and what the devices
-    /// hold); updates their committed state and adds to `report`.
+    /// `minimumChunk` pixels (and what the devices hold); updates their committed state and adds
+    /// to `report`.
     void run(const std::vector<size_t> &pixels, std::vector<double> &values, const std::vector<double> &data,
              HostSparseState &state, ProjectionStatistics &stats, SparseTierReport &report, size_t budgetBytes,
              size_t minimumChunk) {
