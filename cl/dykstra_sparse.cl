@@ -37,6 +37,10 @@
 #ifndef DS_SHIFT_LOCAL
 #define DS_SHIFT_LOCAL 1
 #endif
+// This tier's procedure (its tiles re-emit themselves to it).
+#ifndef DS_PROC
+#define DS_PROC 0
+#endif
 
 #if TF_DYKSTRA_DOUBLE
 typedef double2 real2;
@@ -247,11 +251,11 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
         barrier(CLK_LOCAL_MEM_FENCE);
         if (unfinished) {
             uint base;
-            if (!tf_reserve_group(&tf, TF_PROC_dykstra_sparse, 1, &base, scratch)) {
+            if (!tf_reserve_group(&tf, DS_PROC, 1, &base, scratch)) {
                 tf_defer_group(&tf, i, scratch);
                 continue;
             }
-            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, TF_PROC_dykstra_sparse, base) = package;
+            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, DS_PROC, base) = package;
         }
     }
 }

@@ -164,8 +164,10 @@ struct HostSparseState {
 /// Runs one tier's procedure (capacity S) over a list of pixels, in chunks that fit the devices.
 class SparseTierRunner {
   public:
-    SparseTierRunner(Executor &executor, const KSet &set, const DykstraSettings &settings, size_t capacity,
-                     size_t demoteBelow, bool pixelMinor, SparseScratchPlacement placement)
+    /// Adds tier `tier`'s procedure to `graph` (every tier of a projection shares one graph, so
+    /// that one event runs them together).
+    SparseTierRunner(Executor &executor, Graph &graph, size_t tier, const KSet &set, const DykstraSettings &settings,
+                     size_t capacity, size_t demoteBelow, bool pixelMinor, SparseScratchPlacement placement)
         : executor_(executor), set_(set), settings_(settings), capacity_(capacity), demoteBelow_(demoteBelow),
           roundSweeps_(settings.sparseRoundSweeps == 0 ? size_t(UINT32_MAX) : settings.sparseRoundSweeps),
           pixelMinor_(pixelMinor), placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
@@ -176,35 +178,88 @@ class SparseTierRunner {
                                     " -DDS_GROUP=" + std::to_string(kSparseTilePixels) +
                                     " -DDS_PIXEL_MINOR=" + (pixelMinor ? "1" : "0") +
                                     " -DDS_WORK_LOCAL=" + (placement.workInLocal ? "1" : "0") +
-                                    " -DDS_SHIFT_LOCAL=" + (placement.shiftInLocal ? "1" : "0");
-        Procedure procedure("dykstra_sparse", source, "dykstra_sparse_tiles", sizeof(DykstraPackage));
+                                    " -DDS_SHIFT_LOCAL=" + (placement.shiftInLocal ? "1" : "0") +
+                                    " -DDS_PROC=TF_PROC_dykstra_sparse_" + std::to_string(tier);
+        Procedure procedure("dykstra_sparse_" + std::to_string(tier), source, "dykstra_sparse_tiles",
+                            sizeof(DykstraPackage));
         procedure.workGroupPerPackage(kSparseTilePixels);
-        task_ = graph_.add(std::move(procedure.buildOptions(options).bind(
+        task_ = graph.add(std::move(procedure.buildOptions(options).bind(
             [this](DeviceContext &context, KernelArgs &args) { bind(context, args); })));
     }
 
     size_t bytesPerPixel() const { return sparseBytesPerPixel(set_, settings_, capacity_, localMemBytes()); }
 
-    /// Runs `pixels` (indices into `values` and `state`) until each converged, ran out of sweeps,
-    /// overflowed, asked for demotion or paused, in chunks of at most `budgetBytes` but at least
-    /// `minimumChunk` pixels (and what the devices hold); updates their committed state and adds
-    /// to `report`.
-    void run(const std::vector<size_t> &pixels, std::vector<double> &values, const std::vector<double> &data,
-             HostSparseState &state, ProjectionStatistics &stats, SparseTierReport &report, size_t budgetBytes,
-             size_t minimumChunk) {
-        report.capacity = capacity_;
-        report.pixels += pixels.size();
-        report.bytesPerPixel = bytesPerPixel();
-        const size_t chunk = std::min(chunkPixels(report.bytesPerPixel),
-                                      std::max(minimumChunk, budgetBytes / report.bytesPerPixel));
-        for (size_t first = 0; first < pixels.size(); first += chunk) {
-            const std::vector<size_t> part(pixels.begin() + std::ptrdiff_t(first),
-                                           pixels.begin() + std::ptrdiff_t(std::min(pixels.size(), first + chunk)));
-            runChunk(part, values, data, state, stats, report);
-            const size_t padded = (part.size() + kSparseTilePixels - 1) / kSparseTilePixels * kSparseTilePixels;
-            report.bytes = std::max(report.bytes, report.bytesPerPixel * padded);
-        }
+    /// Pixels of one chunk at most: `budgetBytes` of this tier, but at least `minimumChunk`
+    /// pixels, and what the devices hold.
+    size_t chunkLimit(size_t budgetBytes, size_t minimumChunk) const {
+        return std::min(chunkPixels(bytesPerPixel()), std::max(minimumChunk, budgetBytes / bytesPerPixel()));
     }
+
+    Task task() const { return task_; }
+
+    /// Takes `pixels` (indices into `values` and `state`) as this tier's chunk of the next event:
+    /// converts their committed state into the tier's layout; returns the chunk's tiles.
+    std::vector<DykstraPackage> prepare(std::vector<size_t> pixels, const std::vector<double> &values,
+                                        const std::vector<double> &allData, const HostSparseState &state,
+                                        SparseTierReport &report) {
+        chunk_ = std::move(pixels);
+        const size_t L = set_.labels, P = chunk_.size();
+        report.capacity = capacity_;
+        report.pixels += P;
+        report.bytesPerPixel = bytesPerPixel();
+        // Whole tiles: the slot layout and the packages are per tile; padding pixels never run.
+        pixels_ = (P + kSparseTilePixels - 1) / kSparseTilePixels * kSparseTilePixels;
+        report.bytes = std::max(report.bytes, report.bytesPerPixel * pixels_);
+        x_.assign(2 * 3 * L * pixels_ * realBytes_, 0);
+        parabola_.assign(2 * 3 * L * pixels_ * realBytes_, 0);
+        slotSet_.assign(2 * capacity_ * pixels_, 0);
+        slotValue_.assign(2 * 2 * capacity_ * pixels_ * realBytes_, 0);
+        slotCount_.assign(pixels_, 0);
+        sweeps_.assign(pixels_, 0);
+        pauseAt_.assign(pixels_, 0);
+        status_.assign(pixels_, Converged);  // padding
+        data_.assign(pixels_ * realBytes_, 0);
+        threshold_.assign(pixels_ * realBytes_, 0);
+        // Host loops over the chunk's pixels on the host's cores: beside a GPU, one core converting
+        // and certifying 250,000 pixels would take longer than the kernels.
+        parallelFor(P, [&](size_t begin, size_t end) {
+            for (size_t i = begin; i < end; ++i) upload(i, chunk_[i], values, allData, state);
+        }, 256);
+        std::vector<DykstraPackage> packages(pixels_ / kSparseTilePixels);
+        for (size_t t = 0; t < packages.size(); ++t) packages[t].pixel = cl_uint(t * kSparseTilePixels);
+        device_ = nullptr;
+        return packages;
+    }
+
+    /// After the event: reads the chunk's committed state back; returns the chunk's pixels.
+    std::vector<size_t> finish(std::vector<double> &values, HostSparseState &state, SparseTierReport &report) {
+        const size_t P = chunk_.size();
+        if (!device_) throw std::runtime_error("project-k: the dispatcher bound no device");
+        std::vector<cl_uint> parity(pixels_);
+        device_->read(buffers_.x, x_.data(), x_.size());
+        device_->read(buffers_.parabola, parabola_.data(), parabola_.size());
+        device_->read(buffers_.slotSet, slotSet_.data(), slotSet_.size() * sizeof(cl_uint));
+        device_->read(buffers_.slotValue, slotValue_.data(), slotValue_.size());
+        device_->read(buffers_.slotCount, slotCount_.data(), slotCount_.size() * sizeof(cl_uint));
+        device_->read(buffers_.parity, parity.data(), parity.size() * sizeof(cl_uint));
+        device_->read(buffers_.sweeps, sweeps_.data(), sweeps_.size() * sizeof(cl_uint));
+        device_->read(buffers_.status, status_.data(), status_.size() * sizeof(cl_uint));
+        buffers_ = Buffers{};
+        parallelFor(P, [&](size_t begin, size_t end) {
+            for (size_t i = begin; i < end; ++i) readBack(i, chunk_[i], parity[i], values, state);
+        }, 256);
+        for (size_t i = 0; i < P; ++i) {
+            report.maxSlots = std::max<size_t>(report.maxSlots, slotCount_[i]);
+            if (status_[i] == Overflow) ++report.overflowed;
+            if (status_[i] == Demote) ++report.demoted;
+        }
+        pixels_ = 0;
+        x_.clear(), parabola_.clear(), slotValue_.clear(), data_.clear(), threshold_.clear();
+        slotSet_.clear(), slotCount_.clear(), sweeps_.clear(), pauseAt_.clear(), status_.clear();
+        return std::move(chunk_);
+    }
+
+    DeviceContext *device() const { return device_; }
 
   private:
     size_t localMemBytes() const {
@@ -260,59 +315,6 @@ class SparseTierRunner {
         double v;
         std::memcpy(&v, &bytes[index * sizeof(double)], sizeof v);
         return v;
-    }
-
-    void runChunk(const std::vector<size_t> &pixels, std::vector<double> &values, const std::vector<double> &allData,
-                  HostSparseState &state, ProjectionStatistics &stats, SparseTierReport &report) {
-        const size_t L = set_.labels, P = pixels.size();
-        // Whole tiles: the slot layout and the packages are per tile; padding pixels never run.
-        pixels_ = (P + kSparseTilePixels - 1) / kSparseTilePixels * kSparseTilePixels;
-        x_.assign(2 * 3 * L * pixels_ * realBytes_, 0);
-        parabola_.assign(2 * 3 * L * pixels_ * realBytes_, 0);
-        slotSet_.assign(2 * capacity_ * pixels_, 0);
-        slotValue_.assign(2 * 2 * capacity_ * pixels_ * realBytes_, 0);
-        slotCount_.assign(pixels_, 0);
-        sweeps_.assign(pixels_, 0);
-        pauseAt_.assign(pixels_, 0);
-        status_.assign(pixels_, Converged);  // padding
-        data_.assign(pixels_ * realBytes_, 0);
-        threshold_.assign(pixels_ * realBytes_, 0);
-        // Host loops over the chunk's pixels on the host's cores: beside a GPU, one core converting
-        // and certifying 250,000 pixels would take longer than the kernels.
-        parallelFor(P, [&](size_t begin, size_t end) {
-            for (size_t i = begin; i < end; ++i) upload(i, pixels[i], values, allData, state);
-        }, 256);
-        std::vector<DykstraPackage> packages(pixels_ / kSparseTilePixels);
-        for (size_t t = 0; t < packages.size(); ++t) packages[t].pixel = cl_uint(t * kSparseTilePixels);
-        Event event(graph_, "project-k sparse");
-        event.add(task_, packages).cost(double(P) * double(set_.rangeSets()));
-        device_ = nullptr;
-        RunReport run = executor_.run(event);
-        if (run.outcome != RunOutcome::Drained)
-            throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(run.outcome) + ")");
-        if (!device_) throw std::runtime_error("project-k: the dispatcher ran no package");
-        accumulateReport(stats.dispatcher, run, stats.chunks == 0);
-        stats.device = device_->caps().name;
-        ++stats.chunks;
-
-        std::vector<cl_uint> parity(pixels_);
-        device_->read(buffers_.x, x_.data(), x_.size());
-        device_->read(buffers_.parabola, parabola_.data(), parabola_.size());
-        device_->read(buffers_.slotSet, slotSet_.data(), slotSet_.size() * sizeof(cl_uint));
-        device_->read(buffers_.slotValue, slotValue_.data(), slotValue_.size());
-        device_->read(buffers_.slotCount, slotCount_.data(), slotCount_.size() * sizeof(cl_uint));
-        device_->read(buffers_.parity, parity.data(), parity.size() * sizeof(cl_uint));
-        device_->read(buffers_.sweeps, sweeps_.data(), sweeps_.size() * sizeof(cl_uint));
-        device_->read(buffers_.status, status_.data(), status_.size() * sizeof(cl_uint));
-        buffers_ = Buffers{};
-        parallelFor(P, [&](size_t begin, size_t end) {
-            for (size_t i = begin; i < end; ++i) readBack(i, pixels[i], parity[i], values, state);
-        }, 256);
-        for (size_t i = 0; i < P; ++i) {
-            report.maxSlots = std::max<size_t>(report.maxSlots, slotCount_[i]);
-            if (status_[i] == Overflow) ++report.overflowed;
-            if (status_[i] == Demote) ++report.demoted;
-        }
     }
 
     /// Writes pixel `pixel`'s committed state into chunk position `i` (copy 0).
@@ -408,11 +410,11 @@ class SparseTierRunner {
     bool pixelMinor_;
     SparseScratchPlacement placement_;
     size_t realBytes_;
-    Graph graph_;
     Task task_;
     DeviceContext *device_ = nullptr;  // the one that ran the current chunk
     Buffers buffers_;
-    size_t pixels_ = 0;  // of the current chunk, whole tiles
+    std::vector<size_t> chunk_;  // the pixels of the current chunk
+    size_t pixels_ = 0;          // chunk_ rounded up to whole tiles
     // The chunk's state in the tier's layout (`real` bytes, or uints).
     std::vector<unsigned char> x_, parabola_, slotValue_, data_, threshold_;
     std::vector<cl_uint> slotSet_, slotCount_, sweeps_, pauseAt_, status_;
@@ -472,54 +474,77 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
     // for all pixels (or sparseMinimumChunk pixels), so the first sweeps' many active sets (from
     // zero increments most sets are violated once) run in batches through the larger tiers and
     // come back down (demotion).
-    std::vector<std::unique_ptr<SparseTierRunner>> runners(capacities.size());
+    // Every tier's procedure in one graph, so that one event runs all tiers at once: no tier
+    // waits for another tier's slowest pixels.
+    Graph graph;
+    std::vector<std::unique_ptr<SparseTierRunner>> runners;
     std::vector<SparseTierReport> reports(capacities.size());
-    const auto runner = [&](size_t tier) -> SparseTierRunner & {
+    for (size_t tier = 0; tier < capacities.size(); ++tier) {
         // Demote where the slots fit half of the next smaller tier (hysteresis against bouncing).
         const size_t demoteBelow = tier == 0 ? 0 : capacities[tier - 1] / 2 + 1;
-        if (!runners[tier])
-            runners[tier] = std::make_unique<SparseTierRunner>(executor, set, settings, capacities[tier], demoteBelow,
-                                                               pixelMinor, placement);
-        return *runners[tier];
-    };
-    const size_t budget = runner(0).bytesPerPixel() * std::max(pixels, kSparseTilePixels);
+        runners.push_back(std::make_unique<SparseTierRunner>(executor, graph, tier, set, settings, capacities[tier],
+                                                             demoteBelow, pixelMinor, placement));
+    }
+    const size_t budget = runners[0]->bytesPerPixel() * std::max(pixels, kSparseTilePixels);
     // A chunk of a large tier still fills the device (a few tiles per compute unit): the budget
     // alone would leave a GPU with one work-group at L = 512.
     size_t minimumChunk = settings.sparseMinimumChunk;
     if (minimumChunk == 0) minimumChunk = 8 * kSparseTilePixels * std::max<size_t>(1, caps.computeUnits);
     minimumChunk = std::max(minimumChunk, kSparseTilePixels);
-    // Each round runs the tiers in ascending order, each pixel for at most sparseRoundSweeps
-    // sweeps: overflow moves a pixel up within the round, demotion and pauses to the next round
-    // (down where its slots fit a smaller tier). Every demotion or pause follows a committed
-    // sweep and a pixel climbs at most the ladder without one, so the rounds end within maxSweeps.
-    for (bool pending = true; pending;) {
-        pending = false;
+    // Rounds: one event runs a chunk of every tier with pixels waiting, each pixel for at most
+    // sparseRoundSweeps sweeps; then overflowed pixels move up a tier, demoted and paused ones
+    // to the smallest tier holding twice their slots (demotion asks for a lower one). Every
+    // demotion or pause follows a committed sweep and a pixel climbs at most the ladder without
+    // one, so the rounds end within maxSweeps.
+    const auto waiting = [&] {
+        return std::any_of(tierPixels.begin(), tierPixels.end(), [](const auto &list) { return !list.empty(); });
+    };
+    while (waiting()) {
+        Event event(graph, "project-k sparse");
+        std::vector<bool> running(capacities.size(), false);
+        double cost = 0.0;
+        size_t eventBytes = 0;
         for (size_t tier = 0; tier < capacities.size(); ++tier) {
-            if (tierPixels[tier].empty()) continue;
-            const std::vector<size_t> list = std::move(tierPixels[tier]);
-            tierPixels[tier].clear();
-            runner(tier).run(list, x, data, state, stats, reports[tier], budget, minimumChunk);
-            for (size_t pixel : list) {
-                if (state.status[pixel] == Overflow) {
+            std::vector<size_t> &list = tierPixels[tier];
+            if (list.empty()) continue;
+            const size_t take = std::min(list.size(), runners[tier]->chunkLimit(budget, minimumChunk));
+            std::vector<size_t> chunk(list.end() - std::ptrdiff_t(take), list.end());
+            list.resize(list.size() - take);
+            std::sort(chunk.begin(), chunk.end());  // neighbouring pixels in neighbouring tiles
+            const std::vector<DykstraPackage> packages = runners[tier]->prepare(std::move(chunk), x, data, state,
+                                                                                reports[tier]);
+            event.add(runners[tier]->task(), packages);
+            cost += double(packages.size() * kSparseTilePixels) * double(set.rangeSets());
+            eventBytes += reports[tier].bytesPerPixel * packages.size() * kSparseTilePixels;
+            running[tier] = true;
+        }
+        event.cost(cost);
+        const RunReport run = executor.run(event);
+        if (run.outcome != RunOutcome::Drained)
+            throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(run.outcome) + ")");
+        accumulateReport(stats.dispatcher, run, stats.chunks == 0);
+        ++stats.chunks;
+        stats.deviceBytes = std::max(stats.deviceBytes, eventBytes);
+        for (size_t tier = 0; tier < capacities.size(); ++tier) {
+            if (!running[tier]) continue;
+            stats.device = runners[tier]->device() ? runners[tier]->device()->caps().name : stats.device;
+            for (size_t pixel : runners[tier]->finish(x, state, reports[tier])) {
+                const cl_uint status = state.status[pixel];
+                if (status == Overflow) {
                     state.status[pixel] = Running;
                     tierPixels[tier + 1].push_back(pixel);
-                } else if (state.status[pixel] == Demote || state.status[pixel] == Paused) {
-                    // Down to the smallest tier holding twice its slots (demotion asks for a lower one).
+                } else if (status == Demote || status == Paused) {
                     size_t target = 0;
                     while (capacities[target] < 2 * state.slots[pixel].size()) ++target;
-                    if (state.status[pixel] == Demote) target = std::min(target, tier - 1);
+                    if (status == Demote) target = std::min(target, tier - 1);
                     state.status[pixel] = Running;
                     tierPixels[std::min(target, tier)].push_back(pixel);
-                    pending = true;
                 }
             }
         }
     }
     for (const SparseTierReport &report : reports)
-        if (report.pixels) {
-            stats.tiers.push_back(report);
-            stats.deviceBytes = std::max(stats.deviceBytes, report.bytes);
-        }
+        if (report.pixels) stats.tiers.push_back(report);
 
     stats.sweeps = state.sweeps;
     stats.converged.assign(pixels, 0);

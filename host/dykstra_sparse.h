@@ -15,24 +15,26 @@
 // dropped. The arithmetic is the dense sweep's, so the iterates are the same bit for bit.
 //
 // Tiers. A pixel's list has a capacity S from a ladder (sparseFirstCapacity, times sparseGrowth,
-// ..., up to L(L+1)/2, which cannot overflow). The device procedure of one tier keeps two copies
-// of the state (x, parabola increment, slot list) and writes the other copy while it sweeps; a
-// sweep that would need more than S slots is not committed (the pixel keeps the state at the start
-// of that sweep) and the pixel leaves the tier. Once a tier's event has drained, the overflowed
-// pixels, with their committed state (x, parabola increment, slots, sweeps done), form the next
-// tier's input: the next tier's procedure takes them over in tiles of its own, and its memory is
-// allocated for the pixels that reached it. (Regrouping on the host between tiers, not by
-// re-emission inside one event, is what makes that allocation exact: inside an event the next
-// tier's storage would have to be sized before anyone knows how many pixels reach it.)
+// ..., up to L(L+1)/2, which cannot overflow). Each tier is a procedure of one graph (its tiles
+// re-emit themselves to it), and one event runs a chunk of every tier that has pixels waiting, so
+// the tiers progress together. The procedure keeps two copies of the state (x, parabola
+// increment, slot list) and writes the other copy while it sweeps; a sweep that would need more
+// than S slots is not committed (the pixel keeps the state at the start of that sweep) and the
+// pixel stops. Once the event has drained, the overflowed pixels, with their committed state (x,
+// parabola increment, slots, sweeps done), are the next tier's in the next event: its procedure
+// takes them over in tiles of its own, and its memory is allocated for the pixels that reached
+// it. (Regrouping on the host between events, not by re-emission to the next tier inside one
+// event, is what makes that allocation exact: inside an event the next tier's storage would have
+// to be sized before anyone knows how many pixels reach it.)
 //
 // Down again. From zero increments the first sweeps violate most sets (each projection leaves its
 // sum at nu, so the next longer range is over it again), the later ones a few percent: at L = 64
 // every pixel of random inputs climbs to 512 slots in its first sweep and needs about 60 at the end.
-// A pixel whose committed slots fit half of the next smaller tier leaves its tier (demotion), and
-// the larger tiers run in chunks within the first tier's budget (its bytes for all pixels), so
-// memory follows the steady state, not the first sweeps. The host runs the tiers in rounds, each
-// pixel for at most sparseRoundSweeps sweeps per round (then it pauses and is re-tiered), so that
-// one tier's slowest pixels do not hold back pixels that wait for another tier.
+// A pixel whose committed slots fit half of the next smaller tier stops too (demotion), and the
+// larger tiers run in chunks within the first tier's budget (its bytes for all pixels; at least
+// sparseMinimumChunk pixels, enough to fill the device), so memory follows the steady state, not
+// the first sweeps. Each event runs a pixel for at most sparseRoundSweeps sweeps (then it pauses
+// and is re-tiered), so that pixels waiting to move wait for at most that many sweeps.
 //
 // Device state of one tier, per pixel, 4 or 8 bytes per number r: x and the parabola increment
 // 2 x 3L each, the slot values 2 x 2S, the slot set indices 2 x S uints, data, threshold; slot

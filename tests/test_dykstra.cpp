@@ -890,7 +890,10 @@ TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets a
     CHECK(sparseStats.sweeps == denseStats.sweeps);
     CHECK(activeShare < 0.2);
     CHECK(sparseStats.deviceBytes < denseStats.deviceBytes);
-    CHECK(sparseStats.deviceBytes == sparseStats.tiers.front().bytes);  // the first tier's budget holds
+    // The tiers of one event are allocated together: at most their largest chunks at once.
+    size_t tierBytes = 0;
+    for (const SparseTierReport &tier : sparseStats.tiers) tierBytes += tier.bytes;
+    CHECK(sparseStats.deviceBytes <= tierBytes);
     KSet set = problem.set;
     set.labels = 128;
     DykstraSettings settings;
