@@ -276,6 +276,11 @@ void projectionTable(Executor &executor, const DykstraBenchOptions &options, std
                        cpu ? dash : Cell(1e9 * timing.deviceSeconds / std::max(1.0, sweepSum)),
                        cpu ? dash : Cell(double(last.deviceBytes) / 1e6)});
             if (name == "fast" && L == referenceLabels) sweepsAtReference = last.sweeps;
+            // The tables print at the end; a progress line per row keeps what was measured when a
+            // long run is stopped from outside.
+            std::fprintf(stderr, "  %s L=%zu: %zu pixels, %.4g s wall, %.4g s kernels, %.4g ns per pixel-sweep, %zu unconverged\n",
+                         name.c_str(), L, runPixels, timing.wallSeconds, timing.deviceSeconds,
+                         1e9 * timing.wallSeconds / std::max(1.0, sweepSum), unconverged);
             std::fflush(stdout);
         }
     }
