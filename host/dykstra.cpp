@@ -15,6 +15,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/dykstra_sparse.h"
+#include "host/device_real.h"
 #include "host/input_error.h"
 #include "tierflow/cl/dykstra_project.cl.h"
 
@@ -431,23 +432,9 @@ struct DeviceProjector {
     }
 
     void store(std::vector<unsigned char> &bytes, size_t index, double value) const {
-        if (realBytes == sizeof(float)) {
-            const float v = float(value);
-            std::memcpy(&bytes[index * sizeof(float)], &v, sizeof v);
-        } else {
-            std::memcpy(&bytes[index * sizeof(double)], &value, sizeof value);
-        }
+        storeReal(bytes, realBytes, index, value);
     }
-    double load(const std::vector<unsigned char> &bytes, size_t index) const {
-        if (realBytes == sizeof(float)) {
-            float v;
-            std::memcpy(&v, &bytes[index * sizeof(float)], sizeof v);
-            return v;
-        }
-        double v;
-        std::memcpy(&v, &bytes[index * sizeof(double)], sizeof v);
-        return v;
-    }
+    double load(const std::vector<unsigned char> &bytes, size_t index) const { return loadReal(bytes, realBytes, index); }
 
     void bind(DeviceContext &context, KernelArgs &args) {
         device = &context;

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "dispatcher/executor.h"
+#include "host/device_real.h"
 #include "host/input_error.h"
 #include "host/parallel_for.h"
 #include "tierflow/cl/dykstra_project.cl.h"
@@ -299,23 +300,9 @@ class SparseTierRunner {
     }
 
     void store(std::vector<unsigned char> &bytes, size_t index, double value) const {
-        if (realBytes_ == sizeof(float)) {
-            const float v = float(value);
-            std::memcpy(&bytes[index * sizeof(float)], &v, sizeof v);
-        } else {
-            std::memcpy(&bytes[index * sizeof(double)], &value, sizeof value);
-        }
+        storeReal(bytes, realBytes_, index, value);
     }
-    double load(const std::vector<unsigned char> &bytes, size_t index) const {
-        if (realBytes_ == sizeof(float)) {
-            float v;
-            std::memcpy(&v, &bytes[index * sizeof(float)], sizeof v);
-            return v;
-        }
-        double v;
-        std::memcpy(&v, &bytes[index * sizeof(double)], sizeof v);
-        return v;
-    }
+    double load(const std::vector<unsigned char> &bytes, size_t index) const { return loadReal(bytes, realBytes_, index); }
 
     /// Writes pixel `pixel`'s committed state into chunk position `i` (copy 0).
     void upload(size_t i, size_t pixel, const std::vector<double> &values, const std::vector<double> &allData,
