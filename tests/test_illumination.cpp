@@ -866,6 +866,13 @@ TEST_CASE("illumination: fragments split over two devices give the one-device im
                     worst = std::max(worst, double(std::abs(splitMap.entries[i][c] - aloneMap.entries[i][c])));
             CHECK(worst <= 1e-6);
         }
-        CHECK(splitSeen);
+        // The packages method runs first on this executor: its frame 0 is split by the devices'
+        // equal first guesses, always. The sweep starts from the rates measured since, and a loaded
+        // machine measures the two PoCL devices apart, which may put both of its two 64-fragment
+        // chunks on one device in every frame (seen once in CI): its split is reported, not required.
+        if (which == IlluminationMethod::Packages)
+            CHECK(splitSeen);
+        else
+            WARN_MESSAGE(splitSeen, "tier one kept both sweep chunks on one device in all three frames");
     }
 }
