@@ -106,16 +106,6 @@ double sweepParabola(PixelState &state, double f, const KSet &set) {
     return change;
 }
 
-/// Projects the shifted range sum of one set; returns the new increment d and adds to `change`.
-inline void rangeStep(double sumX, double sumY, double n, double nu, double &dx, double &dy) {
-    const double norm = std::sqrt(sumX * sumX + sumY * sumY);
-    dx = 0.0, dy = 0.0;
-    if (norm > nu) {
-        const double factor = (1.0 - nu / norm) / n;
-        dx = sumX * factor;
-        dy = sumY * factor;
-    }
-}
 
 }  // namespace
 
@@ -172,13 +162,7 @@ double sweepFast(PixelState &state, double f, const KSet &set) {
             massX += n * ex;
             massY += n * ey;
         }
-        double shiftX = 0.0, shiftY = 0.0;
-        for (size_t k2 = L; k2-- > k1;) {
-            shiftX += shift[2 * k2];
-            shiftY += shift[2 * k2 + 1];
-            state.x[3 * k2] += shiftX;
-            state.x[3 * k2 + 1] += shiftY;
-        }
+        applyRowShifts(shift.data(), state.x.data(), k1, L);
     }
     return change;
 }

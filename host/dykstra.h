@@ -256,6 +256,32 @@ inline size_t rangeIndex(size_t labels, size_t k1, size_t k2) {
     return k1 * labels - (k1 == 0 ? 0 : k1 * (k1 - 1) / 2) + (k2 - k1);
 }
 
+/// One range set's step of the carried sweep: the increment d of the set whose shifted range
+/// sum is (sumX, sumY) over n labels (zero when the sum is inside the disk of radius nu).
+/// Shared by the dense and the sparse host sweeps, which must agree bit for bit.
+inline void rangeStep(double sumX, double sumY, double n, double nu, double &dx, double &dy) {
+    const double norm = std::sqrt(sumX * sumX + sumY * sumY);
+    dx = 0.0, dy = 0.0;
+    if (norm > nu) {
+        const double factor = (1.0 - nu / norm) / n;
+        dx = sumX * factor;
+        dy = sumY * factor;
+    }
+}
+
+/// The end of a row k1 of the carried sweep: the row's shifts (shift[2 k2], shift[2 k2 + 1] for
+/// k2 >= k1) applied to px as one suffix sum, so that label k2 receives the shifts of all sets
+/// (k1, k) with k >= k2 that contain it. x holds (px.x, px.y, pt) per label.
+inline void applyRowShifts(const double *shift, double *x, size_t k1, size_t labels) {
+    double shiftX = 0.0, shiftY = 0.0;
+    for (size_t k2 = labels; k2-- > k1;) {
+        shiftX += shift[2 * k2];
+        shiftY += shift[2 * k2 + 1];
+        x[3 * k2] += shiftX;
+        x[3 * k2 + 1] += shiftY;
+    }
+}
+
 /// The sweep's squared increment change (Birgin-Raydan), shared by both sweep forms.
 /// Naive: every range set sums its range and shifts it (O(L^3)).
 double sweepNaive(PixelState &state, double f, const KSet &set);

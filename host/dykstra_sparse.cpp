@@ -55,13 +55,8 @@ SparseSweepResult sweepSparse(SparsePixelState &state, double f, const KSet &set
             prefixX += x[3 * k2];
             prefixY += x[3 * k2 + 1];
             const double sumX = prefixX + massX + n * qx, sumY = prefixY + massY + n * qy;
-            const double norm = std::sqrt(sumX * sumX + sumY * sumY);
-            double dx = 0.0, dy = 0.0;
-            if (norm > set.nu) {
-                const double factor = (1.0 - set.nu / norm) / n;
-                dx = sumX * factor;
-                dy = sumY * factor;
-            }
+            double dx, dy;
+            rangeStep(sumX, sumY, n, set.nu, dx, dy);
             const double ex = qx - dx, ey = qy - dy;
             change += n * (ex * ex + ey * ey);
             if (dx != 0.0 || dy != 0.0) {
@@ -73,13 +68,7 @@ SparseSweepResult sweepSparse(SparsePixelState &state, double f, const KSet &set
             massX += n * ex;
             massY += n * ey;
         }
-        double shiftX = 0.0, shiftY = 0.0;
-        for (size_t k2 = L; k2-- > k1;) {
-            shiftX += shift[2 * k2];
-            shiftY += shift[2 * k2 + 1];
-            x[3 * k2] += shiftX;
-            x[3 * k2 + 1] += shiftY;
-        }
+        applyRowShifts(shift.data(), x.data(), k1, L);
     }
     state.x = std::move(x);
     state.parabola = std::move(parabola);

@@ -60,6 +60,28 @@ double maxDifference(const std::vector<double> &a, const std::vector<double> &b)
     return worst;
 }
 
+/// A W x H image of `clean(x, y)` plus Gaussian noise of deviation `sigma` (seeded), clamped to
+/// [0, 1]; the noise is drawn row by row.
+template <typename Clean>
+ChannelImage noisyImage(int W, int H, unsigned seed, double sigma, Clean clean) {
+    std::mt19937 random(seed);
+    std::normal_distribution<double> noise(0.0, sigma);
+    ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
+    for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) f.values[size_t(y) * W + x] = std::clamp(clean(x, y) + noise(random), 0.0, 1.0);
+    return f;
+}
+
+/// The segmentation-like parameters of the 2-D cases: strong data term, moderate jumps.
+MumfordShahParameters segmentationParameters(size_t labels) {
+    MumfordShahParameters parameters;
+    parameters.labels = labels;
+    parameters.lambda = 300.0;
+    parameters.alpha = 0.2;
+    parameters.nu = 0.3;
+    return parameters;
+}
+
 /// Exact minimiser over u_i in {t_k} of the discrete 1-D functional the lifted problem relaxes
 /// (scaled by 1/h as in host/mumford_shah.h):
 ///   sum_i lambda h (u_i - f_i)^2 + sum_i min(alpha (u_{i+1} - u_i)^2 / h, nu),
@@ -219,20 +241,9 @@ TEST_CASE("mumford-shah: a noisy 1-D step against the exact discrete minimiser (
 
 TEST_CASE("mumford-shah: changing L changes accuracy, not the model" * doctest::timeout(120)) {
     // A 2-D image: a disc of 0.7 on 0.2 with noise; the jump set and u agree at L = 8 and 16.
-    const int W = 24;
-    std::mt19937 random(3);
-    std::normal_distribution<double> noise(0.0, 0.05);
-    ChannelImage f{W, W, std::vector<double>(size_t(W) * W)};
-    for (int y = 0; y < W; ++y)
-        for (int x = 0; x < W; ++x) {
-            const double r = std::hypot(x - 11.3, y - 12.1);
-            f.values[size_t(y) * W + x] = std::clamp((r < 7.0 ? 0.7 : 0.2) + noise(random), 0.0, 1.0);
-        }
-    MumfordShahParameters parameters;
-    parameters.lambda = 300.0;
-    parameters.alpha = 0.2;
-    parameters.nu = 0.3;
-    parameters.labels = 8;
+    const ChannelImage f =
+        noisyImage(24, 24, 3, 0.05, [](int x, int y) { return std::hypot(x - 11.3, y - 12.1) < 7.0 ? 0.7 : 0.2; });
+    MumfordShahParameters parameters = segmentationParameters(8);
     MumfordShahResult coarse = solveMumfordShah(f, parameters, converging(3000, 1e-4));
     parameters.labels = 16;
     MumfordShahResult fine = solveMumfordShah(f, parameters, converging(3000, 1e-4));
@@ -303,35 +314,14 @@ TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches th
         compare(row(f), parameters, {});
     }
     SUBCASE("a noisy 2-D step, 10 x 6") {
-        const int W = 10, H = 6;
-        std::mt19937 random(5);
-        std::normal_distribution<double> noise(0.0, 0.04);
-        ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
-        for (int y = 0; y < H; ++y)
-            for (int x = 0; x < W; ++x)
-                f.values[size_t(y) * W + x] = std::clamp((x > 4 ? 0.8 : 0.3) + noise(random), 0.0, 1.0);
-        MumfordShahParameters parameters;
-        parameters.labels = 6;
-        parameters.lambda = 300.0;
-        parameters.alpha = 0.2;
-        parameters.nu = 0.3;
-        compare(f, parameters, {});
+        const ChannelImage f = noisyImage(10, 6, 5, 0.04, [](int x, int) { return x > 4 ? 0.8 : 0.3; });
+        compare(f, segmentationParameters(6), {});
     }
 }
 
 TEST_CASE("mumford-shah: the device method matches cpu" * doctest::timeout(300)) {
-    const int W = 20, H = 12;
-    std::mt19937 random(11);
-    std::normal_distribution<double> noise(0.0, 0.05);
-    ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x)
-            f.values[size_t(y) * W + x] = std::clamp((x > 8 ? 0.75 : 0.3) + 0.02 * y + noise(random), 0.0, 1.0);
-    MumfordShahParameters parameters;
-    parameters.labels = 8;
-    parameters.lambda = 300.0;
-    parameters.alpha = 0.2;
-    parameters.nu = 0.3;
+    const ChannelImage f = noisyImage(20, 12, 11, 0.05, [](int x, int y) { return (x > 8 ? 0.75 : 0.3) + 0.02 * y; });
+    const MumfordShahParameters parameters = segmentationParameters(8);
     MumfordShahSettings settings = converging(400, 0.0);  // the same iterations on both
     MumfordShahResult cpu = solveMumfordShah(f, parameters, settings);
     settings.method = MumfordShahMethod::Device;
@@ -514,18 +504,9 @@ TEST_CASE("mumford-shah: an image over the device budget is solved in overlappin
     // result equals the whole image's within a label step, with the same jump set (the solution's
     // dependence on pixels 6 rows away is far below that here).
     const int W = 24, H = 40;
-    std::mt19937 random(13);
-    std::normal_distribution<double> noise(0.0, 0.05);
-    ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x)
-            f.values[size_t(y) * W + x] =
-                std::clamp((std::hypot(x - 11.0, y - 19.0) < 8.0 ? 0.75 : 0.25) + noise(random), 0.0, 1.0);
-    MumfordShahParameters parameters;
-    parameters.labels = 8;
-    parameters.lambda = 300.0;
-    parameters.alpha = 0.2;
-    parameters.nu = 0.3;
+    const ChannelImage f =
+        noisyImage(W, H, 13, 0.05, [](int x, int y) { return std::hypot(x - 11.0, y - 19.0) < 8.0 ? 0.75 : 0.25; });
+    const MumfordShahParameters parameters = segmentationParameters(8);
     MumfordShahSettings settings = converging(2000, 1e-4);
     settings.method = MumfordShahMethod::Device;
     const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &testExecutor());
@@ -554,19 +535,9 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
         return;
     }
     Executor pair(devices);
-    const int W = 24, H = 40;
-    std::mt19937 random(17);
-    std::normal_distribution<double> noise(0.0, 0.05);
-    ChannelImage f{W, H, std::vector<double>(size_t(W) * H)};
-    for (int y = 0; y < H; ++y)
-        for (int x = 0; x < W; ++x)
-            f.values[size_t(y) * W + x] =
-                std::clamp((std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2) + noise(random), 0.0, 1.0);
-    MumfordShahParameters parameters;
-    parameters.labels = 8;
-    parameters.lambda = 300.0;
-    parameters.alpha = 0.2;
-    parameters.nu = 0.3;
+    const ChannelImage f =
+        noisyImage(24, 40, 17, 0.05, [](int x, int y) { return std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2; });
+    const MumfordShahParameters parameters = segmentationParameters(8);
     MumfordShahSettings settings = converging(2000, 1e-4);
     settings.method = MumfordShahMethod::Device;
     settings.tileOverlap = 8;
