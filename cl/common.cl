@@ -9,7 +9,7 @@
 //   TF_LIGHT_COUNT        directional lights in the light table; 0 means a headlight along the ray.
 //   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
 //
-// Conventions shared with the host reference (host/raycast_reference.cpp), which must do the
+// Conventions shared with the host reference (host/raycast/raycast_reference.cpp), which must do the
 // same arithmetic in double precision:
 //   - voxel (i, j, k) sits at world origin + (i, j, k) * spacing; voxel coordinates are
 //     (p - origin) / spacing, so voxel centres are at integer coordinates;

@@ -1,4 +1,4 @@
-// Dykstra's projection onto the Mumford-Shah set K (host/dykstra.h defines the set), one
+// Dykstra's projection onto the Mumford-Shah set K (host/dykstra/dykstra.h defines the set), one
 // work-item per pixel. One procedure, two variants chosen by defines and kernel:
 //
 //   linear  TF_DYKSTRA_PIXEL_MINOR=0 TF_DYKSTRA_CARRIED=0, kernel dykstra_project (a package per
@@ -25,7 +25,7 @@
 // sweep is at most threshold[pixel] (the host passes (tolerance * (1 + |x0|))^2).
 //
 // Standalone: the dispatcher prepends cl/dispatcher_queue.cl (TF_PROCEDURE_PARAMS and friends).
-// Host side: host/dykstra.cpp (DykstraPackage, the argument order, the layouts). Same arithmetic
+// Host side: host/dykstra/dykstra.cpp (DykstraPackage, the argument order, the layouts). Same arithmetic
 // as dykstra_detail::projectParabola and sweepFast / sweepNaive there.
 
 #ifndef TF_DYKSTRA_PIXEL_MINOR
@@ -46,7 +46,7 @@ typedef double real;
 typedef float real;
 #endif
 
-// Host layout: DykstraPackage in host/dykstra.cpp.
+// Host layout: DykstraPackage in host/dykstra/dykstra.cpp.
 typedef struct {
     uint pixel;
 } DykstraPackage;

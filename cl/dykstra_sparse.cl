@@ -1,5 +1,5 @@
 // Dykstra's projection onto the Mumford-Shah set K with sparse range increments (fast,
-// DykstraStorage::Sparse; the storage, tiers and layouts are described in host/dykstra_sparse.h).
+// DykstraStorage::Sparse; the storage, tiers and layouts are described in host/dykstra/dykstra_sparse.h).
 // Built after cl/dykstra_project.cl with TF_DYKSTRA_FUNCTIONS_ONLY=1, which gives `real`,
 // dk_project_parabola and the dense sweep dk_sweep whose arithmetic this sweep repeats operation
 // for operation (so that both give the same iterates), and after cl/dispatcher_queue.cl.
@@ -48,7 +48,7 @@ typedef double2 real2;
 typedef float2 real2;
 #endif
 
-// Status per pixel (host: SparseStatus in host/dykstra_sparse.cpp).
+// Status per pixel (host: SparseStatus in host/dykstra/dykstra_sparse.cpp).
 #define DS_RUNNING 0u
 #define DS_CONVERGED 1u
 #define DS_OUT_OF_SWEEPS 2u

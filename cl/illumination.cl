@@ -14,14 +14,14 @@
 //                          so one generation (launch) per line.
 //
 // Needs cl/common.cl and cl/raycast.cl before it (RC_SCENE_PARAMS, rc_scene, rc_blinn_phong).
-// host/illumination_reference.cpp evaluates the same sum in double precision; the geometry
-// below comes from host/illumination_setup.cpp, shared by both.
+// host/illumination/illumination_reference.cpp evaluates the same sum in double precision; the geometry
+// below comes from host/illumination/illumination_setup.cpp, shared by both.
 //
 // THE DISCRETE MODEL
 //
 // Lights. Opacity never depends on lighting, so front-to-back compositing is linear in the
 // sample colours: the image is rendered as one sweep (pass) per light, each with its own scan
-// direction and shadow arrays, and the passes' colours are summed (host/illumination.cpp).
+// direction and shadow arrays, and the passes' colours are summed (host/illumination/illumination.cpp).
 // Pass l shades with light l alone, scaled by the light arriving through its own shadow map;
 // pass 0 also carries the ambient term and the background, and its opacity is the pixel's
 // (every pass composites the same opacities). With shading off (no lights shade) there is one
@@ -121,7 +121,7 @@
 #define IL_MERGE_DEPTH 1
 #endif
 
-// Host layouts: IlluminationPackage and IlluminationLinePackage in host/illumination.cpp.
+// Host layouts: IlluminationPackage and IlluminationLinePackage in host/illumination/illumination.cpp.
 typedef struct {
     uint group;  // fragments group * IL_MERGE_FRAGMENTS + m
     uint step;   // the first step this package renders

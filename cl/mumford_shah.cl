@@ -1,4 +1,4 @@
-// The Mumford-Shah solver's iteration on the device (host/mumford_shah.h has the model, the
+// The Mumford-Shah solver's iteration on the device (host/mumford_shah/mumford_shah.h has the model, the
 // discretisation and the parameter mapping). One work-item per pixel, TF_MS_GROUP per group:
 //
 //   ms_dual           psi <- P_K(psi + sigma D vbar), Dykstra warm-started from the increments of

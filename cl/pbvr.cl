@@ -1,6 +1,6 @@
 // Particle-based volume rendering of tetrahedral meshes: generation and projection
-// (thesis Algorithms 5 and 7). See host/pbvr.h for the method; the CPU reference in
-// host/pbvr_reference.cpp follows the same steps in double precision.
+// (thesis Algorithms 5 and 7). See host/pbvr/pbvr.h for the method; the CPU reference in
+// host/pbvr/pbvr_reference.cpp follows the same steps in double precision.
 //
 // Variants (build options):
 //   TF_PBVR_PASS 0  one pass, 64-bit atom_min on (depth bits << 32 | colour index)
@@ -23,11 +23,11 @@
 #ifndef TF_PBVR_TRANSFORMED
 #define TF_PBVR_TRANSFORMED 0
 #endif
-// 1: calibrated density (host/pbvr.h): keep with probability ln(1 - a) / ln(1 - a_max) (z_ref / z)^2.
+// 1: calibrated density (host/pbvr/pbvr.h): keep with probability ln(1 - a) / ln(1 - a_max) (z_ref / z)^2.
 #ifndef TF_PBVR_CALIBRATED
 #define TF_PBVR_CALIBRATED 0
 #endif
-// 1: pre-classification (host/pbvr.h): vertex colours and opacities interpolated, the key holds
+// 1: pre-classification (host/pbvr/pbvr.h): vertex colours and opacities interpolated, the key holds
 // the colour packed 10:10:10. 0: post (and late, which differs only in the superimposition).
 #ifndef TF_PBVR_PRE_CLASSIFICATION
 #define TF_PBVR_PRE_CLASSIFICATION 0
@@ -56,7 +56,7 @@ typedef struct {
 #define TF_PROC_pbvr_flat 0
 #endif
 
-// Philox-4x32-10, as host/pbvr_rng.h.
+// Philox-4x32-10, as host/pbvr/pbvr_rng.h.
 inline uint4 tf_philox4x32_10(uint4 counter, uint2 key) {
     for (int round = 0; round < 10; ++round) {
         if (round > 0) {

@@ -1,6 +1,6 @@
 // PBVR superimposition on the device (the last step of thesis Algorithm 5): each pixel averages
 // its l x l subpixels of the resolved z-buffer, an empty one as the background, and adds the
-// mean to the running sum of the repetitions. It is host/pbvr.cpp's pbvrSuperimpose for the
+// mean to the running sum of the repetitions. It is host/pbvr/pbvr.cpp's pbvrSuperimpose for the
 // cases without depth weighting and late classification, with the same float operations in the
 // same order, so the image is the host's bit for bit; the other cases stay on the host. On the
 // device it spares the host the read of the z-buffer (8 bytes per subpixel, 19 MB at 512 x 512

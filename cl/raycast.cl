@@ -9,7 +9,7 @@
 //                  queue, so every generation runs short, convergent work.
 //
 // Needs cl/common.cl before it (and the dispatcher prepends cl/dispatcher_queue.cl). The host
-// side is host/raycaster.cpp; host/raycast_reference.cpp evaluates the same discrete sum in
+// side is host/raycast/raycaster.cpp; host/raycast/raycast_reference.cpp evaluates the same discrete sum in
 // double precision, so any change to the arithmetic here must be mirrored there.
 //
 // The discrete sum. A ray through pixel centre (x + 0.5, y + 0.5) is clipped to the volume's
@@ -31,7 +31,7 @@
 #define rc_sample(volume, scene, v) tf_sample_buffer(volume, (scene)->dims, v)
 #endif
 
-// Host layout: RaycastTilePackage and RaycastRayPackage in host/raycaster.cpp (static_asserts).
+// Host layout: RaycastTilePackage and RaycastRayPackage in host/raycast/raycaster.cpp (static_asserts).
 typedef struct {
     uint tileX, tileY;  // in tiles
     uint unused0, unused1;
@@ -46,7 +46,7 @@ typedef struct {
 } RaycastRayPackage;
 
 // The arguments both kernels take after TF_PROCEDURE_PARAMS (host: Raycaster's binder).
-//   eye, topLeft, pixelDx, pixelDy  host/camera.h's ViewPlane (xyz)
+//   eye, topLeft, pixelDx, pixelDy  host/core/camera.h's ViewPlane (xyz)
 //   boxMin, boxMax                  the world box rays are clipped to
 //   volumeOrigin, volumeSpacing     world placement of voxel (0, 0, 0) and the voxel size
 //   transferTable                   tableEntries RGBA entries over [tableLo, tableLo + (entries - 1) / tableScale]

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Converts meshes for tierflow's PBVR into binary legacy VTK unstructured grids of tetrahedra
-with one point scalar (what host/tetra_mesh.cpp reads). Python's standard library only.
+with one point scalar (what host/core/tetra_mesh.cpp reads). Python's standard library only.
 
   pbvr_mesh_convert.py gmsh-ablation IN.vtk OUT.vtk
       IN: gmsh's legacy ASCII VTK of data/meshes/ablation.geo. Keeps the tetrahedra (gmsh also

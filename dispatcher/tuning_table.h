@@ -2,7 +2,7 @@
 // Per-device tuning parameters (the CLBlast pattern): a table of entries, each holding integer
 // values by key, looked up by the device a run uses. The dispatcher knows nothing of rendering,
 // so keys are plain strings ("illumination.pixels_per_package"); whoever owns a parameter
-// registers it with its built-in default and range (host/device_tuning.h for the algorithms).
+// registers it with its built-in default and range (host/scene/device_tuning.h for the algorithms).
 //
 // Table files are JSON:
 //

@@ -1,33 +1,11 @@
 # The algorithms' host side: volumes, transfer functions, cameras, images, scenes, and the
 # drivers that run the kernels in cl/ through the dispatcher.
-add_library(tierflow_lib SHARED
-  volume.cpp
-  volume_io.cpp
-  procedural_volume.cpp
-  transfer_function.cpp
-  camera.cpp
-  image_io.cpp
-  scene.cpp
-  raycaster.cpp
-  raycast_reference.cpp
-  raycast_setup.cpp
-  scene_arguments.cpp
-  illumination.cpp
-  illumination_reference.cpp
-  illumination_setup.cpp
-  dykstra.cpp
-  dykstra_sparse.cpp
-  mumford_shah.cpp
-  mumford_shah_grid.cpp
-  mumford_shah_lagrange.cpp
-  channel_png.cpp
-  npy.cpp
-  tetra_mesh.cpp
-  pbvr.cpp
-  pbvr_reference.cpp
-  tetra_raycast_reference.cpp
-  volume_tetrahedralize.cpp
-  device_tuning.cpp)
+add_library(tierflow_lib SHARED)
+# One folder per wing; dependencies run one way: core, io, the algorithms (illumination may use
+# raycast, mumford_shah uses dykstra), then scene on top (tests/test_layering checks it).
+foreach(wing core io raycast illumination pbvr dykstra mumford_shah scene)
+  add_subdirectory(${wing})
+endforeach()
 add_dependencies(tierflow_lib tierflow_host_kernels)
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
@@ -39,8 +17,8 @@ target_link_libraries(tierflow_lib
   PRIVATE nlohmann_json::nlohmann_json OpenEXR::OpenEXR PNG::PNG ZLIB::ZLIB
           VTK::CommonCore VTK::CommonDataModel VTK::IOImage VTK::IOXML VTK::IOLegacy)
 
-# Where host/device_tuning.cpp looks for data/tuning when TIERFLOW_TUNING and TIERFLOW_DATA are unset.
-set_source_files_properties(device_tuning.cpp PROPERTIES COMPILE_DEFINITIONS
+# Where host/scene/device_tuning.cpp looks for data/tuning when TIERFLOW_TUNING and TIERFLOW_DATA are unset.
+set_source_files_properties(scene/device_tuning.cpp PROPERTIES COMPILE_DEFINITIONS
   "TIERFLOW_INSTALLED_TUNING_DIR=\"${CMAKE_INSTALL_FULL_DATADIR}/tierflow/tuning\";TIERFLOW_SOURCE_TUNING_DIR=\"${PROJECT_SOURCE_DIR}/data/tuning\"")
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/tuning/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tierflow/tuning)
 

@@ -59,3 +59,5 @@ set_tests_properties(pbvr.two_pocl_devices PROPERTIES TIMEOUT 600
 tierflow_add_test(test_tuning test_tuning.cpp)
 # plot_bench.py needs matplotlib; without it the case reports itself skipped.
 set_tests_properties(cli.bench_plot PROPERTIES SKIP_RETURN_CODE 77)
+# The README's one-way dependencies (dispatcher, host wings, tools), checked on every #include.
+add_test(NAME layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.cmake)

@@ -7,8 +7,8 @@
 
 #include <vector>
 
-#include "host/raycaster.h"
-#include "host/transfer_function.h"
+#include "host/raycast/raycaster.h"
+#include "host/core/transfer_function.h"
 
 inline tierflow::TransferFunction marschnerLobbTransferFunction() {
     tierflow::TransferFunction tf;

@@ -1,7 +1,7 @@
 // The pinhole camera's view plane and the ray-box intersection that starts every ray.
 
-#include "host/camera.h"
-#include "host/input_error.h"
+#include "host/core/camera.h"
+#include "host/core/input_error.h"
 
 #include <doctest/doctest.h>
 

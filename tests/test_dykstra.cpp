@@ -1,4 +1,4 @@
-// Dykstra's projection onto the Mumford-Shah set K (host/dykstra.h, cl/dykstra_project.cl) on
+// Dykstra's projection onto the Mumford-Shah set K (host/dykstra/dykstra.h, cl/dykstra_project.cl) on
 // the selected device (PoCL's CPU device here).
 //
 // Tolerances (all on points scaled by 1 + |x0|, the norm of the pixel's input):
@@ -36,9 +36,9 @@
 #include <vector>
 
 #include "dispatcher/executor.h"
-#include "host/dykstra.h"
-#include "host/dykstra_sparse.h"
-#include "host/input_error.h"
+#include "host/dykstra/dykstra.h"
+#include "host/dykstra/dykstra_sparse.h"
+#include "host/core/input_error.h"
 
 using namespace tierflow;
 using namespace tierflow::dykstra_detail;

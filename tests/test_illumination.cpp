@@ -1,4 +1,4 @@
-// Global illumination (cl/illumination.cl through host/illumination.cpp) on the selected device
+// Global illumination (cl/illumination.cl through host/illumination/illumination.cpp) on the selected device
 // (PoCL's CPU device here): the shadow footprint of a dense occluder against a CPU shadow-ray
 // ground truth (one light, and each of two lights), global against local illumination without
 // shadows, lights along the view axis (analytic slabs, reference) and near it (convergence),
@@ -39,11 +39,11 @@
 #include <vector>
 
 #include "dispatcher/executor.h"
-#include "host/camera.h"
-#include "host/illumination.h"
-#include "host/input_error.h"
-#include "host/raycaster.h"
-#include "host/scene.h"
+#include "host/core/camera.h"
+#include "host/illumination/illumination.h"
+#include "host/core/input_error.h"
+#include "host/raycast/raycaster.h"
+#include "host/scene/scene.h"
 #include "cpu_device_pair.h"
 #include "marschner_lobb_scene.h"
 
@@ -768,10 +768,10 @@ TEST_CASE("illumination: merged fragments and coarser shadow arrays follow the r
 
 TEST_CASE("illumination: merge_fragments and shadow_resolution are scene keys" * doctest::timeout(30)) {
     const std::string scene = R"({"volume": "v.vti", "transfer_function": "tf.json", "illumination": "global"})";
-    const GlobalIlluminationSettings defaults = GlobalIlluminationSettings::fromScene(parseScene(scene, "/s/scene.json"));
+    const GlobalIlluminationSettings defaults = globalIlluminationSettingsFromScene(parseScene(scene, "/s/scene.json"));
     CHECK(defaults.fragmentsPerArray == 1);
     CHECK(defaults.samplesPerBin == 1);
-    const GlobalIlluminationSettings set = GlobalIlluminationSettings::fromScene(
+    const GlobalIlluminationSettings set = globalIlluminationSettingsFromScene(
         parseScene(scene, "/s/scene.json", {"merge_fragments=2", "shadow_resolution=0.25"}));
     CHECK(set.fragmentsPerArray == 2);
     CHECK(set.samplesPerBin == 4);

@@ -1,8 +1,8 @@
 // Image writers: PNG (8-bit, straight alpha) and EXR (half, premultiplied) round trips, and
 // the all-or-nothing write through a temporary file.
 
-#include "host/image.h"
-#include "host/input_error.h"
+#include "host/core/image.h"
+#include "host/core/input_error.h"
 
 #include <doctest/doctest.h>
 

@@ -1,4 +1,4 @@
-// The Mumford-Shah solver (host/mumford_shah.h, cl/mumford_shah.cl) on problems with known
+// The Mumford-Shah solver (host/mumford_shah/mumford_shah.h, cl/mumford_shah.cl) on problems with known
 // answers, 1-D problems as W x 1 images. Tolerances:
 //   u against an analytic or exact discrete answer     one label step 1/L (u is quantised to the
 //                                                       levels t_k; the relaxation is exact only in
@@ -23,11 +23,11 @@
 #include <unistd.h>
 
 #include "dispatcher/executor.h"
-#include "host/channel_png.h"
-#include "host/dykstra.h"
-#include "host/input_error.h"
-#include "host/mumford_shah.h"
-#include "host/volume.h"
+#include "host/io/channel_png.h"
+#include "host/dykstra/dykstra.h"
+#include "host/core/input_error.h"
+#include "host/mumford_shah/mumford_shah.h"
+#include "host/core/volume.h"
 #include "cpu_device_pair.h"
 
 using namespace tierflow;
@@ -83,7 +83,7 @@ MumfordShahParameters segmentationParameters(size_t labels) {
 }
 
 /// Exact minimiser over u_i in {t_k} of the discrete 1-D functional the lifted problem relaxes
-/// (scaled by 1/h as in host/mumford_shah.h):
+/// (scaled by 1/h as in host/mumford_shah/mumford_shah.h):
 ///   sum_i lambda h (u_i - f_i)^2 + sum_i min(alpha (u_{i+1} - u_i)^2 / h, nu),
 /// by dynamic programming over (pixel, label), O(N L^2).
 std::vector<double> truncatedQuadraticMinimiser(const std::vector<double> &f, const MumfordShahParameters &p,
@@ -137,7 +137,7 @@ TEST_CASE("mumford-shah: 1-D Dirichlet problem is linear when alpha (m1 - m2)^2 
     // away from the switch: the linear u's dual field has int phi^x dt = 2 alpha u' (m2 - m1)
     // = 2 alpha (m2 - m1)^2, which the range constraint admits only for nu >= 0.5 (at nu = 0.5 the
     // solver returns a steeper ramp, neither answer), so the sides tested are nu = 1 and 0.125.
-    // Forward differences make the lifted problem asymmetric in x (host/mumford_shah.h): a ramp
+    // Forward differences make the lifted problem asymmetric in x (host/mumford_shah/mumford_shah.h): a ramp
     // falling along +x is within one label step of linear, a rising one lags by up to 1.7 label
     // steps (measured 0.072 at L = 24, N = 33); that side is held to two label steps.
     const size_t N = 33;
@@ -257,7 +257,7 @@ TEST_CASE("mumford-shah: changing L changes accuracy, not the model" * doctest::
 TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches the Dykstra form's solution" *
           doctest::timeout(180)) {
     // Two independent routes to the same discrete saddle point: Dykstra's projection onto K as the
-    // dual step (cpu), and the range sets split by multipliers (lagrange, host/mumford_shah_lagrange.h,
+    // dual step (cpu), and the range sets split by multipliers (lagrange, host/mumford_shah/mumford_shah_lagrange.h,
     // preconditioned steps). Both run to residuals of 1e-6 and 1e-7; they must give the same lifted
     // v (RMS <= 1e-3; measured 1e-6 to 8e-5), the same u (1e-3) and the same jump set, on the 1-D
     // Dirichlet problem on both sides of alpha (m1 - m2)^2 = nu, a noisy 1-D step and a 2-D step.

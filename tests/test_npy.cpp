@@ -1,4 +1,4 @@
-// NumPy .npy reading and writing (host/npy.h): round trips in both dtypes, numpy's own header
+// NumPy .npy reading and writing (host/io/npy.h): round trips in both dtypes, numpy's own header
 // spelling, and the bad files project-k must refuse with a message naming the file.
 
 #include <doctest/doctest.h>
@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "host/input_error.h"
-#include "host/npy.h"
+#include "host/core/input_error.h"
+#include "host/io/npy.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;

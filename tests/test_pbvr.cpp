@@ -1,4 +1,4 @@
-// PBVR of tetrahedral meshes (cl/pbvr.cl through host/pbvr.cpp) on the selected device (PoCL's
+// PBVR of tetrahedral meshes (cl/pbvr.cl through host/pbvr/pbvr.cpp) on the selected device (PoCL's
 // CPU device here): the counter-based generator, uniform folding, the per-cell counts of
 // equation 4.1, agreement with the double-precision reference, and the invariances the design
 // promises (regrouping mode and depth-test variant do not change the z-buffer).
@@ -46,9 +46,9 @@
 #include "dispatcher/event.h"
 #include "dispatcher/executor.h"
 #include "dispatcher/graph.h"
-#include "host/input_error.h"
-#include "host/pbvr.h"
-#include "host/pbvr_rng.h"
+#include "host/core/input_error.h"
+#include "host/pbvr/pbvr.h"
+#include "host/pbvr/pbvr_rng.h"
 #include "tierflow/cl/pbvr.cl.h"
 #include "cpu_device_pair.h"
 

@@ -1,4 +1,4 @@
-// The ray caster (cl/raycast.cl through host/raycaster.cpp) on the selected device (PoCL's CPU
+// The ray caster (cl/raycast.cl through host/raycast/raycaster.cpp) on the selected device (PoCL's CPU
 // device here; TIERFLOW_DEVICE picks another): closed forms for homogeneous media, convergence
 // in the step, agreement of the two package layouts, and agreement with the double-precision
 // reference renderReference.
@@ -23,8 +23,8 @@
 #include <vector>
 
 #include "dispatcher/executor.h"
-#include "host/camera.h"
-#include "host/raycaster.h"
+#include "host/core/camera.h"
+#include "host/raycast/raycaster.h"
 #include "cpu_device_pair.h"
 #include "marschner_lobb_scene.h"
 
@@ -529,7 +529,7 @@ TEST_CASE("raycast: settings from a scene" * doctest::timeout(30)) {
     scene.tileSize = 4;
     scene.shading.specular = 0.0;
     scene.lights.push_back(DirectionalLight{});
-    const RaycastSettings settings = RaycastSettings::fromScene(scene);
+    const RaycastSettings settings = raycastSettingsFromScene(scene);
     CHECK(settings.width == 17);
     CHECK(settings.height == 9);
     CHECK(settings.stepVoxels == 0.125);

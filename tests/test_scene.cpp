@@ -1,8 +1,8 @@
 // Scene files: every key, the errors for unknown keys, bad types and ranges, "--set" overrides,
 // and relative paths.
 
-#include "host/input_error.h"
-#include "host/scene.h"
+#include "host/core/input_error.h"
+#include "host/scene/scene.h"
 
 #include <doctest/doctest.h>
 

@@ -1,4 +1,4 @@
-// Tetrahedral meshes (host/tetra_mesh.h): procedural generators, .vtu and legacy .vtk round
+// Tetrahedral meshes (host/core/tetra_mesh.h): procedural generators, .vtu and legacy .vtk round
 // trips, splitting of hexahedra and wedges, and clear errors for bad files.
 // Volumes are compared with 1e-12 relative tolerance (double sums of at most a few thousand cells).
 
@@ -12,8 +12,8 @@
 #include <set>
 #include <string>
 
-#include "host/input_error.h"
-#include "host/tetra_mesh.h"
+#include "host/core/input_error.h"
+#include "host/core/tetra_mesh.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;

@@ -1,5 +1,5 @@
-// The tetrahedral-mesh ray caster (host/tetra_raycast_reference.h), the voxel-grid
-// tetrahedralization (host/volume_tetrahedralize.h), and PBVR's calibrated density measured
+// The tetrahedral-mesh ray caster (host/pbvr/tetra_raycast_reference.h), the voxel-grid
+// tetrahedralization (host/core/volume_tetrahedralize.h), and PBVR's calibrated density measured
 // against the ray caster.
 //
 // Tolerances:
@@ -22,12 +22,12 @@
 #include <vector>
 
 #include "dispatcher/executor.h"
-#include "host/camera.h"
-#include "host/input_error.h"
-#include "host/pbvr.h"
-#include "host/raycaster.h"
-#include "host/tetra_raycast_reference.h"
-#include "host/volume_tetrahedralize.h"
+#include "host/core/camera.h"
+#include "host/core/input_error.h"
+#include "host/pbvr/pbvr.h"
+#include "host/raycast/raycaster.h"
+#include "host/pbvr/tetra_raycast_reference.h"
+#include "host/core/volume_tetrahedralize.h"
 
 using namespace tierflow;
 

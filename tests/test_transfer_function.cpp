@@ -1,8 +1,8 @@
 // Transfer functions: ParaView preset parsing, piecewise-linear evaluation, baking, and the
 // opacity correction for step length.
 
-#include "host/input_error.h"
-#include "host/transfer_function.h"
+#include "host/core/input_error.h"
+#include "host/core/transfer_function.h"
 
 #include <doctest/doctest.h>
 

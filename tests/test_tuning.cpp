@@ -1,4 +1,4 @@
-// Per-device tuning tables (dispatcher/tuning_table.h, host/device_tuning.h): the lookup order
+// Per-device tuning tables (dispatcher/tuning_table.h, host/scene/device_tuning.h): the lookup order
 // device name > most specific pattern > default entry > built-in, per key; the shipped table;
 // one-line errors naming the file for bad JSON, unknown keys and out-of-range values; and the
 // entry `tierflow tune` writes.
@@ -10,12 +10,12 @@
 #include <fstream>
 #include <string>
 
-#include "host/device_tuning.h"
-#include "host/dykstra.h"
-#include "host/illumination.h"
-#include "host/input_error.h"
-#include "host/pbvr.h"
-#include "host/raycaster.h"
+#include "host/scene/device_tuning.h"
+#include "host/dykstra/dykstra.h"
+#include "host/illumination/illumination.h"
+#include "host/core/input_error.h"
+#include "host/pbvr/pbvr.h"
+#include "host/raycast/raycaster.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;

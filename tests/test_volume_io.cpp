@@ -6,8 +6,8 @@
 // than against VTK's own conventions. Compressed files use stored (uncompressed) deflate
 // blocks, which every inflater must accept, so no zlib is needed here.
 
-#include "host/input_error.h"
-#include "host/volume.h"
+#include "host/core/input_error.h"
+#include "host/core/volume.h"
 
 #include <doctest/doctest.h>
 

@@ -1,57 +1,57 @@
 # The command-line tool `tierflow` (devices, render) and the libFuzzer targets.
-add_executable(tierflow_cli tierflow_main.cpp cli_common.cpp
-  command_devices.cpp
-  command_render.cpp
-  command_project_k.cpp
-  command_tetrahedralize.cpp
-  command_mumford_shah.cpp)
+add_executable(tierflow_cli cli/tierflow_main.cpp cli/cli_common.cpp
+  cli/command_devices.cpp
+  cli/command_render.cpp
+  cli/command_project_k.cpp
+  cli/command_tetrahedralize.cpp
+  cli/command_mumford_shah.cpp)
 set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
 target_link_libraries(tierflow_cli PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_cli PRIVATE ${PROJECT_SOURCE_DIR})
 install(TARGETS tierflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # `tierflow bench` and `tierflow tune`, their optional peers (StarPU, VTK).
-include(bench.cmake)
+include(bench/bench.cmake)
 
 if(TIERFLOW_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "TIERFLOW_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
   endif()
-  add_executable(fuzz_volume_headers fuzz_volume_headers.cpp)
+  add_executable(fuzz_volume_headers cli/fuzz_volume_headers.cpp)
   target_compile_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_libraries(fuzz_volume_headers PRIVATE tierflow_lib)
 endif()
 
 # Dispatcher microbenchmark: cost of a generation and packages per second.
-add_executable(tierflow_bench_dispatcher bench_dispatcher.cpp bench_report.cpp cli_common.cpp)
+add_executable(tierflow_bench_dispatcher bench/bench_dispatcher.cpp bench/bench_report.cpp cli/cli_common.cpp)
 target_link_libraries(tierflow_bench_dispatcher PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_bench_dispatcher PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(tierflow_bench_dispatcher PRIVATE TIERFLOW_BENCH_STANDALONE=1)
 
 # Global illumination benchmark: packages vs sweep over image sizes (thesis tables 6.1, 6.2).
-add_executable(tierflow_bench_illumination bench_illumination_main.cpp bench_illumination.cpp bench_report.cpp cli_common.cpp)
+add_executable(tierflow_bench_illumination bench/bench_illumination_main.cpp bench/bench_illumination.cpp bench/bench_report.cpp cli/cli_common.cpp)
 target_link_libraries(tierflow_bench_illumination PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_bench_illumination PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(tierflow_bench_illumination PRIVATE ${tierflow_bench_definitions})
 
 # PBVR benchmark: time per frame over regrouping modes and chunk sizes.
-add_executable(tierflow_bench_pbvr bench_pbvr_main.cpp bench_pbvr.cpp bench_report.cpp cli_common.cpp)
+add_executable(tierflow_bench_pbvr bench/bench_pbvr_main.cpp bench/bench_pbvr.cpp bench/bench_report.cpp cli/cli_common.cpp)
 target_link_libraries(tierflow_bench_pbvr PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_bench_pbvr PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(tierflow_bench_pbvr PRIVATE ${tierflow_bench_definitions})
 
 # Dykstra projection and Mumford-Shah solver benchmark (thesis 6.4, table 6.6; issue 5).
-add_executable(tierflow_bench_dykstra bench_dykstra.cpp bench_report.cpp cli_common.cpp)
+add_executable(tierflow_bench_dykstra bench/bench_dykstra.cpp bench/bench_report.cpp cli/cli_common.cpp)
 target_link_libraries(tierflow_bench_dykstra PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_bench_dykstra PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(tierflow_bench_dykstra PRIVATE TIERFLOW_BENCH_DYKSTRA_MAIN=1 ${tierflow_bench_definitions})
 
 # Tier one over device sets: time per frame, speed-up, shares, merge time (issue 7).
-add_executable(tierflow_bench_multidevice bench_multidevice.cpp)
+add_executable(tierflow_bench_multidevice bench/bench_multidevice.cpp)
 target_link_libraries(tierflow_bench_multidevice PRIVATE tierflow_lib)
 target_include_directories(tierflow_bench_multidevice PRIVATE ${PROJECT_SOURCE_DIR})
 
 # The device's limits: copy/stream bandwidth, launch floor, sampling rates (issue 6).
-add_executable(tierflow_bench_limits bench_limits.cpp)
+add_executable(tierflow_bench_limits bench/bench_limits.cpp)
 target_link_libraries(tierflow_bench_limits PRIVATE tierflow_dispatcher)
 target_include_directories(tierflow_bench_limits PRIVATE ${PROJECT_SOURCE_DIR})

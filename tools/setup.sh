@@ -19,7 +19,7 @@ packages=(
   libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
 )
 # Only for `bench`: StarPU (the dispatcher suite's peer), an X server for VTK's ray caster (the
-# ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/plot_bench.py,
+# ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/bench/plot_bench.py,
 # gmsh and python3 for data/make-pbvr-meshes.sh (the PBVR benchmark grids).
 bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
 extra_packages=()
@@ -84,7 +84,7 @@ bench() {
   # Reconfigure so that CMake finds StarPU if it was installed just now.
   configure_and_build build -DCMAKE_BUILD_TYPE=Release
   build/tools/tierflow bench --out out/bench
-  /usr/bin/python3 tools/plot_bench.py out/bench -o out/bench/plots
+  /usr/bin/python3 tools/bench/plot_bench.py out/bench -o out/bench/plots
 }
 
 sanitize() {

@@ -433,7 +433,7 @@ check_bench_bad_suite() {
   [[ ! -e $work/bench ]] || fail "results were written for bad input"
 }
 
-# tools/plot_bench.py on the --quick output; skipped (77) without matplotlib.
+# tools/bench/plot_bench.py on the --quick output; skipped (77) without matplotlib.
 check_bench_plot() {
   local python=""
   for candidate in python3 /usr/bin/python3; do

@@ -1,0 +1,8 @@
+# Shared data types of every wing: volumes, meshes, transfer functions, cameras, images, errors, parallel loops.
+target_sources(tierflow_lib PRIVATE
+  camera.cpp
+  procedural_volume.cpp
+  tetra_mesh.cpp
+  transfer_function.cpp
+  volume.cpp
+  volume_tetrahedralize.cpp)

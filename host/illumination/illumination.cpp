@@ -1,0 +1,363 @@
+// Host side of cl/illumination.cl: the sweep geometry, the per-device buffers and the two
+// procedures (packages, sweep).
+
+#include "host/illumination/illumination.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <map>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+
+#include "host/core/camera.h"
+#include "host/illumination/illumination_setup.h"
+#include "host/core/input_error.h"
+#include "host/raycast/raycast_setup.h"
+#include "host/raycast/scene_arguments.h"
+#include "tierflow/cl/common.cl.h"
+#include "tierflow/cl/illumination.cl.h"
+#include "tierflow/cl/raycast.cl.h"
+
+namespace tierflow {
+
+std::string to_string(IlluminationMethod method) {
+    return method == IlluminationMethod::Packages ? "packages" : "sweep";
+}
+
+namespace {
+
+using namespace raycast_detail;
+using namespace illumination_detail;
+
+struct IlluminationPackage {
+    cl_uint group, step;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(IlluminationPackage) == 16);
+
+struct IlluminationLinePackage {
+    cl_uint chunk, step;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(IlluminationLinePackage) == 16);
+
+/// Work-items per sweep package: a chunk of the scan line.
+constexpr int kSweepChunk = 64;
+/// The shadow buffers (one allocation) may take at most this much, and no more than the device allows.
+constexpr size_t kMaxShadowBytes = size_t(2) << 30;
+
+/// Per light (sweep pass): its shadow arrays and scan-line tables.
+struct PassResources {
+    Buffer shadow, offsets, rate;
+};
+
+struct DeviceResources : VolumeUploads {
+    Buffer output;
+    std::vector<PassResources> passes;
+};
+
+/// The arguments of one light's sweep.
+struct PassArguments {
+    std::vector<cl_int> offsets;
+    std::vector<cl_float> rate;
+    cl_int4 sweep{}, fragments{};
+    cl_float4 depth{};
+    cl_int4 pass{};
+};
+
+struct FrameArguments : SceneArguments {
+    cl_float4 forward{};
+    cl_uint pixelsPerPackage = 1;
+    std::vector<PassArguments> passes;
+    size_t currentPass = 0;  ///< the pass the running event binds
+};
+
+/// Folds the report of a later light's pass into the frame's: the passes ran one after
+/// another, so counts and times add up.
+void mergeReport(RunReport &frame, const RunReport &pass) {
+    const double overhead = frame.overheadSecondsPerGeneration * double(frame.generations) +
+                            pass.overheadSecondsPerGeneration * double(pass.generations);
+    frame.generations += pass.generations;
+    frame.queueGrowths += pass.queueGrowths;
+    frame.wallSeconds += pass.wallSeconds;
+    frame.setupSeconds += pass.setupSeconds;
+    frame.deviceSeconds += pass.deviceSeconds;
+    frame.overheadSecondsPerGeneration = frame.generations > 0 ? overhead / double(frame.generations) : 0.0;
+    for (const ProcedureStatistics &procedure : pass.procedures) {
+        auto same = std::find_if(frame.procedures.begin(), frame.procedures.end(),
+                                 [&](const ProcedureStatistics &p) { return p.name == procedure.name; });
+        if (same == frame.procedures.end()) {
+            frame.procedures.push_back(procedure);
+            continue;
+        }
+        same->packages += procedure.packages;
+        same->launches += procedure.launches;
+        same->deferred += procedure.deferred;
+        same->dropped += procedure.dropped;
+        same->deviceSeconds += procedure.deviceSeconds;
+    }
+    for (const DeviceStatistics &device : pass.devices) {
+        auto same = std::find_if(frame.devices.begin(), frame.devices.end(),
+                                 [&](const DeviceStatistics &d) { return d.device == device.device; });
+        if (same == frame.devices.end()) {
+            frame.devices.push_back(device);
+            continue;
+        }
+        same->generations += device.generations;
+        same->deviceSeconds += device.deviceSeconds;
+        same->wallSeconds += device.wallSeconds;
+        same->setupSeconds += device.setupSeconds;
+    }
+    frame.placement.insert(frame.placement.end(), pass.placement.begin(), pass.placement.end());
+}
+
+}  // namespace
+
+struct GlobalIlluminator::Impl {
+    Executor &executor;
+    Volume volume;
+    TransferFunction transferFunction;
+    std::vector<glm::vec4> table;
+    std::array<double, 2> tableRange{0.0, 0.0};
+    bool volumeHasNaN = false;
+    std::mutex mutex;
+    std::map<DeviceContext *, DeviceResources> resources;
+    std::map<std::string, std::unique_ptr<Graph>> graphs;
+    FrameArguments frame;
+
+    Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+        : executor(executor), volume(volume), transferFunction(transferFunction) {
+        table = bakeTable(this->volume, this->transferFunction, tableRange);
+        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
+                                   [](float value) { return std::isnan(value); });
+    }
+
+    static void ensure(DeviceContext &device, Buffer &buffer, const std::string &name, size_t bytes, cl_mem_flags flags) {
+        if (!buffer || buffer.bytes() != bytes) buffer = device.createBuffer(name, std::max<size_t>(bytes, 16), flags);
+    }
+
+    DeviceResources &resourcesFor(DeviceContext &device) {
+        const FrameArguments &f = frame;
+        DeviceResources &r = resources[&device];
+        r.prepare(device, volume, table, f);
+        ensure(device, r.output, "global illumination image", size_t(f.width) * f.height * sizeof(cl_float4),
+               CL_MEM_WRITE_ONLY);
+        // Never cleared: a fragment's first pixel reads nothing, and every later pixel reads
+        // only bins its predecessor wrote.
+        if (r.passes.size() < f.passes.size()) r.passes.resize(f.passes.size());
+        const PassArguments &a = f.passes[f.currentPass];
+        PassResources &p = r.passes[f.currentPass];
+        ensure(device, p.shadow, "shadow arrays",
+               2 * size_t(a.pass.s[3]) * size_t(a.fragments.s[3]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
+        ensure(device, p.offsets, "scan-line offsets", a.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
+        ensure(device, p.rate, "scan-line lateral rate", a.rate.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
+        device.write(p.offsets, a.offsets.data(), a.offsets.size() * sizeof(cl_int));
+        device.write(p.rate, a.rate.data(), a.rate.size() * sizeof(cl_float));
+        return r;
+    }
+
+    void bind(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const FrameArguments &f = frame;
+        addSceneArguments(args, r.output, f, r, table, tableRange, 1.0f);  // early termination: off
+        const PassArguments &a = f.passes[f.currentPass];
+        const PassResources &p = r.passes[f.currentPass];
+        args.add(p.shadow).add(p.offsets).add(p.rate).add(a.sweep).add(a.fragments).add(a.depth).add(f.forward);
+        args.add(a.pass).add(f.pixelsPerPackage);
+    }
+
+    Task taskFor(IlluminationMethod method, int groupSize, const std::string &options, Graph *&graphOut) {
+        const bool packages = method == IlluminationMethod::Packages;
+        const std::string name = packages ? "illumination_packages" : "illumination_sweep";
+        const std::string key = name + "|" + std::to_string(groupSize) + "|" + options;
+        auto &graph = graphs[key];
+        if (!graph) {
+            graph = std::make_unique<Graph>();
+            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast) +
+                                       "\n" + std::string(cl_source::illumination);
+            Procedure procedure(name, source, name, packages ? sizeof(IlluminationPackage) : sizeof(IlluminationLinePackage));
+            procedure.workGroupPerPackage(size_t(packages ? groupSize : kSweepChunk));
+            procedure.buildOptions(options + " -DIL_GROUP_SIZE=" + std::to_string(groupSize))
+                .bind([this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
+            graph->add(std::move(procedure));
+        }
+        graphOut = graph.get();
+        return graph->task(name);
+    }
+};
+
+GlobalIlluminator::GlobalIlluminator(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+    : impl_(std::make_unique<Impl>(executor, volume, transferFunction)) {
+    if (volume.voxelCount() == 0 || volume.values.size() != volume.voxelCount())
+        throw InputError("global illumination: volume " + volume.source + " has no samples or the wrong number of them");
+}
+
+GlobalIlluminator::~GlobalIlluminator() = default;
+
+RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                    RunReport *report, ShadowMapImage *shadowMap) {
+    validate(settings);
+    illumination_detail::validate(global);
+    Impl &impl = *impl_;
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = clippingBox(impl.volume);
+    const double step = sampleStep(impl.volume, settings.stepVoxels);
+    const auto lights = shadingLights(settings);
+
+    size_t maxBytes = kMaxShadowBytes;
+    // The packages' work-group: as asked, halved until every device runs it (work-group size, and
+    // the kernel's 36 bytes of local memory per work-item; cl/illumination.cl).
+    int groupSize = global.groupSize;
+    for (size_t d = 0; d < impl.executor.deviceCount(); ++d) {
+        const DeviceCapabilities &caps = impl.executor.device(d).caps();
+        maxBytes = std::min<size_t>(maxBytes, size_t(caps.maxAllocBytes));  // one buffer
+        while (groupSize > 32 && (size_t(groupSize) > caps.maxWorkGroupSize ||
+                                  36 * cl_ulong(groupSize) + 1024 > caps.localMemBytes))
+            groupSize /= 2;
+    }
+    // One sweep per light, each with its own scan direction and shadow arrays (cl/illumination.cl).
+    const size_t passCount = shadowPassCount(settings);
+    std::vector<ShadowGeometry> geometries;
+    for (size_t light = 0; light < passCount; ++light)
+        geometries.push_back(makeShadowGeometry(plane, settings.width, settings.height, box, settings, step,
+                                                impl.transferFunction.unitDistance, maxBytes, light, global));
+
+    FrameArguments &f = impl.frame;
+    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+                       sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
+    f.forward = float4Of(plane.forward, global.scattering);
+    f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);
+    f.passes.assign(passCount, PassArguments{});
+    for (size_t light = 0; light < passCount; ++light) {
+        const ShadowGeometry &g = geometries[light];
+        PassArguments &a = f.passes[light];
+        a.offsets.assign(g.offsets.begin(), g.offsets.end());
+        a.rate.assign(g.rate.begin(), g.rate.end());
+        a.sweep = cl_int4{{g.majorIsX ? 1 : 0, g.majorSign, g.majorSize, g.minorSize}};
+        a.fragments = cl_int4{{g.fragmentBase, g.fragmentCount, g.bins, g.storedBins}};
+        a.depth = cl_float4{{float(g.zNear), float(g.dz), float(g.lightDepth), float(g.inverseUnit)}};
+        a.pass = cl_int4{{cl_int(light), light == 0 ? 1 : 0, cl_int(passCount), g.groupCount}};
+    }
+
+    std::string options = std::string("-DTF_SAMPLE_IMAGE=") + (f.sampleImage ? "1" : "0") +
+                          " -DTF_SHADING=" + (settings.shading.enabled ? "1" : "0") +
+                          " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) + " -DTF_EARLY_TERMINATION=0" +
+                          " -DIL_MERGE_FRAGMENTS=" + std::to_string(global.fragmentsPerArray) +
+                          " -DIL_MERGE_DEPTH=" + std::to_string(global.samplesPerBin);
+    Graph *graph = nullptr;
+    const Task task = impl.taskFor(global.method, groupSize, options, graph);
+
+    RgbaImage image(settings.width, settings.height);
+    // Only further lights need a second image (16 MB at 1024^2: its allocation shows beside a
+    // GPU's frame time).
+    RgbaImage passImage = passCount > 1 ? RgbaImage(settings.width, settings.height) : RgbaImage(0, 0);
+    RunReport combined;
+    for (size_t light = 0; light < passCount; ++light) {
+        const ShadowGeometry &g = geometries[light];
+        f.currentPass = light;
+        // The passes run one after another and share the output buffer.
+        // Fragments (groups) share nothing, so tier one may split them over the executor's
+        // devices (issue 7): each device runs a contiguous range of the initial packages with
+        // shadow arrays and an output image of its own, merged below by group.
+        Event event(*graph, "global illumination frame");
+        event.splittable(true);
+        std::vector<int> packageFirstGroup;  // per initial package: its first group
+        int groupsPerPackage = 1;
+        if (global.method == IlluminationMethod::Packages) {
+            std::vector<IlluminationPackage> packages;
+            for (int group = 0; group < g.groupCount; ++group) {
+                const int first = g.firstStep(group);
+                if (first >= 0) {
+                    packages.push_back({cl_uint(group), cl_uint(first)});
+                    packageFirstGroup.push_back(group);
+                }
+            }
+            event.add(task, packages);
+        } else {
+            std::vector<IlluminationLinePackage> packages;
+            const int chunks = (g.groupCount + kSweepChunk - 1) / kSweepChunk;
+            for (int chunk = 0; chunk < chunks; ++chunk) {
+                packages.push_back({cl_uint(chunk), 0u});
+                packageFirstGroup.push_back(chunk * kSweepChunk);
+            }
+            groupsPerPackage = kSweepChunk;
+            event.add(task, packages);
+        }
+        const size_t packageCount = packageFirstGroup.size();
+        event.cost(double(settings.width) * settings.height * g.bins);
+        RunReport run = impl.executor.run(event);
+        if (run.outcome != RunOutcome::Drained)
+            throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" +
+                                     to_string(run.outcome) + ")");
+        if (packageCount > 0 && run.placement.empty())
+            throw std::runtime_error("global illumination: the dispatcher's report places no package");
+        // The device that ran each group.
+        std::vector<size_t> groupDevice(size_t(g.groupCount), run.placement.empty() ? 0 : run.placement.front().device);
+        std::vector<size_t> devicesUsed;
+        for (const PlacementRecord &placed : run.placement) {
+            if (std::find(devicesUsed.begin(), devicesUsed.end(), placed.device) == devicesUsed.end())
+                devicesUsed.push_back(placed.device);
+            for (size_t i = placed.firstPackage; i < placed.firstPackage + placed.packageCount && i < packageCount; ++i)
+                for (int group = packageFirstGroup[i];
+                     group < std::min(g.groupCount, packageFirstGroup[i] + groupsPerPackage); ++group)
+                    groupDevice[size_t(group)] = placed.device;
+        }
+        RgbaImage &target = light == 0 ? image : passImage;
+        if (devicesUsed.size() == 1) {
+            DeviceContext &device = impl.executor.device(devicesUsed.front());
+            device.read(impl.resources.at(&device).output, target.pixels.data(), target.pixels.size() * sizeof(glm::vec4));
+        } else if (devicesUsed.size() > 1) {
+            std::map<size_t, RgbaImage> parts;
+            for (size_t d : devicesUsed) {
+                DeviceContext &device = impl.executor.device(d);
+                RgbaImage part(settings.width, settings.height);
+                device.read(impl.resources.at(&device).output, part.pixels.data(), part.pixels.size() * sizeof(glm::vec4));
+                parts.emplace(d, std::move(part));
+            }
+            // Every pixel belongs to exactly one fragment, hence one group, hence one device.
+            for (int fragment = 0; fragment < g.fragmentCount; ++fragment) {
+                const RgbaImage &part = parts.at(groupDevice[size_t(fragment / g.fragmentsPerArray)]);
+                int x = 0, y = 0;
+                for (int step = 0; step < g.majorSize; ++step)
+                    if (g.pixel(fragment, step, x, y)) target.at(x, y) = part.at(x, y);
+            }
+        }
+        // Later passes add their colour; the opacity is pass 0's (every pass composites the
+        // same opacities, and only pass 0 adds the background).
+        if (light > 0)
+            for (size_t i = 0; i < image.pixels.size(); ++i)
+                image.pixels[i] += glm::vec4(glm::vec3(passImage.pixels[i]), 0.0f);
+        if (shadowMap && light == 0) {
+            // Each group's final array is the one its last in-image step wrote, on its device.
+            shadowMap->fragments = g.groupCount;
+            shadowMap->bins = g.storedBins;
+            shadowMap->entries.assign(size_t(g.groupCount) * g.storedBins, glm::vec4(0.0f));
+            std::map<size_t, std::vector<glm::vec4>> buffers;
+            for (size_t d : devicesUsed) {
+                DeviceContext &device = impl.executor.device(d);
+                std::vector<glm::vec4> both(2 * size_t(g.groupCount) * g.storedBins);
+                device.read(impl.resources.at(&device).passes[light].shadow, both.data(), both.size() * sizeof(glm::vec4));
+                buffers.emplace(d, std::move(both));
+            }
+            for (int group = 0; group < g.groupCount && !buffers.empty(); ++group) {
+                const int last = g.lastStep(group);
+                if (last < 0) continue;
+                const std::vector<glm::vec4> &both = buffers.at(groupDevice[size_t(group)]);
+                const size_t from = (size_t(last & 1) * g.groupCount + group) * g.storedBins;
+                std::copy_n(both.begin() + std::ptrdiff_t(from), g.storedBins,
+                            shadowMap->entries.begin() + std::ptrdiff_t(size_t(group) * g.storedBins));
+            }
+        }
+        if (light == 0)
+            combined = std::move(run);
+        else
+            mergeReport(combined, run);
+    }
+    if (report) *report = std::move(combined);
+    return image;
+}
+
+}  // namespace tierflow

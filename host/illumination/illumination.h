@@ -1,0 +1,85 @@
+#pragma once
+// Volume ray casting with global illumination from an image-plane-sweep deep shadow map
+// (thesis sections 2.3.1.3 and 3.2.1, after Sundén, Ynnerman and Ropinski 2011), run as
+// dispatcher procedures, and its double-precision CPU reference.
+//
+// The discrete model both methods evaluate is defined at the top of cl/illumination.cl; the
+// sweep geometry (scan-line direction, Bresenham fragments, shadow-array depth, per-step light
+// travel) is derived once, on the host, in host/illumination/illumination_setup.h.
+//
+// Two methods give the same image (up to the order of the float compositing sums):
+//  - packages: one work package per scan-line fragment, a work-group of groupSize (n * 32)
+//    work-items samples one ray in parallel and composites with an order-preserving parallel
+//    reduction; the package advances pixelsPerPackage pixels of its fragment, then re-emits
+//    itself (thesis Algorithm 3);
+//  - sweep: the baseline, one generation (launch) per scan-line advance, one work-item per
+//    pixel of the scan line marching its whole ray.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "dispatcher/executor.h"
+#include "host/core/image.h"
+#include "host/raycast/raycaster.h"
+
+namespace tierflow {
+
+/// How "illumination": "global" runs (host/illumination/illumination.h): work packages per scan-line
+/// fragment, or one launch per scan-line advance (the baseline).
+enum class IlluminationMethod { Packages, Sweep };
+std::string to_string(IlluminationMethod method);
+
+struct GlobalIlluminationSettings {
+    IlluminationMethod method = IlluminationMethod::Packages;
+    /// packages: pixels a package advances along its fragment before it re-emits itself.
+    int pixelsPerPackage = 8;
+    /// packages: work-items per package, a power of two, multiple of 32 (thesis: n * 32).
+    int groupSize = 64;
+    /// Share of the shadow buffer's accumulated colour that reaches a sample as coloured
+    /// (forward-scattered) light, in [0, 1]; 0 is pure shadowing.
+    double scattering = 0.0;
+    /// Adjacent scan-line fragments that share one package and one shadow array (the mean of
+    /// what their rays write): 1, 2 or 4 (thesis 7.1.1, "combine 2 fragments of the shadow map").
+    int fragmentsPerArray = 1;
+    /// Ray samples per stored shadow bin, 1, 2, 4 or 8: the shadow-array depth of eq 3.7 divided
+    /// by it (the scene key shadow_resolution is its inverse).
+    int samplesPerBin = 1;
+};
+
+/// The final shadow arrays, one row per shadow array (scan-line fragment, or group of merged
+/// fragments), one column per stored depth bin:
+/// accumulated opacity and premultiplied colour as seen from the light (thesis figs 6.2, 6.4).
+struct ShadowMapImage {
+    int fragments = 0, bins = 0;
+    std::vector<glm::vec4> entries;  ///< fragments * bins, fragment-major
+};
+
+/// Renders one volume with one transfer function with a deep shadow map per directional light
+/// (the headlight when there is none): one sweep per light, summed (cl/illumination.cl, "Lights").
+/// Settings are those of the local ray caster, except that early ray termination is ignored: the
+/// shadow must be propagated behind opaque samples too. Tier one may split a sweep's fragments
+/// over the executor's devices (contiguous ranges, each device with shadow arrays and an image of
+/// its own, merged here by fragment); the same image as on one device. The report sums the
+/// sweeps' counts and times; `shadowMap` receives the first light's map.
+/// Not thread-safe.
+class GlobalIlluminator {
+  public:
+    GlobalIlluminator(Executor &executor, const Volume &volume, const TransferFunction &transferFunction);
+    ~GlobalIlluminator();
+    RgbaImage render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                     RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+/// The same discrete sum as cl/illumination.cl, in double precision on the host (sequential
+/// compositing, as the sweep kernel does; one sweep per light, summed). `shadowMap` receives
+/// the first light's map.
+RgbaImage renderGlobalReference(const Volume &volume, const TransferFunction &transferFunction,
+                                const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                ShadowMapImage *shadowMap = nullptr);
+
+}  // namespace tierflow

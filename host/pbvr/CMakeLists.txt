@@ -1,0 +1,5 @@
+# Particle-based volume rendering of tetrahedral meshes, and its references.
+target_sources(tierflow_lib PRIVATE
+  pbvr.cpp
+  pbvr_reference.cpp
+  tetra_raycast_reference.cpp)

@@ -1,0 +1,294 @@
+#include "host/raycast/raycaster.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <string>
+
+#include "host/core/camera.h"
+#include "host/core/input_error.h"
+#include "host/raycast/raycast_setup.h"
+#include "host/raycast/scene_arguments.h"
+#include "tierflow/cl/common.cl.h"
+#include "tierflow/cl/raycast.cl.h"
+
+namespace tierflow {
+
+std::string to_string(PackageLayout layout) {
+    switch (layout) {
+    case PackageLayout::Tiles:
+        return "tiles";
+    case PackageLayout::Rays:
+        return "rays";
+    }
+    return "unknown";
+}
+
+
+namespace {
+
+using namespace raycast_detail;
+
+// Device layouts in cl/raycast.cl; both are multiples of 16 bytes so float4 members stay aligned
+// in the queue arenas.
+struct RaycastTilePackage {
+    cl_uint tileX, tileY;
+    cl_uint unused0 = 0, unused1 = 0;
+};
+static_assert(sizeof(RaycastTilePackage) == 16);
+
+struct RaycastRayPackage {
+    cl_uint pixel;
+    cl_uint sample;  // 0: the kernel sets the ray up (box clipping in device arithmetic)
+    cl_float tNear, tFar;
+    cl_float4 rgba;
+};
+static_assert(sizeof(RaycastRayPackage) == 32);
+static_assert(offsetof(RaycastRayPackage, rgba) == 16);
+static_assert(sizeof(glm::vec4) == sizeof(cl_float4), "the output buffer is read straight into RgbaImage");
+
+/// One device's copies of the volume, table and per-frame buffers, kept across renders.
+struct DeviceResources : VolumeUploads {
+    Buffer output;
+};
+
+/// Everything a render passes to the kernels besides the per-device buffers.
+struct FrameArguments : SceneArguments {
+    float earlyTermination = 1.0f;
+    PackageLayout layout = PackageLayout::Tiles;
+    cl_uint tileSize = 8, samplesPerPackage = 64;
+};
+
+/// Rectangles of the output that one initial package covers, for reading back results of
+/// several devices.
+struct PixelRange {
+    int x0, y0, x1, y1;  // half-open
+};
+
+void accumulate(RunReport &total, const RunReport &band, bool first) {
+    if (first) {
+        total = band;
+        return;
+    }
+    total.outcome = band.outcome == RunOutcome::Drained ? total.outcome : band.outcome;
+    total.generations += band.generations;
+    total.queueGrowths += band.queueGrowths;
+    total.wallSeconds += band.wallSeconds;
+    total.setupSeconds += band.setupSeconds;
+    total.deviceSeconds += band.deviceSeconds;
+    for (size_t p = 0; p < total.procedures.size() && p < band.procedures.size(); ++p) {
+        total.procedures[p].packages += band.procedures[p].packages;
+        total.procedures[p].launches += band.procedures[p].launches;
+        total.procedures[p].deferred += band.procedures[p].deferred;
+        total.procedures[p].dropped += band.procedures[p].dropped;
+        total.procedures[p].deviceSeconds += band.procedures[p].deviceSeconds;
+    }
+    for (const DeviceStatistics &device : band.devices) {
+        auto found = std::find_if(total.devices.begin(), total.devices.end(),
+                                  [&](const DeviceStatistics &d) { return d.device == device.device; });
+        if (found == total.devices.end()) {
+            total.devices.push_back(device);
+        } else {
+            found->generations += device.generations;
+            found->deviceSeconds += device.deviceSeconds;
+            found->wallSeconds += device.wallSeconds;
+            found->setupSeconds += device.setupSeconds;
+        }
+    }
+    const double loopSeconds = total.wallSeconds - total.setupSeconds;
+    total.overheadSecondsPerGeneration =
+        total.generations ? std::max(0.0, loopSeconds - total.deviceSeconds) / double(total.generations) : 0.0;
+}
+
+}  // namespace
+
+struct Raycaster::Impl {
+    Executor &executor;
+    // Copies: uploads happen lazily, per device, on the first render that uses it, so the
+    // caller's objects need not outlive the constructor.
+    Volume volume;
+    TransferFunction transferFunction;
+    std::vector<glm::vec4> table;
+    std::array<double, 2> tableRange{0.0, 0.0};
+    bool volumeHasNaN = false;
+
+    std::mutex mutex;  // binders of several devices run on several threads at once
+    std::map<DeviceContext *, DeviceResources> resources;
+    /// One graph per kernel variant (layout and build options): the dispatcher keeps queues and
+    /// kernels per graph, so reusing the graph reuses them across frames.
+    std::map<std::string, std::unique_ptr<Graph>> graphs;
+    FrameArguments frame;  // the render in progress; binders read it
+
+    Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+        : executor(executor), volume(volume), transferFunction(transferFunction) {
+        table = bakeTable(this->volume, this->transferFunction, tableRange);
+        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
+                                   [](float value) { return std::isnan(value); });
+    }
+
+    DeviceResources &resourcesFor(DeviceContext &device) {
+        DeviceResources &r = resources[&device];
+        r.prepare(device, volume, table, frame);
+        const size_t outputBytes = size_t(frame.width) * frame.height * sizeof(cl_float4);
+        if (!r.output || r.output.bytes() != outputBytes)
+            r.output = device.createBuffer("raycast image", outputBytes, CL_MEM_WRITE_ONLY);
+        return r;
+    }
+
+    void bind(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const FrameArguments &f = frame;
+        addSceneArguments(args, r.output, f, r, table, tableRange, f.earlyTermination);
+        args.add(f.layout == PackageLayout::Tiles ? f.tileSize : f.samplesPerPackage);
+    }
+
+    Task taskFor(const RaycastSettings &settings, const std::string &options, Graph *&graphOut) {
+        const bool tiles = settings.layout == PackageLayout::Tiles;
+        const std::string key = to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" + options;
+        auto &graph = graphs[key];
+        if (!graph) {
+            graph = std::make_unique<Graph>();
+            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast);
+            Procedure procedure = tiles ? Procedure("raycast_tiles", source, "raycast_tiles", sizeof(RaycastTilePackage))
+                                        : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
+            if (tiles)
+                procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
+            else
+                procedure.workItemPerPackage();
+            procedure.buildOptions(options).bind(
+                [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
+            graph->add(std::move(procedure));
+        }
+        graphOut = graph.get();
+        return graph->task(tiles ? "raycast_tiles" : "raycast_rays");
+    }
+};
+
+Raycaster::Raycaster(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
+    : impl_(std::make_unique<Impl>(executor, volume, transferFunction)) {
+    if (volume.voxelCount() == 0 || volume.values.size() != volume.voxelCount())
+        throw InputError("raycaster: volume " + volume.source + " has no samples or the wrong number of them");
+}
+
+Raycaster::~Raycaster() = default;
+
+RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) {
+    validate(settings);
+    Impl &impl = *impl_;
+    const bool shading = settings.shading.enabled;
+    const bool earlyTermination = settings.earlyTermination < 1.0;
+
+    FrameArguments &f = impl.frame;
+    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+                       sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
+    f.earlyTermination = float(settings.earlyTermination);
+    f.layout = settings.layout;
+    f.tileSize = cl_uint(settings.tileSize);
+    f.samplesPerPackage = cl_uint(settings.samplesPerPackage);
+
+    const std::string options = "-DTF_SAMPLE_IMAGE=" + std::to_string(int(f.sampleImage)) +
+                                " -DTF_SHADING=" + std::to_string(int(shading)) +
+                                " -DTF_LIGHT_COUNT=" + std::to_string(f.lights.size() / 2) +
+                                " -DTF_EARLY_TERMINATION=" + std::to_string(int(earlyTermination));
+    Graph *graph = nullptr;
+    const Task task = impl.taskFor(settings, options, graph);
+
+    // Bands of rows, one event each, only when someone watches the progress: every event costs a
+    // round trip and a binder call.
+    const bool tiles = settings.layout == PackageLayout::Tiles;
+    const int tileSize = settings.tileSize;
+    const int rowUnit = tiles ? tileSize : 1;  // a band holds whole tile rows
+    const int units = (settings.height + rowUnit - 1) / rowUnit;
+    const int bandCount = settings.progress ? std::min(units, 16) : 1;
+    const int tilesAcross = (settings.width + tileSize - 1) / tileSize;
+
+    std::vector<PixelRange> packagePixels;  // per initial package over all bands, for readback
+    std::vector<size_t> packageDevice;
+    RunReport total;
+    for (int band = 0; band < bandCount; ++band) {
+        const int firstUnit = units * band / bandCount, endUnit = units * (band + 1) / bandCount;
+        const size_t bandStart = packagePixels.size();
+        Event event(*graph, "frame");
+        event.splittable();
+        if (tiles) {
+            std::vector<RaycastTilePackage> packages;
+            for (int ty = firstUnit; ty < endUnit; ++ty)
+                for (int tx = 0; tx < tilesAcross; ++tx) {
+                    packages.push_back({cl_uint(tx), cl_uint(ty)});
+                    packagePixels.push_back({tx * tileSize, ty * tileSize, std::min((tx + 1) * tileSize, settings.width),
+                                             std::min((ty + 1) * tileSize, settings.height)});
+                }
+            event.add(task, packages).cost(double(packages.size()) * tileSize * tileSize);
+        } else {
+            std::vector<RaycastRayPackage> packages;
+            packages.reserve(size_t(endUnit - firstUnit) * settings.width);
+            for (int y = firstUnit; y < endUnit; ++y)
+                for (int x = 0; x < settings.width; ++x) {
+                    packages.push_back({cl_uint(size_t(y) * settings.width + x), 0, 0.0f, 0.0f, {}});
+                    packagePixels.push_back({x, y, x + 1, y + 1});
+                }
+            event.add(task, packages).cost(double(packages.size()));
+        }
+        packageDevice.resize(packagePixels.size(), SIZE_MAX);
+        RunReport bandReport = impl.executor.run(event);
+        // Without a deadline or cancel only the generation limit stops a run early, and then
+        // some pixels were never written.
+        if (bandReport.outcome != RunOutcome::Drained)
+            throw std::runtime_error("raycaster: the dispatcher stopped the frame early (" +
+                                     to_string(bandReport.outcome) + ")");
+        for (const PlacementRecord &placed : bandReport.placement)
+            for (size_t i = 0; i < placed.packageCount; ++i)
+                packageDevice.at(bandStart + placed.firstPackage + i) = placed.device;
+        for (PlacementRecord &placed : bandReport.placement) placed.firstPackage += bandStart;
+        const bool first = band == 0;
+        accumulate(total, bandReport, first);
+        if (!first) total.placement.insert(total.placement.end(), bandReport.placement.begin(), bandReport.placement.end());
+        if (settings.progress) settings.progress(double(band + 1) / double(bandCount));
+    }
+
+    RgbaImage image(settings.width, settings.height);
+    std::set<size_t> devicesUsed(packageDevice.begin(), packageDevice.end());
+    if (devicesUsed.count(SIZE_MAX))
+        throw std::runtime_error("raycaster: the dispatcher's report does not place every package (event '" +
+                                 total.event + "', outcome " + to_string(total.outcome) + ")");
+    const size_t imageBytes = image.pixels.size() * sizeof(glm::vec4);
+    if (devicesUsed.size() == 1) {
+        DeviceContext &device = impl.executor.device(*devicesUsed.begin());
+        device.read(impl.resources.at(&device).output, image.pixels.data(), imageBytes);
+    } else {
+        // Each device wrote only the pixels of its packages: take each package's from its device.
+        // Tier one splits into contiguous package ranges, so a device's packages cover a band of
+        // rows, and only that band is read back.
+        std::vector<glm::vec4> deviceImage(image.pixels.size());
+        const size_t rowBytes = size_t(settings.width) * sizeof(glm::vec4);
+        for (size_t d : devicesUsed) {
+            DeviceContext &device = impl.executor.device(d);
+            int firstRow = settings.height, endRow = 0;
+            for (size_t i = 0; i < packagePixels.size(); ++i)
+                if (packageDevice[i] == d) {
+                    firstRow = std::min(firstRow, packagePixels[i].y0);
+                    endRow = std::max(endRow, packagePixels[i].y1);
+                }
+            device.read(impl.resources.at(&device).output, &deviceImage[size_t(firstRow) * settings.width],
+                        size_t(endRow - firstRow) * rowBytes, size_t(firstRow) * rowBytes);
+            for (size_t i = 0; i < packagePixels.size(); ++i) {
+                if (packageDevice[i] != d) continue;
+                const PixelRange &r = packagePixels[i];
+                for (int y = r.y0; y < r.y1; ++y)
+                    std::memcpy(&image.at(r.x0, y), &deviceImage[size_t(y) * settings.width + r.x0],
+                                size_t(r.x1 - r.x0) * sizeof(glm::vec4));
+            }
+        }
+    }
+    if (report) *report = std::move(total);
+    return image;
+}
+
+}  // namespace tierflow

@@ -1,0 +1,100 @@
+#pragma once
+// Volume ray casting with local (Blinn-Phong) illumination, run as dispatcher procedures
+// (thesis sections 3.1 and 3.2), and its double-precision CPU reference.
+//
+// Two package layouts give the same image:
+//  - tiles: one work-group per tile of tile_size^2 pixels, each work-item marches one ray
+//    to the end;
+//  - rays: one work-item per ray package that carries the ray's state; a package takes at most
+//    `samplesPerPackage` steps and re-emits the remainder, so every generation runs dense,
+//    convergent work (tier three modelled through emission).
+
+#include <glm/glm.hpp>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "dispatcher/executor.h"
+#include "host/core/image.h"
+#include "host/core/camera.h"
+#include "host/core/transfer_function.h"
+#include "host/core/volume.h"
+
+namespace tierflow {
+
+struct DirectionalLight {
+    glm::dvec3 direction{0.0, 0.0, -1.0};  ///< direction the light travels (towards the scene), normalised on load
+    glm::dvec3 color{1.0};
+    double intensity = 1.0;
+};
+
+struct Shading {
+    bool enabled = true;
+    double ambient = 0.2;
+    double diffuse = 0.7;
+    double specular = 0.3;
+    double shininess = 32.0;
+};
+
+/// Where the volume comes from: a file (with a raw layout for raw files) or a procedural generator.
+struct VolumeSource {
+    std::filesystem::path file;              ///< empty for procedural
+    std::optional<RawLayout> raw;            ///< "raw": {...} for headerless files
+    std::string procedural;                  ///< "marschner-lobb", "sphere", "box", "constant"
+    int proceduralSize = 64;                 ///< "size" for procedural volumes (n^3)
+};
+
+/// Where a tetrahedral mesh (for PBVR) comes from: a .vtu / legacy .vtk file or a generator.
+struct MeshSource {
+    std::filesystem::path file;              ///< empty for procedural
+    std::string scalar;                      ///< "scalar": point array to use; empty takes the active scalars
+    std::string procedural;                  ///< "box" | "graded"
+    int proceduralCells = 16;                ///< "cells": cubes per axis (6 tetrahedra each)
+    double volumeRatio = 1000.0;             ///< "volume_ratio": graded, largest to smallest cell volume
+};
+
+enum class PackageLayout { Tiles, Rays };
+std::string to_string(PackageLayout layout);
+
+enum class VolumeSampling { Auto, Buffer, Image };
+
+struct RaycastSettings {
+    Camera camera;
+    int width = 512, height = 512;
+    glm::dvec4 background{0.0};        ///< straight RGBA
+    double stepVoxels = 0.5;           ///< in units of the smallest spacing
+    double earlyTermination = 0.99;    ///< 1 disables early ray termination
+    Shading shading;
+    std::vector<DirectionalLight> lights;  ///< empty: a headlight
+    PackageLayout layout = PackageLayout::Tiles;
+    int tileSize = 8;
+    int samplesPerPackage = 64;        ///< rays layout: steps before a package re-emits itself
+    /// Auto: a 3D image with hardware filtering on GPUs that support images, a buffer with
+    /// manual trilinear interpolation elsewhere (PoCL samples images seven times slower).
+    VolumeSampling sampling = VolumeSampling::Auto;
+    /// Called with the finished fraction (0..1) between bands of the image; may be empty.
+    std::function<void(double)> progress;
+};
+
+/// Renders one volume with one transfer function; keeps the per-device uploads for repeated
+/// frames. Not thread-safe: one render at a time.
+class Raycaster {
+  public:
+    Raycaster(Executor &executor, const Volume &volume, const TransferFunction &transferFunction);
+    ~Raycaster();
+    /// The premultiplied image; `report` (optional) receives the dispatcher statistics.
+    RgbaImage render(const RaycastSettings &settings, RunReport *report = nullptr);
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+};
+
+/// The same discrete sum as the kernels (same ray setup, step, opacity correction, gradient,
+/// shading and compositing order), evaluated in double precision on the host.
+RgbaImage renderReference(const Volume &volume, const TransferFunction &transferFunction,
+                          const RaycastSettings &settings);
+
+}  // namespace tierflow

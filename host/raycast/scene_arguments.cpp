@@ -1,0 +1,97 @@
+#include "host/raycast/scene_arguments.h"
+
+#include <algorithm>
+#include <string>
+
+#include "host/core/camera.h"
+#include "host/core/input_error.h"
+#include "host/raycast/raycast_setup.h"
+
+namespace tierflow::raycast_detail {
+
+void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
+                        const RaycastSettings &settings, bool sampleImage) {
+    const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
+    const auto box = clippingBox(volume);
+    const double step = sampleStep(volume, settings.stepVoxels);
+    scene.width = cl_uint(settings.width);
+    scene.height = cl_uint(settings.height);
+    scene.eye = float4Of(plane.eye);
+    scene.topLeft = float4Of(plane.topLeft);
+    scene.pixelDx = float4Of(plane.pixelDx);
+    scene.pixelDy = float4Of(plane.pixelDy);
+    scene.boxMin = float4Of(box[0]);
+    scene.boxMax = float4Of(box[1]);
+    scene.origin = float4Of(volume.origin);
+    scene.spacing = float4Of(volume.spacing, 1.0);
+    scene.dims = cl_int4{{volume.dims[0], volume.dims[1], volume.dims[2], 1}};
+    scene.step = float(step);
+    scene.opacityRatio = float(step / transferFunction.unitDistance);
+    scene.background = float4Of(premultiplied(settings.background));
+    scene.shading = float4Of(glm::dvec4(settings.shading.ambient, settings.shading.diffuse,
+                                        settings.shading.specular, settings.shading.shininess));
+    scene.lights.clear();
+    for (const auto &light : shadingLights(settings)) {
+        scene.lights.push_back(float4Of(light[0]));
+        scene.lights.push_back(float4Of(light[1]));
+    }
+    scene.sampleImage = sampleImage;
+}
+
+void VolumeUploads::prepare(DeviceContext &device, const Volume &volume, const std::vector<glm::vec4> &tableEntries,
+                            const SceneArguments &scene) {
+    if (scene.sampleImage && !volumeImage)
+        volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]), size_t(volume.dims[1]),
+                                           size_t(volume.dims[2]), volume.values.data());
+    if (!scene.sampleImage && !volumeBuffer)
+        volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
+                                           CL_MEM_READ_ONLY, volume.values.data());
+    if (!table)
+        table = device.createBuffer("transfer-function table", tableEntries.size() * sizeof(glm::vec4),
+                                    CL_MEM_READ_ONLY, tableEntries.data());
+    const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
+    if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
+    if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
+}
+
+void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
+                       const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
+                       const std::array<double, 2> &tableRange, float earlyTermination) {
+    args.add(output).add(scene.width).add(scene.height);
+    args.add(scene.eye).add(scene.topLeft).add(scene.pixelDx).add(scene.pixelDy);
+    args.add(scene.boxMin).add(scene.boxMax).add(scene.origin).add(scene.spacing).add(scene.dims);
+    if (scene.sampleImage)
+        args.add(uploads.volumeImage);
+    else
+        args.add(uploads.volumeBuffer);
+    const float tableLo = float(tableRange[0]), scale = float(tableScale(tableEntries, tableRange));
+    args.add(uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
+    args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
+    args.add(scene.background).add(scene.shading).add(uploads.lights);
+}
+
+bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {
+    bool allImages = true;
+    bool allGpuImages = !volumeHasNaN && volume.dims[0] > 1 && volume.dims[1] > 1 && volume.dims[2] > 1;
+    for (size_t d = 0; d < executor.deviceCount(); ++d) {
+        const DeviceCapabilities &caps = executor.device(d).caps();
+        const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
+                            volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
+        allImages = allImages && images;
+        allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
+    }
+    switch (sampling) {
+    case VolumeSampling::Buffer:
+        return false;
+    case VolumeSampling::Image:
+        if (!allImages)
+            throw InputError("sampling: 3D images were requested but a selected device has no image support "
+                             "or the volume exceeds its 3D image size");
+        return true;
+    case VolumeSampling::Auto:
+        break;
+    }
+    return allGpuImages;
+}
+
+}  // namespace tierflow::raycast_detail

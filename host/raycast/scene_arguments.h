@@ -1,0 +1,60 @@
+#pragma once
+// Internal: what the ray caster (raycaster.cpp) and the global illuminator (illumination.cpp)
+// pass to their kernels in the same way: the scene arguments of RC_SCENE_PARAMS (cl/raycast.cl),
+// each device's copies of the volume, table and lights, and the choice of image or buffer
+// sampling. One place, so that a fix to one renderer's set-up reaches the other.
+
+#include <CL/cl.h>
+#include <glm/glm.hpp>
+
+#include <array>
+#include <vector>
+
+#include "dispatcher/cl_handle.h"
+#include "dispatcher/device_context.h"
+#include "dispatcher/executor.h"
+#include "host/core/cl_vector.h"
+#include "host/raycast/raycaster.h"
+
+namespace tierflow::raycast_detail {
+
+/// RC_SCENE_PARAMS in host form (the output buffer, volume and table come from VolumeUploads).
+struct SceneArguments {
+    cl_uint width = 0, height = 0;
+    cl_float4 eye{}, topLeft{}, pixelDx{}, pixelDy{}, boxMin{}, boxMax{}, origin{}, spacing{};
+    cl_int4 dims{};
+    float step = 0.0f, opacityRatio = 0.0f;
+    cl_float4 background{}, shading{};
+    std::vector<cl_float4> lights;  ///< two per light: direction towards it, radiance
+    bool sampleImage = false;
+};
+
+/// Fills `scene` for a frame; `sampleImage` comes from sampleWithImages().
+void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
+                        const RaycastSettings &settings, bool sampleImage);
+
+/// One device's copies of the volume (buffer or image), the transfer-function table and the
+/// lights; the volume and table are uploaded once, the lights every frame.
+struct VolumeUploads {
+    Buffer volumeBuffer;
+    Image volumeImage;
+    Buffer table;
+    Buffer lights;
+
+    void prepare(DeviceContext &device, const Volume &volume, const std::vector<glm::vec4> &tableEntries,
+                 const SceneArguments &scene);
+};
+
+/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `lights`, in their order.
+void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
+                       const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
+                       const std::array<double, 2> &tableRange, float earlyTermination);
+
+/// Image sampling for every device or for none (the variant is a build option of the graph):
+/// Image insists (an InputError when a device cannot), Buffer refuses, and Auto takes images only
+/// when every device is a GPU with image support and the volume suits the hardware filter: no
+/// NaN voxels (a filtered NaN is implementation-defined, where the model says any sample
+/// touching one is empty) and no single-layer axis (some drivers reject 3D images of depth 1).
+bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling);
+
+}  // namespace tierflow::raycast_detail

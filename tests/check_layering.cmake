@@ -1,0 +1,51 @@
+# Script mode (cmake -DSOURCE_DIR=... -P check_layering.cmake): the one-way dependencies of the
+# README's Layout section, checked on every #include of the tree:
+#   dispatcher/ includes nothing of host/ or tools/; host/ nothing of tools/;
+#   inside host/, a wing includes only the wings below it:
+#     core <- io <- {raycast, pbvr, dykstra} <- {illumination (raycast), mumford_shah (dykstra)} <- scene
+# A violation prints the file and the rule, and fails the test.
+cmake_minimum_required(VERSION 3.25)
+set(allowed_core core)
+set(allowed_io core io)
+set(allowed_raycast core io raycast)
+set(allowed_pbvr core io pbvr)
+set(allowed_dykstra core io dykstra)
+set(allowed_illumination core io raycast illumination)
+set(allowed_mumford_shah core io dykstra mumford_shah)
+set(allowed_scene core io raycast pbvr dykstra illumination mumford_shah scene)
+set(wings core io raycast pbvr dykstra illumination mumford_shah scene)
+
+set(violations "")
+file(GLOB_RECURSE sources RELATIVE ${SOURCE_DIR}
+     ${SOURCE_DIR}/dispatcher/*.h ${SOURCE_DIR}/dispatcher/*.cpp ${SOURCE_DIR}/host/*.h ${SOURCE_DIR}/host/*.cpp)
+foreach(source IN LISTS sources)
+  file(STRINGS ${SOURCE_DIR}/${source} includes REGEX "^#include \"(host|tools|dispatcher)/")
+  string(REGEX MATCH "^[a-z]+" top ${source})
+  set(wing "")
+  if(top STREQUAL "host")
+    string(REGEX REPLACE "^host/([a-z_]+)/.*" "\\1" wing ${source})
+    if(NOT wing IN_LIST wings)
+      string(APPEND violations "  ${source}: host/ files live in a wing folder (${wings})\n")
+      continue()
+    endif()
+  endif()
+  foreach(line IN LISTS includes)
+    string(REGEX REPLACE "^#include \"([^\"]+)\".*" "\\1" included "${line}")
+    if(top STREQUAL "dispatcher" AND included MATCHES "^(host|tools)/")
+      string(APPEND violations "  ${source}: includes ${included}; the dispatcher depends on OpenCL alone\n")
+    elseif(top STREQUAL "host" AND included MATCHES "^tools/")
+      string(APPEND violations "  ${source}: includes ${included}; host/ never uses tools/\n")
+    elseif(top STREQUAL "host" AND included MATCHES "^host/")
+      string(REGEX REPLACE "^host/([a-z_]+)/.*" "\\1" target_wing "${included}")
+      if(NOT target_wing IN_LIST allowed_${wing})
+        string(APPEND violations "  ${source}: includes ${included}; ${wing} may use only ${allowed_${wing}}\n")
+      endif()
+    endif()
+  endforeach()
+endforeach()
+
+if(violations)
+  message(FATAL_ERROR "include layering broken:\n${violations}")
+endif()
+list(LENGTH sources count)
+message(STATUS "include layering holds over ${count} files")

@@ -1,0 +1,97 @@
+// Ray caster benchmarks on the default scene (the 128 x 128 x 84 MRI head): tiles against
+// re-emitting rays over image sizes, and time against error over the step size, the error
+// measured against a fine-step render on the same device.
+
+#include "tools/bench/bench_raycast.h"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "dispatcher/executor.h"
+#include "host/raycast/raycaster.h"
+#include "host/scene/scene.h"
+
+namespace tierflow::bench {
+
+double rmse(const RgbaImage &a, const RgbaImage &b) {
+    if (a.width != b.width || a.height != b.height) throw std::invalid_argument("rmse: images differ in size");
+    double sum = 0.0;
+    for (size_t i = 0; i < a.pixels.size(); ++i)
+        for (int c = 0; c < 4; ++c) {
+            const double difference = double(a.pixels[i][c]) - double(b.pixels[i][c]);
+            sum += difference * difference;
+        }
+    return a.pixels.empty() ? 0.0 : std::sqrt(sum / double(a.pixels.size() * 4));
+}
+
+double psnr(double rmse) {
+    return rmse > 0.0 ? 20.0 * std::log10(1.0 / rmse) : std::numeric_limits<double>::infinity();
+}
+
+SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
+    SuiteResult result;
+    result.suite = "raycast";
+    Scene scene = loadScene(options.volumeScene);
+    Volume volume = loadSceneVolume(scene);
+    TransferFunction transferFunction = loadSceneTransferFunction(scene);
+    Executor executor({device});
+    Raycaster raycaster(executor, volume, transferFunction);
+    const unsigned repeats = options.quick ? 2 : 7;
+
+    Table layouts{"layouts",
+                  "Local ray caster, tiles vs rays, " + options.volumeScene.filename().string() + " (" + std::to_string(volume.dims[0]) + "x" +
+                      std::to_string(volume.dims[1]) + "x" + std::to_string(volume.dims[2]) + ", step " +
+                      std::to_string(scene.stepVoxels).substr(0, 4) + ", shaded)",
+                  {"width", "height", "layout", "ms_per_frame", "device_ms", "mrays_per_s"},
+                  {},
+                  {"median of " + std::to_string(repeats) + " frames after a warm-up frame; ms_per_frame is host wall "
+                   "time of render() (readback included), device_ms the kernel time from profiling events"}};
+    const std::vector<int> sizes = options.quick ? std::vector<int>{64, 128} : std::vector<int>{128, 256, 512, 1024};
+    for (int size : sizes) {
+        for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
+            RaycastSettings settings = raycastSettingsFromScene(scene);
+            settings.width = settings.height = size;
+            settings.layout = layout;
+            RepeatedTiming timing = timeRepeated(repeats, [&] {
+                RunReport report;
+                raycaster.render(settings, &report);
+                return report;
+            });
+            layouts.row({int64_t(size), int64_t(size), to_string(layout), timing.wallSeconds * 1e3,
+                         timing.deviceSeconds * 1e3, double(size) * size / timing.wallSeconds * 1e-6});
+        }
+    }
+
+    const int accuracySize = options.quick ? 64 : 512;
+    const double referenceStep = options.quick ? 0.125 : 0.0625;
+    const std::vector<double> steps =
+        options.quick ? std::vector<double>{0.25, 0.5, 1.0, 2.0} : std::vector<double>{0.125, 0.25, 0.5, 1.0, 2.0, 4.0};
+    RaycastSettings referenceSettings = raycastSettingsFromScene(scene);
+    referenceSettings.width = referenceSettings.height = accuracySize;
+    referenceSettings.stepVoxels = referenceStep;
+    const RgbaImage reference = raycaster.render(referenceSettings);
+    Table accuracy{"step_accuracy",
+                   "Speed for accuracy over the step, tiles, " + std::to_string(accuracySize) + "x" +
+                       std::to_string(accuracySize) + ", against step " + std::to_string(referenceStep).substr(0, 6),
+                   {"step", "ms_per_frame", "device_ms", "rmse", "psnr_db"},
+                   {},
+                   {"error over premultiplied RGBA in [0, 1] against a render at the reference step on the same "
+                    "device; opacity is corrected for the step, so the error is the quadrature's"}};
+    for (double step : steps) {
+        RaycastSettings settings = referenceSettings;
+        settings.stepVoxels = step;
+        RgbaImage image;
+        RepeatedTiming timing = timeRepeated(repeats, [&] {
+            RunReport report;
+            image = raycaster.render(settings, &report);
+            return report;
+        });
+        const double error = rmse(image, reference);
+        accuracy.row({step, timing.wallSeconds * 1e3, timing.deviceSeconds * 1e3, error, psnr(error)});
+    }
+    result.tables = {std::move(layouts), std::move(accuracy)};
+    return result;
+}
+
+}  // namespace tierflow::bench

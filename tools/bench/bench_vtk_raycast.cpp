@@ -1,0 +1,266 @@
+// tierflow's local ray caster against VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper)
+// on the same volume, transfer function, camera, light, step and image size: the default scene
+// (the 128 x 128 x 84 MRI head), 512 x 512, step 0.5, shaded. Prints both times and the RMSE
+// between the two images, writes DIR/vtk.json, DIR/vtk.comparison.csv and both images as PNG.
+//
+//   tierflow_bench_vtk_raycast [--device D] [--data DIR] [--scene FILE] [--out DIR] [--quick] [--size N]
+//                              [--repeats R]
+//
+// VTK's render window needs an X display (Debian's VTK 9.1 has neither OSMesa nor EGL); `tierflow
+// bench` runs this under xvfb-run where there is none. The images differ in details, by design
+// of the two renderers (see the note written with the table).
+
+#include <vtkCamera.h>
+#include <vtkColorTransferFunction.h>
+#include <vtkFixedPointVolumeRayCastMapper.h>
+#include <vtkFloatArray.h>
+#include <vtkImageData.h>
+#include <vtkLight.h>
+#include <vtkNew.h>
+#include <vtkPiecewiseFunction.h>
+#include <vtkPointData.h>
+#include <vtkRenderWindow.h>
+#include <vtkRenderer.h>
+#include <vtkUnsignedCharArray.h>
+#include <vtkVolume.h>
+#include <vtkVolumeProperty.h>
+#include <vtkWindowToImageFilter.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include "dispatcher/executor.h"
+#include "host/core/image.h"
+#include "host/raycast/raycaster.h"
+#include "host/scene/scene.h"
+#include "tools/bench/bench_raycast.h"
+#include "tools/bench/bench_report.h"
+
+using namespace tierflow;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Options {
+    std::string device;
+    fs::path data, scene, out = "out/bench";
+    bool quick = false;
+    int size = 512;
+    unsigned repeats = 7;
+};
+
+[[noreturn]] void usage(const std::string &message) {
+    std::fprintf(stderr, "tierflow_bench_vtk_raycast: error: %s\n", message.c_str());
+    std::exit(2);
+}
+
+Options parse(int argc, char **argv) {
+    Options options;
+    bool sizeGiven = false, repeatsGiven = false;
+    for (int i = 1; i < argc; ++i) {
+        std::string arg = argv[i];
+        auto next = [&]() -> std::string {
+            if (i + 1 >= argc) usage(arg + " needs a value");
+            return argv[++i];
+        };
+        auto positive = [&](int maximum) {
+            std::string text = next();
+            char *end = nullptr;
+            long value = std::strtol(text.c_str(), &end, 10);
+            if (text.empty() || *end || value < 1 || value > maximum) usage(arg + ": expected 1.." + std::to_string(maximum));
+            return int(value);
+        };
+        if (arg == "--device") options.device = next();
+        else if (arg == "--data") options.data = next();
+        else if (arg == "--out") options.out = next();
+        else if (arg == "--scene") options.scene = next();
+        else if (arg == "--quick") options.quick = true;
+        else if (arg == "--size") options.size = positive(4096), sizeGiven = true;
+        else if (arg == "--repeats") options.repeats = unsigned(positive(1000)), repeatsGiven = true;
+        else usage("unknown option " + arg);
+    }
+    if (options.quick && !sizeGiven) options.size = 128;
+    if (options.quick && !repeatsGiven) options.repeats = 2;
+    if (options.data.empty()) {
+        const char *data = std::getenv("TIERFLOW_DATA");
+        options.data = data && *data ? fs::path(data) : fs::path(TIERFLOW_SOURCE_DATA_DIR);
+    }
+    if (options.scene.empty()) options.scene = options.data / "scenes" / "default.json";
+    return options;
+}
+
+vtkNew<vtkImageData> toVtk(const Volume &volume) {
+    vtkNew<vtkImageData> image;
+    image->SetDimensions(volume.dims[0], volume.dims[1], volume.dims[2]);
+    image->SetSpacing(volume.spacing.x, volume.spacing.y, volume.spacing.z);
+    image->SetOrigin(volume.origin.x, volume.origin.y, volume.origin.z);
+    vtkNew<vtkFloatArray> scalars;
+    scalars->SetNumberOfComponents(1);
+    scalars->SetNumberOfTuples(vtkIdType(volume.voxelCount()));
+    std::copy(volume.values.begin(), volume.values.end(), scalars->GetPointer(0));
+    scalars->SetName("scalars");
+    image->GetPointData()->SetScalars(scalars);
+    return image;
+}
+
+/// The window's RGB, row 0 at the top like tierflow's images, alpha 1.
+RgbaImage readWindow(vtkRenderWindow *window, int size) {
+    vtkNew<vtkWindowToImageFilter> grab;
+    grab->SetInput(window);
+    grab->SetInputBufferTypeToRGB();
+    grab->ReadFrontBufferOff();
+    grab->Update();
+    vtkImageData *pixels = grab->GetOutput();
+    auto *bytes = static_cast<unsigned char *>(pixels->GetScalarPointer());
+    int dims[3];
+    pixels->GetDimensions(dims);
+    if (dims[0] != size || dims[1] != size) throw std::runtime_error("VTK window has the wrong size");
+    RgbaImage image(size, size);
+    for (int y = 0; y < size; ++y)
+        for (int x = 0; x < size; ++x) {
+            const unsigned char *p = bytes + 3 * (size_t(size - 1 - y) * size + x);
+            image.at(x, y) = glm::vec4(p[0] / 255.0f, p[1] / 255.0f, p[2] / 255.0f, 1.0f);
+        }
+    return image;
+}
+
+/// RGB composited over the scene's background, clamped, alpha 1: what a window shows.
+RgbaImage flatten(const RgbaImage &premultiplied, const glm::dvec4 &background) {
+    RgbaImage image(premultiplied.width, premultiplied.height);
+    for (size_t i = 0; i < image.pixels.size(); ++i) {
+        const glm::vec4 p = premultiplied.pixels[i];
+        glm::vec3 rgb = glm::vec3(p) + (1.0f - p.a) * glm::vec3(background) * float(background.a);
+        image.pixels[i] = glm::vec4(glm::clamp(rgb, 0.0f, 1.0f), 1.0f);
+    }
+    return image;
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+    const Options options = parse(argc, argv);
+    try {
+        Scene scene = loadScene(options.scene);
+        Volume volume = loadSceneVolume(scene);
+        TransferFunction transferFunction = loadSceneTransferFunction(scene);
+        const Device device = selectDevices(options.device).front();
+        const bench::Metadata metadata = bench::collectMetadata(device, options.quick);
+
+        // tierflow, tiles layout, on the selected device (PoCL in the comparison the issue asks for).
+        Executor executor({device});
+        Raycaster raycaster(executor, volume, transferFunction);
+        RaycastSettings settings = raycastSettingsFromScene(scene);
+        settings.width = settings.height = options.size;
+        RgbaImage tierflowImage;
+        bench::RepeatedTiming tierflowTiming = bench::timeRepeated(options.repeats, [&] {
+            RunReport report;
+            tierflowImage = raycaster.render(settings, &report);
+            return report;
+        });
+        const RgbaImage tierflowShown = flatten(tierflowImage, scene.background);
+
+        // VTK, the same inputs.
+        vtkNew<vtkImageData> image = toVtk(volume);
+        vtkNew<vtkColorTransferFunction> color;
+        for (const auto &point : transferFunction.color) color->AddRGBPoint(point.x, point.rgb.r, point.rgb.g, point.rgb.b);
+        vtkNew<vtkPiecewiseFunction> opacity;
+        for (const auto &point : transferFunction.opacity) opacity->AddPoint(point.x, point.alpha);
+        vtkNew<vtkVolumeProperty> property;
+        property->SetColor(color);
+        property->SetScalarOpacity(opacity);
+        property->SetScalarOpacityUnitDistance(transferFunction.unitDistance);
+        property->SetInterpolationTypeToLinear();
+        property->SetShade(scene.shading.enabled ? 1 : 0);
+        property->SetAmbient(scene.shading.ambient);
+        property->SetDiffuse(scene.shading.diffuse);
+        property->SetSpecular(scene.shading.specular);
+        property->SetSpecularPower(scene.shading.shininess);
+
+        vtkNew<vtkFixedPointVolumeRayCastMapper> mapper;
+        mapper->SetInputData(image);
+        const double smallestSpacing = std::min({volume.spacing.x, volume.spacing.y, volume.spacing.z});
+        mapper->SetAutoAdjustSampleDistances(0);
+        mapper->SetLockSampleDistanceToInputSpacing(0);
+        mapper->SetSampleDistance(scene.stepVoxels * smallestSpacing);
+        mapper->SetImageSampleDistance(1.0);
+        vtkNew<vtkVolume> actor;
+        actor->SetMapper(mapper);
+        actor->SetProperty(property);
+
+        vtkNew<vtkRenderer> renderer;
+        renderer->AddVolume(actor);
+        renderer->SetBackground(scene.background.r, scene.background.g, scene.background.b);
+        renderer->AutomaticLightCreationOff();
+        const std::vector<DirectionalLight> lights =
+            scene.lights.empty() ? std::vector<DirectionalLight>{DirectionalLight{glm::normalize(scene.camera.target - scene.camera.eye)}}
+                                 : scene.lights;
+        for (const DirectionalLight &light : lights) {
+            vtkNew<vtkLight> vtkLightSource;
+            vtkLightSource->SetLightTypeToSceneLight();
+            vtkLightSource->SetPositional(false);
+            vtkLightSource->SetFocalPoint(0.0, 0.0, 0.0);
+            vtkLightSource->SetPosition(-light.direction.x, -light.direction.y, -light.direction.z);
+            vtkLightSource->SetColor(light.color.r, light.color.g, light.color.b);
+            vtkLightSource->SetIntensity(light.intensity);
+            renderer->AddLight(vtkLightSource);
+        }
+        vtkCamera *camera = renderer->GetActiveCamera();
+        camera->SetPosition(scene.camera.eye.x, scene.camera.eye.y, scene.camera.eye.z);
+        camera->SetFocalPoint(scene.camera.target.x, scene.camera.target.y, scene.camera.target.z);
+        camera->SetViewUp(scene.camera.up.x, scene.camera.up.y, scene.camera.up.z);
+        camera->SetViewAngle(scene.camera.fovYDegrees);
+        renderer->ResetCameraClippingRange();
+
+        vtkNew<vtkRenderWindow> window;
+        window->SetOffScreenRendering(1);
+        window->SetSize(options.size, options.size);
+        window->AddRenderer(renderer);
+        window->Render();  // warm-up: window, textures, the mapper's scalar and gradient tables
+        std::vector<double> wall, castSeconds;
+        for (unsigned r = 0; r < options.repeats; ++r) {
+            actor->Modified();
+            Clock::time_point start = Clock::now();
+            window->Render();
+            wall.push_back(std::chrono::duration<double>(Clock::now() - start).count());
+            castSeconds.push_back(mapper->GetTimeToDraw());
+        }
+        const RgbaImage vtkImage = readWindow(window, options.size);
+
+        const double error = bench::rmse(tierflowShown, vtkImage);
+        bench::SuiteResult result;
+        result.suite = "vtk";
+        bench::Table table{
+            "comparison",
+            "Local ray casting on the CPU, " + options.scene.filename().string() + " " + std::to_string(volume.dims[0]) + "x" +
+                std::to_string(volume.dims[1]) + "x" + std::to_string(volume.dims[2]) + ", " + std::to_string(options.size) +
+                "^2, step " + std::to_string(scene.stepVoxels).substr(0, 4) + ", shaded",
+            {"renderer", "device", "ms_per_frame", "kernel_ms", "rmse_vs_other", "psnr_db"},
+            {},
+            {"median of " + std::to_string(options.repeats) + " frames after a warm-up frame",
+             "tierflow: host wall time of Raycaster::render (readback included), kernel_ms from profiling events; "
+             "VTK: wall time of vtkRenderWindow::Render, kernel_ms the mapper's GetTimeToDraw (the cast itself)",
+             "RMSE over RGB in [0, 1] as shown over the background. Expected differences: VTK quantises "
+             "scalars to 16 bits and normals to an 8-bit direction table with shading from that table, "
+             "composites in 15-bit fixed point, and starts rays at its own bounding-box entry; tierflow "
+             "interpolates floats, takes the gradient per sample and shades exactly"}};
+        table.row({"tierflow", device.caps.name, tierflowTiming.wallSeconds * 1e3, tierflowTiming.deviceSeconds * 1e3,
+                   error, bench::psnr(error)});
+        table.row({"vtkFixedPointVolumeRayCastMapper", std::string("CPU, ") + std::to_string(mapper->GetNumberOfThreads()) +
+                       " threads", bench::median(wall) * 1e3, bench::median(castSeconds) * 1e3, error, bench::psnr(error)});
+        result.tables.push_back(table);
+        std::printf("%s\n", table.toText().c_str());  // `tierflow bench` prints the suite's status line
+        std::fflush(stdout);
+        bench::writeSuite(options.out, metadata, result);
+        writePng(tierflowShown, options.out / "vtk.tierflow.png");
+        writePng(vtkImage, options.out / "vtk.vtk.png");
+    } catch (const std::exception &error) {
+        std::fprintf(stderr, "tierflow_bench_vtk_raycast: error: %s\n", error.what());
+        return 1;
+    }
+    return 0;
+}

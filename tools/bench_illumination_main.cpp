@@ -1,5 +1,0 @@
-// tierflow_bench_illumination: the global illumination benchmark as a program of its own
-// (tools/bench_illumination.h).
-#include "tools/bench_illumination.h"
-
-int main(int argc, char **argv) { return tierflow::bench::runIlluminationBenchmark(argc, argv); }

@@ -1,0 +1,200 @@
+// `tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
+//                  [--shadow-map MAP.exr] [--set key=value]...`
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <system_error>
+
+#include "dispatcher/executor.h"
+#include "host/core/image.h"
+#include "host/scene/device_tuning.h"
+#include "host/illumination/illumination.h"
+#include "host/core/input_error.h"
+#include "host/pbvr/pbvr.h"
+#include "host/raycast/raycaster.h"
+#include "host/scene/scene.h"
+#include "tools/cli/cli_common.h"
+
+namespace tierflow::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct RenderOptions {
+    fs::path scene;
+    fs::path output;
+    std::string device;
+    fs::path stats;
+    fs::path trace;
+    fs::path shadowMap;
+    std::vector<std::string> sets;
+};
+
+int render(const RenderOptions &options) {
+    // Check the cheap things before loading data or compiling kernels.
+    std::string extension = lowercase(options.output.extension().string());
+    if (extension != ".png" && extension != ".exr")
+        throw InputError(options.output.string() + ": unknown image format '" + extension +
+                                   "' (use .png or .exr)");
+    std::error_code statusError;
+    if (!fs::is_regular_file(options.scene, statusError))
+        throw InputError(options.scene.string() + ": scene file not found");
+
+    Scene scene = loadScene(options.scene, options.sets);
+    const bool particles = scene.mesh.has_value();
+    const bool global = !particles && scene.illumination == "global";
+    if (!options.shadowMap.empty()) {
+        if (particles) throw InputError("--shadow-map needs a \"volume\" scene; a \"mesh\" renders by PBVR");
+        if (!global) throw InputError("--shadow-map needs \"illumination\": \"global\"");
+        if (lowercase(options.shadowMap.extension().string()) != ".exr")
+            throw InputError(options.shadowMap.string() + ": the shadow map is written as .exr");
+    }
+    // A mesh scene has no volume, and a volume scene no mesh: load only the one that renders.
+    Volume volume;
+    TetraMesh mesh;
+    if (particles) {
+        mesh = loadSceneMesh(scene);
+    } else {
+        volume = loadSceneVolume(scene);
+    }
+    TransferFunction transferFunction = loadSceneTransferFunction(scene);
+
+    ExecutorOptions executorOptions;
+    executorOptions.trace = !options.trace.empty();
+    // An empty specification lets selectDevices() read TIERFLOW_DEVICE.
+    std::vector<Device> devices = selectDevices(options.device);
+    // Per-device tuned values (data/tuning, written by `tierflow tune`) for the first device,
+    // wherever the scene gave no value of its own.
+    const DeviceTuning tuning = tuningFor(devices.front());
+    applyTuning(tuning, executorOptions);
+    Executor executor(devices, executorOptions);
+    RaycastSettings settings = raycastSettingsFromScene(scene);
+    if (!scene.gave("tile_size")) settings.tileSize = tuning.getInt(tuning_keys::kRaycastTileSize);
+    settings.samplesPerPackage = tuning.getInt(tuning_keys::kRaycastSamplesPerPackage);
+    GlobalIlluminationSettings globalSettings = globalIlluminationSettingsFromScene(scene);
+    if (!scene.gave("pixels_per_package"))
+        globalSettings.pixelsPerPackage = tuning.getInt(tuning_keys::kIlluminationPixelsPerPackage);
+    globalSettings.groupSize = tuning.getInt(tuning_keys::kIlluminationGroupSize);
+    if (!scene.gave("pbvr.chunk_size")) scene.pbvr.chunkParticles = uint32_t(tuning.get(tuning_keys::kPbvrChunkParticles));
+    ProgressLine progress;
+    // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
+    // a little dispatch overhead per band.
+    if (progress.enabled() && !particles) settings.progress = [&progress](double fraction) { progress.update(fraction); };
+
+    RunReport report;
+    Clock::time_point start = Clock::now();
+    ShadowMapImage shadowMap;
+    RgbaImage image;
+    PbvrStatistics pbvrStatistics;
+    if (particles) {
+        PbvrRenderer renderer(executor, mesh, transferFunction);
+        image = renderer.render(scene.pbvr, &report, &pbvrStatistics);
+    } else if (global) {
+        // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
+        GlobalIlluminator illuminator(executor, volume, transferFunction);
+        image = illuminator.render(settings, globalSettings, &report,
+                                   options.shadowMap.empty() ? nullptr : &shadowMap);
+    } else {
+        Raycaster raycaster(executor, volume, transferFunction);
+        image = raycaster.render(settings, &report);
+    }
+    double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
+    progress.finish();
+
+    createParentFolder(options.output);
+    writeImage(image, options.output);
+    if (!options.shadowMap.empty()) {
+        // One row per scan-line fragment, one column per depth bin: the colour layer in RGB
+        // (premultiplied, as accumulated from the light), the opacity layer in alpha.
+        RgbaImage map(shadowMap.bins, shadowMap.fragments);
+        map.pixels = shadowMap.entries;
+        createParentFolder(options.shadowMap);
+        writeImage(map, options.shadowMap);
+    }
+
+    std::vector<std::string> deviceNames, driverVersions;
+    for (size_t i = 0; i < executor.deviceCount(); ++i) {
+        deviceNames.push_back(executor.device(i).caps().name);
+        driverVersions.push_back(executor.device(i).caps().driverVersion);
+    }
+
+    if (!options.stats.empty()) {
+        nlohmann::json stats = {
+            {"scene", options.scene.string()},
+            {"output", options.output.string()},
+            {"device", deviceNames},
+            {"driver", driverVersions},
+            {"image", {{"width", image.width}, {"height", image.height}}},
+            {"render_seconds", renderSeconds},
+            {"dispatcher", nlohmann::json::parse(report.toJson())},
+            {"tuning", {{"device", tuning.device},
+                        {"tile_size", settings.tileSize},
+                        {"pixels_per_package", globalSettings.pixelsPerPackage},
+                        {"group_size", globalSettings.groupSize},
+                        {"pipeline_depth", executorOptions.pipelineDepth}}},
+        };
+        if (particles)
+            stats["pbvr"] = {
+                {"cells", mesh.cellCount()},
+                {"particles_generated", pbvrStatistics.particles},
+                {"cells_skipped_per_repetition", pbvrStatistics.cellsSkipped},
+                {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},
+                {"regrouping", std::string(to_string(scene.pbvr.regrouping))},
+                {"generation", std::string(to_string(scene.pbvr.generation))},
+                {"classification", std::string(to_string(scene.pbvr.classification))},
+                {"chunk_particles", scene.pbvr.chunkParticles},
+            };
+        createParentFolder(options.stats);
+        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
+    }
+    if (!options.trace.empty()) {
+        createParentFolder(options.trace);
+        writeTextAtomically(options.trace, executor.traceJson(), "trace");
+    }
+
+    char seconds[32];
+    std::snprintf(seconds, sizeof seconds, "%.2f", renderSeconds);
+    std::cout << "wrote " << options.output.string() << " (" << image.width << "x" << image.height << ") in "
+              << seconds << " s on " << joinNames(deviceNames) << '\n';
+    return 0;
+}
+
+}  // namespace
+
+Command addRenderCommand(CLI::App &app) {
+    auto options = std::make_shared<RenderOptions>();
+    Command command;
+    CLI::App *render = app.add_subcommand("render", "Render a scene file to a PNG or EXR image");
+    render->add_option("scene", options->scene, "Scene file (JSON)")->required();
+    render->add_option("-o,--output", options->output, "Output image: .png (8-bit straight alpha) or "
+                                                       ".exr (half-float premultiplied)")
+        ->required();
+    addDeviceOption(*render, options->device);
+    render->add_option("--stats", options->stats, "Write run statistics as JSON");
+    render->add_option("--trace", options->trace, "Write a Chrome-trace JSON of the kernel launches");
+    render->add_option("--shadow-map", options->shadowMap,
+                       "Global illumination: write the first light's final shadow map as .exr (colour in RGB, "
+                       "opacity in A; a row per scan-line fragment, a column per depth bin)");
+    render
+        ->add_option("--set", options->sets,
+                     "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")
+        ->allow_extra_args(false)
+        ->check(CLI::Validator(
+            [](std::string &value) -> std::string {
+                size_t equals = value.find('=');
+                if (equals == std::string::npos || equals == 0) return "expected key=value, got '" + value + "'";
+                return {};
+            },
+            "KEY=VALUE"));
+    command.app = render;
+    command.run = [options] { return cli::render(*options); };
+    return command;
+}
+
+}  // namespace tierflow::cli

@@ -1,0 +1,75 @@
+// The `tierflow` command-line tool. Each subcommand lives in command_<name>.cpp:
+//   tierflow devices
+//   tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
+//                   [--set key=value]...
+// Exit status: 0 on success, 1 on any error (bad input, OpenCL failure), 2 on a usage error.
+// Errors are one line on stderr, "tierflow: error: <message>"; output files appear complete
+// or not at all.
+
+#include <exception>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "host/core/input_error.h"
+#include "tools/cli/cli_common.h"
+
+namespace tierflow::cli {
+Command addDevicesCommand(CLI::App &app);
+Command addRenderCommand(CLI::App &app);
+Command addProjectKCommand(CLI::App &app);
+Command addTetrahedralizeCommand(CLI::App &app);
+Command addMumfordShahCommand(CLI::App &app);
+Command addTuneCommand(CLI::App &app);
+Command addBenchCommand(CLI::App &app);
+}  // namespace tierflow::cli
+
+namespace {
+
+/// One line for the error itself; anything after the first line (an OpenCL build log) follows
+/// verbatim, since it is what a kernel author needs.
+void printError(const std::string &message) {
+    size_t newline = message.find('\n');
+    std::cerr << "tierflow: error: " << message.substr(0, newline) << '\n';
+    if (newline != std::string::npos && newline + 1 < message.size()) {
+        std::cerr << message.substr(newline + 1);
+        if (message.back() != '\n') std::cerr << '\n';
+    }
+}
+
+}  // namespace
+
+int main(int argc, char **argv) {
+    using namespace tierflow::cli;
+    CLI::App app{"tierflow: dynamically scheduled OpenCL volume rendering", "tierflow"};
+    app.require_subcommand(1);
+    // One line per subcommand.
+    const std::vector<Command> commands = {
+        addDevicesCommand(app),
+        addRenderCommand(app),
+        addProjectKCommand(app),
+        addTetrahedralizeCommand(app),
+        addMumfordShahCommand(app),
+        addTuneCommand(app),
+        addBenchCommand(app),
+    };
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError &error) {
+        int code = app.exit(error);
+        return code == 0 ? 0 : kExitUsage;
+    }
+
+    try {
+        for (const Command &command : commands)
+            if (*command.app) return command.run();
+    } catch (const std::exception &error) {  // InputError, ClError, DeviceMemoryError, selection errors
+        printError(error.what());
+        return kExitError;
+    } catch (...) {
+        printError("unknown failure");
+        return kExitError;
+    }
+    return kExitError;
+}
