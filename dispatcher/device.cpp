@@ -174,7 +174,8 @@ std::vector<Device> selectDevices(std::string_view specification) {
         if (key == "all") {
             for (const Device &device : all) take(device);
         } else if (numeric) {
-            size_t index = std::stoul(key);
+            // More digits than any index needs would overflow std::stoul; no such device exists.
+            const size_t index = key.size() > 9 ? all.size() : std::stoul(key);
             if (index >= all.size())
                 throw std::runtime_error("--device " + part + ": no device with that index (there are " +
                                          std::to_string(all.size()) + ")");
@@ -191,6 +192,9 @@ std::vector<Device> selectDevices(std::string_view specification) {
         if (!matched)
             throw std::runtime_error("--device " + part + ": no OpenCL device matches (see `tierflow devices`)");
     }
+    // "," or " , " names no device at all: every caller needs at least one.
+    if (chosen.empty())
+        throw std::runtime_error("--device '" + spec + "': names no device (see `tierflow devices`)");
     return chosen;
 }
 

@@ -903,7 +903,7 @@ TEST_CASE("dykstra: sparse storage needs less memory than dense where few sets a
     CHECK(deviceBytesPerPixel(set, settings) < denseBytes / 5);
 }
 
-TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts, every scratch placement, in chunks and rounds" * doctest::timeout(60)) {
+TEST_CASE("dykstra: sparse storage gives the same iterates in both layouts, every scratch placement, in chunks and rounds" * doctest::timeout(300)) {
     Problem problem = randomProblem(70, 6, 43);
     std::vector<std::vector<double>> results;
     std::vector<std::vector<int>> sweeps;

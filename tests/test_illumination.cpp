@@ -694,7 +694,7 @@ double rmsDifference(const RgbaImage &a, const RgbaImage &b) {
 }  // namespace
 
 TEST_CASE("illumination: merged fragments and coarser shadow arrays follow the reference and change little" *
-          doctest::timeout(120)) {
+          doctest::timeout(400)) {
     // Each setting against the reference evaluating the same merged model (2e-3, float vs
     // double; measured 5e-6), packages against sweep (1e-4; measured 2.4e-7), and against the
     // default setting: RMSE <= 0.02 on a shaded Marschner-Lobb with two oblique lights

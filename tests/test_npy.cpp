@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -104,4 +105,32 @@ TEST_CASE("npy: refuses bad files with a message naming the file" * doctest::tim
     const fs::path tiny = scratch("tiny.npy");
     std::ofstream(tiny) << "\x93NU";
     checkRefused(tiny, "magic");
+}
+
+// Issue 14, findings 7 and 10: a small file whose header declares a huge shape is refused before
+// anything is allocated (32 GB here: allocating first would fail or exhaust memory), a shape
+// whose product overflows size_t does not wrap, and header text is never echoed raw.
+TEST_CASE("npy: declared sizes are checked against the file before allocating" * doctest::timeout(10)) {
+    checkRefused(rawNpy("huge.npy", "{'descr': '<f4', 'fortran_order': False, 'shape': (8000000000,), }\n",
+                        floats({1, 2})),
+                 "truncated: the header promises 8000000000 values, the file holds 2");
+    NpyArray wrapping;
+    wrapping.shape = {size_t(1) << 40, size_t(1) << 40, size_t(1) << 40};
+    CHECK(wrapping.size() == std::numeric_limits<size_t>::max());
+    checkRefused(rawNpy("wrap.npy",
+                        "{'descr': '<f4', 'fortran_order': False, 'shape': (1099511627776, 1099511627776, 16), }\n",
+                        floats({1, 2})),
+                 "too large");
+
+    const fs::path forged =
+        rawNpy("forged.npy", "{'descr': '<i4\ntierflow: error: forged', 'fortran_order': False, 'shape': (2,), }\n",
+               floats({1, 2}));
+    try {
+        readNpy(forged);
+        FAIL("no error");
+    } catch (const InputError &error) {
+        const std::string message = error.what();
+        CHECK(message.find('\n') == std::string::npos);
+        CHECK(message.find("dtype") != std::string::npos);
+    }
 }

@@ -42,6 +42,10 @@ TEST_CASE("devices are selected by index, type, name and list") {
     CHECK(selectDevices("0,0").size() == 1);  // duplicates removed
     CHECK_THROWS_WITH(selectDevices("99"), doctest::Contains("--device 99"));
     CHECK_THROWS_WITH(selectDevices("no-such-device-anywhere"), doctest::Contains("no-such-device-anywhere"));
+    // Issue 14, finding 3: a list naming nothing crashed the callers that take the first device.
+    CHECK_THROWS_WITH(selectDevices(","), doctest::Contains("names no device"));
+    CHECK_THROWS_WITH(selectDevices(" , ,"), doctest::Contains("names no device"));
+    CHECK_THROWS_WITH(selectDevices("123456789012345678901234"), doctest::Contains("no device with that index"));
 }
 
 TEST_CASE("an OpenCL error names the status, the call and the place") {

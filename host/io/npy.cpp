@@ -1,6 +1,7 @@
 #include "host/io/npy.h"
 
 #include <bit>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
@@ -18,14 +19,28 @@ namespace tierflow {
 namespace fs = std::filesystem;
 
 size_t NpyArray::size() const {
+    // Saturates instead of wrapping: a shape that overflows size_t can hold no array anyway.
     size_t count = 1;
-    for (size_t extent : shape) count *= extent;
+    for (size_t extent : shape) {
+        if (extent != 0 && count > std::numeric_limits<size_t>::max() / extent)
+            return std::numeric_limits<size_t>::max();
+        count *= extent;
+    }
     return count;
 }
 
 namespace {
 
 [[noreturn]] void fail(const fs::path &file, const std::string &why) { throw InputError(file.string() + ": " + why); }
+
+/// Header text quoted in a message: printable and short, so that a newline in the file cannot
+/// forge a second line of output.
+std::string printable(const std::string &text) {
+    std::string out = text.size() > 60 ? text.substr(0, 57) + "..." : text;
+    for (char &c : out)
+        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
+    return out;
+}
 
 /// The value of `key` in the header's Python dict literal, as raw text up to the next top-level
 /// comma or closing brace.
@@ -52,7 +67,7 @@ std::string dictValue(const fs::path &file, const std::string &header, const std
 }
 
 std::vector<size_t> parseShape(const fs::path &file, const std::string &text) {
-    if (text.size() < 2 || text.front() != '(' || text.back() != ')') fail(file, "npy shape '" + text + "' is not a tuple");
+    if (text.size() < 2 || text.front() != '(' || text.back() != ')') fail(file, "npy shape '" + printable(text) + "' is not a tuple");
     std::vector<size_t> shape;
     std::string inner = text.substr(1, text.size() - 2);
     std::stringstream stream(inner);
@@ -63,10 +78,10 @@ std::vector<size_t> parseShape(const fs::path &file, const std::string &text) {
         item = item.substr(b, e - b + 1);
         if (item.back() == 'L') item.pop_back();  // Python 2 long
         if (item.empty() || item.find_first_not_of("0123456789") != std::string::npos)
-            fail(file, "npy shape '" + text + "' has a non-integer extent");
+            fail(file, "npy shape '" + printable(text) + "' has a non-integer extent");
         errno = 0;
         const unsigned long long extent = std::strtoull(item.c_str(), nullptr, 10);
-        if (errno || extent > (1ull << 40)) fail(file, "npy shape '" + text + "' has an absurd extent");
+        if (errno || extent > (1ull << 40)) fail(file, "npy shape '" + printable(text) + "' has an absurd extent");
         shape.push_back(size_t(extent));
     }
     return shape;
@@ -102,22 +117,32 @@ NpyArray readNpy(const fs::path &file, bool allowNonFinite) {
         array.type = NpyType::Float64;
         bigEndian = descr[0] == '>';
     } else {
-        fail(file, "npy dtype '" + descr + "' is not supported (use float32 or float64)");
+        fail(file, "npy dtype '" + printable(descr) + "' is not supported (use float32 or float64)");
     }
     if (descr[0] == '=' && std::endian::native == std::endian::big) bigEndian = true;
     const std::string order = dictValue(file, header, "fortran_order");
     if (order == "True") fail(file, "npy array is in Fortran order (save it with np.ascontiguousarray)");
-    if (order != "False") fail(file, "npy header has fortran_order '" + order + "'");
+    if (order != "False") fail(file, "npy header has fortran_order '" + printable(order) + "'");
     array.shape = parseShape(file, dictValue(file, header, "shape"));
 
     const size_t count = array.size();
     const size_t width = array.type == NpyType::Float32 ? 4 : 8;
     if (count > (size_t(1) << 36) / width) fail(file, "npy array is too large");
+    // The declared size is checked against the file before anything is allocated: a 128-byte
+    // file must not make us reserve gigabytes only to report it truncated.
+    const std::streamoff dataStart = in.tellg();
+    in.seekg(0, std::ios::end);
+    const std::streamoff dataBytes = in.tellg() - dataStart;
+    in.seekg(dataStart);
+    if (!in || dataBytes < 0) fail(file, "cannot read the array data");
+    if (size_t(dataBytes) < count * width)
+        fail(file, "truncated: the header promises " + std::to_string(count) + " values, the file holds " +
+                       std::to_string(size_t(dataBytes) / width));
+    if (size_t(dataBytes) > count * width) fail(file, "trailing bytes after the array data");
     std::vector<unsigned char> bytes(count * width);
     if (!in.read(reinterpret_cast<char *>(bytes.data()), std::streamsize(bytes.size())))
         fail(file, "truncated: the header promises " + std::to_string(count) + " values, the file holds " +
                        std::to_string(size_t(in.gcount()) / width));
-    if (in.peek() != std::char_traits<char>::eof()) fail(file, "trailing bytes after the array data");
     const bool swap = bigEndian != (std::endian::native == std::endian::big);
     array.values.resize(count);
     for (size_t i = 0; i < count; ++i) {

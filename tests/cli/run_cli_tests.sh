@@ -98,6 +98,9 @@ check_unknown_scene_key() {
 check_unknown_option() {
   expect_failure render "$scene" -o "$work/x.png" --no-such-option
   grep -qF -- "--no-such-option" "$work/stderr" || fail "the message does not name the option"
+  # Issue 14, finding 10: a usage error is one "tierflow: error:" line too, with exit status 2.
+  expect_one_line_error_naming "--no-such-option"
+  [[ $status -eq 2 ]] || fail "a usage error exited $status, expected 2"
   [[ ! -e $work/x.png ]] || fail "an image was written despite a usage error"
 }
 
@@ -127,6 +130,20 @@ check_bad_extension() {
 check_devices() {
   expect_success devices
   [[ $(grep -c . "$work/stdout") -ge 1 ]] || fail "tierflow devices printed no device"
+}
+
+# Issue 14, finding 3: a device list naming nothing ("," or " , ") crashed render, bench and tune.
+check_empty_device_list() {
+  expect_failure render "$scene" "${small[@]}" -o "$work/none.png" --device ,
+  expect_one_line_error_naming "names no device"
+  [[ ! -e $work/none.png ]] || fail "an image was written"
+  expect_failure bench --quick --suite dispatcher --out "$work/bench" --device ' , '
+  expect_one_line_error_naming "names no device"
+  expect_failure tune --quick -o "$work/tuning.json" --device ,
+  expect_one_line_error_naming "names no device"
+  TIERFLOW_DEVICE=, expect_failure render "$scene" "${small[@]}" -o "$work/none.png"
+  expect_one_line_error_naming "names no device"
+  expect_no_leftovers "$work"
 }
 
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
@@ -358,6 +375,9 @@ check_mumford_shah_bad_input() {
   expect_failure mumford-shah "$image" -o "$work/x.png" --no-such-option
   [[ $status -eq 2 ]] || fail "an unknown option exited $status, expected 2"
   grep -qF -- "--no-such-option" "$work/stderr" || fail "the message does not name the option"
+  # Issue 14, finding 10: a usage error is one "tierflow: error:" line too, with exit status 2.
+  expect_one_line_error_naming "--no-such-option"
+  [[ $status -eq 2 ]] || fail "a usage error exited $status, expected 2"
   [[ ! -e $work/x.png && ! -e $work/x.jpg ]] || fail "an output was written for bad input"
 }
 
@@ -441,14 +461,14 @@ check_bench_plot() {
   done
   if [[ -z $python ]]; then echo "skipped: no python3 with matplotlib"; exit 77; fi
   expect_success bench --quick --suite dispatcher,raycast --scene "$scene" --out "$work/bench"
-  "$python" "$source_dir/tools/plot_bench.py" "$work/bench" -o "$work/plots" >"$work/stdout" 2>"$work/stderr" ||
+  "$python" "$source_dir/tools/bench/plot_bench.py" "$work/bench" -o "$work/plots" >"$work/stdout" 2>"$work/stderr" ||
     fail "plot_bench.py failed"
   for plot in raycast.step_accuracy raycast.layouts dispatcher.generation_cost dispatcher.emission_rate; do
     [[ $(head -c 4 "$work/plots/$plot.png" | od -An -tx1 | tr -d ' \n') == 89504e47 ]] || fail "$plot.png is not a PNG"
   done
 }
 
-cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
+cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help empty_device_list
        project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
        tune tune_bad_table bench_quick bench_bad_suite bench_plot)
 if [[ $case_name == all ]]; then

@@ -57,8 +57,11 @@ int main(int argc, char **argv) {
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError &error) {
-        int code = app.exit(error);
-        return code == 0 ? 0 : kExitUsage;
+        // --help and --version print through CLI11 and succeed; a usage error is one line in the
+        // same form as every other error (CLI11's own text spans two lines and has no prefix).
+        if (error.get_exit_code() == 0) return app.exit(error);
+        printError(std::string(error.what()) + " (see 'tierflow --help')");
+        return kExitUsage;
     }
 
     try {
