@@ -552,3 +552,38 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
     CHECK(maxDifference(split.u.values, whole.u.values) <= 1.0 / 8);
     CHECK(split.edges == whole.edges);
 }
+
+// Issue 14, finding 6: an image the host cannot hold is refused before anything is allocated,
+// with its size, the method and the limit (an 8000 x 8000 PNG of 62 KB grew to 24 GB before).
+TEST_CASE("mumford-shah: an image over the host's memory is refused naming its size" * doctest::timeout(60)) {
+    ChannelImage f{1000, 1000, std::vector<double>(size_t(1000) * 1000, 0.5)};
+    MumfordShahParameters parameters;
+    parameters.labels = 2;
+    for (MumfordShahMethod method : {MumfordShahMethod::Cpu, MumfordShahMethod::Lagrange, MumfordShahMethod::Device}) {
+        MumfordShahSettings settings;
+        settings.method = method;
+        settings.maxIterations = 1;
+        settings.hostMemoryLimit = size_t(8) << 20;  // 8 MiB: less than any method needs here
+        const size_t needed = mumfordShahHostBytesPerPixel(2, method) * f.values.size();
+        CHECK(needed > settings.hostMemoryLimit);
+        try {
+            solveMumfordShah(f, parameters, settings, &testExecutor());
+            FAIL("no error for method " << to_string(method));
+        } catch (const InputError &error) {
+            const std::string message = error.what();
+            INFO(message);
+            CHECK(message.find("1000x1000 at 2 labels") != std::string::npos);
+            if (method == MumfordShahMethod::Device && testExecutor().device(0).caps().type == DeviceType::Cpu) {
+                // A CPU device's memory is the host's: its budget, half the host's 8 MiB, refuses first.
+                CHECK(message.find("more than its 4 MiB budget even in bands") != std::string::npos);
+                continue;
+            }
+            CHECK(message.find("--method " + std::string(to_string(method))) != std::string::npos);
+            CHECK(message.find("host memory") != std::string::npos);
+            CHECK(message.find("more than the 8 MiB available") != std::string::npos);
+        }
+    }
+    // The estimate bounds what the cpu method keeps: it grows with L^2 (the warm increments).
+    CHECK(mumfordShahHostBytesPerPixel(64, MumfordShahMethod::Cpu) >
+          30 * mumfordShahHostBytesPerPixel(2, MumfordShahMethod::Cpu));
+}

@@ -14,6 +14,7 @@
 #include "dispatcher/cl_error.h"
 #include "dispatcher/executor.h"
 #include "host/dykstra/dykstra.h"
+#include "host/core/host_memory.h"
 #include "host/core/input_error.h"
 #include "host/mumford_shah/mumford_shah_grid.h"
 #include "host/mumford_shah/mumford_shah_lagrange.h"
@@ -179,6 +180,24 @@ double deviceBudget(const DeviceCapabilities &caps, size_t limit) {
     return limit ? double(limit) : 0.5 * double(caps.globalMemBytes);
 }
 
+/// Issue 14: the host's memory is checked before anything of the solve is allocated (after the
+/// device's, whose refusal says more where both would refuse).
+void requireHostMemory(const ChannelImage &f, const Grid &grid, const MumfordShahSettings &settings) {
+    requireHostBytes(double(mumfordShahHostBytesPerPixel(grid.labels, settings.method)) * double(grid.pixels),
+                     "image: " + std::to_string(f.width) + "x" + std::to_string(f.height) + " at " +
+                         std::to_string(grid.labels) + " labels (--method " + std::string(to_string(settings.method)) +
+                         ")",
+                     settings.hostMemoryLimit);
+}
+
+/// The device limit a solve uses: the caller's, else (on a CPU device, whose memory is the host's)
+/// half of what the host has left, so that bands keep a PoCL solve inside the host's memory.
+size_t effectiveDeviceLimit(const DeviceCapabilities &caps, const MumfordShahSettings &settings) {
+    if (settings.deviceMemoryLimit || caps.type != DeviceType::Cpu) return settings.deviceMemoryLimit;
+    const size_t host = settings.hostMemoryLimit ? settings.hostMemoryLimit : availableHostBytes();
+    return size_t(std::min(0.5 * double(host), 0.5 * double(caps.globalMemBytes)));
+}
+
 /// Whole rows of `width` pixels at `labels` that fit the device: the budget, the largest buffer
 /// (the range increments) under the allocation limit, 32-bit work-item indices.
 size_t rowsThatFit(const DeviceCapabilities &caps, size_t width, size_t labels, size_t limit) {
@@ -205,8 +224,9 @@ size_t rowsThatFit(const DeviceCapabilities &caps, size_t width, size_t labels, 
 MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
                               const MumfordShahSettings &settings, Executor &executor, size_t deviceIndex = 0) {
     DeviceContext &device = executor.device(deviceIndex);
-    if (rowsThatFit(device.caps(), size_t(grid.width), grid.labels, settings.deviceMemoryLimit) < size_t(grid.height))
-        refuseSize(device.caps(), grid, settings.deviceMemoryLimit);
+    const size_t limit = effectiveDeviceLimit(device.caps(), settings);
+    if (rowsThatFit(device.caps(), size_t(grid.width), grid.labels, limit) < size_t(grid.height))
+        refuseSize(device.caps(), grid, limit);
     const size_t L = grid.labels, P = grid.pixels;
     const LiftedParameters lifted = liftedParameters(parameters, grid.width, grid.height);
     DeviceSolver solver(device, grid, settings.layout);
@@ -312,9 +332,11 @@ MumfordShahResult solveDeviceInBands(const ChannelImage &f, const Grid &grid, co
     size_t fit = size_t(grid.height) + 2 * size_t(std::max(0, settings.tileOverlap));
     for (size_t d = 0; d < devices; ++d)
         fit = std::min(fit, rowsThatFit(executor.device(d).caps(), size_t(grid.width), grid.labels,
-                                        settings.deviceMemoryLimit));
+                                        effectiveDeviceLimit(executor.device(d).caps(), settings)));
     const size_t overlap = size_t(std::max(0, settings.tileOverlap));
-    if (fit <= 2 * overlap) refuseSize(executor.device(0).caps(), grid, settings.deviceMemoryLimit);
+    if (fit <= 2 * overlap)
+        refuseSize(executor.device(0).caps(), grid, effectiveDeviceLimit(executor.device(0).caps(), settings));
+    requireHostMemory(f, grid, settings);
     const size_t W = size_t(grid.width), H = size_t(grid.height), L = grid.labels;
     size_t interior = fit - 2 * overlap;
     if (devices > 1 && settings.splitAcrossDevices) interior = std::min(interior, (H + devices - 1) / devices);
@@ -422,6 +444,12 @@ double jumpThreshold(const MumfordShahParameters &parameters, int width, int hei
     return std::max(std::sqrt(parameters.nu * h / parameters.alpha), 1.0 / double(parameters.labels));
 }
 
+size_t mumfordShahHostBytesPerPixel(size_t labels, MumfordShahMethod method) {
+    const size_t L = labels;
+    if (method == MumfordShahMethod::Device) return sizeof(double) * (2 * L + 4) + sizeof(float) * 9 * L;
+    return sizeof(double) * (3 * L + 12 * L + 3 * L + L * (L + 1) + L + 4);
+}
+
 size_t mumfordShahBytesPerPixel(size_t labels) {
     const size_t L = labels;
     return sizeof(float) * (3 * L + 3 * L + 3 * L + L * (L + 1) + 2 * L + L + L + L + 1) + 2 * sizeof(cl_uint);
@@ -449,21 +477,26 @@ MumfordShahResult solveMumfordShah(const ChannelImage &f, const MumfordShahParam
     const Clock::time_point start = Clock::now();
     MumfordShahResult result;
     if (settings.method == MumfordShahMethod::Cpu) {
+        requireHostMemory(f, grid, settings);
         result = solveCpu(f, grid, parameters, settings);
     } else if (settings.method == MumfordShahMethod::Lagrange) {
+        requireHostMemory(f, grid, settings);
         result = solveLagrange(f, grid, parameters, settings);
     } else {
         if (!executor) throw InputError("--method: device needs a device");
         const DeviceCapabilities &caps = executor->device(0).caps();
         const bool split = settings.splitAcrossDevices && executor->deviceCount() > 1 && f.height > 1;
-        if (!split && rowsThatFit(caps, size_t(f.width), grid.labels, settings.deviceMemoryLimit) >= size_t(f.height))
+        const size_t limit = effectiveDeviceLimit(caps, settings);
+        if (!split && rowsThatFit(caps, size_t(f.width), grid.labels, limit) >= size_t(f.height)) {
+            requireHostMemory(f, grid, settings);
             result = solveDevice(f, grid, parameters, settings, *executor);
+        }
         else if (split && settings.tileOverlap < 0)
             throw InputError("--overlap: splitting over devices needs an overlap >= 0");
         else if (settings.tileOverlap >= 0)
             result = solveDeviceInBands(f, grid, parameters, settings, *executor, fixedValues);
         else
-            refuseSize(caps, grid, settings.deviceMemoryLimit);
+            refuseSize(caps, grid, limit);
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return result;

@@ -113,6 +113,9 @@ struct MumfordShahSettings {
     /// device: with several devices in the executor, split the image into that many bands (at
     /// least) and solve them on the devices in parallel, each band extended as above.
     bool splitAcrossDevices = true;
+    /// Host bytes the solve may take; 0: what the host has (host/core/host_memory.h). On a CPU
+    /// device (PoCL) the device budget is host memory too, so it is held to half of this.
+    size_t hostMemoryLimit = 0;
 };
 
 /// A single-channel image, row-major, values in [0, 1].
@@ -158,6 +161,12 @@ double jumpThreshold(const MumfordShahParameters &parameters, int width, int hei
 /// its previous value 3L each, the parabola increments 3L, the range increments L (L + 1), the
 /// carried sweep's row shifts 2L, v, vbar and the residual scratch L each, f; 4 bytes each.
 size_t mumfordShahBytesPerPixel(size_t labels);
+
+/// Host bytes per pixel a solve holds at its peak, an upper bound: cpu and lagrange keep v, vbar
+/// and v's next value (3L), psi, its previous value, x0 and the gradient (12L), Dykstra's warm
+/// increments (3L + L (L + 1)), the lifted result and the output images (L + 4), all double;
+/// device keeps the lifted start and result (2L + 4 doubles) and the float staging (9L).
+size_t mumfordShahHostBytesPerPixel(size_t labels, MumfordShahMethod method);
 
 /// Solves one channel. `fixedValues` (empty, or one per pixel: NaN where free) are Dirichlet
 /// pixels whose u is held at that value (tests use them for the ends of 1-D problems).
