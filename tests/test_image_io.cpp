@@ -1,7 +1,7 @@
 // Image writers: PNG (8-bit, straight alpha) and EXR (half, premultiplied) round trips, and
 // the all-or-nothing write through a temporary file.
 
-#include "host/core/image.h"
+#include "host/io/image_io.h"
 #include "host/core/input_error.h"
 
 #include <doctest/doctest.h>

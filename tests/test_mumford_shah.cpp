@@ -27,7 +27,7 @@
 #include "host/dykstra/dykstra.h"
 #include "host/core/input_error.h"
 #include "host/mumford_shah/mumford_shah.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 #include "cpu_device_pair.h"
 
 using namespace tierflow;

@@ -7,7 +7,7 @@
 // blocks, which every inflater must accept, so no zlib is needed here.
 
 #include "host/core/input_error.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 
 #include <doctest/doctest.h>
 

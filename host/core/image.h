@@ -1,9 +1,8 @@
 #pragma once
-// An RGBA float image, premultiplied alpha, row 0 at the top, and its writers.
+// An RGBA float image, premultiplied alpha, row 0 at the top. Its files are host/io/image_io.h.
 
 #include <glm/glm.hpp>
 
-#include <filesystem>
 #include <vector>
 
 namespace tierflow {
@@ -18,16 +17,5 @@ struct RgbaImage {
     glm::vec4 &at(int x, int y) { return pixels[size_t(y) * width + x]; }
     const glm::vec4 &at(int x, int y) const { return pixels[size_t(y) * width + x]; }
 };
-
-/// Writes by extension: .png (8-bit straight alpha, sRGB-agnostic values clamped to [0,1]) or
-/// .exr (half-float premultiplied RGBA, the OpenEXR convention). The file appears complete or
-/// not at all: it is written to a temporary name beside it and renamed. An unknown extension or
-/// an unwritable place is an InputError naming the file.
-void writeImage(const RgbaImage &image, const std::filesystem::path &file);
-void writePng(const RgbaImage &image, const std::filesystem::path &file);
-void writeExr(const RgbaImage &image, const std::filesystem::path &file);
-/// Readers, used by tests to check what was written.
-RgbaImage readPng(const std::filesystem::path &file);  ///< returns premultiplied values
-RgbaImage readExr(const std::filesystem::path &file);
 
 }  // namespace tierflow

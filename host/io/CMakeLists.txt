@@ -3,4 +3,12 @@ target_sources(tierflow_lib PRIVATE
   channel_png.cpp
   image_io.cpp
   npy.cpp
-  volume_io.cpp)
+  volume_den.cpp
+  volume_format_support.cpp
+  volume_io.cpp
+  volume_legacy_vtk.cpp
+  volume_metaimage.cpp
+  volume_nifti.cpp
+  volume_nrrd.cpp
+  volume_vti.cpp
+  vtk_messages.cpp)

@@ -1,4 +1,4 @@
-#include "host/core/image.h"
+#include "host/io/image_io.h"
 
 #include "host/core/input_error.h"
 

@@ -20,7 +20,7 @@
 #include "host/core/image.h"
 #include "host/core/camera.h"
 #include "host/core/transfer_function.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 
 namespace tierflow {
 

@@ -54,7 +54,7 @@
 #include "host/core/procedural_volume.h"
 #include "host/raycast/raycaster.h"
 #include "host/core/transfer_function.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 

@@ -34,7 +34,7 @@
 #include <string>
 
 #include "dispatcher/executor.h"
-#include "host/core/image.h"
+#include "host/io/image_io.h"
 #include "host/raycast/raycaster.h"
 #include "host/scene/scene.h"
 #include "tools/bench/bench_raycast.h"

@@ -10,7 +10,7 @@
 #include <system_error>
 
 #include "dispatcher/executor.h"
-#include "host/core/image.h"
+#include "host/io/image_io.h"
 #include "host/scene/device_tuning.h"
 #include "host/illumination/illumination.h"
 #include "host/core/input_error.h"

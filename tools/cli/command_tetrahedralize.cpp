@@ -10,7 +10,7 @@
 
 #include "host/core/input_error.h"
 #include "host/core/tetra_mesh.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 #include "host/core/volume_tetrahedralize.h"
 #include "tools/cli/cli_common.h"
 

@@ -8,7 +8,7 @@
 //   ./fuzz_volume_headers -max_total_time=60 -rss_limit_mb=2048 corpus/
 
 #include "host/core/input_error.h"
-#include "host/core/volume.h"
+#include "host/io/volume_io.h"
 
 #include <unistd.h>
 

@@ -1,0 +1,74 @@
+#include "host/io/vtk_messages.h"
+
+#include <vtkAlgorithm.h>
+#include <vtkCommand.h>
+#include <vtkExecutive.h>
+#include <vtkXMLReader.h>
+
+#include <cctype>
+#include <string_view>
+
+namespace tierflow {
+
+namespace {
+
+std::string_view trim(std::string_view text) {
+    const auto isSpace = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
+    while (!text.empty() && isSpace(text.front())) text.remove_prefix(1);
+    while (!text.empty() && isSpace(text.back())) text.remove_suffix(1);
+    return text;
+}
+
+/// "ERROR: In f.cxx, line 5\nvtkNrrdReader (0x55d0): Unknown endian\n\n" -> "vtkNrrdReader: Unknown endian".
+std::string condense(std::string text) {
+    if (text.rfind("ERROR: In ", 0) == 0 || text.rfind("Warning: In ", 0) == 0) {
+        const size_t lineEnd = text.find('\n');
+        text = lineEnd == std::string::npos ? "" : text.substr(lineEnd + 1);
+    }
+    text = std::string(trim(text.substr(0, text.find('\n'))));
+    const size_t pointer = text.find(" (0x");
+    const size_t pointerEnd = text.find("): ", pointer == std::string::npos ? 0 : pointer);
+    if (pointer != std::string::npos && pointerEnd != std::string::npos)
+        text = text.substr(0, pointer) + text.substr(pointerEnd + 1);
+    // VTK quotes header text, which may be any bytes: keep the message one printable line.
+    for (char &c : text)
+        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
+    return text.size() > 200 ? text.substr(0, 200) + "..." : text;
+}
+
+}  // namespace
+
+VtkMessages::VtkMessages() {
+    command_->SetCallback(&VtkMessages::onMessage);
+    command_->SetClientData(this);
+}
+
+VtkMessages::~VtkMessages() { command_->SetClientData(nullptr); }
+
+void VtkMessages::watch(vtkAlgorithm *algorithm) {
+    for (vtkObject *source : {static_cast<vtkObject *>(algorithm), static_cast<vtkObject *>(algorithm->GetExecutive())}) {
+        source->AddObserver(vtkCommand::ErrorEvent, command_);
+        source->AddObserver(vtkCommand::WarningEvent, command_);
+    }
+}
+
+void VtkMessages::watchXml(vtkXMLReader *reader) {
+    watch(reader);
+    reader->SetReaderErrorObserver(command_);
+    reader->SetParserErrorObserver(command_);
+}
+
+std::string VtkMessages::first() const {
+    if (!errors_.empty()) return errors_.front();
+    if (!warnings_.empty()) return warnings_.front();
+    return "no message";
+}
+
+void VtkMessages::onMessage(vtkObject *, unsigned long event, void *clientData, void *callData) {
+    auto *self = static_cast<VtkMessages *>(clientData);
+    if (self == nullptr) return;
+    const std::string text = condense(callData ? static_cast<const char *>(callData) : "");
+    (event == vtkCommand::ErrorEvent ? self->errors_ : self->warnings_).push_back(text);
+}
+
+}  // namespace tierflow

@@ -1,0 +1,42 @@
+#pragma once
+// Collects the error and warning text of one VTK reader or writer, so that a complaint becomes
+// one InputError line instead of text on stderr and an empty (or garbage) output. VTK's readers
+// report problems as events, still hand back data and often leave GetErrorCode() at NoError.
+
+#include <vtkCallbackCommand.h>
+#include <vtkNew.h>
+
+#include <string>
+#include <vector>
+
+class vtkAlgorithm;
+class vtkObject;
+class vtkXMLReader;
+
+namespace tierflow {
+
+class VtkMessages {
+  public:
+    VtkMessages();
+    VtkMessages(const VtkMessages &) = delete;
+    VtkMessages &operator=(const VtkMessages &) = delete;
+    // The reader may outlive this object and still hold the command.
+    ~VtkMessages();
+
+    /// An observer on the object that raises a message replaces VTK's default of logging it to
+    /// stderr, so nothing global is touched.
+    void watch(vtkAlgorithm *algorithm);
+    /// XML readers raise parse errors from internal objects that only take observers this way.
+    void watchXml(vtkXMLReader *reader);
+    bool sawError() const { return !errors_.empty(); }
+    /// The first error, else the first warning, in one line without VTK's file/line/pointer noise.
+    std::string first() const;
+
+  private:
+    static void onMessage(vtkObject *, unsigned long event, void *clientData, void *callData);
+
+    vtkNew<vtkCallbackCommand> command_;
+    std::vector<std::string> errors_, warnings_;
+};
+
+}  // namespace tierflow
