@@ -1,4 +1,4 @@
-// Tetrahedral meshes (host/core/tetra_mesh.h): procedural generators, .vtu and legacy .vtk round
+// Tetrahedral meshes (host/core/tetra_mesh.h, host/io/mesh_io.h): procedural generators, .vtu and legacy .vtk round
 // trips, splitting of hexahedra and wedges, and clear errors for bad files.
 // Volumes are compared with 1e-12 relative tolerance (double sums of at most a few thousand cells).
 
@@ -13,7 +13,7 @@
 #include <string>
 
 #include "host/core/input_error.h"
-#include "host/core/tetra_mesh.h"
+#include "host/io/mesh_io.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;

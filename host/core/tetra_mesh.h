@@ -1,18 +1,11 @@
 #pragma once
-// An unstructured tetrahedral mesh with one scalar per point, its readers (VTK .vtu and legacy
-// .vtk unstructured grids) and procedural generators for tests and benchmarks.
-//
-// Hexahedra and wedges are split on load. Each quadrilateral face is cut along the diagonal
-// through its vertex of smallest global index, so two cells sharing a face cut it the same way
-// (the split is conforming), and every face triangle is joined to a new point at the cell's
-// centroid whose scalar is the mean of the cell's vertex scalars (for a trilinear hexahedron that
-// is exactly its value at the centre). A hexahedron gives 12 tetrahedra, a wedge 8.
+// An unstructured tetrahedral mesh with one scalar per point, its checks, and procedural
+// generators for tests and benchmarks. Its files (.vtu, legacy .vtk) are host/io/mesh_io.h.
 
 #include <glm/glm.hpp>
 
 #include <array>
 #include <cstdint>
-#include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
@@ -34,14 +27,6 @@ struct TetraMesh {
     /// that differs from the point count, non-finite points or scalars, or zero total volume.
     void validate() const;
 };
-
-/// By extension: .vtu (vtkXMLUnstructuredGridReader) or .vtk (vtkUnstructuredGridReader).
-/// `scalarName` empty takes the active point scalars, else the first point array with one
-/// component. Tetrahedra, hexahedra, voxels and wedges are accepted; other cell types, missing
-/// scalars, corrupt or truncated files are an InputError naming the file.
-TetraMesh readTetraMesh(const std::filesystem::path &file, const std::string &scalarName = "");
-/// Writes a tetrahedral .vtu (binary, uncompressed) or legacy .vtk; for tests and data scripts.
-void writeTetraMesh(const TetraMesh &mesh, const std::filesystem::path &file, const std::string &scalarName = "scalar");
 
 /// The box [lo, hi] as nx x ny x nz cubes, each split into 6 tetrahedra around its main
 /// diagonal (the Kuhn split, conforming), scalar field(x) at each grid point.

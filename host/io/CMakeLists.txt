@@ -1,6 +1,7 @@
 # File formats: volumes, meshes, images, .npy, channel PNGs.
 target_sources(tierflow_lib PRIVATE
   channel_png.cpp
+  mesh_io.cpp
   image_io.cpp
   npy.cpp
   volume_den.cpp

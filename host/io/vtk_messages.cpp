@@ -38,7 +38,7 @@ std::string condense(std::string text) {
 
 }  // namespace
 
-VtkMessages::VtkMessages() {
+VtkMessages::VtkMessages(Warnings warnings) : warningPolicy_(warnings) {
     command_->SetCallback(&VtkMessages::onMessage);
     command_->SetClientData(this);
 }
@@ -67,8 +67,13 @@ std::string VtkMessages::first() const {
 void VtkMessages::onMessage(vtkObject *, unsigned long event, void *clientData, void *callData) {
     auto *self = static_cast<VtkMessages *>(clientData);
     if (self == nullptr) return;
-    const std::string text = condense(callData ? static_cast<const char *>(callData) : "");
-    (event == vtkCommand::ErrorEvent ? self->errors_ : self->warnings_).push_back(text);
+    const std::string raw = callData ? static_cast<const char *>(callData) : "";
+    bool isError = event == vtkCommand::ErrorEvent;
+    if (!isError && self->warningPolicy_ == Warnings::PromoteErrorText) {
+        if (raw.find("rror") == std::string::npos) return;
+        isError = true;
+    }
+    (isError ? self->errors_ : self->warnings_).push_back(condense(raw));
 }
 
 }  // namespace tierflow

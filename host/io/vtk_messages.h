@@ -17,7 +17,15 @@ namespace tierflow {
 
 class VtkMessages {
   public:
-    VtkMessages();
+    /// What a warning means. Usually advice, quoted only when no error came; but the legacy
+    /// unstructured-grid reader reports short or malformed data as a warning ("Error reading
+    /// ascii data") and returns a partial grid, so mesh reading counts such warnings as errors.
+    enum class Warnings {
+        Quote,             ///< kept, and first() falls back to them
+        PromoteErrorText,  ///< one whose text says "error" is an error; the others are dropped
+    };
+
+    explicit VtkMessages(Warnings warnings = Warnings::Quote);
     VtkMessages(const VtkMessages &) = delete;
     VtkMessages &operator=(const VtkMessages &) = delete;
     // The reader may outlive this object and still hold the command.
@@ -35,6 +43,7 @@ class VtkMessages {
   private:
     static void onMessage(vtkObject *, unsigned long event, void *clientData, void *callData);
 
+    Warnings warningPolicy_;
     vtkNew<vtkCallbackCommand> command_;
     std::vector<std::string> errors_, warnings_;
 };

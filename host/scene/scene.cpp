@@ -90,6 +90,7 @@
 #include "host/scene/scene.h"
 
 #include "host/core/input_error.h"
+#include "host/io/mesh_io.h"
 #include "host/io/volume_io.h"
 
 #include <nlohmann/json.hpp>

@@ -43,7 +43,7 @@
 #include "dispatcher/executor.h"
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
-#include "host/core/tetra_mesh.h"
+#include "host/io/mesh_io.h"
 #include "host/pbvr/tetra_raycast_reference.h"
 #include "host/core/transfer_function.h"
 #include "tools/bench/bench_report.h"

@@ -9,7 +9,7 @@
 #include <memory>
 
 #include "host/core/input_error.h"
-#include "host/core/tetra_mesh.h"
+#include "host/io/mesh_io.h"
 #include "host/io/volume_io.h"
 #include "host/core/volume_tetrahedralize.h"
 #include "tools/cli/cli_common.h"
