@@ -2,6 +2,7 @@
 target_sources(tierflow_lib PRIVATE
   channel_png.cpp
   mesh_io.cpp
+  image_file_support.cpp
   image_io.cpp
   npy.cpp
   volume_den.cpp

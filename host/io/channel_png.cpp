@@ -1,7 +1,6 @@
 #include "host/io/channel_png.h"
 
 #include <png.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -11,28 +10,16 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
-#include <system_error>
+#include <stdexcept>
 
 #include "host/core/input_error.h"
+#include "host/io/image_file_support.h"
 
 namespace tierflow {
 
 namespace {
 
-// libpng reports errors by longjmp: the functions between setjmp and libpng hold only plain
-// pointers and a fixed message buffer, so no destructor is skipped.
-struct PngErrorSink {
-    char message[256] = "unknown libpng error";
-};
-
-extern "C" void onChannelPngError(png_structp png, png_const_charp message) {
-    auto *sink = static_cast<PngErrorSink *>(png_get_error_ptr(png));
-    std::snprintf(sink->message, sizeof sink->message, "%s", message);
-    png_longjmp(png, 1);
-}
-
-extern "C" void onChannelPngWarning(png_structp, png_const_charp) {}
-
+// Between setjmp and libpng only plain pointers live (see PngErrorSink).
 struct DecodeJob {
     std::FILE *stream = nullptr;
     PngErrorSink errors;
@@ -68,39 +55,6 @@ bool decodeRows(DecodeJob &job, size_t rowBytes) {
     return true;
 }
 
-struct EncodeJob {
-    std::FILE *stream = nullptr;
-    PngErrorSink errors;
-    uint32_t width = 0, height = 0;
-    int channels = 1, bitDepth = 8;
-    const uint8_t *pixels = nullptr;
-};
-
-bool encode(EncodeJob &job) {
-    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &job.errors, onChannelPngError,
-                                              onChannelPngWarning);
-    if (!png) return false;
-    png_infop info = png_create_info_struct(png);
-    if (!info) {
-        png_destroy_write_struct(&png, nullptr);
-        return false;
-    }
-    if (setjmp(png_jmpbuf(png))) {
-        png_destroy_write_struct(&png, &info);
-        return false;
-    }
-    png_init_io(png, job.stream);
-    png_set_IHDR(png, info, job.width, job.height, job.bitDepth,
-                 job.channels == 1 ? PNG_COLOR_TYPE_GRAY : PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
-                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-    png_write_info(png, info);
-    const size_t rowBytes = size_t(job.width) * job.channels * (job.bitDepth / 8);
-    for (uint32_t y = 0; y < job.height; ++y) png_write_row(png, job.pixels + size_t(y) * rowBytes);
-    png_write_end(png, nullptr);
-    png_destroy_write_struct(&png, &info);
-    return true;
-}
-
 }  // namespace
 
 ChannelPng readChannelPng(const std::filesystem::path &file) {
@@ -112,7 +66,7 @@ ChannelPng readChannelPng(const std::filesystem::path &file) {
         std::fclose(job.stream);
         throw InputError(file.string() + ": not a PNG file");
     }
-    job.png = png_create_read_struct(PNG_LIBPNG_VER_STRING, &job.errors, onChannelPngError, onChannelPngWarning);
+    job.png = createPngReader(job.errors);
     job.info = job.png ? png_create_info_struct(job.png) : nullptr;
     const auto fail = [&](const std::string &what) {
         png_destroy_read_struct(&job.png, &job.info, nullptr);
@@ -170,28 +124,18 @@ void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file)
                 pixels[index] = uint8_t(sample);
             }
         }
-    // Beside the target: rename is atomic only within one file system.
-    std::filesystem::path temporary = file;
-    temporary += ".tmp-" + std::to_string(::getpid());
-    EncodeJob job;
-    job.width = uint32_t(image.width), job.height = uint32_t(image.height);
-    job.channels = image.channels, job.bitDepth = image.bitDepth;
-    job.pixels = pixels.data();
-    job.stream = std::fopen(temporary.c_str(), "wb");
-    if (!job.stream) throw InputError(file.string() + ": cannot write PNG: " + std::strerror(errno));
-    const bool encoded = encode(job);
-    const bool closed = std::fclose(job.stream) == 0;
-    std::error_code ignored;
-    if (!encoded || !closed) {
-        std::filesystem::remove(temporary, ignored);
-        throw InputError(file.string() + ": cannot write PNG: " + (encoded ? "write failed" : job.errors.message));
-    }
-    std::error_code renameError;
-    std::filesystem::rename(temporary, file, renameError);
-    if (renameError) {
-        std::filesystem::remove(temporary, ignored);
-        throw InputError(file.string() + ": cannot write PNG: " + renameError.message());
-    }
+    PngPixels rows;
+    rows.width = uint32_t(image.width), rows.height = uint32_t(image.height);
+    rows.channels = image.channels, rows.bitDepth = image.bitDepth;
+    rows.rows = pixels.data();
+    writeAtomically(file, "cannot write PNG", [&rows](const std::filesystem::path &path) {
+        std::FILE *stream = std::fopen(path.c_str(), "wb");
+        if (!stream) throw std::runtime_error(std::strerror(errno));
+        std::string problem;
+        const bool encoded = encodePng(stream, rows, problem);
+        const bool closed = std::fclose(stream) == 0;
+        if (!encoded || !closed) throw std::runtime_error(encoded ? "write failed" : problem);
+    });
 }
 
 }  // namespace tierflow

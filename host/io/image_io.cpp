@@ -1,17 +1,16 @@
 #include "host/io/image_io.h"
 
 #include "host/core/input_error.h"
+#include "host/io/image_file_support.h"
 
 #include <ImfArray.h>
 #include <ImfRgbaFile.h>
 #include <png.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
-#include <csetjmp>
 #include <cstdint>
 #include <cstdio>
 #include <exception>
@@ -22,36 +21,6 @@
 namespace tierflow {
 
 namespace {
-
-std::string oneLine(std::string text) {
-    std::replace(text.begin(), text.end(), '\n', ' ');
-    return text;
-}
-
-/// Runs `writeTo(temporary)` and renames the result over `file`, so a reader never sees a
-/// half-written image: a crash or error leaves at most the temporary, which is removed on errors.
-void writeAtomically(const std::filesystem::path &file, const char *format,
-                     const std::function<void(const std::filesystem::path &)> &writeTo) {
-    // Beside the target, not in /tmp: rename is only atomic within one file system.
-    std::filesystem::path temporary = file;
-    temporary += ".tmp-" + std::to_string(::getpid());
-    auto discard = [&temporary] {
-        std::error_code ignored;
-        std::filesystem::remove(temporary, ignored);
-    };
-    try {
-        writeTo(temporary);
-    } catch (const std::exception &error) {
-        discard();
-        throw InputError(file.string() + ": cannot write " + format + " image: " + oneLine(error.what()));
-    }
-    std::error_code renameError;
-    std::filesystem::rename(temporary, file, renameError);
-    if (renameError) {
-        discard();
-        throw InputError(file.string() + ": cannot write " + format + " image: " + renameError.message());
-    }
-}
 
 void requireWritable(const RgbaImage &image, const std::filesystem::path &file) {
     if (image.width <= 0 || image.height <= 0)
@@ -71,50 +40,6 @@ uint8_t toByte(float value) {
 }
 
 // ---- PNG -------------------------------------------------------------------------------------
-// libpng reports errors by longjmp. Jumping over C++ frames would skip destructors, so the
-// functions between setjmp and libpng hold only plain pointers and a fixed message buffer.
-
-struct PngJob {
-    std::FILE *stream = nullptr;
-    uint32_t width = 0;
-    uint32_t height = 0;
-    const uint8_t *rgba = nullptr;  ///< width * height * 4 bytes, row 0 at the top
-    char message[256] = "unknown libpng error";
-};
-
-extern "C" void onPngError(png_structp png, png_const_charp message) {
-    auto *job = static_cast<PngJob *>(png_get_error_ptr(png));
-    std::snprintf(job->message, sizeof(job->message), "%s", message);
-    png_longjmp(png, 1);
-}
-
-extern "C" void onPngWarning(png_structp, png_const_charp) {}  // warnings are not failures
-
-bool encodePng(PngJob &job) {
-    png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, &job, onPngError, onPngWarning);
-    if (png == nullptr)
-        return false;
-    png_infop info = png_create_info_struct(png);
-    if (info == nullptr) {
-        png_destroy_write_struct(&png, nullptr);
-        return false;
-    }
-    if (setjmp(png_jmpbuf(png))) {
-        png_destroy_write_struct(&png, &info);
-        return false;
-    }
-    png_init_io(png, job.stream);
-    // No gAMA/sRGB chunk: the values are whatever the transfer function produced, and a colour
-    // space chunk would make viewers and libpng's simplified reader convert them.
-    png_set_IHDR(png, info, job.width, job.height, 8, PNG_COLOR_TYPE_RGB_ALPHA, PNG_INTERLACE_NONE,
-                 PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-    png_write_info(png, info);
-    for (uint32_t y = 0; y < job.height; ++y)
-        png_write_row(png, job.rgba + size_t(y) * job.width * 4);
-    png_write_end(png, nullptr);
-    png_destroy_write_struct(&png, &info);
-    return true;
-}
 
 void writePngFile(const RgbaImage &image, const std::filesystem::path &path) {
     // PNG stores straight alpha; an alpha-0 pixel carries no colour, so it becomes 0,0,0,0.
@@ -128,18 +53,20 @@ void writePngFile(const RgbaImage &image, const std::filesystem::path &path) {
         bytes[4 * i + 2] = toByte(straight.b);
         bytes[4 * i + 3] = toByte(alpha);
     }
-    PngJob job;
-    job.stream = std::fopen(path.c_str(), "wb");
-    if (job.stream == nullptr)
+    std::FILE *stream = std::fopen(path.c_str(), "wb");
+    if (stream == nullptr)
         throw std::system_error(errno, std::generic_category(), "cannot create " + path.filename().string());
-    job.width = uint32_t(image.width);
-    job.height = uint32_t(image.height);
-    job.rgba = bytes.data();
-    const bool encoded = encodePng(job);
+    PngPixels pixels;
+    pixels.width = uint32_t(image.width);
+    pixels.height = uint32_t(image.height);
+    pixels.channels = 4;
+    pixels.rows = bytes.data();
+    std::string problem;
+    const bool encoded = encodePng(stream, pixels, problem);
     // fclose flushes, so a full disk may only show up here.
-    const bool closed = std::fclose(job.stream) == 0;
+    const bool closed = std::fclose(stream) == 0;
     if (!encoded)
-        throw std::runtime_error(job.message);
+        throw std::runtime_error(problem);
     if (!closed)
         throw std::system_error(errno, std::generic_category(), "cannot finish " + path.filename().string());
 }
@@ -169,12 +96,12 @@ std::string lowercaseExtension(const std::filesystem::path &file) {
 
 void writePng(const RgbaImage &image, const std::filesystem::path &file) {
     requireWritable(image, file);
-    writeAtomically(file, "PNG", [&image](const std::filesystem::path &path) { writePngFile(image, path); });
+    writeAtomically(file, "cannot write PNG image", [&image](const std::filesystem::path &path) { writePngFile(image, path); });
 }
 
 void writeExr(const RgbaImage &image, const std::filesystem::path &file) {
     requireWritable(image, file);
-    writeAtomically(file, "EXR", [&image](const std::filesystem::path &path) { writeExrFile(image, path); });
+    writeAtomically(file, "cannot write EXR image", [&image](const std::filesystem::path &path) { writeExrFile(image, path); });
 }
 
 void writeImage(const RgbaImage &image, const std::filesystem::path &file) {
