@@ -521,14 +521,14 @@ TEST_CASE("raycast: Blinn-Phong with the light along the view axis" * doctest::t
 
 TEST_CASE("raycast: settings from a scene" * doctest::timeout(30)) {
     Scene scene;
-    scene.width = 17;
-    scene.height = 9;
-    scene.stepVoxels = 0.125;
-    scene.earlyTermination = 0.95;
-    scene.packages = PackageLayout::Rays;
-    scene.tileSize = 4;
-    scene.shading.specular = 0.0;
-    scene.lights.push_back(DirectionalLight{});
+    scene.raycast.width = 17;
+    scene.raycast.height = 9;
+    scene.raycast.stepVoxels = 0.125;
+    scene.raycast.earlyTermination = 0.95;
+    scene.raycast.layout = PackageLayout::Rays;
+    scene.raycast.tileSize = 4;
+    scene.raycast.shading.specular = 0.0;
+    scene.raycast.lights.push_back(DirectionalLight{});
     const RaycastSettings settings = raycastSettingsFromScene(scene);
     CHECK(settings.width == 17);
     CHECK(settings.height == 9);

@@ -104,31 +104,31 @@ TEST_CASE("every key is parsed" * doctest::timeout(30)) {
     CHECK(scene.transferFunctionFile == fs::path("/scenes/tf/ct.json"));
     REQUIRE(scene.opacityUnitDistance.has_value());
     CHECK(*scene.opacityUnitDistance == 2.5);
-    CHECK(scene.camera.eye == glm::dvec3(1, 2, 3));
-    CHECK(scene.camera.target == glm::dvec3(4, 5, 7));
-    CHECK(scene.camera.up == glm::dvec3(0, 0, 1));
-    CHECK(scene.camera.fovYDegrees == 42.0);
-    CHECK(scene.width == 320);
-    CHECK(scene.height == 200);
-    CHECK(scene.background == glm::dvec4(0.1, 0.2, 0.3, 0.4));
-    CHECK(scene.stepVoxels == 0.25);
-    CHECK(scene.earlyTermination == 0.95);
-    CHECK_FALSE(scene.shading.enabled);
-    CHECK(scene.shading.ambient == 0.1);
-    CHECK(scene.shading.diffuse == 0.6);
-    CHECK(scene.shading.specular == 0.5);
-    CHECK(scene.shading.shininess == 8.0);
-    REQUIRE(scene.lights.size() == 2);
-    CHECK(scene.lights[0].direction == glm::dvec3(0, 0, -1));  // normalised
-    CHECK(scene.lights[0].color == glm::dvec3(1, 0.5, 0.25));
-    CHECK(scene.lights[0].intensity == 2.0);
-    CHECK(scene.lights[1].direction.x == doctest::Approx(0.6));
-    CHECK(scene.lights[1].direction.y == doctest::Approx(0.8));
-    CHECK(scene.lights[1].color == glm::dvec3(1.0));  // default
-    CHECK(scene.lights[1].intensity == 1.0);
-    CHECK(scene.illumination == "local");
-    CHECK(scene.packages == PackageLayout::Rays);
-    CHECK(scene.tileSize == 16);
+    CHECK(scene.raycast.camera.eye == glm::dvec3(1, 2, 3));
+    CHECK(scene.raycast.camera.target == glm::dvec3(4, 5, 7));
+    CHECK(scene.raycast.camera.up == glm::dvec3(0, 0, 1));
+    CHECK(scene.raycast.camera.fovYDegrees == 42.0);
+    CHECK(scene.raycast.width == 320);
+    CHECK(scene.raycast.height == 200);
+    CHECK(scene.raycast.background == glm::dvec4(0.1, 0.2, 0.3, 0.4));
+    CHECK(scene.raycast.stepVoxels == 0.25);
+    CHECK(scene.raycast.earlyTermination == 0.95);
+    CHECK_FALSE(scene.raycast.shading.enabled);
+    CHECK(scene.raycast.shading.ambient == 0.1);
+    CHECK(scene.raycast.shading.diffuse == 0.6);
+    CHECK(scene.raycast.shading.specular == 0.5);
+    CHECK(scene.raycast.shading.shininess == 8.0);
+    REQUIRE(scene.raycast.lights.size() == 2);
+    CHECK(scene.raycast.lights[0].direction == glm::dvec3(0, 0, -1));  // normalised
+    CHECK(scene.raycast.lights[0].color == glm::dvec3(1, 0.5, 0.25));
+    CHECK(scene.raycast.lights[0].intensity == 2.0);
+    CHECK(scene.raycast.lights[1].direction.x == doctest::Approx(0.6));
+    CHECK(scene.raycast.lights[1].direction.y == doctest::Approx(0.8));
+    CHECK(scene.raycast.lights[1].color == glm::dvec3(1.0));  // default
+    CHECK(scene.raycast.lights[1].intensity == 1.0);
+    CHECK(!scene.globalIllumination);
+    CHECK(scene.raycast.layout == PackageLayout::Rays);
+    CHECK(scene.raycast.tileSize == 16);
 }
 
 TEST_CASE("absent keys take the documented defaults" * doctest::timeout(30)) {
@@ -138,19 +138,19 @@ TEST_CASE("absent keys take the documented defaults" * doctest::timeout(30)) {
     CHECK(scene.volume.file == fs::path("/scenes/demo/head.vti"));
     CHECK_FALSE(scene.volume.raw.has_value());
     CHECK_FALSE(scene.opacityUnitDistance.has_value());
-    CHECK(scene.camera.eye == defaultCamera.eye);
-    CHECK(scene.camera.fovYDegrees == defaultCamera.fovYDegrees);
-    CHECK(scene.width == defaults.width);
-    CHECK(scene.height == defaults.height);
-    CHECK(scene.background == defaults.background);
-    CHECK(scene.stepVoxels == defaults.stepVoxels);
-    CHECK(scene.earlyTermination == defaults.earlyTermination);
-    CHECK(scene.shading.enabled == defaults.shading.enabled);
-    CHECK(scene.shading.specular == defaults.shading.specular);
-    CHECK(scene.lights.empty());
-    CHECK(scene.illumination == "local");
-    CHECK(scene.packages == PackageLayout::Tiles);
-    CHECK(scene.tileSize == defaults.tileSize);
+    CHECK(scene.raycast.camera.eye == defaultCamera.eye);
+    CHECK(scene.raycast.camera.fovYDegrees == defaultCamera.fovYDegrees);
+    CHECK(scene.raycast.width == defaults.raycast.width);
+    CHECK(scene.raycast.height == defaults.raycast.height);
+    CHECK(scene.raycast.background == defaults.raycast.background);
+    CHECK(scene.raycast.stepVoxels == defaults.raycast.stepVoxels);
+    CHECK(scene.raycast.earlyTermination == defaults.raycast.earlyTermination);
+    CHECK(scene.raycast.shading.enabled == defaults.raycast.shading.enabled);
+    CHECK(scene.raycast.shading.specular == defaults.raycast.shading.specular);
+    CHECK(scene.raycast.lights.empty());
+    CHECK(!scene.globalIllumination);
+    CHECK(scene.raycast.layout == PackageLayout::Tiles);
+    CHECK(scene.raycast.tileSize == defaults.raycast.tileSize);
     CHECK(to_string(PackageLayout::Tiles) == "tiles");
     CHECK(to_string(PackageLayout::Rays) == "rays");
 }
@@ -291,15 +291,15 @@ TEST_CASE("wrong types and out-of-range values name the key and the file" * doct
 
 TEST_CASE("global illumination keys" * doctest::timeout(30)) {
     Scene scene = parseScene(withKey("illumination", R"("global")"), sceneFile);
-    CHECK(scene.illumination == "global");
-    CHECK(scene.method == IlluminationMethod::Packages);
-    CHECK(scene.pixelsPerPackage == 8);
-    CHECK(scene.scattering == 0.0);
+    CHECK(scene.globalIllumination);
+    CHECK(scene.global.method == IlluminationMethod::Packages);
+    CHECK(scene.global.pixelsPerPackage == 8);
+    CHECK(scene.global.scattering == 0.0);
     scene = parseScene(withKey("illumination", R"("global")"), sceneFile,
                        {"method=sweep", "pixels_per_package=32", "scattering=0.25"});
-    CHECK(scene.method == IlluminationMethod::Sweep);
-    CHECK(scene.pixelsPerPackage == 32);
-    CHECK(scene.scattering == 0.25);
+    CHECK(scene.global.method == IlluminationMethod::Sweep);
+    CHECK(scene.global.pixelsPerPackage == 32);
+    CHECK(scene.global.scattering == 0.25);
     CHECK(to_string(IlluminationMethod::Sweep) == "sweep");
     CHECK(to_string(IlluminationMethod::Packages) == "packages");
 }
@@ -323,33 +323,33 @@ TEST_CASE("overrides edit the scene before validation" * doctest::timeout(30)) {
             parseScene(scene, sceneFile,
                        {"camera.eye=[0,0,4]", "step=0.25", "packages=rays", "image.width=64", "camera.fov_y=60",
                         "background=[1,1,1,1]", "opacity_unit_distance=0.5", "illumination=local", "tile_size=4"});
-        CHECK(result.camera.eye == glm::dvec3(0, 0, 4));
-        CHECK(result.stepVoxels == 0.25);
-        CHECK(result.packages == PackageLayout::Rays);
-        CHECK(result.width == 64);
-        CHECK(result.height == 512);
-        CHECK(result.camera.fovYDegrees == 60.0);
-        CHECK(result.background == glm::dvec4(1.0));
+        CHECK(result.raycast.camera.eye == glm::dvec3(0, 0, 4));
+        CHECK(result.raycast.stepVoxels == 0.25);
+        CHECK(result.raycast.layout == PackageLayout::Rays);
+        CHECK(result.raycast.width == 64);
+        CHECK(result.raycast.height == 512);
+        CHECK(result.raycast.camera.fovYDegrees == 60.0);
+        CHECK(result.raycast.background == glm::dvec4(1.0));
         CHECK(*result.opacityUnitDistance == 0.5);
-        CHECK(result.tileSize == 4);
+        CHECK(result.raycast.tileSize == 4);
     }
     SUBCASE("a key inside a shorthand turns it into its object form") {
         const Scene result = parseScene(scene, sceneFile, {"shading.specular=0"});
-        CHECK(result.shading.enabled);
-        CHECK(result.shading.specular == 0.0);
-        CHECK(result.shading.diffuse == Shading{}.diffuse);
-        CHECK_FALSE(parseScene(scene, sceneFile, {"shading=false"}).shading.enabled);
+        CHECK(result.raycast.shading.enabled);
+        CHECK(result.raycast.shading.specular == 0.0);
+        CHECK(result.raycast.shading.diffuse == Shading{}.diffuse);
+        CHECK_FALSE(parseScene(scene, sceneFile, {"shading=false"}).raycast.shading.enabled);
     }
     SUBCASE("later overrides win") {
-        CHECK(parseScene(scene, sceneFile, {"step=2", "step=3"}).stepVoxels == 3.0);
+        CHECK(parseScene(scene, sceneFile, {"step=2", "step=3"}).raycast.stepVoxels == 3.0);
     }
     SUBCASE("lights by index, appending at the end") {
         const Scene result =
             parseScene(scene, sceneFile, {"lights.0.intensity=2", "lights.1.direction=[1,0,0]", "lights.0.color=[0,1,0]"});
-        REQUIRE(result.lights.size() == 2);
-        CHECK(result.lights[0].intensity == 2.0);
-        CHECK(result.lights[0].color == glm::dvec3(0, 1, 0));
-        CHECK(result.lights[1].direction == glm::dvec3(1, 0, 0));
+        REQUIRE(result.raycast.lights.size() == 2);
+        CHECK(result.raycast.lights[0].intensity == 2.0);
+        CHECK(result.raycast.lights[0].color == glm::dvec3(0, 1, 0));
+        CHECK(result.raycast.lights[1].direction == glm::dvec3(1, 0, 0));
         requireRejected(scene, {"override 'lights.3.intensity=1'", "out of range"}, {"lights.3.intensity=1"});
     }
     SUBCASE("a new volume source replaces the old one") {
@@ -416,11 +416,11 @@ TEST_CASE("relative paths resolve against the scene file's folder" * doctest::ti
 TEST_CASE("the shipped scenes load, with their transfer functions" * doctest::timeout(30)) {
     const Scene head = loadScene(dataDir() / "scenes" / "default.json");
     CHECK(head.volume.file.filename() == "brainsmall.den");
-    CHECK(head.width == 512);
-    CHECK(head.height == 512);
-    CHECK(head.stepVoxels == 0.5);
-    CHECK(head.shading.enabled);
-    CHECK(head.lights.size() == 1);
+    CHECK(head.raycast.width == 512);
+    CHECK(head.raycast.height == 512);
+    CHECK(head.raycast.stepVoxels == 0.5);
+    CHECK(head.raycast.shading.enabled);
+    CHECK(head.raycast.lights.size() == 1);
     const TransferFunction headFunction = loadSceneTransferFunction(head);
     CHECK(headFunction.range()[1] == 255.0);
 
@@ -472,7 +472,7 @@ TEST_CASE("mesh scenes: sources, the pbvr keys and their defaults" * doctest::ti
     CHECK(plain.pbvr.width == 40);
     CHECK(plain.pbvr.height == 30);
     CHECK(plain.pbvr.background.a == 1.0);
-    CHECK(plain.pbvr.camera.eye == plain.camera.eye);
+    CHECK(plain.pbvr.camera.eye == plain.raycast.camera.eye);
 
     const Scene file = parseScene(R"({"mesh": {"file": "/data/fire.vtk", "scalar": "T"}, "transfer_function": "tf.json"})",
                                   sceneFile);

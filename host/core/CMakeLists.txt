@@ -1,6 +1,7 @@
 # Shared data types of every wing: volumes, meshes, transfer functions, cameras, images, errors, parallel loops.
 target_sources(tierflow_lib PRIVATE
   camera.cpp
+  parameters.cpp
   procedural_volume.cpp
   tetra_mesh.cpp
   transfer_function.cpp

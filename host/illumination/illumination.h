@@ -47,6 +47,10 @@ struct GlobalIlluminationSettings {
     int samplesPerBin = 1;
 };
 
+/// Reads the global illuminator's scene keys into `settings`, whose values are the defaults:
+/// method, pixels_per_package, scattering, merge_fragments, shadow_resolution.
+void readGlobalIlluminationParameters(const Parameters &scene, GlobalIlluminationSettings &settings);
+
 /// The final shadow arrays, one row per shadow array (scan-line fragment, or group of merged
 /// fragments), one column per stored depth bin:
 /// accumulated opacity and premultiplied colour as seen from the light (thesis figs 6.2, 6.4).

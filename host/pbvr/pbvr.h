@@ -113,6 +113,10 @@ struct PbvrSettings {
     bool depthWeighting = false;
 };
 
+class Parameters;
+/// Reads the "pbvr" object of a mesh scene into `settings`, whose values are the defaults.
+void readPbvrParameters(const Parameters &pbvr, PbvrSettings &settings);
+
 /// Throws InputError for a non-positive size, level, repetitions, chunk, span or table size, or
 /// a negative or non-finite budget.
 void validate(const PbvrSettings &settings);

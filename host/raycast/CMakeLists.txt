@@ -1,5 +1,6 @@
 # Volume ray casting with local (Blinn-Phong) shading, and its double-precision reference.
 target_sources(tierflow_lib PRIVATE
+  raycast_parameters.cpp
   raycast_reference.cpp
   raycast_setup.cpp
   raycaster.cpp

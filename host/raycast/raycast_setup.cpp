@@ -64,8 +64,8 @@ glm::dvec4 premultiplied(glm::dvec4 straight) { return glm::dvec4(glm::dvec3(str
 
 /// Rejects settings the kernels cannot honour, naming the setting.
 void validate(const RaycastSettings &settings) {
-    if (!(settings.stepVoxels > 0.0) || !std::isfinite(settings.stepVoxels))
-        throw InputError("step: " + std::to_string(settings.stepVoxels) + " must be finite and > 0");
+    if (!(settings.stepVoxels >= kMinStepVoxels && settings.stepVoxels <= kMaxStepVoxels))
+        throw InputError("step: " + std::to_string(settings.stepVoxels) + " is not in [0.001, 100]");
     if (std::isnan(settings.earlyTermination))
         throw InputError("early_termination must be a number");
     if (settings.tileSize < 1 || settings.tileSize > 64)

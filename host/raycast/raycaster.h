@@ -24,6 +24,12 @@
 
 namespace tierflow {
 
+class Parameters;
+
+/// The sampling distance's range in units of the smallest spacing: what the scene key accepts
+/// and what the renderers check, one rule.
+inline constexpr double kMinStepVoxels = 1e-3, kMaxStepVoxels = 100.0;
+
 struct DirectionalLight {
     glm::dvec3 direction{0.0, 0.0, -1.0};  ///< direction the light travels (towards the scene), normalised on load
     glm::dvec3 color{1.0};
@@ -77,6 +83,10 @@ struct RaycastSettings {
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
 };
+
+/// Reads the ray caster's scene keys into `settings`, whose values are the defaults:
+/// step, early_termination, shading, lights, packages, tile_size (README "Scene files").
+void readRaycastParameters(const Parameters &scene, RaycastSettings &settings);
 
 /// Renders one volume with one transfer function; keeps the per-device uploads for repeated
 /// frames. Not thread-safe: one render at a time.

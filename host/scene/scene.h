@@ -1,5 +1,6 @@
 #pragma once
-// A scene file (JSON) for the renderer. Every key is documented in README.md ("Scene files").
+// A scene file (JSON) for the renderer. Every key is documented in README.md ("Scene files"), and
+// in code beside the reader that reads it (host/scene/scene.cpp and each wing's *_parameters.cpp).
 // Unknown keys are an InputError naming the key and the file; relative paths resolve against
 // the scene file's folder. `--set key=value` overrides use dotted paths into the same JSON
 // ("camera.eye=[0,0,4]", "step=0.25", "shading.specular=0").
@@ -26,26 +27,16 @@ struct Scene {
     std::filesystem::path file;  ///< the scene file itself, for messages
     VolumeSource volume;                         ///< unused when `mesh` is set
     std::optional<MeshSource> mesh;              ///< "mesh": render by PBVR instead of ray casting
+    std::filesystem::path transferFunctionFile;  ///< "transfer_function"
+    std::optional<double> opacityUnitDistance;   ///< "opacity_unit_distance" overrides the TF's (world units)
+    /// Camera, image size, background and the ray caster's keys: complete for Raycaster::render
+    /// but for the per-device tuned values (host/scene/renderer_choice.h applies them).
+    RaycastSettings raycast;
+    bool globalIllumination = false;             ///< "illumination": "global" (else "local")
+    GlobalIlluminationSettings global;           ///< the global illuminator's keys
     /// "pbvr": the particle settings; camera, image size and background are filled in from the
     /// scene's, so this is complete for PbvrRenderer::render.
     PbvrSettings pbvr;
-    std::filesystem::path transferFunctionFile;  ///< "transfer_function"
-    std::optional<double> opacityUnitDistance;   ///< "opacity_unit_distance" overrides the TF's (world units)
-    Camera camera;
-    int width = 512, height = 512;               ///< "image": {"width", "height"}
-    glm::dvec4 background{0.0, 0.0, 0.0, 0.0};   ///< straight RGBA
-    double stepVoxels = 0.5;                     ///< "step": sampling distance in units of the smallest spacing
-    double earlyTermination = 0.99;              ///< "early_termination": stop once alpha reaches it (1 = never)
-    Shading shading;
-    std::vector<DirectionalLight> lights;        ///< empty: a headlight along the view direction
-    std::string illumination = "local";          ///< "local" | "global"
-    IlluminationMethod method = IlluminationMethod::Packages;  ///< "method": "packages" | "sweep" (global only)
-    int pixelsPerPackage = 8;                    ///< "pixels_per_package": packages method, pixels per emission
-    double scattering = 0.0;                     ///< "scattering": share of shadow colour reaching a sample (global)
-    int mergeFragments = 1;                      ///< "merge_fragments": fragments per shadow array (global)
-    int shadowSamplesPerBin = 1;                 ///< 1 / "shadow_resolution": ray samples per shadow bin (global)
-    PackageLayout packages = PackageLayout::Tiles;  ///< "packages": "tiles" | "rays"
-    int tileSize = 8;                            ///< "tile_size": tile edge in pixels
     /// Every key the file or an override gave, as dotted paths ("tile_size", "pbvr.chunk_size"):
     /// per-device tuned values (host/scene/device_tuning.h) apply only where the user gave none.
     std::set<std::string> givenKeys;
@@ -58,9 +49,10 @@ Scene loadScene(const std::filesystem::path &file, const std::vector<std::string
 Scene parseScene(const std::string &json, const std::filesystem::path &origin,
                  const std::vector<std::string> &overrides = {});
 
-/// The ray caster's and the global illuminator's settings from a scene's keys.
-RaycastSettings raycastSettingsFromScene(const Scene &scene);
-GlobalIlluminationSettings globalIlluminationSettingsFromScene(const Scene &scene);
+/// The ray caster's and the global illuminator's settings as the scene gave them, before tuning
+/// (host/scene/renderer_choice.h adds the tuned values).
+inline RaycastSettings raycastSettingsFromScene(const Scene &scene) { return scene.raycast; }
+inline GlobalIlluminationSettings globalIlluminationSettingsFromScene(const Scene &scene) { return scene.global; }
 
 /// Loads the scene's volume and transfer function.
 Volume loadSceneVolume(const Scene &scene);

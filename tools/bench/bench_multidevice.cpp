@@ -26,6 +26,8 @@
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/device_tuning.h"
+#include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
 
 using namespace tierflow;
@@ -57,7 +59,10 @@ struct SetResult {
 
 /// Renders `frames` timed frames after `warmup` untimed ones of `scene` on `devices`.
 SetResult measure(const Scene &scene, const std::string &specification, int warmup, int frames) {
-    Executor executor(selectDevices(specification));
+    const std::vector<Device> devices = selectDevices(specification);
+    Executor executor(devices);
+    // The first device's tuned values, as tierflow render applies them.
+    const RendererChoice choice = chooseRenderer(scene, tuningFor(devices.front()));
     const TransferFunction transferFunction = loadSceneTransferFunction(scene);
     std::function<RgbaImage(RunReport &)> renderFrame;
     std::unique_ptr<Raycaster> raycaster;
@@ -65,16 +70,15 @@ SetResult measure(const Scene &scene, const std::string &specification, int warm
     std::unique_ptr<PbvrRenderer> pbvr;
     Volume volume;
     TetraMesh mesh;
-    const RaycastSettings settings = raycastSettingsFromScene(scene);
-    if (scene.mesh) {
+    const RaycastSettings &settings = choice.raycast;
+    if (choice.kind == RendererKind::Pbvr) {
         mesh = loadSceneMesh(scene);
         pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
-        renderFrame = [&](RunReport &report) { return pbvr->render(scene.pbvr, &report); };
-    } else if (scene.illumination == "global") {
+        renderFrame = [&](RunReport &report) { return pbvr->render(choice.pbvr, &report); };
+    } else if (choice.kind == RendererKind::GlobalIllumination) {
         volume = loadSceneVolume(scene);
         illuminator = std::make_unique<GlobalIlluminator>(executor, volume, transferFunction);
-        const GlobalIlluminationSettings global = globalIlluminationSettingsFromScene(scene);
-        renderFrame = [&, global](RunReport &report) { return illuminator->render(settings, global, &report); };
+        renderFrame = [&](RunReport &report) { return illuminator->render(settings, choice.global, &report); };
     } else {
         volume = loadSceneVolume(scene);
         raycaster = std::make_unique<Raycaster>(executor, volume, transferFunction);

@@ -42,7 +42,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
     Table layouts{"layouts",
                   "Local ray caster, tiles vs rays, " + options.volumeScene.filename().string() + " (" + std::to_string(volume.dims[0]) + "x" +
                       std::to_string(volume.dims[1]) + "x" + std::to_string(volume.dims[2]) + ", step " +
-                      std::to_string(scene.stepVoxels).substr(0, 4) + ", shaded)",
+                      std::to_string(scene.raycast.stepVoxels).substr(0, 4) + ", shaded)",
                   {"width", "height", "layout", "ms_per_frame", "device_ms", "mrays_per_s"},
                   {},
                   {"median of " + std::to_string(repeats) + " frames after a warm-up frame; ms_per_frame is host wall "

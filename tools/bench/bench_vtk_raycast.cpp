@@ -162,7 +162,7 @@ int main(int argc, char **argv) {
             tierflowImage = raycaster.render(settings, &report);
             return report;
         });
-        const RgbaImage tierflowShown = flatten(tierflowImage, scene.background);
+        const RgbaImage tierflowShown = flatten(tierflowImage, scene.raycast.background);
 
         // VTK, the same inputs.
         vtkNew<vtkImageData> image = toVtk(volume);
@@ -175,18 +175,18 @@ int main(int argc, char **argv) {
         property->SetScalarOpacity(opacity);
         property->SetScalarOpacityUnitDistance(transferFunction.unitDistance);
         property->SetInterpolationTypeToLinear();
-        property->SetShade(scene.shading.enabled ? 1 : 0);
-        property->SetAmbient(scene.shading.ambient);
-        property->SetDiffuse(scene.shading.diffuse);
-        property->SetSpecular(scene.shading.specular);
-        property->SetSpecularPower(scene.shading.shininess);
+        property->SetShade(scene.raycast.shading.enabled ? 1 : 0);
+        property->SetAmbient(scene.raycast.shading.ambient);
+        property->SetDiffuse(scene.raycast.shading.diffuse);
+        property->SetSpecular(scene.raycast.shading.specular);
+        property->SetSpecularPower(scene.raycast.shading.shininess);
 
         vtkNew<vtkFixedPointVolumeRayCastMapper> mapper;
         mapper->SetInputData(image);
         const double smallestSpacing = std::min({volume.spacing.x, volume.spacing.y, volume.spacing.z});
         mapper->SetAutoAdjustSampleDistances(0);
         mapper->SetLockSampleDistanceToInputSpacing(0);
-        mapper->SetSampleDistance(scene.stepVoxels * smallestSpacing);
+        mapper->SetSampleDistance(scene.raycast.stepVoxels * smallestSpacing);
         mapper->SetImageSampleDistance(1.0);
         vtkNew<vtkVolume> actor;
         actor->SetMapper(mapper);
@@ -194,11 +194,13 @@ int main(int argc, char **argv) {
 
         vtkNew<vtkRenderer> renderer;
         renderer->AddVolume(actor);
-        renderer->SetBackground(scene.background.r, scene.background.g, scene.background.b);
+        renderer->SetBackground(scene.raycast.background.r, scene.raycast.background.g, scene.raycast.background.b);
         renderer->AutomaticLightCreationOff();
         const std::vector<DirectionalLight> lights =
-            scene.lights.empty() ? std::vector<DirectionalLight>{DirectionalLight{glm::normalize(scene.camera.target - scene.camera.eye)}}
-                                 : scene.lights;
+            scene.raycast.lights.empty()
+                ? std::vector<DirectionalLight>{DirectionalLight{
+                      glm::normalize(scene.raycast.camera.target - scene.raycast.camera.eye)}}
+                : scene.raycast.lights;
         for (const DirectionalLight &light : lights) {
             vtkNew<vtkLight> vtkLightSource;
             vtkLightSource->SetLightTypeToSceneLight();
@@ -210,10 +212,10 @@ int main(int argc, char **argv) {
             renderer->AddLight(vtkLightSource);
         }
         vtkCamera *camera = renderer->GetActiveCamera();
-        camera->SetPosition(scene.camera.eye.x, scene.camera.eye.y, scene.camera.eye.z);
-        camera->SetFocalPoint(scene.camera.target.x, scene.camera.target.y, scene.camera.target.z);
-        camera->SetViewUp(scene.camera.up.x, scene.camera.up.y, scene.camera.up.z);
-        camera->SetViewAngle(scene.camera.fovYDegrees);
+        camera->SetPosition(scene.raycast.camera.eye.x, scene.raycast.camera.eye.y, scene.raycast.camera.eye.z);
+        camera->SetFocalPoint(scene.raycast.camera.target.x, scene.raycast.camera.target.y, scene.raycast.camera.target.z);
+        camera->SetViewUp(scene.raycast.camera.up.x, scene.raycast.camera.up.y, scene.raycast.camera.up.z);
+        camera->SetViewAngle(scene.raycast.camera.fovYDegrees);
         renderer->ResetCameraClippingRange();
 
         vtkNew<vtkRenderWindow> window;
@@ -238,7 +240,7 @@ int main(int argc, char **argv) {
             "comparison",
             "Local ray casting on the CPU, " + options.scene.filename().string() + " " + std::to_string(volume.dims[0]) + "x" +
                 std::to_string(volume.dims[1]) + "x" + std::to_string(volume.dims[2]) + ", " + std::to_string(options.size) +
-                "^2, step " + std::to_string(scene.stepVoxels).substr(0, 4) + ", shaded",
+                "^2, step " + std::to_string(scene.raycast.stepVoxels).substr(0, 4) + ", shaded",
             {"renderer", "device", "ms_per_frame", "kernel_ms", "rmse_vs_other", "psnr_db"},
             {},
             {"median of " + std::to_string(options.repeats) + " frames after a warm-up frame",

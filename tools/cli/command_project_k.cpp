@@ -16,6 +16,8 @@
 #include "host/dykstra/dykstra.h"
 #include "host/core/input_error.h"
 #include "host/io/npy.h"
+#include "host/scene/device_tuning.h"
+#include "host/scene/renderer_choice.h"
 #include "tools/cli/cli_common.h"
 
 namespace tierflow::cli {
@@ -30,7 +32,7 @@ struct ProjectKOptions {
     std::string method = "fast";
     double tolerance = 1e-5;
     int maxSweeps = 10000;
-    int sweepsPerPackage = 32;
+    std::optional<int> sweepsPerPackage;  ///< unset: the device's tuned value
     std::string device;
     std::string precision = "float";
     std::string storage = "sparse";
@@ -45,7 +47,6 @@ int projectK(const ProjectKOptions &options) {
     settings.method = parseDykstraMethod(options.method);
     settings.tolerance = options.tolerance;
     settings.maxSweeps = options.maxSweeps;
-    settings.sweepsPerPackage = options.sweepsPerPackage;
     if (options.precision != "float" && options.precision != "double")
         throw InputError("--precision: expected float or double, got '" + options.precision + "'");
     settings.deviceDouble = options.precision == "double";
@@ -54,7 +55,8 @@ int projectK(const ProjectKOptions &options) {
     settings.sparseGrowth = options.sparseGrowth;
     if (!(settings.tolerance >= 0.0)) throw InputError("--tolerance: must be >= 0");
     if (settings.maxSweeps < 1) throw InputError("--max-sweeps: must be at least 1");
-    if (settings.sweepsPerPackage < 0) throw InputError("--sweeps-per-package: must be >= 0");
+    if (options.sweepsPerPackage && *options.sweepsPerPackage < 0)
+        throw InputError("--sweeps-per-package: must be >= 0");
 
     NpyArray input = readNpy(options.input);
     if (input.shape.size() != 3 || input.shape[2] != 3) {
@@ -79,8 +81,12 @@ int projectK(const ProjectKOptions &options) {
     std::unique_ptr<Executor> executor;
     std::vector<std::string> deviceNames;
     if (settings.method != DykstraMethod::Cpu) {
-        executor = std::make_unique<Executor>(selectDevices(options.device));
+        const std::vector<Device> devices = selectDevices(options.device);
+        applyDykstraTuning(tuningFor(devices.front()), settings, options.sweepsPerPackage);
+        executor = std::make_unique<Executor>(devices);
         deviceNames.push_back(executor->device(0).caps().name);
+    } else if (options.sweepsPerPackage) {
+        settings.sweepsPerPackage = *options.sweepsPerPackage;
     }
     std::vector<double> x = std::move(input.values);
     ProjectionStatistics stats = projectOntoK(x, data.values, set, settings, executor.get());
@@ -141,7 +147,8 @@ Command addProjectKCommand(CLI::App &app) {
                     "Stop a pixel when the sweep's increment change is at most E (1 + |x0|) (default 1e-5)");
     sub->add_option("--max-sweeps", options->maxSweeps, "Sweeps per pixel at most (default 10000)");
     sub->add_option("--sweeps-per-package", options->sweepsPerPackage,
-                    "Device methods: sweeps before an unconverged pixel is re-emitted; 0: one launch (default 32)");
+                    "Device methods: sweeps before an unconverged pixel is re-emitted; 0: one launch "
+                    "(default: the device's tuned value, 32 without a table)");
     sub->add_option("--precision", options->precision,
                     "Device methods: float (default) or double (needs cl_khr_fp64); cpu is always double");
     sub->add_option("--storage", options->storage,

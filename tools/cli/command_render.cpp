@@ -16,6 +16,7 @@
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
 #include "tools/cli/cli_common.h"
 
@@ -46,9 +47,9 @@ int render(const RenderOptions &options) {
     if (!fs::is_regular_file(options.scene, statusError))
         throw InputError(options.scene.string() + ": scene file not found");
 
-    Scene scene = loadScene(options.scene, options.sets);
+    const Scene scene = loadScene(options.scene, options.sets);
     const bool particles = scene.mesh.has_value();
-    const bool global = !particles && scene.illumination == "global";
+    const bool global = !particles && scene.globalIllumination;
     if (!options.shadowMap.empty()) {
         if (particles) throw InputError("--shadow-map needs a \"volume\" scene; a \"mesh\" renders by PBVR");
         if (!global) throw InputError("--shadow-map needs \"illumination\": \"global\"");
@@ -74,14 +75,10 @@ int render(const RenderOptions &options) {
     const DeviceTuning tuning = tuningFor(devices.front());
     applyTuning(tuning, executorOptions);
     Executor executor(devices, executorOptions);
-    RaycastSettings settings = raycastSettingsFromScene(scene);
-    if (!scene.gave("tile_size")) settings.tileSize = tuning.getInt(tuning_keys::kRaycastTileSize);
-    settings.samplesPerPackage = tuning.getInt(tuning_keys::kRaycastSamplesPerPackage);
-    GlobalIlluminationSettings globalSettings = globalIlluminationSettingsFromScene(scene);
-    if (!scene.gave("pixels_per_package"))
-        globalSettings.pixelsPerPackage = tuning.getInt(tuning_keys::kIlluminationPixelsPerPackage);
-    globalSettings.groupSize = tuning.getInt(tuning_keys::kIlluminationGroupSize);
-    if (!scene.gave("pbvr.chunk_size")) scene.pbvr.chunkParticles = uint32_t(tuning.get(tuning_keys::kPbvrChunkParticles));
+    RendererChoice choice = chooseRenderer(scene, tuning);
+    RaycastSettings &settings = choice.raycast;
+    const GlobalIlluminationSettings &globalSettings = choice.global;
+    const PbvrSettings &pbvrSettings = choice.pbvr;
     ProgressLine progress;
     // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
     // a little dispatch overhead per band.
@@ -94,7 +91,7 @@ int render(const RenderOptions &options) {
     PbvrStatistics pbvrStatistics;
     if (particles) {
         PbvrRenderer renderer(executor, mesh, transferFunction);
-        image = renderer.render(scene.pbvr, &report, &pbvrStatistics);
+        image = renderer.render(pbvrSettings, &report, &pbvrStatistics);
     } else if (global) {
         // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
         GlobalIlluminator illuminator(executor, volume, transferFunction);
@@ -145,10 +142,10 @@ int render(const RenderOptions &options) {
                 {"particles_generated", pbvrStatistics.particles},
                 {"cells_skipped_per_repetition", pbvrStatistics.cellsSkipped},
                 {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},
-                {"regrouping", std::string(to_string(scene.pbvr.regrouping))},
-                {"generation", std::string(to_string(scene.pbvr.generation))},
-                {"classification", std::string(to_string(scene.pbvr.classification))},
-                {"chunk_particles", scene.pbvr.chunkParticles},
+                {"regrouping", std::string(to_string(pbvrSettings.regrouping))},
+                {"generation", std::string(to_string(pbvrSettings.generation))},
+                {"classification", std::string(to_string(pbvrSettings.classification))},
+                {"chunk_particles", pbvrSettings.chunkParticles},
             };
         createParentFolder(options.stats);
         writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
