@@ -56,6 +56,7 @@ struct Parameters::Document {
     /// Objects a reader opened and, per object, the keys it asked for in the order asked.
     std::map<std::string, const json *> opened;
     std::map<std::string, std::vector<std::string>> asked;
+    std::string deferredFailure;  ///< see failAfterUnknownKeys
 
     [[noreturn]] void fail(const std::string &what) const { throw InputError(file.string() + ": " + what); }
     const std::string *overrideOf(const std::string &key) const {
@@ -208,6 +209,10 @@ bool Parameters::isObject(const std::string &key) const {
 
 void Parameters::fail(const std::string &what) const { document_->fail(what); }
 
+void Parameters::failAfterUnknownKeys(const std::string &what) const {
+    if (document_->deferredFailure.empty()) document_->deferredFailure = what;
+}
+
 void Parameters::failValue(const std::string &key, const std::string &expected) const {
     const std::string where = dotted(key);
     if (const auto created = document_->createdBy.find(where); created != document_->createdBy.end())
@@ -324,7 +329,10 @@ std::vector<int> Parameters::integers(const std::string &key, size_t size, int l
 }
 
 std::filesystem::path Parameters::path(const std::string &key) const {
-    if (!has(key)) fail("missing required key '" + dotted(key) + "'");
+    if (!has(key)) {
+        failAfterUnknownKeys("missing required key '" + dotted(key) + "'");
+        return {};
+    }
     const std::string text = string(key, "");
     if (text.empty()) failValue(key, "a non-empty path");
     std::filesystem::path path(text);
@@ -389,6 +397,7 @@ void Parameters::reportUnused() const {
                  " (known: " + join(known) + ")");
         }
     }
+    if (!document_->deferredFailure.empty()) fail(document_->deferredFailure);
 }
 
 }  // namespace tierflow

@@ -75,8 +75,9 @@ class Parameters {
     std::vector<double> numbers(const std::string &key, size_t size, Range range, const std::string &expected) const;
     /// `size` integers in [lo, hi]; a wrong shape is reported as not `shape`.
     std::vector<int> integers(const std::string &key, size_t size, int lo, int hi, const std::string &shape) const;
-    /// A non-empty path (required), resolved against the scene file's folder, or the current
-    /// directory when an override gave it.
+    /// A non-empty path, resolved against the scene file's folder, or the current
+    /// directory when an override gave it. Required: absent, it is reported by reportUnused and
+    /// the path is empty.
     std::filesystem::path path(const std::string &key) const;
 
     /// The nested object at `key` (an error when it is not an object); an empty reader when absent.
@@ -85,6 +86,9 @@ class Parameters {
     std::vector<Parameters> objects(const std::string &key, const std::string &expected) const;
 
     [[noreturn]] void fail(const std::string &what) const;
+    /// A fault that a misspelt key may explain ("missing required key 'x'"): reportUnused raises
+    /// it after the unknown keys, so a typo is reported as the typo. The first one counts.
+    void failAfterUnknownKeys(const std::string &what) const;
     [[noreturn]] void failValue(const std::string &key, const std::string &expected) const;
     /// " (set by override '...')" when an override set `key` or an object above it, else "".
     std::string overrideNote(const std::string &key) const;

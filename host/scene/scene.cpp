@@ -78,9 +78,10 @@ namespace {
 
 RawLayout readRawLayout(const Parameters &raw) {
     RawLayout layout;
-    if (!raw.has("size")) raw.fail("missing required key 'volume.raw.size'" + raw.overrideNote(""));
+    if (!raw.has("size")) raw.failAfterUnknownKeys("missing required key 'volume.raw.size'" + raw.overrideNote(""));
     const std::vector<int> size =
-        raw.integers("size", 3, 1, std::numeric_limits<int>::max(), "an array of 3 integers >= 1");
+        raw.has("size") ? raw.integers("size", 3, 1, std::numeric_limits<int>::max(), "an array of 3 integers >= 1")
+                        : std::vector<int>{1, 1, 1};
     double voxels = 1.0;
     for (int i = 0; i < 3; ++i) {
         layout.dims[size_t(i)] = size[size_t(i)];
@@ -89,7 +90,10 @@ RawLayout readRawLayout(const Parameters &raw) {
     // The same bound readVolume applies: beyond it the device buffers and size_t products overflow.
     if (voxels > 2147483648.0) raw.failValue("size", "at most 2^31 voxels in all");
 
-    if (!raw.has("type")) raw.fail("missing required key 'volume.raw.type'" + raw.overrideNote(""));
+    if (!raw.has("type")) {
+        raw.failAfterUnknownKeys("missing required key 'volume.raw.type'" + raw.overrideNote(""));
+        return layout;
+    }
     static const std::map<std::string, ScalarType> types = {
         {"uint8", ScalarType::UInt8},   {"int8", ScalarType::Int8},       {"uint16", ScalarType::UInt16},
         {"int16", ScalarType::Int16},   {"uint32", ScalarType::UInt32},   {"int32", ScalarType::Int32},
@@ -205,16 +209,18 @@ Scene readScene(const Parameters &document) {
     const bool hasVolume = document.has("volume");
     const bool hasMesh = document.has("mesh");
     if (hasVolume == hasMesh)
-        document.fail(std::string(hasVolume ? "both 'volume' and 'mesh' are given" : "missing required key 'volume'") +
+        document.failAfterUnknownKeys(std::string(hasVolume ? "both 'volume' and 'mesh' are given" : "missing required key 'volume'") +
                       "; a scene needs exactly one of 'volume' (ray casting) and 'mesh' (PBVR)" +
                       document.overrideNoteWithin(hasVolume && document.overriddenWithin("mesh") ? "mesh" : "volume"));
-    if (hasVolume)
+    if (hasVolume && !hasMesh)
         scene.volume = readVolumeSource(document);
-    else
+    else if (hasMesh && !hasVolume)
         scene.mesh = readMeshSource(document);
     if (document.has("pbvr")) {
-        if (!hasMesh) document.fail("'pbvr' applies to scenes with a 'mesh' only" + document.overrideNote("pbvr"));
-        readPbvrParameters(document.object("pbvr"), scene.pbvr);
+        if (!hasMesh)
+            document.failAfterUnknownKeys("'pbvr' applies to scenes with a 'mesh' only" + document.overrideNote("pbvr"));
+        else
+            readPbvrParameters(document.object("pbvr"), scene.pbvr);
     }
     scene.transferFunctionFile = document.path("transfer_function");
     if (document.has("opacity_unit_distance"))
