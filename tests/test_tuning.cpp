@@ -11,6 +11,7 @@
 #include <string>
 
 #include "host/scene/device_tuning.h"
+#include "host/scene/renderer_choice.h"
 #include "host/dykstra/dykstra.h"
 #include "host/illumination/illumination.h"
 #include "host/core/input_error.h"
@@ -246,4 +247,40 @@ TEST_CASE("the table is found through TIERFLOW_TUNING, else TIERFLOW_DATA, and r
     CHECK(tuning.get(tuning_keys::kRaycastTileSize) == 5);
     CHECK(tuning.source(tuning_keys::kRaycastTileSize) == TuningSource::DeviceEntry);
     CHECK(tuning.source(tuning_keys::kPipelineDepth) == TuningSource::BuiltIn);
+}
+
+TEST_CASE("the renderer chooser: scene key, else tuned value, else default, for every tuned key" *
+          doctest::timeout(10)) {
+    const fs::path file = writeFile("chooser.json", R"({"entries": [{"default": true, "values": {
+        "raycast.tile_size": 4, "raycast.samples_per_package": 99, "illumination.pixels_per_package": 24,
+        "illumination.group_size": 128, "pbvr.chunk_particles": 100, "dykstra.sweeps_per_package": 7}}]})");
+    const DeviceTuning tuning = loadTuningTable(file).lookup(fakeDevice("x", "y", DeviceType::Cpu));
+    const std::string volumeScene = R"({"volume": "/v.vti", "transfer_function": "/tf.json")";
+
+    const RendererChoice tuned = chooseRenderer(parseScene(volumeScene + "}", "/s.json"), tuning);
+    CHECK(tuned.kind == RendererKind::RayCasting);
+    CHECK(tuned.raycast.tileSize == 4);
+    CHECK(tuned.raycast.samplesPerPackage == 99);
+    CHECK(tuned.global.pixelsPerPackage == 24);
+    CHECK(tuned.global.groupSize == 128);
+
+    const RendererChoice given = chooseRenderer(
+        parseScene(volumeScene + R"(, "illumination": "global", "tile_size": 8, "pixels_per_package": 8})", "/s.json"),
+        tuning);
+    CHECK(given.kind == RendererKind::GlobalIllumination);
+    CHECK(given.raycast.tileSize == 8);
+    CHECK(given.global.pixelsPerPackage == 8);
+
+    const std::string meshScene = R"({"mesh": {"procedural": "box"}, "transfer_function": "/tf.json")";
+    const RendererChoice mesh = chooseRenderer(parseScene(meshScene + "}", "/s.json"), tuning);
+    CHECK(mesh.kind == RendererKind::Pbvr);
+    CHECK(mesh.pbvr.chunkParticles == 100);
+    CHECK(chooseRenderer(parseScene(meshScene + R"(, "pbvr": {"chunk_size": 5}})", "/s.json"), tuning)
+              .pbvr.chunkParticles == 5);
+
+    DykstraSettings dykstra;
+    applyDykstraTuning(tuning, dykstra, std::nullopt);
+    CHECK(dykstra.sweepsPerPackage == 7);
+    applyDykstraTuning(tuning, dykstra, 3);
+    CHECK(dykstra.sweepsPerPackage == 3);
 }

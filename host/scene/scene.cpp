@@ -71,6 +71,7 @@
 #include <limits>
 #include <map>
 #include <sstream>
+#include <utility>
 
 namespace tierflow {
 
@@ -110,6 +111,18 @@ RawLayout readRawLayout(const Parameters &raw) {
     return layout;
 }
 
+/// The object form of "volume" or "mesh", which needs exactly one of "file" and "procedural";
+/// the bool is true for "file".
+std::pair<Parameters, bool> readSourceObject(const Parameters &scene, const std::string &name) {
+    if (!scene.isObject(name)) scene.failValue(name, "a path or an object");
+    Parameters object = scene.object(name);
+    const bool hasFile = object.has("file");
+    if (hasFile == object.has("procedural"))
+        scene.fail("'" + name + "' needs exactly one of '" + name + ".file' and '" + name + ".procedural'" +
+                   scene.overrideNote(name));
+    return {object, hasFile};
+}
+
 VolumeSource readVolumeSource(const Parameters &scene) {
     VolumeSource source;
     if (scene.isString("volume")) {
@@ -119,14 +132,9 @@ VolumeSource readVolumeSource(const Parameters &scene) {
                        scene.overrideNote("volume"));
         return source;
     }
-    if (!scene.isObject("volume")) scene.failValue("volume", "a path or an object");
-    const Parameters volume = scene.object("volume");
-    const bool hasFile = volume.has("file");
-    const bool hasProcedural = volume.has("procedural");
+    const auto [volume, hasFile] = readSourceObject(scene, "volume");
     const bool hasSize = volume.has("size");
     const bool hasRaw = volume.has("raw");
-    if (hasFile == hasProcedural)
-        scene.fail("'volume' needs exactly one of 'volume.file' and 'volume.procedural'" + scene.overrideNote("volume"));
     if (hasFile) {
         if (hasSize)
             volume.fail("'volume.size' applies to procedural volumes only; a raw file's size is 'volume.raw.size'" +
@@ -162,13 +170,8 @@ MeshSource readMeshSource(const Parameters &scene) {
         checkMeshExtension(scene, source.file, "mesh");
         return source;
     }
-    if (!scene.isObject("mesh")) scene.failValue("mesh", "a path or an object");
-    const Parameters mesh = scene.object("mesh");
-    const bool hasFile = mesh.has("file");
-    const bool hasProcedural = mesh.has("procedural");
+    const auto [mesh, hasFile] = readSourceObject(scene, "mesh");
     const bool hasScalar = mesh.has("scalar");
-    if (hasFile == hasProcedural)
-        scene.fail("'mesh' needs exactly one of 'mesh.file' and 'mesh.procedural'" + scene.overrideNote("mesh"));
     if (hasFile) {
         for (const char *key : {"cells", "volume_ratio"})
             if (mesh.has(key))
