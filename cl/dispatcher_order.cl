@@ -3,11 +3,13 @@
 // packages as 32-bit words (package sizes are multiples of 4 bytes).
 
 inline ulong tf_offset(__global const uint *layout, uint procedure) {
-    return (ulong)layout[4 * procedure] | ((ulong)layout[4 * procedure + 1] << 32);
+    return (ulong)layout[TF_LAYOUT(procedure, TF_LAYOUT_OFFSET_LO)] |
+           ((ulong)layout[TF_LAYOUT(procedure, TF_LAYOUT_OFFSET_HI)] << 32);
 }
 
 inline uint tf_valid_count(__global const uint *counters, uint procedure) {
-    return min(counters[4 * procedure], counters[4 * procedure + 1]);
+    return min(counters[TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT)],
+               counters[TF_COUNTER(procedure, TF_COUNTER_VALID_END)]);
 }
 
 inline void tf_copy_package(__global const uchar *from, __global uchar *to, uint bytes) {
@@ -20,10 +22,10 @@ inline void tf_copy_package(__global const uchar *from, __global uchar *to, uint
 __kernel void tf_reset_counters(__global uint *counters, __global const uint *layout, const uint procedures) {
     uint p = get_global_id(0);
     if (p >= procedures) return;
-    counters[4 * p] = 0;
-    counters[4 * p + 1] = layout[4 * p + 2];
-    counters[4 * p + 2] = 0;
-    counters[4 * p + 3] = 0;
+    counters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;
+    counters[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
+    counters[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
+    counters[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
 }
 
 /// Moves every package of `procedure` from the input arena to the front of its output queue
@@ -33,11 +35,11 @@ __kernel void tf_carry_all(__global const uchar *inArena, __global const uint *i
                            __global uchar *outArena, __global volatile uint *outCounters,
                            __global const uint *layout, const uint procedure) {
     uint count = tf_valid_count(inCounters, procedure);
-    uint bytes = layout[4 * procedure + 3];
+    uint bytes = layout[TF_LAYOUT(procedure, TF_LAYOUT_PACKAGE_BYTES)];
     ulong offset = tf_offset(layout, procedure);
     for (uint i = get_global_id(0); i < count; i += get_global_size(0))
         tf_copy_package(inArena + offset + (ulong)i * bytes, outArena + offset + (ulong)i * bytes, bytes);
-    if (get_global_id(0) == 0) atomic_add(outCounters + 4 * procedure, count);
+    if (get_global_id(0) == 0) atomic_add(outCounters + TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT), count);
 }
 
 /// Splits `procedure`'s queue by priority key: packages whose key reaches `threshold` go to
@@ -48,15 +50,15 @@ __kernel void tf_partition(__global const uchar *inArena, __global const uint *i
                            __global uchar *outArena, __global volatile uint *outCounters,
                            __global const uint *layout, const uint procedure) {
     uint count = tf_valid_count(inCounters, procedure);
-    uint bytes = layout[4 * procedure + 3];
+    uint bytes = layout[TF_LAYOUT(procedure, TF_LAYOUT_PACKAGE_BYTES)];
     ulong offset = tf_offset(layout, procedure);
     for (uint i = get_global_id(0); i < count; i += get_global_size(0)) {
         __global const uchar *package = inArena + offset + (ulong)i * bytes;
         if (keys[i] >= threshold) {
-            uint slot = atomic_inc(selectedCounters + 4 * procedure);
+            uint slot = atomic_inc(selectedCounters + TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT));
             tf_copy_package(package, selectedArena + offset + (ulong)slot * bytes, bytes);
         } else {
-            uint slot = atomic_inc(outCounters + 4 * procedure);
+            uint slot = atomic_inc(outCounters + TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT));
             tf_copy_package(package, outArena + offset + (ulong)slot * bytes, bytes);
         }
     }

@@ -7,8 +7,9 @@ __kernel void tf_priority_keys(__global const uchar *arena, __global const uint 
                                __global const uint *layout, const uint procedure,
                                __global int *keys, __global volatile int *maxKey) {
     __global const uchar *in = arena + tf_region_offset(layout, procedure);
-    uint count = min(counters[4 * procedure], counters[4 * procedure + 1]);
-    uint bytes = layout[4 * procedure + 3];
+    uint count = min(counters[TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT)],
+               counters[TF_COUNTER(procedure, TF_COUNTER_VALID_END)]);
+    uint bytes = layout[TF_LAYOUT(procedure, TF_LAYOUT_PACKAGE_BYTES)];
     for (uint i = get_global_id(0); i < count; i += get_global_size(0)) {
         int key = TF_PRIORITY_FUNCTION(in + (ulong)i * bytes);
         keys[i] = key;

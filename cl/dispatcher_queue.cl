@@ -30,11 +30,8 @@
 //
 // Deferred counters: one uint per procedure, the slot index into its deferred-record buffer,
 // counting since the dispatcher last merged.
-// Counter block per procedure and arena (4 uints): [0] slots handed out, [1] end of the valid
-// prefix (starts at the capacity), [2] packages that did not fit, [3] packages of this
-// procedure that deferred in the generation writing this arena. One small read of the output
-// blocks tells the dispatcher everything about a generation.
-// Layout block per procedure (4 uints): [0..1] byte offset (lo, hi), [2] capacity, [3] package bytes.
+// The counter and layout blocks (which word means what) are dispatcher/queue_layout.h,
+// prepended to this file.
 
 #ifndef TF_PROCEDURE_COUNT
 #define TF_PROCEDURE_COUNT 1
@@ -60,7 +57,8 @@ typedef struct {
 } tf_context;
 
 inline ulong tf_region_offset(__global const uint *layout, uint procedure) {
-    return (ulong)layout[4 * procedure] | ((ulong)layout[4 * procedure + 1] << 32);
+    return (ulong)layout[TF_LAYOUT(procedure, TF_LAYOUT_OFFSET_LO)] |
+           ((ulong)layout[TF_LAYOUT(procedure, TF_LAYOUT_OFFSET_HI)] << 32);
 }
 
 inline tf_context tf_make_context(__global const uchar *inArena, __global const uint *inCounters,
@@ -69,8 +67,9 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
                                   __global volatile uint *deferredCount, uint procedure) {
     tf_context tf;
     tf.in = inArena + tf_region_offset(layout, procedure);
-    tf.count = min(inCounters[4 * procedure], inCounters[4 * procedure + 1]);
-    tf.packageBytes = layout[4 * procedure + 3];
+    tf.count = min(inCounters[TF_COUNTER(procedure, TF_COUNTER_HANDED_OUT)],
+                   inCounters[TF_COUNTER(procedure, TF_COUNTER_VALID_END)]);
+    tf.packageBytes = layout[TF_LAYOUT(procedure, TF_LAYOUT_PACKAGE_BYTES)];
     tf.outArena = outArena;
     tf.outCounters = outCounters;
     tf.layout = layout;
@@ -85,10 +84,10 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
 inline void tf_reset_spare_counters(__global uint *spare, __global const uint *layout, uint reset) {
     if (!reset) return;
     for (uint p = get_global_id(0); p < TF_PROCEDURE_COUNT; p += get_global_size(0)) {
-        spare[4 * p] = 0;
-        spare[4 * p + 1] = layout[4 * p + 2];
-        spare[4 * p + 2] = 0;
-        spare[4 * p + 3] = 0;
+        spare[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;
+        spare[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
+        spare[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
+        spare[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
     }
 }
 
@@ -113,27 +112,28 @@ inline __global const uchar *tf_package(const tf_context *tf, uint index) {
 inline bool tf_reserve(const tf_context *tf, uint target, uint n, uint *base) {
     *base = 0;
     if (n == 0) return true;
-    __global volatile uint *counter = tf->outCounters + 4 * target;
-    uint capacity = tf->layout[4 * target + 2];
-    uint start = atomic_add(counter, n);
+    __global volatile uint *counter = tf->outCounters + TF_COUNTER(target, 0);
+    uint capacity = tf->layout[TF_LAYOUT(target, TF_LAYOUT_CAPACITY)];
+    uint start = atomic_add(counter + TF_COUNTER_HANDED_OUT, n);
     if (start <= capacity && n <= capacity - start) {
         *base = start;
         return true;
     }
-    atomic_min(counter + 1, start);
-    atomic_add(counter + 2, n);
+    atomic_min(counter + TF_COUNTER_VALID_END, start);
+    atomic_add(counter + TF_COUNTER_DEMAND, n);
     return false;
 }
 
 /// The address of a reserved slot; cast it to the target's package type.
 inline __global uchar *tf_slot(const tf_context *tf, uint target, uint index) {
-    return tf->outArena + tf_region_offset(tf->layout, target) + (ulong)index * tf->layout[4 * target + 3];
+    return tf->outArena + tf_region_offset(tf->layout, target) +
+           (ulong)index * tf->layout[TF_LAYOUT(target, TF_LAYOUT_PACKAGE_BYTES)];
 }
 
 /// Hands package `index` back to the dispatcher to run again after the queues grew.
 inline void tf_defer(const tf_context *tf, uint index) {
     uint slot = atomic_inc(tf->deferredCount);
-    atomic_inc(tf->outCounters + 4 * tf->procedure + 3);
+    atomic_inc(tf->outCounters + TF_COUNTER(tf->procedure, TF_COUNTER_DEFERRED));
     __global const uint *from = (__global const uint *)tf_package(tf, index);
     __global uint *to = (__global uint *)(tf->deferred + (ulong)slot * tf->packageBytes);
     for (uint word = 0; word < tf->packageBytes / 4; ++word) to[word] = from[word];
@@ -158,7 +158,7 @@ inline void tf_defer_group(const tf_context *tf, uint index, __local uint *scrat
     barrier(CLK_LOCAL_MEM_FENCE);
     if (get_local_id(0) == 0) {
         scratch[0] = atomic_inc(tf->deferredCount);
-        atomic_inc(tf->outCounters + 4 * tf->procedure + 3);
+        atomic_inc(tf->outCounters + TF_COUNTER(tf->procedure, TF_COUNTER_DEFERRED));
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     __global const uint *from = (__global const uint *)tf_package(tf, index);

@@ -9,9 +9,11 @@
 #include <optional>
 #include <stdexcept>
 
+#include "dispatcher/queue_layout.h"
 #include "tierflow/cl/dispatcher_order.cl.h"
 #include "tierflow/cl/dispatcher_priority.cl.h"
 #include "tierflow/cl/dispatcher_queue.cl.h"
+#include "tierflow/cl/queue_layout.cl.h"
 
 namespace tierflow {
 
@@ -19,12 +21,16 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-constexpr size_t kCounterWords = 4;        // per procedure: handed out, valid end, demand, unused
 constexpr size_t kRegionAlignment = 256;   // queue regions start on this byte boundary (float4/double4 records)
 constexpr cl_uint kPrefixArguments = 10;   // TF_PROCEDURE_PARAMS
 constexpr int kSelectionSet = 3;           // counter set of the priority selection arena
 constexpr size_t kMaxCapacity = size_t(1) << 31;
 constexpr size_t kMaxGraphStates = 16;      // per device
+
+/// Device code that touches the queues starts with the words' names the host uses too.
+std::string withQueueLayout(std::string_view source) {
+    return std::string(cl_source::queue_layout) + "\n" + std::string(source);
+}
 
 size_t roundUp(size_t value, size_t multiple) { return (value + multiple - 1) / multiple * multiple; }
 
@@ -57,7 +63,7 @@ struct DeviceRuntime::GraphState {
     std::vector<size_t> localSize;
     std::vector<size_t> packageBytes;
     std::vector<size_t> capacity;    // packages per queue region
-    std::vector<cl_uint> layout;     // per procedure: offset lo, offset hi, capacity, package bytes
+    std::vector<cl_uint> layout;     // TF_LAYOUT_WORDS per procedure (dispatcher/queue_layout.h)
     Buffer layoutBuffer;
     Buffer arenas[3];                // two ping-pong queue arenas and the priority selection
     // Counter sets 0..2 rotate: a generation reads set g % 3, writes set (g + 1) % 3 and resets
@@ -77,7 +83,7 @@ struct DeviceRuntime::GraphState {
     bool ordered = false;            // tier two orders work at every generation
     uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
 
-    cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * 4; }
+    cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * TF_COUNTER_WORDS; }
     ~GraphState() {
         if (readbackHost) clEnqueueUnmapMemObject(queue, readback.get(), readbackHost, 0, nullptr, nullptr);
     }
@@ -96,7 +102,7 @@ struct DeviceRuntime::Generation {
 
 DeviceRuntime::DeviceRuntime(const Device &device, size_t index, const ExecutorOptions &options)
     : device_(device), index_(index), options_(options), context_(device) {
-    const std::string source(cl_source::dispatcher_order);
+    const std::string source = withQueueLayout(cl_source::dispatcher_order);
     resetKernel_ = context_.programs().createKernel(source, "", "tf_reset_counters");
     carryKernel_ = context_.programs().createKernel(source, "", "tf_carry_all");
     partitionKernel_ = context_.programs().createKernel(source, "", "tf_partition");
@@ -154,7 +160,7 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
     const std::string defines = graph.sharedDefines();
     for (size_t p = 0; p < graph.size(); ++p) {
         const Procedure &procedure = graph.procedure(p);
-        std::string source = std::string(cl_source::dispatcher_queue) + "\n" + procedure.source();
+        std::string source = withQueueLayout(cl_source::dispatcher_queue) + "\n" + procedure.source();
         std::string options = defines + " " + procedure.options();
         if (!procedure.priorityFunctionName().empty()) {
             source += "\n" + std::string(cl_source::dispatcher_priority);
@@ -190,7 +196,7 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
             !procedure.priorityFunctionName().empty())
             state->ordered = true;
     }
-    const size_t counterBytes = graph.size() * kCounterWords * sizeof(cl_uint);
+    const size_t counterBytes = graph.size() * TF_COUNTER_WORDS * sizeof(cl_uint);
     for (int set = 0; set < 4; ++set) state->counters[set] = context_.createBuffer("queue counters", counterBytes);
     state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
     state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
@@ -215,20 +221,21 @@ namespace {
 /// Lays out queue regions for `capacity`; returns the arena size in bytes.
 size_t computeLayout(const std::vector<size_t> &capacity, const std::vector<size_t> &packageBytes,
                      std::vector<cl_uint> &layout) {
-    layout.assign(capacity.size() * 4, 0);
+    layout.assign(capacity.size() * TF_LAYOUT_WORDS, 0);
     size_t offset = 0;
     for (size_t p = 0; p < capacity.size(); ++p) {
-        layout[4 * p] = cl_uint(offset & 0xffffffffu);
-        layout[4 * p + 1] = cl_uint(uint64_t(offset) >> 32);
-        layout[4 * p + 2] = cl_uint(capacity[p]);
-        layout[4 * p + 3] = cl_uint(packageBytes[p]);
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)] = cl_uint(offset & 0xffffffffu);
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)] = cl_uint(uint64_t(offset) >> 32);
+        layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)] = cl_uint(capacity[p]);
+        layout[TF_LAYOUT(p, TF_LAYOUT_PACKAGE_BYTES)] = cl_uint(packageBytes[p]);
         offset = roundUp(offset + capacity[p] * packageBytes[p], kRegionAlignment);
     }
     return offset;
 }
 
 size_t regionOffset(const std::vector<cl_uint> &layout, size_t p) {
-    return size_t(layout[4 * p]) | (size_t(layout[4 * p + 1]) << 32);
+    return size_t(layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)]) |
+           (size_t(layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)]) << 32);
 }
 
 }  // namespace
@@ -305,10 +312,10 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
     };
 
     auto writeCounters = [&](int set, const std::vector<size_t> &counts) {
-        std::vector<cl_uint> words(P * kCounterWords, 0);
+        std::vector<cl_uint> words(P * TF_COUNTER_WORDS, 0);
         for (size_t p = 0; p < P; ++p) {
-            words[4 * p] = cl_uint(counts[p]);
-            words[4 * p + 1] = cl_uint(s.capacity[p]);
+            words[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = cl_uint(counts[p]);
+            words[TF_COUNTER(p, TF_COUNTER_VALID_END)] = cl_uint(s.capacity[p]);
         }
         context_.write(s.counters[set], words.data(), words.size() * sizeof(cl_uint));
     };
@@ -382,9 +389,10 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         bool hadWork = false;
         for (size_t j = 0; j < g.launched.size(); ++j) {
             size_t p = g.launched[j];
-            size_t input = g.fromSelection[j] ? std::min(g.selectedCounters[4 * p], g.selectedCounters[4 * p + 1])
+            size_t input = g.fromSelection[j] ? std::min(g.selectedCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
+                                                         g.selectedCounters[TF_COUNTER(p, TF_COUNTER_VALID_END)])
                                               : counts[p];
-            size_t newlyDeferred = g.outCounters[4 * p + 3];
+            size_t newlyDeferred = g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
             ProcedureStatistics &stats = report.procedures[p];
             stats.packages += input - std::min(input, newlyDeferred);
             stats.launches += 1;
@@ -408,9 +416,10 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
         if (hadWork) ++generationsWithWork;
         previousCounts = counts;
         for (size_t p = 0; p < P; ++p) {
-            counts[p] = std::min(g.outCounters[4 * p], g.outCounters[4 * p + 1]);
-            demandSinceMerge[p] = std::max<size_t>(demandSinceMerge[p], g.outCounters[4 * p + 2]);
-            deferredSinceMerge[p] += g.outCounters[4 * p + 3];
+            counts[p] = std::min(g.outCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
+                                 g.outCounters[TF_COUNTER(p, TF_COUNTER_VALID_END)]);
+            demandSinceMerge[p] = std::max<size_t>(demandSinceMerge[p], g.outCounters[TF_COUNTER(p, TF_COUNTER_DEMAND)]);
+            deferredSinceMerge[p] += g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
             if (deferredSinceMerge[p] > 0) mustMerge = true;
         }
         if (observer) observer({index_, g.number, counts});
@@ -493,12 +502,12 @@ RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice>
 
     auto readCounts = [&](Generation &g, bool withSelection) {
         cl_uint *slot = s.slot(g.number);
-        const size_t blockBytes = P * kCounterWords * sizeof(cl_uint);
+        const size_t blockBytes = P * TF_COUNTER_WORDS * sizeof(cl_uint);
         g.outCounters = slot;
         if (withSelection) {
-            g.selectedCounters = slot + P * kCounterWords;
+            g.selectedCounters = slot + P * TF_COUNTER_WORDS;
             TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[kSelectionSet].get(), CL_FALSE, 0, blockBytes,
-                                            slot + P * kCounterWords, 0, nullptr, nullptr));
+                                            slot + P * TF_COUNTER_WORDS, 0, nullptr, nullptr));
         }
         cl_event done = nullptr;
         TF_CHECK_CL(clEnqueueReadBuffer(queue, s.counters[outSet].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,

@@ -1,0 +1,40 @@
+/* The dispatcher's queue words, shared by the host (included as a header) and the device
+   (embedded and prepended to cl/dispatcher_queue.cl and cl/dispatcher_order.cl). Plain
+   defines only: this file is C++ and OpenCL C at once. Change the queue layout here and
+   both sides follow.
+
+   Counter block: TF_COUNTER_WORDS uints per procedure and counter set (the sets rotate over
+   the arenas, see dispatcher/detail/generation_engine.cpp). One small read of the output
+   blocks tells the dispatcher everything about a generation.
+     [TF_COUNTER_HANDED_OUT] slots handed out by reservations (may pass the capacity)
+     [TF_COUNTER_VALID_END]  end of the dense valid prefix: starts at the capacity, lowered
+                             to the smallest failing reservation's start
+     [TF_COUNTER_DEMAND]     packages asked for by reservations that did not fit
+     [TF_COUNTER_DEFERRED]   packages of this procedure that deferred themselves in the
+                             generation writing this counter set
+   The packages a queue holds are min(handed out, valid end).
+
+   Layout block: TF_LAYOUT_WORDS uints per procedure, the same for every arena.
+     [TF_LAYOUT_OFFSET_LO], [TF_LAYOUT_OFFSET_HI]  byte offset of its region (64 bits)
+     [TF_LAYOUT_CAPACITY]                          packages the region holds
+     [TF_LAYOUT_PACKAGE_BYTES]                     bytes per package record */
+#ifndef TF_QUEUE_LAYOUT_H
+#define TF_QUEUE_LAYOUT_H
+
+#define TF_COUNTER_WORDS 4
+#define TF_COUNTER_HANDED_OUT 0
+#define TF_COUNTER_VALID_END 1
+#define TF_COUNTER_DEMAND 2
+#define TF_COUNTER_DEFERRED 3
+/* Index of `word` of procedure `p`'s counter block. */
+#define TF_COUNTER(p, word) (TF_COUNTER_WORDS * (p) + (word))
+
+#define TF_LAYOUT_WORDS 4
+#define TF_LAYOUT_OFFSET_LO 0
+#define TF_LAYOUT_OFFSET_HI 1
+#define TF_LAYOUT_CAPACITY 2
+#define TF_LAYOUT_PACKAGE_BYTES 3
+/* Index of `word` of procedure `p`'s layout block. */
+#define TF_LAYOUT(p, word) (TF_LAYOUT_WORDS * (p) + (word))
+
+#endif
