@@ -104,35 +104,6 @@ std::vector<Executor::Placement> Executor::place(const std::vector<const Event *
     return placements;
 }
 
-static void mergeInto(RunReport &total, const RunReport &part, bool first) {
-    if (first) {
-        total = part;
-        return;
-    }
-    total.generations = std::max(total.generations, part.generations);
-    total.queueGrowths += part.queueGrowths;
-    total.wallSeconds = std::max(total.wallSeconds, part.wallSeconds);
-    total.setupSeconds = std::max(total.setupSeconds, part.setupSeconds);
-    total.deviceSeconds += part.deviceSeconds;
-    if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
-    for (size_t p = 0; p < total.procedures.size(); ++p) {
-        total.procedures[p].packages += part.procedures[p].packages;
-        total.procedures[p].launches += part.procedures[p].launches;
-        total.procedures[p].deferred += part.procedures[p].deferred;
-        total.procedures[p].dropped += part.procedures[p].dropped;
-        total.procedures[p].deviceSeconds += part.procedures[p].deviceSeconds;
-    }
-    total.devices.insert(total.devices.end(), part.devices.begin(), part.devices.end());
-    total.placement.insert(total.placement.end(), part.placement.begin(), part.placement.end());
-    double overhead = 0.0;
-    size_t generations = 0;
-    for (const auto &device : total.devices) {
-        overhead += std::max(0.0, device.wallSeconds - device.setupSeconds - device.deviceSeconds);
-        generations += device.generations;
-    }
-    total.overheadSecondsPerGeneration = generations ? overhead / double(generations) : 0.0;
-}
-
 RunReport Executor::run(const Event &event) { return run(std::vector<const Event *>{&event}).front(); }
 
 std::vector<RunReport> Executor::run(const std::vector<const Event *> &events) {
@@ -165,15 +136,13 @@ std::vector<RunReport> Executor::run(const std::vector<const Event *> &events) {
     for (auto &failure : failures)
         if (failure) std::rethrow_exception(failure);
 
+    std::vector<std::vector<RunReport>> parts(events.size());
+    for (size_t i = 0; i < placements.size(); ++i) parts[placements[i].eventIndex].push_back(std::move(partReports[i]));
     std::vector<RunReport> reports(events.size());
-    std::vector<bool> seen(events.size(), false);
-    for (size_t i = 0; i < placements.size(); ++i) {
-        size_t e = placements[i].eventIndex;
-        mergeInto(reports[e], partReports[i], !seen[e]);
-        seen[e] = true;
-    }
     for (size_t e = 0; e < events.size(); ++e)
-        if (!seen[e]) {  // an event without packages drains at once
+        if (!parts[e].empty()) {
+            reports[e] = RunReport::combineConcurrent(parts[e]);
+        } else {  // an event without packages drains at once
             reports[e].event = events[e]->name();
             for (size_t p = 0; p < events[e]->graph().size(); ++p)
                 reports[e].procedures.push_back({events[e]->graph().procedure(p).name()});

@@ -1,5 +1,7 @@
 #include "dispatcher/run_report.h"
 
+#include <algorithm>
+
 #include <nlohmann/json.hpp>
 
 namespace tierflow {
@@ -12,6 +14,97 @@ std::string to_string(RunOutcome outcome) {
         case RunOutcome::GenerationLimit: return "generation-limit";
     }
     return "unknown";
+}
+
+namespace {
+
+void addCounts(ProcedureStatistics &total, const ProcedureStatistics &part) {
+    total.packages += part.packages;
+    total.launches += part.launches;
+    total.deferred += part.deferred;
+    total.dropped += part.dropped;
+    total.deviceSeconds += part.deviceSeconds;
+}
+
+/// Parts of one graph list their procedures in the same order; parts of different graphs meet
+/// by name.
+void mergeProcedures(std::vector<ProcedureStatistics> &total, const std::vector<ProcedureStatistics> &part) {
+    for (size_t p = 0; p < part.size(); ++p) {
+        if (p < total.size() && total[p].name == part[p].name) {
+            addCounts(total[p], part[p]);
+            continue;
+        }
+        auto same = std::find_if(total.begin(), total.end(),
+                                 [&](const ProcedureStatistics &t) { return t.name == part[p].name; });
+        if (same == total.end())
+            total.push_back(part[p]);
+        else
+            addCounts(*same, part[p]);
+    }
+}
+
+void mergeDevices(std::vector<DeviceStatistics> &total, const std::vector<DeviceStatistics> &part) {
+    for (const DeviceStatistics &device : part) {
+        auto same = std::find_if(total.begin(), total.end(),
+                                 [&](const DeviceStatistics &d) { return d.device == device.device; });
+        if (same == total.end()) {
+            total.push_back(device);
+            continue;
+        }
+        same->generations += device.generations;
+        same->deviceSeconds += device.deviceSeconds;
+        same->wallSeconds += device.wallSeconds;
+        same->setupSeconds += device.setupSeconds;
+    }
+}
+
+}  // namespace
+
+RunReport &RunReport::append(const RunReport &part) {
+    if (event.empty()) event = part.event;
+    if (outcome == RunOutcome::Drained) outcome = part.outcome;
+    if (generations == 0)
+        overheadSecondsPerGeneration = part.overheadSecondsPerGeneration;
+    else if (part.generations > 0)
+        overheadSecondsPerGeneration = (overheadSecondsPerGeneration * double(generations) +
+                                        part.overheadSecondsPerGeneration * double(part.generations)) /
+                                       double(generations + part.generations);
+    generations += part.generations;
+    queueGrowths += part.queueGrowths;
+    wallSeconds += part.wallSeconds;
+    setupSeconds += part.setupSeconds;
+    deviceSeconds += part.deviceSeconds;
+    mergeProcedures(procedures, part.procedures);
+    mergeDevices(devices, part.devices);
+    placement.insert(placement.end(), part.placement.begin(), part.placement.end());
+    return *this;
+}
+
+RunReport RunReport::combineConcurrent(const std::vector<RunReport> &parts) {
+    if (parts.empty()) return {};
+    RunReport total = parts.front();
+    if (parts.size() == 1) return total;
+    for (size_t i = 1; i < parts.size(); ++i) {
+        const RunReport &part = parts[i];
+        total.generations = std::max(total.generations, part.generations);
+        total.queueGrowths += part.queueGrowths;
+        total.wallSeconds = std::max(total.wallSeconds, part.wallSeconds);
+        total.setupSeconds = std::max(total.setupSeconds, part.setupSeconds);
+        total.deviceSeconds += part.deviceSeconds;
+        if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
+        mergeProcedures(total.procedures, part.procedures);
+        mergeDevices(total.devices, part.devices);
+        total.placement.insert(total.placement.end(), part.placement.begin(), part.placement.end());
+    }
+    // Each device's loop time not covered by its kernels, over all generations run.
+    double overhead = 0.0;
+    size_t generations = 0;
+    for (const DeviceStatistics &device : total.devices) {
+        overhead += std::max(0.0, device.wallSeconds - device.setupSeconds - device.deviceSeconds);
+        generations += device.generations;
+    }
+    total.overheadSecondsPerGeneration = generations ? overhead / double(generations) : 0.0;
+    return total;
 }
 
 size_t RunReport::packagesRun() const {

@@ -51,6 +51,18 @@ struct RunReport {
     std::vector<DeviceStatistics> devices;
     std::vector<PlacementRecord> placement;
 
+    /// Folds in `part`, a run that followed this one (passes of a frame, bands, chunks): counts
+    /// and times add, procedures are matched by name (the same index first) and devices by
+    /// executor index, placements are appended, the first outcome other than Drained stays, and
+    /// the overhead is the parts' averaged over their generations. Appending to a default
+    /// report gives `part`.
+    RunReport &append(const RunReport &part);
+    /// Parts of one event that ran at the same time on different devices (tier one's split):
+    /// the longest part's generations, wall and set-up time, kernel time and counts summed,
+    /// devices and placements listed, a later part's outcome other than Drained replaces an
+    /// earlier one, and the overhead follows from the devices' loops. One part is returned as is.
+    static RunReport combineConcurrent(const std::vector<RunReport> &parts);
+
     size_t packagesRun() const;
     size_t packagesDropped() const;
     std::string toJson() const;

@@ -129,3 +129,111 @@ TEST_CASE("statistics and the Chrome trace are valid JSON with one row per devic
     CHECK(slices == 1);
     CHECK(rows == 1);
 }
+
+namespace {
+/// A report in which every field is set and differs from the other part's.
+RunReport reportPart(size_t scale, size_t device, RunOutcome outcome) {
+    RunReport report;
+    report.event = "part " + std::to_string(scale);
+    report.outcome = outcome;
+    report.generations = 2 * scale;
+    report.queueGrowths = 3 * scale;
+    report.wallSeconds = 5.0 * double(scale);
+    report.setupSeconds = 1.0 * double(scale);
+    report.deviceSeconds = 2.0 * double(scale);
+    report.overheadSecondsPerGeneration = 0.25 * double(scale);
+    report.procedures = {{"a", 10 * scale, 4 * scale, 2 * scale, 1 * scale, 0.5 * double(scale)},
+                         {"b", 20 * scale, 6 * scale, 3 * scale, 5 * scale, 1.5 * double(scale)}};
+    report.devices = {{device, "device " + std::to_string(device), 2 * scale, 2.0 * double(scale),
+                       5.0 * double(scale), 1.0 * double(scale)}};
+    report.placement = {{device, 0, 7 * scale, 9 * scale}};
+    return report;
+}
+
+void checkProcedures(const RunReport &total) {
+    REQUIRE(total.procedures.size() == 2);
+    CHECK(total.procedures[0].name == "a");
+    CHECK(total.procedures[0].packages == 30);
+    CHECK(total.procedures[0].launches == 12);
+    CHECK(total.procedures[0].deferred == 6);
+    CHECK(total.procedures[0].dropped == 3);
+    CHECK(total.procedures[0].deviceSeconds == doctest::Approx(1.5));
+    CHECK(total.procedures[1].packages == 60);
+    CHECK(total.procedures[1].launches == 18);
+    CHECK(total.procedures[1].deferred == 9);
+    CHECK(total.procedures[1].dropped == 15);
+    CHECK(total.procedures[1].deviceSeconds == doctest::Approx(4.5));
+    CHECK(total.packagesRun() == 90);
+    CHECK(total.packagesDropped() == 18);
+}
+}  // namespace
+
+TEST_CASE("appending a run report adds every count and time of the part that followed" *
+          doctest::timeout(120)) {
+    RunReport total;
+    total.append(reportPart(1, 0, RunOutcome::Drained));
+    const RunReport first = reportPart(1, 0, RunOutcome::Drained);
+    CHECK(total.toJson() == first.toJson());  // appending to an empty report copies
+
+    total.append(reportPart(2, 0, RunOutcome::DeadlineExceeded)).append(reportPart(0, 1, RunOutcome::Cancelled));
+    CHECK(total.event == "part 1");
+    CHECK(total.outcome == RunOutcome::DeadlineExceeded);  // the first that did not drain
+    CHECK(total.generations == 6);
+    CHECK(total.queueGrowths == 9);
+    CHECK(total.wallSeconds == doctest::Approx(15.0));
+    CHECK(total.setupSeconds == doctest::Approx(3.0));
+    CHECK(total.deviceSeconds == doctest::Approx(6.0));
+    // Averaged over generations: (0.25 * 2 + 0.5 * 4) / 6.
+    CHECK(total.overheadSecondsPerGeneration == doctest::Approx(2.5 / 6.0));
+    checkProcedures(total);
+    REQUIRE(total.devices.size() == 2);  // the same device once, its runs added
+    CHECK(total.devices[0].device == 0);
+    CHECK(total.devices[0].generations == 6);
+    CHECK(total.devices[0].deviceSeconds == doctest::Approx(6.0));
+    CHECK(total.devices[0].wallSeconds == doctest::Approx(15.0));
+    CHECK(total.devices[0].setupSeconds == doctest::Approx(3.0));
+    CHECK(total.devices[1].device == 1);
+    CHECK(total.placement.size() == 3);
+    CHECK(total.placement[1].firstPackage == 14);
+
+    // Parts of other graphs meet by name.
+    RunReport other;
+    other.procedures = {{"b", 1}, {"c", 2}};
+    total.append(other);
+    REQUIRE(total.procedures.size() == 3);
+    CHECK(total.procedures[1].packages == 61);
+    CHECK(total.procedures[2].name == "c");
+    CHECK(total.procedures[2].packages == 2);
+
+    // A later outcome shows where the first drained.
+    RunReport drained = reportPart(1, 0, RunOutcome::Drained);
+    drained.append(reportPart(1, 0, RunOutcome::GenerationLimit));
+    CHECK(drained.outcome == RunOutcome::GenerationLimit);
+}
+
+TEST_CASE("concurrent run reports take the longest part's time and add the work" * doctest::timeout(120)) {
+    const RunReport one = reportPart(1, 0, RunOutcome::Drained);
+    CHECK(RunReport::combineConcurrent({one}).toJson() == one.toJson());  // one part as it is
+    CHECK(RunReport::combineConcurrent({}).procedures.empty());
+
+    const RunReport total = RunReport::combineConcurrent(
+        {one, reportPart(2, 1, RunOutcome::Cancelled), reportPart(0, 2, RunOutcome::Drained)});
+    CHECK(total.event == "part 1");
+    CHECK(total.outcome == RunOutcome::Cancelled);
+    CHECK(total.generations == 4);
+    CHECK(total.queueGrowths == 9);
+    CHECK(total.wallSeconds == doctest::Approx(10.0));
+    CHECK(total.setupSeconds == doctest::Approx(2.0));
+    CHECK(total.deviceSeconds == doctest::Approx(6.0));
+    // Every device's loop time not covered by kernels, (5 - 1 - 2) + (10 - 2 - 4), over 6 generations.
+    CHECK(total.overheadSecondsPerGeneration == doctest::Approx(6.0 / 6.0));
+    checkProcedures(total);
+    REQUIRE(total.devices.size() == 3);
+    CHECK(total.devices[1].device == 1);
+    CHECK(total.devices[1].generations == 4);
+    CHECK(total.devices[1].wallSeconds == doctest::Approx(10.0));
+    CHECK(total.devices[1].setupSeconds == doctest::Approx(2.0));
+    REQUIRE(total.placement.size() == 3);
+    CHECK(total.placement[1].device == 1);
+    CHECK(total.placement[1].packageCount == 18);
+}

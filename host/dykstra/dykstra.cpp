@@ -239,24 +239,6 @@ void finishCertificates(ProjectionStatistics &stats, const std::vector<Certifica
     }
 }
 
-void accumulateReport(RunReport &total, const RunReport &part, bool first) {
-    if (first) {
-        total = part;
-        return;
-    }
-    total.generations += part.generations;
-    total.queueGrowths += part.queueGrowths;
-    total.wallSeconds += part.wallSeconds;
-    total.setupSeconds += part.setupSeconds;
-    total.deviceSeconds += part.deviceSeconds;
-    for (size_t p = 0; p < total.procedures.size() && p < part.procedures.size(); ++p) {
-        total.procedures[p].packages += part.procedures[p].packages;
-        total.procedures[p].launches += part.procedures[p].launches;
-        total.procedures[p].deferred += part.procedures[p].deferred;
-        total.procedures[p].deviceSeconds += part.procedures[p].deviceSeconds;
-    }
-}
-
 void requireDeviceDouble(Executor &executor, const DykstraSettings &settings) {
     // Tier one places each chunk's event on any of the executor's devices: every one must do.
     for (size_t d = 0; d < executor.deviceCount(); ++d)
@@ -493,7 +475,7 @@ struct DeviceProjector {
         if (report.outcome != RunOutcome::Drained)
             throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(report.outcome) + ")");
         if (!device) throw std::runtime_error("project-k: the dispatcher ran no package");
-        accumulateReport(stats.dispatcher, report, stats.chunks == 0);
+        stats.dispatcher.append(report);
         stats.device = device->caps().name;
         stats.layout = pixelMinor ? "pixel-minor" : "pixel-major";
         ++stats.chunks;

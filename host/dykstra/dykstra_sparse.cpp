@@ -498,7 +498,7 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
         const RunReport run = executor.run(event);
         if (run.outcome != RunOutcome::Drained)
             throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(run.outcome) + ")");
-        accumulateReport(stats.dispatcher, run, stats.chunks == 0);
+        stats.dispatcher.append(run);
         ++stats.chunks;
         stats.deviceBytes = std::max(stats.deviceBytes, eventBytes);
         for (size_t tier = 0; tier < capacities.size(); ++tier) {

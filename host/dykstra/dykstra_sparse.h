@@ -114,8 +114,6 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
 double pixelThreshold(const double *x0, size_t labels, double tolerance);
 /// Sums the pixels' certificates into stats' gap, maximum pixel gap and maximum violation.
 void finishCertificates(ProjectionStatistics &stats, const std::vector<Certificate> &certificates);
-/// Adds one event's report to the projection's total (the first one is copied).
-void accumulateReport(RunReport &total, const RunReport &part, bool first);
 /// Throws InputError naming the device that lacks cl_khr_fp64 where `deviceDouble` asks for it.
 void requireDeviceDouble(Executor &executor, const DykstraSettings &settings);
 

@@ -74,45 +74,6 @@ struct FrameArguments : SceneArguments {
     size_t currentPass = 0;  ///< the pass the running event binds
 };
 
-/// Folds the report of a later light's pass into the frame's: the passes ran one after
-/// another, so counts and times add up.
-void mergeReport(RunReport &frame, const RunReport &pass) {
-    const double overhead = frame.overheadSecondsPerGeneration * double(frame.generations) +
-                            pass.overheadSecondsPerGeneration * double(pass.generations);
-    frame.generations += pass.generations;
-    frame.queueGrowths += pass.queueGrowths;
-    frame.wallSeconds += pass.wallSeconds;
-    frame.setupSeconds += pass.setupSeconds;
-    frame.deviceSeconds += pass.deviceSeconds;
-    frame.overheadSecondsPerGeneration = frame.generations > 0 ? overhead / double(frame.generations) : 0.0;
-    for (const ProcedureStatistics &procedure : pass.procedures) {
-        auto same = std::find_if(frame.procedures.begin(), frame.procedures.end(),
-                                 [&](const ProcedureStatistics &p) { return p.name == procedure.name; });
-        if (same == frame.procedures.end()) {
-            frame.procedures.push_back(procedure);
-            continue;
-        }
-        same->packages += procedure.packages;
-        same->launches += procedure.launches;
-        same->deferred += procedure.deferred;
-        same->dropped += procedure.dropped;
-        same->deviceSeconds += procedure.deviceSeconds;
-    }
-    for (const DeviceStatistics &device : pass.devices) {
-        auto same = std::find_if(frame.devices.begin(), frame.devices.end(),
-                                 [&](const DeviceStatistics &d) { return d.device == device.device; });
-        if (same == frame.devices.end()) {
-            frame.devices.push_back(device);
-            continue;
-        }
-        same->generations += device.generations;
-        same->deviceSeconds += device.deviceSeconds;
-        same->wallSeconds += device.wallSeconds;
-        same->setupSeconds += device.setupSeconds;
-    }
-    frame.placement.insert(frame.placement.end(), pass.placement.begin(), pass.placement.end());
-}
-
 }  // namespace
 
 struct GlobalIlluminator::Impl {
@@ -351,10 +312,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                             shadowMap->entries.begin() + std::ptrdiff_t(size_t(group) * g.storedBins));
             }
         }
-        if (light == 0)
-            combined = std::move(run);
-        else
-            mergeReport(combined, run);
+        combined.append(run);  // the lights' passes ran one after another
     }
     if (report) *report = std::move(combined);
     return image;

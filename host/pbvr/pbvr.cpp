@@ -639,23 +639,6 @@ const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const {
     return impl.lastDepth;
 }
 
-namespace {
-void addPass(RunReport &total, const RunReport &pass, bool first) {
-    if (first) {
-        total = pass;
-        return;
-    }
-    total.generations += pass.generations;
-    total.wallSeconds += pass.wallSeconds;
-    total.deviceSeconds += pass.deviceSeconds;
-    for (size_t p = 0; p < total.procedures.size() && p < pass.procedures.size(); ++p) {
-        total.procedures[p].packages += pass.procedures[p].packages;
-        total.procedures[p].launches += pass.procedures[p].launches;
-        total.procedures[p].deviceSeconds += pass.procedures[p].deviceSeconds;
-    }
-}
-}  // namespace
-
 RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, PbvrStatistics *statistics) {
     validate(settings);
     const auto started = std::chrono::steady_clock::now();
@@ -701,8 +684,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     const uint64_t spanStep = uint64_t(std::max(1u, settings.spanParticles / settings.chunkParticles)) *
                               settings.chunkParticles;
     std::vector<glm::vec4> sum;
-    RunReport total;
-    bool firstReport = true;
+    RunReport total;  // the passes and repetitions ran one after another
     std::vector<uint64_t> &depth = impl.lastDepth;
     depth.resize(f.subpixels);  // every repetition overwrites all of it
     // One device and one pass: the z-buffer stays on the device, which superimposes it; only
@@ -823,8 +805,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                         depth[i] = depthOnly[i] != 0xFFFFFFFFu ? (uint64_t(depthOnly[i]) << 32) | colourOnly[i] : UINT64_MAX;
                 }
                 clock.lap(stats.phases.readback);
-                addPass(total, passReport, firstReport);
-                firstReport = false;
+                total.append(passReport);
             }
         }
         clock.lap(stats.phases.readback);

@@ -71,41 +71,6 @@ struct PixelRange {
     int x0, y0, x1, y1;  // half-open
 };
 
-void accumulate(RunReport &total, const RunReport &band, bool first) {
-    if (first) {
-        total = band;
-        return;
-    }
-    total.outcome = band.outcome == RunOutcome::Drained ? total.outcome : band.outcome;
-    total.generations += band.generations;
-    total.queueGrowths += band.queueGrowths;
-    total.wallSeconds += band.wallSeconds;
-    total.setupSeconds += band.setupSeconds;
-    total.deviceSeconds += band.deviceSeconds;
-    for (size_t p = 0; p < total.procedures.size() && p < band.procedures.size(); ++p) {
-        total.procedures[p].packages += band.procedures[p].packages;
-        total.procedures[p].launches += band.procedures[p].launches;
-        total.procedures[p].deferred += band.procedures[p].deferred;
-        total.procedures[p].dropped += band.procedures[p].dropped;
-        total.procedures[p].deviceSeconds += band.procedures[p].deviceSeconds;
-    }
-    for (const DeviceStatistics &device : band.devices) {
-        auto found = std::find_if(total.devices.begin(), total.devices.end(),
-                                  [&](const DeviceStatistics &d) { return d.device == device.device; });
-        if (found == total.devices.end()) {
-            total.devices.push_back(device);
-        } else {
-            found->generations += device.generations;
-            found->deviceSeconds += device.deviceSeconds;
-            found->wallSeconds += device.wallSeconds;
-            found->setupSeconds += device.setupSeconds;
-        }
-    }
-    const double loopSeconds = total.wallSeconds - total.setupSeconds;
-    total.overheadSecondsPerGeneration =
-        total.generations ? std::max(0.0, loopSeconds - total.deviceSeconds) / double(total.generations) : 0.0;
-}
-
 }  // namespace
 
 struct Raycaster::Impl {
@@ -247,9 +212,7 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
             for (size_t i = 0; i < placed.packageCount; ++i)
                 packageDevice.at(bandStart + placed.firstPackage + i) = placed.device;
         for (PlacementRecord &placed : bandReport.placement) placed.firstPackage += bandStart;
-        const bool first = band == 0;
-        accumulate(total, bandReport, first);
-        if (!first) total.placement.insert(total.placement.end(), bandReport.placement.begin(), bandReport.placement.end());
+        total.append(bandReport);
         if (settings.progress) settings.progress(double(band + 1) / double(bandCount));
     }
 
