@@ -7,7 +7,7 @@ add_library(tierflow_dispatcher SHARED
   device_context.cpp
   graph.cpp
   event.cpp
-  generation_engine.cpp
+  detail/generation_engine.cpp
   executor.cpp
   load_balance.cpp
   run_report.cpp
@@ -24,4 +24,5 @@ target_link_libraries(tierflow_dispatcher PUBLIC OpenCL::OpenCL PRIVATE nlohmann
 install(TARGETS tierflow_dispatcher EXPORT tierflowTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/dispatcher
-        FILES_MATCHING PATTERN "*.h")
+        FILES_MATCHING PATTERN "*.h"
+        PATTERN "detail" EXCLUDE)  # the engine's internals are no part of the installed API

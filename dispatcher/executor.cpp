@@ -7,7 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "dispatcher/generation_engine.h"
+#include "dispatcher/detail/generation_engine.h"
 
 namespace tierflow {
 

@@ -61,7 +61,11 @@ class DeviceRuntime {
   private:
     struct GraphState;
     struct Generation;
+    class GenerationLoop;  // one call of run()
     GraphState &stateFor(const Graph &graph);
+    /// Feeds tier one's cost model with what one run measured.
+    void recordCost(const Graph &graph, const std::vector<InitialSlice> &slices, const Event &event,
+                    double busySeconds, double loopSeconds, double wallSeconds);
 
     Device device_;
     size_t index_;

@@ -1,0 +1,793 @@
+#include "dispatcher/detail/generation_engine.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <climits>
+#include <deque>
+#include <numeric>
+#include <optional>
+#include <stdexcept>
+
+#include "dispatcher/queue_layout.h"
+#include "tierflow/cl/dispatcher_order.cl.h"
+#include "tierflow/cl/dispatcher_priority.cl.h"
+#include "tierflow/cl/dispatcher_queue.cl.h"
+#include "tierflow/cl/queue_layout.cl.h"
+
+namespace tierflow {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr size_t kRegionAlignment = 256;   // queue regions start on this byte boundary (float4/double4 records)
+constexpr cl_uint kPrefixArguments = 10;   // TF_PROCEDURE_PARAMS
+constexpr int kSelectionSet = 3;           // counter set of the priority selection arena
+constexpr size_t kMaxCapacity = size_t(1) << 31;
+constexpr size_t kMaxGraphStates = 16;      // per device
+
+/// Device code that touches the queues starts with the words' names the host uses too.
+std::string withQueueLayout(std::string_view source) {
+    return std::string(cl_source::queue_layout) + "\n" + std::string(source);
+}
+
+size_t roundUp(size_t value, size_t multiple) { return (value + multiple - 1) / multiple * multiple; }
+
+size_t nextPowerOfTwo(size_t value) {
+    size_t power = 1;
+    while (power < value) power <<= 1;
+    return power;
+}
+
+double secondsSince(Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+std::optional<std::pair<cl_ulong, cl_ulong>> kernelInterval(cl_event event) {
+    cl_ulong start = 0, end = 0;
+    if (clGetEventProfilingInfo(event, CL_PROFILING_COMMAND_START, sizeof start, &start, nullptr) != CL_SUCCESS ||
+        clGetEventProfilingInfo(event, CL_PROFILING_COMMAND_END, sizeof end, &end, nullptr) != CL_SUCCESS)
+        return std::nullopt;
+    return std::make_pair(start, end);
+}
+
+}  // namespace
+
+/// Per-device state of one graph: kernels and queue memory, kept across events so repeated
+/// frames reuse them.
+struct DeviceRuntime::GraphState {
+    size_t procedures = 0;
+    std::vector<Kernel> kernels;
+    std::vector<Kernel> keyKernels;  // only for procedures with a priority function
+    std::vector<size_t> localSize;
+    std::vector<size_t> packageBytes;
+    std::vector<size_t> capacity;    // packages per queue region
+    std::vector<cl_uint> layout;     // TF_LAYOUT_WORDS per procedure (dispatcher/queue_layout.h)
+    Buffer layoutBuffer;
+    Buffer arenas[3];                // two ping-pong queue arenas and the priority selection
+    // Counter sets 0..2 rotate: a generation reads set g % 3, writes set (g + 1) % 3 and resets
+    // the third, which the next generation writes; so no launch is spent on resetting. Set 3
+    // belongs to the selection arena.
+    Buffer counters[4];
+    std::vector<Buffer> deferred;    // per procedure: pipelineDepth x capacity records
+    Buffer deferredCounts;           // per procedure: records deferred since the last merge
+    std::vector<Buffer> keys;        // per procedure with a priority function
+    Buffer maxKeys;
+    // Counts come back into pinned (mapped) host memory, one slot per generation in flight:
+    // a read into pageable memory is not asynchronous on every driver (NVIDIA stages it).
+    Buffer readback;
+    cl_uint *readbackHost = nullptr;
+    size_t readbackSlots = 0;
+    cl_command_queue queue = nullptr;
+    bool ordered = false;            // tier two orders work at every generation
+    uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
+
+    cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * TF_COUNTER_WORDS; }
+    ~GraphState() {
+        if (readbackHost) clEnqueueUnmapMemObject(queue, readback.get(), readbackHost, 0, nullptr, nullptr);
+    }
+};
+
+/// One enqueued generation and where its counts will land.
+struct DeviceRuntime::Generation {
+    size_t number = 0;
+    std::vector<size_t> launched;
+    std::vector<bool> fromSelection;
+    std::vector<ClEvent> kernelEvents;
+    const cl_uint *outCounters = nullptr;       // counter blocks of the output arena
+    const cl_uint *selectedCounters = nullptr;  // and of the priority selection (tier two)
+    ClEvent countsRead;
+};
+
+DeviceRuntime::DeviceRuntime(const Device &device, size_t index, const ExecutorOptions &options)
+    : device_(device), index_(index), options_(options), context_(device) {
+    const std::string source = withQueueLayout(cl_source::dispatcher_order);
+    resetKernel_ = context_.programs().createKernel(source, "", "tf_reset_counters");
+    carryKernel_ = context_.programs().createKernel(source, "", "tf_carry_all");
+    partitionKernel_ = context_.programs().createKernel(source, "", "tf_partition");
+}
+
+DeviceRuntime::~DeviceRuntime() = default;
+
+double DeviceRuntime::throughput() const {
+    std::lock_guard lock(statsMutex_);
+    if (measuredThroughput_ > 0.0) return measuredThroughput_;
+    // A first guess until something was measured: compute units times clock.
+    return std::max(1.0, double(device_.caps.computeUnits) * std::max<cl_uint>(device_.caps.clockMHz, 1));
+}
+
+namespace {
+/// Graphs of the same procedures share a cost history.
+std::string signature(const Graph &graph) {
+    std::string key;
+    for (size_t p = 0; p < graph.size(); ++p) key += graph.procedure(p).name() + '|';
+    return key;
+}
+}  // namespace
+
+DeviceEstimate DeviceRuntime::estimate(const Graph &graph) const {
+    const double fallback = throughput();
+    std::lock_guard lock(statsMutex_);
+    auto found = measuredCosts_.find(signature(graph));
+    if (found == measuredCosts_.end()) return {fallback, 0.0, 0.0};
+    return {found->second.rate > 0.0 ? found->second.rate : fallback, found->second.fixedSeconds, 0.0};
+}
+
+std::vector<TraceSlice> DeviceRuntime::traceSlices() const {
+    std::lock_guard lock(statsMutex_);
+    return trace_;
+}
+
+DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
+    ++useCounter_;
+    auto found = graphs_.find(graph.id());
+    if (found != graphs_.end() && found->second->procedures == graph.size()) {
+        found->second->lastUse = useCounter_;
+        return *found->second;
+    }
+    // Graphs built per frame would otherwise pile up queue memory: keep the recently used few.
+    if (graphs_.size() >= kMaxGraphStates) {
+        auto oldest = std::min_element(graphs_.begin(), graphs_.end(), [](const auto &a, const auto &b) {
+            return a.second->lastUse < b.second->lastUse;
+        });
+        graphs_.erase(oldest);
+    }
+
+    auto state = std::make_unique<GraphState>();
+    state->procedures = graph.size();
+    state->lastUse = useCounter_;
+    const std::string defines = graph.sharedDefines();
+    for (size_t p = 0; p < graph.size(); ++p) {
+        const Procedure &procedure = graph.procedure(p);
+        std::string source = withQueueLayout(cl_source::dispatcher_queue) + "\n" + procedure.source();
+        std::string options = defines + " " + procedure.options();
+        if (!procedure.priorityFunctionName().empty()) {
+            source += "\n" + std::string(cl_source::dispatcher_priority);
+            options += " -DTF_PRIORITY_FUNCTION=" + procedure.priorityFunctionName();
+        }
+        try {
+            state->kernels.push_back(context_.programs().createKernel(source, options, procedure.kernelName()));
+            state->keyKernels.push_back(procedure.priorityFunctionName().empty()
+                                            ? Kernel()
+                                            : context_.programs().createKernel(source, options, "tf_priority_keys"));
+        } catch (const ClError &error) {
+            throw ClError(error.status(), error.call(),
+                          "procedure '" + procedure.name() + "' on " + device_.caps.name + ": " + error.what(),
+                          error.where());
+        }
+        size_t kernelLimit = 0;
+        TF_CHECK_CL(clGetKernelWorkGroupInfo(state->kernels.back().get(), device_.id, CL_KERNEL_WORK_GROUP_SIZE,
+                                             sizeof kernelLimit, &kernelLimit, nullptr));
+        size_t local = procedure.workItems();
+        if (procedure.mapping() == PackageMapping::WorkGroupPerPackage) {
+            if (local > kernelLimit)
+                throw std::runtime_error("procedure '" + procedure.name() + "' needs work-groups of " +
+                                         std::to_string(local) + " but " + device_.caps.name + " allows " +
+                                         std::to_string(kernelLimit) + " for this kernel");
+        } else {
+            if (local == 0) local = std::min<size_t>(64, kernelLimit);
+            local = std::min(local, kernelLimit);
+        }
+        state->localSize.push_back(std::max<size_t>(local, 1));
+        state->packageBytes.push_back(procedure.packageBytes());
+        state->capacity.push_back(0);
+        if (procedure.staticPriority() != graph.procedure(0).staticPriority() ||
+            !procedure.priorityFunctionName().empty())
+            state->ordered = true;
+    }
+    const size_t counterBytes = graph.size() * TF_COUNTER_WORDS * sizeof(cl_uint);
+    for (int set = 0; set < 4; ++set) state->counters[set] = context_.createBuffer("queue counters", counterBytes);
+    state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
+    state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
+    state->queue = context_.queue();
+    state->readbackSlots = std::max<size_t>(options_.pipelineDepth, 1) + 2;
+    const size_t readbackBytes = std::max<size_t>(state->readbackSlots * 2 * counterBytes, 16);
+    state->readback = context_.createBuffer("count readback", readbackBytes, CL_MEM_ALLOC_HOST_PTR);
+    cl_int status = CL_SUCCESS;
+    state->readbackHost = static_cast<cl_uint *>(clEnqueueMapBuffer(context_.queue(), state->readback.get(), CL_TRUE,
+                                                                    CL_MAP_READ | CL_MAP_WRITE, 0, readbackBytes, 0,
+                                                                    nullptr, nullptr, &status));
+    checkCl(status, "clEnqueueMapBuffer", "count readback");
+    state->deferred.resize(graph.size());
+    state->keys.resize(graph.size());
+    auto &slot = graphs_[graph.id()];
+    slot = std::move(state);
+    return *slot;
+}
+
+namespace {
+
+/// Lays out queue regions for `capacity`; returns the arena size in bytes.
+size_t computeLayout(const std::vector<size_t> &capacity, const std::vector<size_t> &packageBytes,
+                     std::vector<cl_uint> &layout) {
+    layout.assign(capacity.size() * TF_LAYOUT_WORDS, 0);
+    size_t offset = 0;
+    for (size_t p = 0; p < capacity.size(); ++p) {
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)] = cl_uint(offset & 0xffffffffu);
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)] = cl_uint(uint64_t(offset) >> 32);
+        layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)] = cl_uint(capacity[p]);
+        layout[TF_LAYOUT(p, TF_LAYOUT_PACKAGE_BYTES)] = cl_uint(packageBytes[p]);
+        offset = roundUp(offset + capacity[p] * packageBytes[p], kRegionAlignment);
+    }
+    return offset;
+}
+
+size_t regionOffset(const std::vector<cl_uint> &layout, size_t p) {
+    return size_t(layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)]) |
+           (size_t(layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)]) << 32);
+}
+
+}  // namespace
+
+/// One run of an event's part on one device: what used to be the locals of one long function
+/// are the members, the steps the two loops share are the member functions. The pipelined loop
+/// (tier one only) keeps `depth` generations enqueued and reads their counts asynchronously;
+/// the ordered loop (tier two) chooses at every generation what runs.
+class DeviceRuntime::GenerationLoop {
+  public:
+    GenerationLoop(DeviceRuntime &runtime, const Event &event, const std::vector<InitialSlice> &slices,
+                   const std::function<void(const GenerationRecord &)> &observer)
+        : runtime_(runtime), context_(runtime.context_), options_(runtime.options_), event_(event),
+          slices_(slices), observer_(observer), wallStart_(Clock::now()), graph_(event.graph()),
+          s(runtime.stateFor(graph_)), P(graph_.size()), queue_(context_.queue()),
+          depth_(s.ordered ? 1 : std::max<size_t>(1, options_.pipelineDepth)), none_(P, 0) {
+        report_.event = event.name();
+        for (size_t p = 0; p < P; ++p) report_.procedures.push_back({graph_.procedure(p).name()});
+    }
+
+    RunReport run() {
+        setUp();
+        const RunOutcome outcome = s.ordered ? runOrdered() : runPipelined();
+        return finish(outcome);
+    }
+
+  private:
+    void setUp();
+    RunOutcome runPipelined();
+    void enqueuePipelined(const std::vector<bool> &runnable);
+    RunOutcome runOrdered();
+    RunReport finish(RunOutcome outcome);
+
+    bool resize(const std::vector<size_t> &wanted, int keep, const std::vector<size_t> &valid,
+                const std::vector<size_t> &deferredRecords);
+    void writeCounters(int set, const std::vector<size_t> &counts);
+    void resetAllCounters(const std::vector<size_t> &queued);
+    bool ancestorsDrained(size_t p, const std::vector<size_t> &queued) const;
+    std::vector<bool> runnableProcedures() const;
+    void absorb(Generation &g);
+    void drain();
+    void merge();
+    void launch(Generation &g, size_t p, int inputArena, size_t sizeHint, bool resetsSpare);
+    void enqueueSmall(cl_kernel kernel, size_t items);
+    void resetCounters(int set);
+    void carry(size_t p, size_t count);
+    void readCounts(Generation &g, bool withSelection);
+    void rotate();
+    std::optional<RunOutcome> stopReason() const;
+    bool allEmpty() const {
+        return std::all_of(counts_.begin(), counts_.end(), [](size_t c) { return c == 0; });
+    }
+
+    DeviceRuntime &runtime_;
+    DeviceContext &context_;
+    const ExecutorOptions &options_;
+    const Event &event_;
+    const std::vector<InitialSlice> &slices_;
+    const std::function<void(const GenerationRecord &)> &observer_;
+    const Clock::time_point wallStart_;
+    const Graph &graph_;
+    GraphState &s;
+    const size_t P;
+    const cl_command_queue queue_;
+    const size_t depth_;
+    const std::vector<size_t> none_;
+    static constexpr cl_uint kZero = 0;
+
+    RunReport report_;
+    int in_ = 0, out_ = 1;                           // queue arenas
+    int inSet_ = 0, outSet_ = 1, spareSet_ = 2;      // counter sets, rotated after every generation
+    double setupSeconds_ = 0.0;
+    Clock::time_point loopStart_;
+    std::optional<Clock::time_point> deadline_;
+    std::vector<size_t> initialCount_;
+    std::vector<size_t> counts_;             // packages queued for the next generation (latest readback)
+    std::vector<size_t> previousCounts_;
+    std::vector<size_t> deferredSinceMerge_; // cumulative, as the device counts it
+    std::vector<size_t> demandSinceMerge_;
+    bool mustMerge_ = false;
+    size_t generationsWithWork_ = 0;
+    size_t enqueued_ = 0;
+    double busySeconds_ = 0.0;
+    std::deque<Generation> inflight_;
+};
+
+RunReport DeviceRuntime::run(const Event &event, const std::vector<InitialSlice> &slices,
+                             const std::function<void(const GenerationRecord &)> &observer) {
+    return GenerationLoop(*this, event, slices, observer).run();
+}
+
+// --- queue memory ------------------------------------------------------------------------------
+// Grows the regions to `wanted` packages; keeps `valid` packages of arena `keep` (or none) and
+// appends `deferredRecords` packages from the old deferred buffers behind them.
+bool DeviceRuntime::GenerationLoop::resize(const std::vector<size_t> &wanted, int keep,
+                                           const std::vector<size_t> &valid,
+                                           const std::vector<size_t> &deferredRecords) {
+    std::vector<size_t> capacity(P);
+    bool grew = false;
+    for (size_t p = 0; p < P; ++p) {
+        capacity[p] = std::max(s.capacity[p], wanted[p]);
+        if (capacity[p] > kMaxCapacity)
+            throw DeviceMemoryError("queue of procedure '" + graph_.procedure(p).name() + "' would need " +
+                                    std::to_string(capacity[p]) + " packages, more than a queue can hold");
+        grew = grew || capacity[p] != s.capacity[p] || !s.arenas[0];
+    }
+    std::vector<cl_uint> layout;
+    const size_t arenaBytes = computeLayout(capacity, s.packageBytes, layout);
+    if (grew) {
+        Buffer fresh[3];
+        const char *names[3] = {"queue arena A", "queue arena B", "priority selection arena"};
+        for (int arena = 0; arena < 3; ++arena) {
+            if (arena == 2 && !s.ordered) continue;  // the selection is only used by tier two
+            fresh[arena] = context_.createBuffer(names[arena], arenaBytes);
+        }
+        if (keep >= 0)
+            for (size_t p = 0; p < P; ++p)
+                if (valid[p] > 0)
+                    TF_CHECK_CL(clEnqueueCopyBuffer(queue_, s.arenas[keep].get(), fresh[keep].get(),
+                                                    regionOffset(s.layout, p), regionOffset(layout, p),
+                                                    valid[p] * s.packageBytes[p], 0, nullptr, nullptr));
+        for (int arena = 0; arena < 3; ++arena) s.arenas[arena] = std::move(fresh[arena]);
+        if (!s.layoutBuffer || s.layoutBuffer.bytes() < layout.size() * sizeof(cl_uint))
+            s.layoutBuffer = context_.createBuffer("queue layout", layout.size() * sizeof(cl_uint));
+        context_.write(s.layoutBuffer, layout.data(), layout.size() * sizeof(cl_uint));
+    }
+    for (size_t p = 0; p < P; ++p)
+        if (keep >= 0 && deferredRecords[p] > 0)
+            TF_CHECK_CL(clEnqueueCopyBuffer(queue_, s.deferred[p].get(), s.arenas[keep].get(), 0,
+                                            regionOffset(layout, p) + valid[p] * s.packageBytes[p],
+                                            deferredRecords[p] * s.packageBytes[p], 0, nullptr, nullptr));
+    for (size_t p = 0; p < P; ++p) {
+        // A generation defers at most its input, and at most `depth` generations run
+        // between two merges, so this buffer cannot overflow.
+        size_t deferredBytes = depth_ * capacity[p] * s.packageBytes[p];
+        if (!s.deferred[p] || s.deferred[p].bytes() < deferredBytes) {
+            context_.finish();  // the old buffer may still feed a copy
+            s.deferred[p] = context_.createBuffer("deferred packages of " + graph_.procedure(p).name(),
+                                                  deferredBytes);
+        }
+        if (!graph_.procedure(p).priorityFunctionName().empty() &&
+            (!s.keys[p] || s.keys[p].bytes() < capacity[p] * sizeof(cl_int)))
+            s.keys[p] = context_.createBuffer("priority keys of " + graph_.procedure(p).name(),
+                                              capacity[p] * sizeof(cl_int));
+    }
+    s.capacity = capacity;
+    s.layout = layout;
+    return grew;
+}
+
+void DeviceRuntime::GenerationLoop::writeCounters(int set, const std::vector<size_t> &counts) {
+    std::vector<cl_uint> words(P * TF_COUNTER_WORDS, 0);
+    for (size_t p = 0; p < P; ++p) {
+        words[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = cl_uint(counts[p]);
+        words[TF_COUNTER(p, TF_COUNTER_VALID_END)] = cl_uint(s.capacity[p]);
+    }
+    context_.write(s.counters[set], words.data(), words.size() * sizeof(cl_uint));
+}
+
+void DeviceRuntime::GenerationLoop::resetAllCounters(const std::vector<size_t> &queued) {  // host side, nothing in flight
+    writeCounters(inSet_, queued);
+    writeCounters(outSet_, none_);
+    writeCounters(spareSet_, none_);
+}
+
+// --- initial packages --------------------------------------------------------------------------
+void DeviceRuntime::GenerationLoop::setUp() {
+    initialCount_.assign(P, 0);
+    for (const InitialSlice &slice : slices_) initialCount_[slice.procedure] += slice.count;
+    {
+        std::vector<size_t> wanted(P);
+        for (size_t p = 0; p < P; ++p) {
+            size_t hint = graph_.procedure(p).capacityHint() ? graph_.procedure(p).capacityHint()
+                                                             : options_.initialQueueCapacity;
+            wanted[p] = s.capacity[p] ? std::max(s.capacity[p], nextPowerOfTwo(initialCount_[p]))
+                                      : std::max(hint, nextPowerOfTwo(initialCount_[p]));
+        }
+        resize(wanted, -1, {}, {});
+    }
+    {
+        std::vector<size_t> filled(P, 0);
+        for (const InitialSlice &slice : slices_) {
+            size_t p = slice.procedure;
+            TF_CHECK_CL(clEnqueueWriteBuffer(queue_, s.arenas[in_].get(), CL_TRUE,
+                                             regionOffset(s.layout, p) + filled[p] * s.packageBytes[p],
+                                             slice.count * s.packageBytes[p], slice.records, 0, nullptr, nullptr));
+            filled[p] += slice.count;
+        }
+    }
+    context_.fill(s.deferredCounts, &kZero, sizeof kZero, 0, P * sizeof(cl_uint));
+    for (size_t p = 0; p < P; ++p)
+        if (const ArgumentBinder &binder = graph_.procedure(p).binder()) {
+            KernelArgs args(s.kernels[p].get(), kPrefixArguments);
+            binder(context_, args);
+        }
+    // Building kernels, uploading packages and binding (which may upload data) is set-up; the
+    // dispatcher's overhead is what the generation loop adds to the kernels' time.
+    context_.finish();
+    setupSeconds_ = secondsSince(wallStart_);
+    loopStart_ = Clock::now();
+
+    // --- bookkeeping ---
+    counts_ = initialCount_;
+    resetAllCounters(counts_);
+    previousCounts_ = counts_;
+    deferredSinceMerge_.assign(P, 0);
+    demandSinceMerge_.assign(P, 0);
+
+    deadline_ = event_.deadline();
+    if (event_.timeLimit()) {
+        Clock::time_point limit = Clock::now() + *event_.timeLimit();
+        deadline_ = deadline_ ? std::min(*deadline_, limit) : limit;
+    }
+}
+
+bool DeviceRuntime::GenerationLoop::ancestorsDrained(size_t p, const std::vector<size_t> &queued) const {
+    for (size_t a : graph_.ancestors(p))
+        if (queued[a] > 0) return false;
+    return true;
+}
+
+std::vector<bool> DeviceRuntime::GenerationLoop::runnableProcedures() const {
+    std::vector<bool> runnable(P);
+    for (size_t p = 0; p < P; ++p) runnable[p] = ancestorsDrained(p, counts_);
+    return runnable;
+}
+
+// Reads what a generation did, once its counts have arrived.
+void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
+    cl_event done = g.countsRead.get();
+    TF_CHECK_CL(clWaitForEvents(1, &done));
+    bool hadWork = false;
+    for (size_t j = 0; j < g.launched.size(); ++j) {
+        size_t p = g.launched[j];
+        size_t input = g.fromSelection[j] ? std::min(g.selectedCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
+                                                     g.selectedCounters[TF_COUNTER(p, TF_COUNTER_VALID_END)])
+                                          : counts_[p];
+        size_t newlyDeferred = g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
+        ProcedureStatistics &stats = report_.procedures[p];
+        stats.packages += input - std::min(input, newlyDeferred);
+        stats.launches += 1;
+        hadWork = hadWork || input > 0;
+        if (auto interval = kernelInterval(g.kernelEvents[j].get())) {
+            double seconds = double(interval->second - interval->first) * 1e-9;
+            stats.deviceSeconds += seconds;
+            busySeconds_ += seconds;
+            if (options_.trace) {
+                std::lock_guard lock(runtime_.statsMutex_);
+                if (runtime_.traceOriginMicroseconds_ < 0.0) {
+                    runtime_.traceDeviceOrigin_ = interval->first;
+                    runtime_.traceOriginMicroseconds_ = 0.0;
+                }
+                runtime_.trace_.push_back({graph_.procedure(p).name(), g.number, input,
+                                           double(interval->first - runtime_.traceDeviceOrigin_) * 1e-3,
+                                           double(interval->second - interval->first) * 1e-3});
+            }
+        }
+    }
+    if (hadWork) ++generationsWithWork_;
+    previousCounts_ = counts_;
+    for (size_t p = 0; p < P; ++p) {
+        counts_[p] = std::min(g.outCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
+                              g.outCounters[TF_COUNTER(p, TF_COUNTER_VALID_END)]);
+        demandSinceMerge_[p] = std::max<size_t>(demandSinceMerge_[p], g.outCounters[TF_COUNTER(p, TF_COUNTER_DEMAND)]);
+        deferredSinceMerge_[p] += g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
+        if (deferredSinceMerge_[p] > 0) mustMerge_ = true;
+    }
+    if (observer_) observer_({runtime_.index_, g.number, counts_});
+}
+
+void DeviceRuntime::GenerationLoop::drain() {
+    while (!inflight_.empty()) {
+        absorb(inflight_.front());
+        inflight_.pop_front();
+    }
+}
+
+// Feeds deferred packages back after growing the queues (the pipeline is drained).
+void DeviceRuntime::GenerationLoop::merge() {
+    std::vector<size_t> wanted(P);
+    for (size_t p = 0; p < P; ++p) {
+        size_t needed = counts_[p] + deferredSinceMerge_[p] + demandSinceMerge_[p];
+        wanted[p] = needed * 2 > s.capacity[p] ? nextPowerOfTwo(needed * 2) : s.capacity[p];
+    }
+    if (resize(wanted, in_, counts_, deferredSinceMerge_)) ++report_.queueGrowths;
+    for (size_t p = 0; p < P; ++p) {
+        report_.procedures[p].deferred += deferredSinceMerge_[p];
+        counts_[p] += deferredSinceMerge_[p];
+        deferredSinceMerge_[p] = 0;
+        demandSinceMerge_[p] = 0;
+    }
+    resetAllCounters(counts_);  // the capacities may have grown: every set's valid end follows them
+    context_.fill(s.deferredCounts, &kZero, sizeof kZero, 0, P * sizeof(cl_uint));
+    mustMerge_ = false;
+}
+
+// `resetsSpare`: this launch also resets the spare counter set for the next generation.
+void DeviceRuntime::GenerationLoop::launch(Generation &g, size_t p, int inputArena, size_t sizeHint,
+                                           bool resetsSpare) {
+    cl_kernel kernel = s.kernels[p].get();
+    const bool fromSelection = inputArena == 2;
+    KernelArgs(kernel)
+        .add(s.arenas[inputArena])
+        .add(s.counters[fromSelection ? kSelectionSet : inSet_])
+        .add(s.arenas[out_])
+        .add(s.counters[outSet_])
+        .add(s.layoutBuffer)
+        .add(s.deferred[p])
+        .add(s.deferredCounts)
+        .add(cl_uint(p))
+        .add(s.counters[spareSet_])
+        .add(cl_uint(resetsSpare ? 1 : 0));
+    const size_t local = s.localSize[p];
+    const size_t units = std::max<size_t>(1, runtime_.device_.caps.computeUnits);
+    size_t global;
+    if (graph_.procedure(p).mapping() == PackageMapping::WorkGroupPerPackage) {
+        // Enough groups to fill the device a few times over; groups stride over the rest.
+        global = std::clamp<size_t>(sizeHint, 1, units * 64) * local;
+    } else {
+        global = roundUp(std::clamp<size_t>(sizeHint, 1, units * local * 256), local);
+    }
+    cl_event done = nullptr;
+    TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
+    g.launched.push_back(p);
+    g.fromSelection.push_back(fromSelection);
+    g.kernelEvents.emplace_back(done);
+}
+
+void DeviceRuntime::GenerationLoop::enqueueSmall(cl_kernel kernel, size_t items) {
+    size_t global = roundUp(std::max<size_t>(items, 1), 64), local = 64;
+    if (local > runtime_.device_.caps.maxWorkGroupSize) local = 1;
+    TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, kernel, 1, nullptr, &global, &local, 0, nullptr, nullptr));
+}
+
+void DeviceRuntime::GenerationLoop::resetCounters(int set) {
+    KernelArgs(runtime_.resetKernel_.get()).add(s.counters[set]).add(s.layoutBuffer).add(cl_uint(P));
+    enqueueSmall(runtime_.resetKernel_.get(), P);
+}
+
+void DeviceRuntime::GenerationLoop::carry(size_t p, size_t count) {
+    KernelArgs(runtime_.carryKernel_.get())
+        .add(s.arenas[in_]).add(s.counters[inSet_]).add(s.arenas[out_]).add(s.counters[outSet_])
+        .add(s.layoutBuffer).add(cl_uint(p));
+    enqueueSmall(runtime_.carryKernel_.get(), std::min<size_t>(std::max<size_t>(count, 1), 1u << 16));
+}
+
+void DeviceRuntime::GenerationLoop::readCounts(Generation &g, bool withSelection) {
+    cl_uint *slot = s.slot(g.number);
+    const size_t blockBytes = P * TF_COUNTER_WORDS * sizeof(cl_uint);
+    g.outCounters = slot;
+    if (withSelection) {
+        g.selectedCounters = slot + P * TF_COUNTER_WORDS;
+        TF_CHECK_CL(clEnqueueReadBuffer(queue_, s.counters[kSelectionSet].get(), CL_FALSE, 0, blockBytes,
+                                        slot + P * TF_COUNTER_WORDS, 0, nullptr, nullptr));
+    }
+    cl_event done = nullptr;
+    TF_CHECK_CL(clEnqueueReadBuffer(queue_, s.counters[outSet_].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,
+                                    &done));
+    g.countsRead = ClEvent(done);
+    TF_CHECK_CL(clFlush(queue_));
+}
+
+void DeviceRuntime::GenerationLoop::rotate() {
+    std::swap(in_, out_);
+    const int consumed = inSet_;
+    inSet_ = outSet_;
+    outSet_ = spareSet_;
+    spareSet_ = consumed;
+}
+
+std::optional<RunOutcome> DeviceRuntime::GenerationLoop::stopReason() const {
+    if (event_.cancelToken().cancelled()) return RunOutcome::Cancelled;
+    if (deadline_ && Clock::now() >= *deadline_) return RunOutcome::DeadlineExceeded;
+    if (enqueued_ >= options_.maxGenerations) return RunOutcome::GenerationLimit;
+    return std::nullopt;
+}
+
+// Fast path: keep `depth` generations enqueued, read counts asynchronously.
+RunOutcome DeviceRuntime::GenerationLoop::runPipelined() {
+    std::vector<bool> runnable = runnableProcedures();
+    while (true) {
+        if (mustMerge_) {
+            drain();
+            merge();
+            runnable = runnableProcedures();
+        }
+        if (allEmpty() && inflight_.empty()) return RunOutcome::Drained;
+        if (auto reason = stopReason()) {
+            drain();
+            if (mustMerge_) merge();
+            return allEmpty() ? RunOutcome::Drained : *reason;
+        }
+        while (inflight_.size() < depth_ && enqueued_ < options_.maxGenerations) enqueuePipelined(runnable);
+        if (inflight_.empty()) return RunOutcome::GenerationLimit;
+        absorb(inflight_.front());
+        inflight_.pop_front();
+        if (mustMerge_) continue;
+        if (allEmpty()) {
+            drain();  // the rest ran on empty queues
+            if (!mustMerge_ && allEmpty()) return RunOutcome::Drained;
+            continue;
+        }
+        bool unblocks = false;
+        for (size_t p = 0; p < P; ++p) unblocks = unblocks || (!runnable[p] && ancestorsDrained(p, counts_));
+        bool reblocks = false;
+        for (size_t p = 0; p < P; ++p) reblocks = reblocks || (runnable[p] && !ancestorsDrained(p, counts_));
+        if (unblocks || reblocks) {
+            // Only an exact count (nothing in flight) may release an edge.
+            drain();
+            if (!mustMerge_) runnable = runnableProcedures();
+        }
+    }
+}
+
+// One more generation behind those in flight: waiting procedures carry their queues over, the
+// runnable ones launch.
+void DeviceRuntime::GenerationLoop::enqueuePipelined(const std::vector<bool> &runnable) {
+    Generation &g = inflight_.emplace_back();
+    g.number = enqueued_++;
+    // This generation's output set was reset by the previous generation (or the host).
+    for (size_t p = 0; p < P; ++p)
+        if (!runnable[p]) carry(p, counts_[p]);
+    bool spareReset = false;
+    for (size_t p = 0; p < P; ++p) {
+        if (!runnable[p]) continue;
+        // The count is known only for the generation before those in flight; extrapolate
+        // its growth so that a growing tree gets a launch of about the right size.
+        double growth = previousCounts_[p] > 0
+                            ? std::clamp(double(counts_[p]) / double(previousCounts_[p]), 1.0, 8.0)
+                            : 2.0;
+        size_t hint = size_t(double(std::max<size_t>(counts_[p], 1)) *
+                             std::pow(growth, double(inflight_.size() - 1)));
+        launch(g, p, in_, hint, !spareReset);
+        spareReset = true;
+    }
+    if (!spareReset) resetCounters(spareSet_);
+    readCounts(g, false);
+    rotate();
+}
+
+// Tier two: order work at every generation; only the highest queued priority runs.
+RunOutcome DeviceRuntime::GenerationLoop::runOrdered() {
+    const cl_int lowest = INT_MIN;
+    while (true) {
+        if (mustMerge_) merge();
+        if (allEmpty()) return RunOutcome::Drained;
+        if (auto reason = stopReason()) return *reason;
+        std::vector<bool> ready(P);
+        std::vector<cl_int> level(P, lowest);
+        bool anyKeys = false;
+        for (size_t p = 0; p < P; ++p) {
+            ready[p] = counts_[p] > 0 && ancestorsDrained(p, counts_);
+            if (!ready[p]) continue;
+            if (s.keyKernels[p]) {
+                anyKeys = true;
+                context_.fill(s.maxKeys, &lowest, sizeof lowest, p * sizeof(cl_int), sizeof(cl_int));
+                KernelArgs(s.keyKernels[p].get())
+                    .add(s.arenas[in_]).add(s.counters[inSet_]).add(s.layoutBuffer).add(cl_uint(p))
+                    .add(s.keys[p]).add(s.maxKeys);
+                enqueueSmall(s.keyKernels[p].get(), counts_[p]);
+            } else {
+                level[p] = graph_.procedure(p).staticPriority();
+            }
+        }
+        if (anyKeys) {
+            std::vector<cl_int> maxima(P);
+            context_.read(s.maxKeys, maxima.data(), P * sizeof(cl_int));
+            for (size_t p = 0; p < P; ++p)
+                if (ready[p] && s.keyKernels[p]) level[p] = maxima[p];
+        }
+        cl_int top = lowest;
+        for (size_t p = 0; p < P; ++p)
+            if (ready[p]) top = std::max(top, level[p]);
+
+        Generation &g = inflight_.emplace_back();
+        g.number = enqueued_++;
+        resetCounters(outSet_);
+        bool selection = false;
+        for (size_t p = 0; p < P; ++p)
+            if (ready[p] && level[p] == top && s.keyKernels[p]) selection = true;
+        if (selection) resetCounters(kSelectionSet);
+        // Moves first (carry lands at slot 0), launches after.
+        for (size_t p = 0; p < P; ++p) {
+            if (counts_[p] == 0) continue;
+            bool runs = ready[p] && level[p] == top;
+            if (runs && s.keyKernels[p]) {
+                KernelArgs(runtime_.partitionKernel_.get())
+                    .add(s.arenas[in_]).add(s.counters[inSet_]).add(s.keys[p]).add(cl_int(top))
+                    .add(s.arenas[2]).add(s.counters[kSelectionSet]).add(s.arenas[out_]).add(s.counters[outSet_])
+                    .add(s.layoutBuffer).add(cl_uint(p));
+                enqueueSmall(runtime_.partitionKernel_.get(), counts_[p]);
+            } else if (!runs) {
+                carry(p, counts_[p]);
+            }
+        }
+        for (size_t p = 0; p < P; ++p)
+            if (counts_[p] > 0 && ready[p] && level[p] == top)
+                launch(g, p, s.keyKernels[p] ? 2 : in_, counts_[p], false);
+        readCounts(g, selection);
+        rotate();
+        drain();
+    }
+}
+
+RunReport DeviceRuntime::GenerationLoop::finish(RunOutcome outcome) {
+    // Whatever is still queued was dropped by the deadline or cancel.
+    drain();
+    if (outcome != RunOutcome::Drained)
+        for (size_t p = 0; p < P; ++p) report_.procedures[p].dropped = counts_[p] + deferredSinceMerge_[p];
+    context_.finish();
+
+    RunReport &report = report_;
+    report.outcome = outcome;
+    report.generations = generationsWithWork_;
+    report.wallSeconds = secondsSince(wallStart_);
+    report.deviceSeconds = busySeconds_;
+    const double loopSeconds = secondsSince(loopStart_);
+    report.setupSeconds = setupSeconds_;
+    report.overheadSecondsPerGeneration =
+        generationsWithWork_ ? std::max(0.0, loopSeconds - busySeconds_) / double(generationsWithWork_) : 0.0;
+    report.devices.push_back({runtime_.index_, runtime_.device_.caps.name, generationsWithWork_, busySeconds_,
+                              report.wallSeconds, setupSeconds_});
+    for (const InitialSlice &slice : slices_)
+        report.placement.push_back({runtime_.index_, slice.procedure, slice.firstPackage, slice.count});
+    runtime_.recordCost(graph_, slices_, event_, busySeconds_, loopSeconds, report.wallSeconds);
+    return std::move(report_);
+}
+
+// The cost model of tier one (dispatcher/load_balance.h): this part's share of the event's
+// cost over kernel time gives the rate, the rest of the wall time is the per-run fixed cost.
+// The first run of a graph's procedures builds their kernels, which later runs do not pay.
+void DeviceRuntime::recordCost(const Graph &graph, const std::vector<InitialSlice> &slices, const Event &event,
+                               double busySeconds, double loopSeconds, double wallSeconds) {
+    size_t partPackages = 0, eventPackages = 0;
+    for (const InitialSlice &slice : slices) partPackages += slice.count;
+    for (const auto &initial : event.initial()) eventPackages += initial.count;
+    const double partCost = event.cost() * double(partPackages) / double(std::max<size_t>(eventPackages, 1));
+    const double kernelSeconds = busySeconds > 0.0 ? busySeconds : loopSeconds;
+    if (partCost > 0.0 && kernelSeconds > 0.0) {
+        std::lock_guard lock(statsMutex_);
+        const double rate = partCost / kernelSeconds;
+        const double fixed = std::max(0.0, wallSeconds - kernelSeconds);
+        auto blend = [](double old, double fresh) { return old > 0.0 ? 0.5 * (old + fresh) : fresh; };
+        measuredThroughput_ = blend(measuredThroughput_, rate);
+        MeasuredCost &cost = measuredCosts_[signature(graph)];
+        const bool firstRun = cost.rate == 0.0;
+        cost.rate = blend(cost.rate, rate);
+        if (!firstRun) {
+            cost.fixedSeconds = cost.hasFixed ? 0.5 * (cost.fixedSeconds + fixed) : fixed;
+            cost.hasFixed = true;
+        }
+    }
+}
+
+}  // namespace tierflow
