@@ -11,8 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "dispatcher/device.h"
-#include "dispatcher/executor.h"
+#include "dispatcher/dispatcher.h"
 
 namespace {
 

@@ -59,6 +59,14 @@ file(GLOB_RECURSE configs ${prefix}/*/tierflowConfig.cmake)
 if(NOT configs)
   message(FATAL_ERROR "install test: cmake --install put no tierflowConfig.cmake under ${prefix}")
 endif()
+# The dispatcher's front door and its queue words are public; the engine in detail/ is not.
+file(GLOB_RECURSE front_door ${prefix}/*/tierflow/dispatcher/dispatcher.h)
+file(GLOB_RECURSE queue_words ${prefix}/*/tierflow/dispatcher/queue_layout.h)
+file(GLOB_RECURSE internals ${prefix}/*/tierflow/dispatcher/detail/*)
+if(NOT front_door OR NOT queue_words OR internals)
+  message(FATAL_ERROR "install test: expected dispatcher/dispatcher.h and queue_layout.h installed and "
+                      "nothing of dispatcher/detail/, found '${front_door}' '${queue_words}' '${internals}'")
+endif()
 
 step("configure consumer" ${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${consumer_build}
      -DCMAKE_PREFIX_PATH=${prefix} ${consumer_options})
