@@ -74,7 +74,7 @@ void checkCountdown(const std::vector<cl_uint> &visits, cl_uint depth) {
 
 }  // namespace
 
-TEST_CASE("a countdown tree yields exactly 2^(n+1) - 1 packages") {
+TEST_CASE("a countdown tree yields exactly 2^(n+1) - 1 packages" * doctest::timeout(300)) {
     //   countdown(10) -> 2 x countdown(9) -> ... -> 1024 x countdown(0)
     const cl_uint depth = 10;
     PerDeviceCounters visits(depth + 1);
@@ -91,7 +91,7 @@ TEST_CASE("a countdown tree yields exactly 2^(n+1) - 1 packages") {
     CHECK(report.procedures[0].dropped == 0);
 }
 
-TEST_CASE("queue overflow grows the queues and loses or repeats no package") {
+TEST_CASE("queue overflow grows the queues and loses or repeats no package" * doctest::timeout(300)) {
     // The same tree with queues of 2 packages: every generation from the second overflows.
     const cl_uint depth = 12;
     PerDeviceCounters visits(depth + 1);
@@ -168,7 +168,7 @@ __kernel void fan_out(TF_PROCEDURE_PARAMS, __global volatile uint *result) {
 
 }  // namespace
 
-TEST_CASE("a dynamic fan-out with random sizes yields the expected packages") {
+TEST_CASE("a dynamic fan-out with random sizes yields the expected packages" * doctest::timeout(300)) {
     const cl_uint maxLevel = 7;
     // Host expectation by the same rule.
     cl_uint packages = 0, checksum = 0, deepest = 0;
@@ -235,7 +235,7 @@ __kernel void ranked(TF_PROCEDURE_PARAMS, __global volatile uint *log) {
 
 }  // namespace
 
-TEST_CASE("tier two: priority order is strictly honoured on one device") {
+TEST_CASE("tier two: priority order is strictly honoured on one device" * doctest::timeout(300)) {
     // Packages of priorities 0..4 arrive shuffled; package 7 (priority 2) emits a child of
     // priority 9, which must run before everything of priority below 9 still queued.
     std::vector<Ranked> packages;
@@ -269,7 +269,7 @@ TEST_CASE("tier two: priority order is strictly honoured on one device") {
     CHECK(report.generations == 6);
 }
 
-TEST_CASE("tier two: a procedure of higher static priority drains first") {
+TEST_CASE("tier two: a procedure of higher static priority drains first" * doctest::timeout(300)) {
     //   low (priority 1)   high (priority 5)    -- no edge; priority alone orders them
     const char *source = R"(
     __kernel void NAME(TF_PROCEDURE_PARAMS, __global volatile uint *log) {
@@ -320,7 +320,8 @@ __kernel void forever(TF_PROCEDURE_PARAMS, __global volatile uint *runs) {
 
 }  // namespace
 
-TEST_CASE("a deadline stops an endless event between generations and reports what was dropped") {
+TEST_CASE("a deadline stops an endless event between generations and reports what was dropped" *
+          doctest::timeout(300)) {
     PerDeviceCounters runs(1);
     Graph graph;
     Task forever = graph.add(Procedure("forever", foreverSource, "forever", 4).bind(runs.binder()));
@@ -335,7 +336,7 @@ TEST_CASE("a deadline stops an endless event between generations and reports wha
     CHECK(report.generations > 0);
 }
 
-TEST_CASE("a cancel stops an event and reports what ran") {
+TEST_CASE("a cancel stops an event and reports what ran" * doctest::timeout(300)) {
     PerDeviceCounters runs(1);
     Graph graph;
     Task forever = graph.add(Procedure("forever", foreverSource, "forever", 4).bind(runs.binder()));
@@ -352,7 +353,7 @@ TEST_CASE("a cancel stops an event and reports what ran") {
     CHECK(report.procedures[0].packages == runs.read(executor.device(0))[0]);
 }
 
-TEST_CASE("an edge holds a procedure back until its predecessor drained with all it emitted") {
+TEST_CASE("an edge holds a procedure back until its predecessor drained with all it emitted" * doctest::timeout(300)) {
     //   produce (countdown tree, emits one `consume` package per leaf) --> consume
     // Each consume package records how many produce packages had run when it ran.
     const char *source = R"(
@@ -404,7 +405,7 @@ TEST_CASE("an edge holds a procedure back until its predecessor drained with all
     }
 }
 
-TEST_CASE("an event without packages and a graph without procedures drain at once") {
+TEST_CASE("an event without packages and a graph without procedures drain at once" * doctest::timeout(300)) {
     Graph empty;
     Executor executor({testDevice()});
     RunReport nothing = executor.run(Event(empty, "empty graph"));
@@ -420,7 +421,7 @@ TEST_CASE("an event without packages and a graph without procedures drain at onc
     CHECK(idle.generations == 0);
 }
 
-TEST_CASE("a procedure whose kernel fails to build gives a clear error with the build log") {
+TEST_CASE("a procedure whose kernel fails to build gives a clear error with the build log" * doctest::timeout(300)) {
     Graph graph;
     Task broken = graph.add(Procedure("broken", "__kernel void broken(TF_PROCEDURE_PARAMS) { this is not C; }",
                                       "broken", 4));
@@ -438,7 +439,7 @@ TEST_CASE("a procedure whose kernel fails to build gives a clear error with the 
     }
 }
 
-TEST_CASE("bad procedures and events are rejected with the name in the message") {
+TEST_CASE("bad procedures and events are rejected with the name in the message" * doctest::timeout(300)) {
     CHECK_THROWS_WITH_AS(Procedure("not an identifier", "", "k", 4), doctest::Contains("not an identifier"),
                          std::invalid_argument);
     CHECK_THROWS_WITH_AS(Procedure("odd", "", "k", 6), doctest::Contains("multiple of 4"), std::invalid_argument);
@@ -451,7 +452,8 @@ TEST_CASE("bad procedures and events are rejected with the name in the message")
     CHECK_THROWS_WITH_AS(Event(graph).add(a, wrongSize), doctest::Contains("procedure 'a'"), std::invalid_argument);
 }
 
-TEST_CASE("tier one: two PoCL devices share a split event and the results do not depend on placement") {
+TEST_CASE("tier one: two PoCL devices share a split event and the results do not depend on placement" *
+          doctest::timeout(300)) {
     // PoCL exposes two CPU devices with POCL_DEVICES; this must happen before the platform loads,
     // which is why ctest runs every case in its own process.
     const std::vector<Device> devices = cpuDevicePair("pthread pthread");

@@ -21,7 +21,7 @@ namespace {
 double sum(const std::vector<double> &values) { return std::accumulate(values.begin(), values.end(), 0.0); }
 }  // namespace
 
-TEST_CASE("load balance: equal devices share equally, rates 3:1 share 3:1") {
+TEST_CASE("load balance: equal devices share equally, rates 3:1 share 3:1" * doctest::timeout(60)) {
     Split equal = balanceSplit(8.0, {{2.0, 0.0, 0.0}, {2.0, 0.0, 0.0}});
     CHECK(equal.shares[0] == doctest::Approx(0.5));
     CHECK(equal.shares[1] == doctest::Approx(0.5));
@@ -33,7 +33,7 @@ TEST_CASE("load balance: equal devices share equally, rates 3:1 share 3:1") {
     CHECK(skewed.finishSeconds == doctest::Approx(1.0));
 }
 
-TEST_CASE("load balance: a slow device with a fixed cost helps only when the work is large") {
+TEST_CASE("load balance: a slow device with a fixed cost helps only when the work is large" * doctest::timeout(60)) {
     // A GPU-like device (rate 100, 1 ms per run) and a CPU-like one (rate 1, 50 ms per run).
     const std::vector<DeviceEstimate> pair{{100.0, 0.001, 0.0}, {1.0, 0.05, 0.0}};
     Split small = balanceSplit(1.0, pair);  // the GPU alone is done after 11 ms, before the CPU starts
@@ -50,7 +50,7 @@ TEST_CASE("load balance: a slow device with a fixed cost helps only when the wor
     CHECK(large.finishSeconds == doctest::Approx((100.0 + 100.0 * 0.001 + 1.0 * 0.05) / 101.0));
 }
 
-TEST_CASE("load balance: work already placed moves the split to the idle device") {
+TEST_CASE("load balance: work already placed moves the split to the idle device" * doctest::timeout(60)) {
     Split split = balanceSplit(2.0, {{1.0, 0.0, 1.0}, {1.0, 0.0, 0.0}});  // device 0 busy for 1 s
     CHECK(split.shares[0] == doctest::Approx(0.25));
     CHECK(split.shares[1] == doctest::Approx(0.75));
@@ -58,7 +58,7 @@ TEST_CASE("load balance: work already placed moves the split to the idle device"
     CHECK(balanceSplit(0.5, {{1.0, 0.0, 1.0}, {1.0, 0.0, 0.0}}).shares[0] == 0.0);
 }
 
-TEST_CASE("load balance: earliest finish for indivisible events, ties to the lower index") {
+TEST_CASE("load balance: earliest finish for indivisible events, ties to the lower index" * doctest::timeout(60)) {
     CHECK(earliestFinish(1.0, {{1.0, 0.0, 0.0}, {1.0, 0.0, 0.0}}) == 0);
     CHECK(earliestFinish(1.0, {{1.0, 0.0, 0.5}, {1.0, 0.0, 0.0}}) == 1);
     CHECK(earliestFinish(10.0, {{1.0, 0.0, 0.0}, {100.0, 1.0, 0.0}}) == 1);  // 1.1 s against 10 s
@@ -67,7 +67,7 @@ TEST_CASE("load balance: earliest finish for indivisible events, ties to the low
     CHECK_THROWS(balanceSplit(1.0, {}));
 }
 
-TEST_CASE("load balance: apportion sums to the count and follows the shares within one item") {
+TEST_CASE("load balance: apportion sums to the count and follows the shares within one item" * doctest::timeout(60)) {
     for (size_t count : {0u, 1u, 2u, 7u, 1000u, 1001u}) {
         CAPTURE(count);
         const std::vector<double> shares{0.2, 0.0, 0.5, 0.3};
@@ -79,7 +79,8 @@ TEST_CASE("load balance: apportion sums to the count and follows the shares with
     CHECK(apportion(5, {1.0, 0.0}) == std::vector<size_t>{5, 0});
 }
 
-TEST_CASE("tier one: on pthread + basic PoCL devices the split is the model's split of the measurements") {
+TEST_CASE("tier one: on pthread + basic PoCL devices the split is the model's split of the measurements" *
+          doctest::timeout(300)) {
     const std::vector<Device> devices = cpuDevicePair("pthread basic");
     if (devices.size() < 2) {
         MESSAGE("fewer than two CPU devices; skipped");

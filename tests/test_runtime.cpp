@@ -11,7 +11,7 @@
 
 using namespace tierflow;
 
-TEST_CASE("devices are discovered with their capabilities") {
+TEST_CASE("devices are discovered with their capabilities" * doctest::timeout(300)) {
     std::vector<Device> devices = discoverDevices();
     REQUIRE(!devices.empty());
     for (size_t i = 0; i < devices.size(); ++i) {
@@ -30,7 +30,7 @@ TEST_CASE("devices are discovered with their capabilities") {
     }
 }
 
-TEST_CASE("devices are selected by index, type, name and list") {
+TEST_CASE("devices are selected by index, type, name and list" * doctest::timeout(300)) {
     std::vector<Device> all = discoverDevices();
     REQUIRE(!all.empty());
     CHECK(selectDevices("0").front().index == 0);
@@ -44,7 +44,7 @@ TEST_CASE("devices are selected by index, type, name and list") {
     CHECK_THROWS_WITH(selectDevices("no-such-device-anywhere"), doctest::Contains("no-such-device-anywhere"));
 }
 
-TEST_CASE("an OpenCL error names the status, the call and the place") {
+TEST_CASE("an OpenCL error names the status, the call and the place" * doctest::timeout(60)) {
     ClError error(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel", "procedure 'p'");
     std::string message = error.what();
     CHECK(message.find("CL_OUT_OF_RESOURCES") != std::string::npos);
@@ -56,7 +56,7 @@ TEST_CASE("an OpenCL error names the status, the call and the place") {
     CHECK_THROWS_AS(TF_CHECK_CL(clReleaseMemObject(nullptr)), ClError);
 }
 
-TEST_CASE("the program cache builds each variant once per device") {
+TEST_CASE("the program cache builds each variant once per device" * doctest::timeout(300)) {
     DeviceContext device(selectDevices("").front());
     const char *source = R"(
     #ifndef SCALE
@@ -85,7 +85,7 @@ TEST_CASE("the program cache builds each variant once per device") {
                          doctest::Contains("build log"), ClError);
 }
 
-TEST_CASE("a buffer beyond the device's allocation limit is an error naming it and its size") {
+TEST_CASE("a buffer beyond the device's allocation limit is an error naming it and its size" * doctest::timeout(300)) {
     DeviceContext device(selectDevices("").front());
     size_t tooBig = size_t(device.caps().maxAllocBytes) + 1;
     CHECK_THROWS_WITH_AS(device.createBuffer("huge volume", tooBig), doctest::Contains("huge volume"),
@@ -97,7 +97,7 @@ TEST_CASE("a buffer beyond the device's allocation limit is an error naming it a
     CHECK(device.allocatedBytes() >= 4096);
 }
 
-TEST_CASE("statistics and the Chrome trace are valid JSON with one row per device") {
+TEST_CASE("statistics and the Chrome trace are valid JSON with one row per device" * doctest::timeout(300)) {
     ExecutorOptions options;
     options.trace = true;
     Executor executor({selectDevices("").front()}, options);
