@@ -150,6 +150,22 @@ RunReport reportPart(size_t scale, size_t device, RunOutcome outcome) {
     return report;
 }
 
+struct Totals {
+    RunOutcome outcome;
+    size_t generations, queueGrowths;
+    double wallSeconds, setupSeconds, deviceSeconds;
+};
+
+void checkTotals(const RunReport &total, const Totals &expected) {
+    CHECK(total.event == "part 1");
+    CHECK(total.outcome == expected.outcome);
+    CHECK(total.generations == expected.generations);
+    CHECK(total.queueGrowths == expected.queueGrowths);
+    CHECK(total.wallSeconds == doctest::Approx(expected.wallSeconds));
+    CHECK(total.setupSeconds == doctest::Approx(expected.setupSeconds));
+    CHECK(total.deviceSeconds == doctest::Approx(expected.deviceSeconds));
+}
+
 void checkProcedures(const RunReport &total) {
     REQUIRE(total.procedures.size() == 2);
     CHECK(total.procedures[0].name == "a");
@@ -176,13 +192,8 @@ TEST_CASE("appending a run report adds every count and time of the part that fol
     CHECK(total.toJson() == first.toJson());  // appending to an empty report copies
 
     total.append(reportPart(2, 0, RunOutcome::DeadlineExceeded)).append(reportPart(0, 1, RunOutcome::Cancelled));
-    CHECK(total.event == "part 1");
-    CHECK(total.outcome == RunOutcome::DeadlineExceeded);  // the first that did not drain
-    CHECK(total.generations == 6);
-    CHECK(total.queueGrowths == 9);
-    CHECK(total.wallSeconds == doctest::Approx(15.0));
-    CHECK(total.setupSeconds == doctest::Approx(3.0));
-    CHECK(total.deviceSeconds == doctest::Approx(6.0));
+    // The first outcome that was not Drained; counts and times add.
+    checkTotals(total, {RunOutcome::DeadlineExceeded, 6, 9, 15.0, 3.0, 6.0});
     // Averaged over generations: (0.25 * 2 + 0.5 * 4) / 6.
     CHECK(total.overheadSecondsPerGeneration == doctest::Approx(2.5 / 6.0));
     checkProcedures(total);
@@ -218,13 +229,8 @@ TEST_CASE("concurrent run reports take the longest part's time and add the work"
 
     const RunReport total = RunReport::combineConcurrent(
         {one, reportPart(2, 1, RunOutcome::Cancelled), reportPart(0, 2, RunOutcome::Drained)});
-    CHECK(total.event == "part 1");
-    CHECK(total.outcome == RunOutcome::Cancelled);
-    CHECK(total.generations == 4);
-    CHECK(total.queueGrowths == 9);
-    CHECK(total.wallSeconds == doctest::Approx(10.0));
-    CHECK(total.setupSeconds == doctest::Approx(2.0));
-    CHECK(total.deviceSeconds == doctest::Approx(6.0));
+    // The longest part's generations, wall and set-up time; growths and kernel time add.
+    checkTotals(total, {RunOutcome::Cancelled, 4, 9, 10.0, 2.0, 6.0});
     // Every device's loop time not covered by kernels, (5 - 1 - 2) + (10 - 2 - 4), over 6 generations.
     CHECK(total.overheadSecondsPerGeneration == doctest::Approx(6.0 / 6.0));
     checkProcedures(total);
