@@ -297,8 +297,8 @@ class DeviceRuntime::GenerationLoop {
     const std::function<void(const GenerationRecord &)> &observer_;
     const Clock::time_point wallStart_;
     const Graph &graph_;
-    GraphState &s;
-    const size_t P;
+    GraphState &s;      // the graph's queues and kernels on this device (short: used on every line)
+    const size_t P;     // procedures of the graph
     const cl_command_queue queue_;
     const size_t depth_;
     const std::vector<size_t> none_;
