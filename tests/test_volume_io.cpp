@@ -798,8 +798,28 @@ TEST_CASE("mhd/mha: truncated and lying headers" * doctest::timeout(30)) {
     CHECK_INPUT_ERROR(tierflow::readVolume(shortData), shortData, "only 7 bytes");
 
     const fs::path packed = dir / "packed.mha";
-    writeFile(packed, metaHeader("MET_USHORT", "11 3 3", "CompressedData = True\n") + zlibStored(data));
+    const std::string deflated = zlibStored(data);
+    writeFile(packed, metaHeader("MET_USHORT", "11 3 3",
+                                 "CompressedData = True\nCompressedDataSize = " + std::to_string(deflated.size()) + "\n") +
+                          deflated);
     CHECK_INPUT_ERROR(tierflow::readVolume(packed), packed, "decompressed");
+    // Issue 14, finding 5: without CompressedDataSize MetaIO failed on stderr and the render went on.
+    const fs::path unsized = dir / "unsized.mha";
+    writeFile(unsized, metaHeader("MET_USHORT", "11 3 2", "CompressedData = True\n") + deflated);
+    CHECK_INPUT_ERROR(tierflow::readVolume(unsized), unsized, "needs a CompressedDataSize line");
+    // Issue 14, finding 1: string fields of 255 to 400 bytes overflowed MetaIO's buffers (abort).
+    for (const char *key : {"Comment", "Name", "ObjectSubType", "AnatomicalOrientation"}) {
+        for (size_t length : {255, 300, 370}) {
+            INFO(key << " of " << length << " bytes");
+            const fs::path commented = dir / "comment.mha";
+            writeFile(commented, metaHeader("MET_USHORT", "11 3 2", std::string(key) + " = " + std::string(length, 'x') + "\n") + data);
+            CHECK_INPUT_ERROR(tierflow::readVolume(commented), commented, "255-byte field buffers");
+        }
+        const fs::path fits = dir / "fits.mha";
+        writeFile(fits, metaHeader("MET_USHORT", "11 3 2", std::string(key == std::string("Comment") ? "Comment" : "Name") +
+                                                               " = " + std::string(254, 'x') + "\n") + data);
+        CHECK(tierflow::readVolume(fits).voxelCount() == 66);
+    }
 
     struct Lie {
         const char *name, *type, *dims, *extra, *fragment;

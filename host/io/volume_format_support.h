@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
+#include <iostream>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -113,9 +114,17 @@ uint64_t inflatedLength(const fs::path &file, uintmax_t offset, uint64_t compres
 
 /// Runs a VTK image reader: an error event, an error code or no output fails naming the file.
 template <typename Reader> vtkImageData *runReader(const fs::path &file, Reader *reader, VtkMessages &messages) {
-    reader->Update();
+    std::string printed;
+    {
+        StreamCapture capture(std::cerr);
+        reader->Update();
+        printed = capture.firstLine();
+    }
     if (messages.sawError() || reader->GetErrorCode() != 0)
         fail(file, std::string(reader->GetClassName()) + " failed: " + messages.first());
+    // MetaIO reports a failed inflate or read only on std::cerr, and VTK then hands back the
+    // allocated, unfilled image as if all went well.
+    if (!printed.empty()) fail(file, std::string(reader->GetClassName()) + " failed: " + printed);
     vtkImageData *image = reader->GetOutput();
     if (image == nullptr) fail(file, std::string(reader->GetClassName()) + " returned no image: " + messages.first());
     return image;

@@ -61,6 +61,10 @@ Volume readMetaImage(const fs::path &file) {
         const size_t separator = line.find_first_of("=:");
         if (separator == std::string_view::npos) fail(file, where + "expected 'Key = Value', got " + excerpt(line));
         const std::string key(trim(line.substr(0, separator)));
+        // MetaIO copies string fields (Comment, Name, ObjectSubType, AnatomicalOrientation, ...)
+        // into 255-byte buffers without a bound: a longer value overflows them (issue 14).
+        if (trim(line.substr(separator + 1)).size() > 254)
+            fail(file, where + "value of " + excerpt(key) + " is longer than MetaIO's 255-byte field buffers allow");
         for (const auto &entry : entries)
             if (entry.first == key) fail(file, where + "key " + excerpt(key) + " repeats");
         entries.emplace_back(key, std::string(trim(line.substr(separator + 1))));
@@ -181,15 +185,16 @@ Volume readMetaImage(const fs::path &file) {
     if (!compressed) {
         if (available < grid.dataBytes()) failTruncated(file, grid, available, "data");
     } else {
-        uint64_t compressedBytes = available;
-        if (const auto value = find("CompressedDataSize")) {
-            const auto stated = parseInteger(*value);
-            if (!stated || *stated < 0) fail(file, "CompressedDataSize " + excerpt(*value) + " is not a size");
-            if (uint64_t(*stated) > available)
-                fail(file, "truncated: CompressedDataSize is " + std::to_string(*stated) + " but only " +
-                               std::to_string(available) + " bytes follow");
-            compressedBytes = uint64_t(*stated);
-        }
+        // Without CompressedDataSize MetaIO inflates a wrong length, says so on stderr only, and
+        // hands back unfilled samples (issue 14): the size is required.
+        const auto value = find("CompressedDataSize");
+        if (!value) fail(file, "CompressedData = True needs a CompressedDataSize line (MetaIO cannot read it without)");
+        const auto stated = parseInteger(*value);
+        if (!stated || *stated < 0) fail(file, "CompressedDataSize " + excerpt(*value) + " is not a size");
+        if (uint64_t(*stated) > available)
+            fail(file, "truncated: CompressedDataSize is " + std::to_string(*stated) + " but only " +
+                           std::to_string(available) + " bytes follow");
+        const uint64_t compressedBytes = uint64_t(*stated);
         const uint64_t inflated = inflatedLength(dataFile, offset, compressedBytes, grid.dataBytes());
         if (inflated < grid.dataBytes()) failTruncated(file, grid, inflated, "decompressed data");
     }

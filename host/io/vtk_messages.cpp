@@ -76,4 +76,21 @@ void VtkMessages::onMessage(vtkObject *, unsigned long event, void *clientData, 
     (isError ? self->errors_ : self->warnings_).push_back(condense(raw));
 }
 
+StreamCapture::StreamCapture(std::ostream &stream) : stream_(stream), previous_(stream.rdbuf(captured_.rdbuf())) {}
+
+StreamCapture::~StreamCapture() { stream_.rdbuf(previous_); }
+
+std::string StreamCapture::firstLine() const {
+    std::istringstream lines(captured_.str());
+    for (std::string line; std::getline(lines, line);) {
+        const size_t begin = line.find_first_not_of(" \t\r");
+        if (begin == std::string::npos) continue;
+        line = line.substr(begin, 200);
+        for (char &c : line)
+            if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
+        return line;
+    }
+    return "";
+}
+
 }  // namespace tierflow

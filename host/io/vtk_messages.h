@@ -6,6 +6,8 @@
 #include <vtkCallbackCommand.h>
 #include <vtkNew.h>
 
+#include <iosfwd>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -46,6 +48,24 @@ class VtkMessages {
     Warnings warningPolicy_;
     vtkNew<vtkCallbackCommand> command_;
     std::vector<std::string> errors_, warnings_;
+};
+
+/// Holds what a library prints on a C++ stream while it lives (MetaIO and VTK's NIfTI and NRRD
+/// code write to std::cerr directly, past any observer): such text is the library's error, and
+/// becomes our one-line message instead of extra lines on the user's terminal.
+class StreamCapture {
+  public:
+    explicit StreamCapture(std::ostream &stream);
+    StreamCapture(const StreamCapture &) = delete;
+    StreamCapture &operator=(const StreamCapture &) = delete;
+    ~StreamCapture();
+    /// The first non-empty line printed so far, printable and short; empty when nothing was.
+    std::string firstLine() const;
+
+  private:
+    std::ostream &stream_;
+    std::streambuf *previous_;
+    std::ostringstream captured_;
 };
 
 }  // namespace tierflow
