@@ -1,6 +1,7 @@
 # The runtime: OpenCL objects, devices, program cache, queues, packages and the tiers.
 # It depends on OpenCL alone and knows nothing of rendering.
 add_library(tierflow_dispatcher SHARED
+  build_options.cpp
   cl_error.cpp
   device.cpp
   program_cache.cpp

@@ -1,5 +1,7 @@
 #include "dispatcher/program_cache.h"
 
+#include "dispatcher/build_options.h"
+
 namespace tierflow {
 
 uint64_t hashSource(std::string_view source) {
@@ -22,8 +24,11 @@ static std::string buildLog(cl_program program, cl_device_id device) {
 }
 
 cl_program ProgramCache::get(std::string_view source, const std::string &options) {
+    // One key per variant however its options were spelled (the engine joins the graph's
+    // defines to the procedure's by hand); the canonical string is also what gets built.
+    const std::string canonical = canonicalBuildOptions(options);
     std::lock_guard lock(mutex_);
-    Key key{hashSource(source), source.size(), options};
+    Key key{hashSource(source), source.size(), canonical};
     if (auto found = programs_.find(key); found != programs_.end()) return found->second.get();
 
     const char *text = source.data();
@@ -31,7 +36,7 @@ cl_program ProgramCache::get(std::string_view source, const std::string &options
     cl_int status = CL_SUCCESS;
     Program program(clCreateProgramWithSource(context_, 1, &text, &length, &status));
     checkCl(status, "clCreateProgramWithSource");
-    std::string allOptions = "-cl-std=CL1.2 " + options;
+    std::string allOptions = "-cl-std=CL1.2 " + canonical;
     status = clBuildProgram(program.get(), 1, &device_, allOptions.c_str(), nullptr, nullptr);
     if (status != CL_SUCCESS)
         throw ClError(status, "clBuildProgram", "options '" + options + "', build log:\n" +

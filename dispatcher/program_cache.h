@@ -19,7 +19,8 @@ class ProgramCache {
   public:
     ProgramCache(cl_context context, cl_device_id device) : context_(context), device_(device) {}
 
-    /// The program built from `source` with `options`; builds it on first use.
+    /// The program built from `source` with `options`; builds it on first use. Options that
+    /// differ only in spelling (order, "-DX" for "-DX=1"; see build_options.h) share a program.
     /// A failed build throws ClError whose message holds the build log.
     cl_program get(std::string_view source, const std::string &options);
 

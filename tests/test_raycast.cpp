@@ -25,6 +25,7 @@
 #include "dispatcher/executor.h"
 #include "host/core/camera.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/scene.h"
 #include "cpu_device_pair.h"
 #include "marschner_lobb_scene.h"
 

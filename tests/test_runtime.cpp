@@ -5,6 +5,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
+#include <stdexcept>
+
+#include "dispatcher/build_options.h"
 #include "dispatcher/cl_error.h"
 #include "dispatcher/device_context.h"
 #include "dispatcher/executor.h"
@@ -83,6 +87,28 @@ TEST_CASE("the program cache builds each variant once per device") {
     }
     CHECK_THROWS_WITH_AS(device.programs().get("__kernel void k() { syntax error }", ""),
                          doctest::Contains("build log"), ClError);
+}
+
+TEST_CASE("build options are spelled one way, and the program cache keys on that spelling") {
+    BuildOptions options;
+    options.define("TF_B", 2).define("TF_A", true).flag("-cl-fast-relaxed-math").define("TF_C", "TF_PROC_x");
+    CHECK(options.str() == "-cl-fast-relaxed-math -DTF_A=1 -DTF_B=2 -DTF_C=TF_PROC_x");
+    options.define("TF_B", size_t(3));  // a later define replaces, as on a command line
+    CHECK(options.str() == "-cl-fast-relaxed-math -DTF_A=1 -DTF_B=3 -DTF_C=TF_PROC_x");
+    // Floats: the shortest decimal that reads back exactly, always a floating literal.
+    CHECK(BuildOptions().define("F", 0.1f).define("G", 3.0f).define("H", 1e-7f).str() == "-DF=0.1f -DG=3.0f -DH=1e-07f");
+    CHECK(BuildOptions().define("D", 0.1).define("E", -2.0).str() == "-DD=0.1 -DE=-2.0");
+    CHECK_THROWS_AS(BuildOptions().define("F", std::nanf("")), std::invalid_argument);
+    CHECK_THROWS_AS(BuildOptions().define("A B", 1), std::invalid_argument);
+    CHECK(BuildOptions().define("E", "").str() == "-DE=");
+    CHECK(canonicalBuildOptions("  -DB=2 -D A=1\t-DX -I dir -cl-mad-enable") == "-I dir -cl-mad-enable -DA=1 -DB=2 -DX=1");
+
+    DeviceContext device(selectDevices("").front());
+    const char *source = "__kernel void k(__global int *x) { x[0] = A + B; }";
+    cl_program first = device.programs().get(source, "-DA=1 -DB=2");
+    CHECK(device.programs().get(source, "-DB=2  -D A=1") == first);
+    CHECK(device.programs().get(source, BuildOptions().define("B", 2).define("A", 1).str()) == first);
+    CHECK(device.programs().builds() == 1);
 }
 
 TEST_CASE("a buffer beyond the device's allocation limit is an error naming it and its size") {

@@ -13,6 +13,7 @@
 #include <mutex>
 #include <thread>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/executor.h"
 #include "host/dykstra/dykstra_sparse.h"
 #include "host/core/device_real.h"
@@ -387,12 +388,11 @@ struct DeviceProjector {
                                  (settings.layout == DykstraLayout::Auto &&
                                   executor.device(0).caps().type == DeviceType::Gpu))),
           realBytes(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
-        const std::string options = std::string("-DTF_DYKSTRA_PIXEL_MINOR=") + (pixelMinor ? "1" : "0") +
-                                    " -DTF_DYKSTRA_CARRIED=" + (carried ? "1" : "0") +
-                                    " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0") +
-                                    (parallel ? " -DTF_DYKSTRA_LABELS=" + std::to_string(set.labels) +
-                                                    " -DTF_DYKSTRA_GROUP=" + std::to_string(kParallelGroup)
-                                              : std::string());
+        BuildOptions options;
+        options.define("TF_DYKSTRA_PIXEL_MINOR", pixelMinor)
+            .define("TF_DYKSTRA_CARRIED", carried)
+            .define("TF_DYKSTRA_DOUBLE", settings.deviceDouble);
+        if (parallel) options.define("TF_DYKSTRA_LABELS", set.labels).define("TF_DYKSTRA_GROUP", kParallelGroup);
         Procedure procedure("dykstra_project", std::string(cl_source::dykstra_project),
                             parallel  ? "dykstra_project_parallel"
                             : carried ? "dykstra_project_tiles"
@@ -404,7 +404,7 @@ struct DeviceProjector {
             procedure.workGroupPerPackage(kTilePixels);
         else
             procedure.workItemPerPackage();
-        task = graph.add(std::move(procedure.buildOptions(options).bind(
+        task = graph.add(std::move(procedure.buildOptions(options.str()).bind(
             [this](DeviceContext &context, KernelArgs &args) { bind(context, args); })));
     }
 

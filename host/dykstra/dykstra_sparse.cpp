@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/executor.h"
 #include "host/core/device_real.h"
 #include "host/core/input_error.h"
@@ -162,14 +163,17 @@ class SparseTierRunner {
           roundSweeps_(settings.sparseRoundSweeps == 0 ? size_t(UINT32_MAX) : settings.sparseRoundSweeps),
           pixelMinor_(pixelMinor), placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
         const std::string source = std::string(cl_source::dykstra_project) + "\n" + std::string(cl_source::dykstra_sparse);
-        const std::string options = std::string("-DTF_DYKSTRA_FUNCTIONS_ONLY=1 -DTF_DYKSTRA_CARRIED=1") +
-                                    " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0") +
-                                    " -DDS_LABELS=" + std::to_string(set.labels) +
-                                    " -DDS_GROUP=" + std::to_string(kSparseTilePixels) +
-                                    " -DDS_PIXEL_MINOR=" + (pixelMinor ? "1" : "0") +
-                                    " -DDS_WORK_LOCAL=" + (placement.workInLocal ? "1" : "0") +
-                                    " -DDS_SHIFT_LOCAL=" + (placement.shiftInLocal ? "1" : "0") +
-                                    " -DDS_PROC=TF_PROC_dykstra_sparse_" + std::to_string(tier);
+        const std::string options = BuildOptions()
+                                        .define("TF_DYKSTRA_FUNCTIONS_ONLY", true)
+                                        .define("TF_DYKSTRA_CARRIED", true)
+                                        .define("TF_DYKSTRA_DOUBLE", settings.deviceDouble)
+                                        .define("DS_LABELS", set.labels)
+                                        .define("DS_GROUP", kSparseTilePixels)
+                                        .define("DS_PIXEL_MINOR", pixelMinor)
+                                        .define("DS_WORK_LOCAL", placement.workInLocal)
+                                        .define("DS_SHIFT_LOCAL", placement.shiftInLocal)
+                                        .define("DS_PROC", "TF_PROC_dykstra_sparse_" + std::to_string(tier))
+                                        .str();
         Procedure procedure("dykstra_sparse_" + std::to_string(tier), source, "dykstra_sparse_tiles",
                             sizeof(DykstraPackage));
         procedure.workGroupPerPackage(kSparseTilePixels);

@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dispatcher/build_options.h"
 #include "host/core/camera.h"
 #include "host/illumination/illumination_setup.h"
 #include "host/core/input_error.h"
@@ -169,10 +170,10 @@ struct GlobalIlluminator::Impl {
         args.add(a.pass).add(f.pixelsPerPackage);
     }
 
-    Task taskFor(IlluminationMethod method, int groupSize, const std::string &options, Graph *&graphOut) {
+    Task taskFor(IlluminationMethod method, int groupSize, const BuildOptions &options, Graph *&graphOut) {
         const bool packages = method == IlluminationMethod::Packages;
         const std::string name = packages ? "illumination_packages" : "illumination_sweep";
-        const std::string key = name + "|" + std::to_string(groupSize) + "|" + options;
+        const std::string key = name + "|" + std::to_string(groupSize) + "|" + options.str();
         auto &graph = graphs[key];
         if (!graph) {
             graph = std::make_unique<Graph>();
@@ -180,7 +181,7 @@ struct GlobalIlluminator::Impl {
                                        "\n" + std::string(cl_source::illumination);
             Procedure procedure(name, source, name, packages ? sizeof(IlluminationPackage) : sizeof(IlluminationLinePackage));
             procedure.workGroupPerPackage(size_t(packages ? groupSize : kSweepChunk));
-            procedure.buildOptions(options + " -DIL_GROUP_SIZE=" + std::to_string(groupSize))
+            procedure.buildOptions(BuildOptions(options).define("IL_GROUP_SIZE", groupSize).str())
                 .bind([this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
@@ -205,7 +206,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
     const auto box = clippingBox(impl.volume);
     const double step = sampleStep(impl.volume, settings.stepVoxels);
-    const auto lights = shadingLights(settings);
+    shadingLights(settings);  // a bad light direction is the error reported, before any geometry's
 
     size_t maxBytes = kMaxShadowBytes;
     // The packages' work-group: as asked, halved until every device runs it (work-group size, and
@@ -242,11 +243,8 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         a.pass = cl_int4{{cl_int(light), light == 0 ? 1 : 0, cl_int(passCount), g.groupCount}};
     }
 
-    std::string options = std::string("-DTF_SAMPLE_IMAGE=") + (f.sampleImage ? "1" : "0") +
-                          " -DTF_SHADING=" + (settings.shading.enabled ? "1" : "0") +
-                          " -DTF_LIGHT_COUNT=" + std::to_string(lights.size()) + " -DTF_EARLY_TERMINATION=0" +
-                          " -DIL_MERGE_FRAGMENTS=" + std::to_string(global.fragmentsPerArray) +
-                          " -DIL_MERGE_DEPTH=" + std::to_string(global.samplesPerBin);
+    BuildOptions options = sceneDefines(f, settings, false);  // early termination: off, as in bind()
+    options.define("IL_MERGE_FRAGMENTS", global.fragmentsPerArray).define("IL_MERGE_DEPTH", global.samplesPerBin);
     Graph *graph = nullptr;
     const Task task = impl.taskFor(global.method, groupSize, options, graph);
 

@@ -11,6 +11,7 @@
 #include <limits>
 #include <thread>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/cl_error.h"
 #include "dispatcher/executor.h"
 #include "host/dykstra/dykstra.h"
@@ -128,9 +129,13 @@ struct DeviceSolver {
         // dk_sweep and dk_project_parabola come from the projection's own file (one definition).
         const std::string source =
             std::string(cl_source::dykstra_project) + "\n" + std::string(cl_source::mumford_shah);
-        const std::string options = std::string("-DTF_DYKSTRA_FUNCTIONS_ONLY=1 -DTF_DYKSTRA_CARRIED=1 ") +
-                                    "-DTF_DYKSTRA_DOUBLE=0 -DTF_DYKSTRA_PIXEL_MINOR=" + (pixelMinor ? "1" : "0") +
-                                    " -DTF_MS_GROUP=" + std::to_string(kGroup);
+        const std::string options = BuildOptions()
+                                        .define("TF_DYKSTRA_FUNCTIONS_ONLY", true)
+                                        .define("TF_DYKSTRA_CARRIED", true)
+                                        .define("TF_DYKSTRA_DOUBLE", false)
+                                        .define("TF_DYKSTRA_PIXEL_MINOR", pixelMinor)
+                                        .define("TF_MS_GROUP", kGroup)
+                                        .str();
         dual = device.programs().createKernel(source, options, "ms_dual");
         primal = device.programs().createKernel(source, options, "ms_primal");
         dualResidual = device.programs().createKernel(source, options, "ms_dual_residual");

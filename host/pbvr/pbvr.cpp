@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/device_context.h"
 #include "dispatcher/event.h"
 #include "dispatcher/graph.h"
@@ -570,9 +571,9 @@ struct PbvrRenderer::Impl {
         const bool pre = settings.classification == PbvrClassification::Pre;
         Kernel &kernel = r.superimpose[pre ? 1 : 0];
         if (!kernel)
-            kernel = device.programs().createKernel(cl_source::pbvr_superimpose,
-                                                    "-DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre)),
-                                                    "pbvr_superimpose");
+            kernel = device.programs().createKernel(
+                cl_source::pbvr_superimpose, BuildOptions().define("TF_PBVR_PRE_CLASSIFICATION", pre).str(),
+                "pbvr_superimpose");
         const int l = settings.subpixelLevel;
         const cl_float4 background{{float(settings.background.r) * float(settings.background.a),
                                     float(settings.background.g) * float(settings.background.a),
@@ -595,10 +596,12 @@ struct PbvrRenderer::Impl {
         const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
                                 std::to_string(int(pre));
         auto &graph = graphs[key];
-        const std::string options = "-DTF_PBVR_PASS=" + std::to_string(pass) +
-                                    " -DTF_PBVR_TRANSFORMED=" + std::to_string(int(transformed)) +
-                                    " -DTF_PBVR_CALIBRATED=" + std::to_string(int(calibrated)) +
-                                    " -DTF_PBVR_PRE_CLASSIFICATION=" + std::to_string(int(pre));
+        const std::string options = BuildOptions()
+                                        .define("TF_PBVR_PASS", pass)
+                                        .define("TF_PBVR_TRANSFORMED", transformed)
+                                        .define("TF_PBVR_CALIBRATED", calibrated)
+                                        .define("TF_PBVR_PRE_CLASSIFICATION", pre)
+                                        .str();
         if (!graph) {
             graph = std::make_unique<Graph>();
             if (flat) {

@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dispatcher/build_options.h"
 #include "host/core/camera.h"
 #include "host/core/input_error.h"
 #include "host/raycast/raycast_setup.h"
@@ -149,9 +150,10 @@ struct Raycaster::Impl {
         args.add(f.layout == PackageLayout::Tiles ? f.tileSize : f.samplesPerPackage);
     }
 
-    Task taskFor(const RaycastSettings &settings, const std::string &options, Graph *&graphOut) {
+    Task taskFor(const RaycastSettings &settings, const BuildOptions &options, Graph *&graphOut) {
         const bool tiles = settings.layout == PackageLayout::Tiles;
-        const std::string key = to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" + options;
+        const std::string key =
+            to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" + options.str();
         auto &graph = graphs[key];
         if (!graph) {
             graph = std::make_unique<Graph>();
@@ -162,7 +164,7 @@ struct Raycaster::Impl {
                 procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
             else
                 procedure.workItemPerPackage();
-            procedure.buildOptions(options).bind(
+            procedure.buildOptions(options.str()).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
@@ -182,7 +184,6 @@ Raycaster::~Raycaster() = default;
 RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) {
     validate(settings);
     Impl &impl = *impl_;
-    const bool shading = settings.shading.enabled;
     const bool earlyTermination = settings.earlyTermination < 1.0;
 
     FrameArguments &f = impl.frame;
@@ -193,12 +194,8 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     f.tileSize = cl_uint(settings.tileSize);
     f.samplesPerPackage = cl_uint(settings.samplesPerPackage);
 
-    const std::string options = "-DTF_SAMPLE_IMAGE=" + std::to_string(int(f.sampleImage)) +
-                                " -DTF_SHADING=" + std::to_string(int(shading)) +
-                                " -DTF_LIGHT_COUNT=" + std::to_string(f.lights.size() / 2) +
-                                " -DTF_EARLY_TERMINATION=" + std::to_string(int(earlyTermination));
     Graph *graph = nullptr;
-    const Task task = impl.taskFor(settings, options, graph);
+    const Task task = impl.taskFor(settings, sceneDefines(f, settings, earlyTermination), graph);
 
     // Bands of rows, one event each, only when someone watches the progress: every event costs a
     // round trip and a binder call.

@@ -38,6 +38,15 @@ void fillSceneArguments(SceneArguments &scene, const Volume &volume, const Trans
     scene.sampleImage = sampleImage;
 }
 
+BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
+    BuildOptions options;
+    options.define("TF_SAMPLE_IMAGE", scene.sampleImage)
+        .define("TF_SHADING", settings.shading.enabled)
+        .define("TF_LIGHT_COUNT", scene.lights.size() / 2)
+        .define("TF_EARLY_TERMINATION", earlyTermination);
+    return options;
+}
+
 void VolumeUploads::prepare(DeviceContext &device, const Volume &volume, const std::vector<glm::vec4> &tableEntries,
                             const SceneArguments &scene) {
     if (scene.sampleImage && !volumeImage)

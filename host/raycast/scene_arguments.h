@@ -10,6 +10,7 @@
 #include <array>
 #include <vector>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/cl_handle.h"
 #include "dispatcher/device_context.h"
 #include "dispatcher/executor.h"
@@ -32,6 +33,11 @@ struct SceneArguments {
 /// Fills `scene` for a frame; `sampleImage` comes from sampleWithImages().
 void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
                         const RaycastSettings &settings, bool sampleImage);
+
+/// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT and
+/// TF_EARLY_TERMINATION. The global illuminator passes earlyTermination false (it never stops a
+/// ray early, see addSceneArguments).
+BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination);
 
 /// One device's copies of the volume (buffer or image), the transfer-function table and the
 /// lights; the volume and table are uploaded once, the lights every frame.
