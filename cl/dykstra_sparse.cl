@@ -4,12 +4,13 @@
 // dk_project_parabola and the dense sweep dk_sweep whose arithmetic this sweep repeats operation
 // for operation (so that both give the same iterates), and after cl/dispatcher_queue.cl.
 //
-// Kernel dykstra_sparse_tiles: one work-group of DS_GROUP work-items per package, a tile of
-// DS_GROUP consecutive pixels of this tier (package.pixel is the tile's first). Every work-item
+// Kernel dykstra_sparse_tiles: one work-group of TF_DYKSTRA_SPARSE_GROUP work-items per package, a tile of
+// TF_DYKSTRA_SPARSE_GROUP consecutive pixels of this tier (package.pixel is the tile's first). Every work-item
 // visits every range set in the same order, so the O(L^2) scan runs in lockstep across the warp
 // and only the slot handling diverges. The scan reads the pixel's px values and writes the row's
-// shifts in local memory (DS_WORK_LOCAL, DS_SHIFT_LOCAL; global scratch where they do not fit),
-// so global memory sees the parabola block (O(L)) and the slots of the active sets per sweep.
+// shifts in local memory (TF_DYKSTRA_SPARSE_WORK_LOCAL, TF_DYKSTRA_SPARSE_SHIFT_LOCAL; global
+// scratch where they do not fit), so global memory sees the parabola block (O(L)) and the slots
+// of the active sets per sweep.
 //
 // Two copies of the state (x, parabola increment, slots); a sweep reads copy `parity` and writes
 // the other, and commits by flipping the parity. A sweep that needs more than `capacity` slots is
@@ -21,25 +22,25 @@
 // do not hold back the pixels that wait for another tier (the host runs the tiers in rounds). A
 // tile re-emits itself while any of its pixels is still running, as dykstra_project_tiles does.
 
-#ifndef DS_LABELS
-#define DS_LABELS 1
+#ifndef TF_DYKSTRA_SPARSE_LABELS
+#define TF_DYKSTRA_SPARSE_LABELS 1
 #endif
-#ifndef DS_GROUP
-#define DS_GROUP 32
+#ifndef TF_DYKSTRA_SPARSE_GROUP
+#define TF_DYKSTRA_SPARSE_GROUP 32
 #endif
 // 1: constraint-major, pixel-minor (GPUs); 0: per-pixel blocks (CPUs).
-#ifndef DS_PIXEL_MINOR
-#define DS_PIXEL_MINOR 1
+#ifndef TF_DYKSTRA_SPARSE_PIXEL_MINOR
+#define TF_DYKSTRA_SPARSE_PIXEL_MINOR 1
 #endif
-#ifndef DS_WORK_LOCAL
-#define DS_WORK_LOCAL 1
+#ifndef TF_DYKSTRA_SPARSE_WORK_LOCAL
+#define TF_DYKSTRA_SPARSE_WORK_LOCAL 1
 #endif
-#ifndef DS_SHIFT_LOCAL
-#define DS_SHIFT_LOCAL 1
+#ifndef TF_DYKSTRA_SPARSE_SHIFT_LOCAL
+#define TF_DYKSTRA_SPARSE_SHIFT_LOCAL 1
 #endif
 // This tier's procedure (its tiles re-emit themselves to it).
-#ifndef DS_PROC
-#define DS_PROC 0
+#ifndef TF_DYKSTRA_SPARSE_PROC
+#define TF_DYKSTRA_SPARSE_PROC 0
 #endif
 
 #if TF_DYKSTRA_DOUBLE
@@ -57,17 +58,20 @@ typedef float2 real2;
 #define DS_PAUSED 5u
 #define DS_NO_SET 0xffffffffu
 
-#if DS_PIXEL_MINOR
+#if TF_DYKSTRA_SPARSE_PIXEL_MINOR
 #define DS_X(c, k, comp) x[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
 #define DS_PARABOLA(c, k, comp) parabola[(((ulong)(c) * labels + (k)) * 3 + (comp)) * pixels + p]
-// Slot-major, pixel-minor within a tile: slot j of the tile's work-items is one run of DS_GROUP.
-#define DS_SLOT_BASE(c) ((((ulong)(p / DS_GROUP) * 2 + (c)) * capacity) * DS_GROUP + p % DS_GROUP)
-#define DS_SLOT_STRIDE DS_GROUP
+// Slot-major, pixel-minor within a tile: slot j of the tile's work-items is one run of
+// TF_DYKSTRA_SPARSE_GROUP.
+#define DS_SLOT_BASE(c)                                                                          \
+    ((((ulong)(p / TF_DYKSTRA_SPARSE_GROUP) * 2 + (c)) * capacity) * TF_DYKSTRA_SPARSE_GROUP + \
+     p % TF_DYKSTRA_SPARSE_GROUP)
+#define DS_SLOT_STRIDE TF_DYKSTRA_SPARSE_GROUP
 #define DS_WORK_GLOBAL(k) work[(ulong)(k) * pixels + p]
 #define DS_SHIFT_GLOBAL(k) shift[(ulong)(k) * pixels + p]
 // Interleaved by work-item: the warp's reads of one label hit distinct banks.
-#define DS_WORK_LOCAL_AT(k) workLocal[(k) * DS_GROUP + lid]
-#define DS_SHIFT_LOCAL_AT(k) shiftLocal[(k) * DS_GROUP + lid]
+#define DS_WORK_LOCAL_AT(k) workLocal[(k) * TF_DYKSTRA_SPARSE_GROUP + lid]
+#define DS_SHIFT_LOCAL_AT(k) shiftLocal[(k) * TF_DYKSTRA_SPARSE_GROUP + lid]
 #else
 #define DS_X(c, k, comp) x[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
 #define DS_PARABOLA(c, k, comp) parabola[(((ulong)p * 2 + (c)) * labels + (k)) * 3 + (comp)]
@@ -76,16 +80,16 @@ typedef float2 real2;
 #define DS_WORK_GLOBAL(k) work[(ulong)p * labels + (k)]
 #define DS_SHIFT_GLOBAL(k) shift[(ulong)p * labels + (k)]
 // A work-item's arrays contiguous: on a CPU it runs alone through its pixel.
-#define DS_WORK_LOCAL_AT(k) workLocal[lid * DS_LABELS + (k)]
-#define DS_SHIFT_LOCAL_AT(k) shiftLocal[lid * DS_LABELS + (k)]
+#define DS_WORK_LOCAL_AT(k) workLocal[lid * TF_DYKSTRA_SPARSE_LABELS + (k)]
+#define DS_SHIFT_LOCAL_AT(k) shiftLocal[lid * TF_DYKSTRA_SPARSE_LABELS + (k)]
 #endif
 
-#if DS_WORK_LOCAL
+#if TF_DYKSTRA_SPARSE_WORK_LOCAL
 #define DS_WORK(k) DS_WORK_LOCAL_AT(k)
 #else
 #define DS_WORK(k) DS_WORK_GLOBAL(k)
 #endif
-#if DS_SHIFT_LOCAL
+#if TF_DYKSTRA_SPARSE_SHIFT_LOCAL
 #define DS_SHIFT(k) DS_SHIFT_LOCAL_AT(k)
 #else
 #define DS_SHIFT(k) DS_SHIFT_GLOBAL(k)
@@ -106,11 +110,11 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
     (void)shift;
     __local uint scratch[2];
     __local uint unfinished;
-#if DS_WORK_LOCAL
-    __local real2 workLocal[DS_LABELS * DS_GROUP];
+#if TF_DYKSTRA_SPARSE_WORK_LOCAL
+    __local real2 workLocal[TF_DYKSTRA_SPARSE_LABELS * TF_DYKSTRA_SPARSE_GROUP];
 #endif
-#if DS_SHIFT_LOCAL
-    __local real2 shiftLocal[DS_LABELS * DS_GROUP];
+#if TF_DYKSTRA_SPARSE_SHIFT_LOCAL
+    __local real2 shiftLocal[TF_DYKSTRA_SPARSE_LABELS * TF_DYKSTRA_SPARSE_GROUP];
 #endif
     const uint lid = get_local_id(0);
     TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
@@ -251,11 +255,11 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
         barrier(CLK_LOCAL_MEM_FENCE);
         if (unfinished) {
             uint base;
-            if (!tf_reserve_group(&tf, DS_PROC, 1, &base, scratch)) {
+            if (!tf_reserve_group(&tf, TF_DYKSTRA_SPARSE_PROC, 1, &base, scratch)) {
                 tf_defer_group(&tf, i, scratch);
                 continue;
             }
-            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, DS_PROC, base) = package;
+            if (lid == 0) *(__global DykstraPackage *)tf_slot(&tf, TF_DYKSTRA_SPARSE_PROC, base) = package;
         }
     }
 }

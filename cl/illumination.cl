@@ -2,10 +2,10 @@
 // sections 2.3.1.3, 3.2.1 and Algorithms 1-3, after Sundén, Ynnerman and Ropinski 2011), as two
 // dispatcher procedures that evaluate the same discrete sum:
 //
-//   illumination_packages  one work-group of IL_GROUP_SIZE (n * 32) work-items per package =
-//                          one scan-line fragment (or group of IL_MERGE_FRAGMENTS); the group
-//                          samples one ray in parallel, bin k on work-item k mod IL_GROUP_SIZE,
-//                          and composites with an order-preserving reduction (thesis figure 3.2,
+//   illumination_packages  one work-group of TF_ILLUMINATION_GROUP_SIZE (n * 32) work-items per
+//                          package = one scan-line fragment (or group of
+//                          TF_ILLUMINATION_MERGE_FRAGMENTS); the group samples one ray in parallel,
+//                          bin k on work-item k mod TF_ILLUMINATION_GROUP_SIZE, and composites with an order-preserving reduction (thesis figure 3.2,
 //                          radix 8); the package advances pixelsPerPackage pixels of its
 //                          fragment, then re-emits itself.
 //   illumination_sweep     the baseline: one package per chunk of a scan line and scan-line
@@ -43,17 +43,16 @@
 // where [zNear, zFar] is the box's extent along w (zNear clamped to 0 for a camera inside),
 // dz = step * <w, corner ray> and bins = ceil((zFar - zNear) / dz) (thesis eqs 3.6, 3.7). Ray i
 // therefore steps dz / <w, dir_i> (eqs 3.8-3.10): the corner ray steps `step`, central rays
-// less, and sample k of every ray is bin k of its shadow array (stored bin k / IL_MERGE_DEPTH,
-// see below): writes never conflict.
+// less, and sample k of every ray is bin k of its shadow array (stored bin
+// k / TF_ILLUMINATION_MERGE_DEPTH, see below): writes never conflict.
 //
-// Shadow buffer. Per group of IL_MERGE_FRAGMENTS adjacent fragments (fragments g * m ... g * m
-// + m - 1, thesis 7.1.1's "combine 2 fragments of the shadow map"; 1 by default) a 1-D array S of
-// storedBins = ceil(bins / IL_MERGE_DEPTH) float4 (premultiplied colour and opacity of the medium
-// the light crossed), double-buffered by step parity. Stored bin j holds the mean of what the
-// samples k in [j * IL_MERGE_DEPTH, (j + 1) * IL_MERGE_DEPTH) of the group's rays wrote (the
-// shadow-array resolution: 1 / IL_MERGE_DEPTH bins per sample, eq 3.7's depth scaled by it); S
-// read at the fractional sample position q is the stored array at (q + 0.5) / IL_MERGE_DEPTH -
-// 0.5, linearly interpolated between its two nearest bins, and bins outside the array are clear
+// Shadow buffer. Per group of m = TF_ILLUMINATION_MERGE_FRAGMENTS adjacent fragments (fragments
+// g * m ... g * m + m - 1, thesis 7.1.1's "combine 2 fragments of the shadow map"; 1 by default) a
+// 1-D array S of storedBins = ceil(bins / d) float4, d = TF_ILLUMINATION_MERGE_DEPTH (premultiplied
+// colour and opacity of the medium the light crossed), double-buffered by step parity. Stored bin
+// j holds the mean of what the samples k in [j * d, (j + 1) * d) of the group's rays wrote (the
+// shadow-array resolution: 1 / d bins per sample, eq 3.7's depth scaled by it); S read at the
+// fractional sample position q is the stored array at (q + 0.5) / d - 0.5, linearly interpolated between its two nearest bins, and bins outside the array are clear
 // (light from outside the box's depth range is unattenuated). With both merges 1 bin k is sample
 // k. A group is in the image at a step when any of its fragments is; pixel p = step s of a member
 // reads the group's array of step s - 1 when the group was in the image there (else the light
@@ -107,23 +106,23 @@
 // content casts shadows.
 //
 // Feature defines (each with a default so the file compiles alone):
-//   IL_GROUP_SIZE        work-items per package of illumination_packages, a power of two.
-//   IL_MERGE_FRAGMENTS   adjacent fragments sharing one package and shadow array (1, 2, 4).
-//   IL_MERGE_DEPTH       ray samples per stored shadow bin (1, 2, 4, 8).
+//   TF_ILLUMINATION_GROUP_SIZE        work-items per package of illumination_packages, a power of two.
+//   TF_ILLUMINATION_MERGE_FRAGMENTS   adjacent fragments sharing one package and shadow array (1, 2, 4).
+//   TF_ILLUMINATION_MERGE_DEPTH       ray samples per stored shadow bin (1, 2, 4, 8).
 
-#ifndef IL_GROUP_SIZE
-#define IL_GROUP_SIZE 64
+#ifndef TF_ILLUMINATION_GROUP_SIZE
+#define TF_ILLUMINATION_GROUP_SIZE 64
 #endif
-#ifndef IL_MERGE_FRAGMENTS
-#define IL_MERGE_FRAGMENTS 1
+#ifndef TF_ILLUMINATION_MERGE_FRAGMENTS
+#define TF_ILLUMINATION_MERGE_FRAGMENTS 1
 #endif
-#ifndef IL_MERGE_DEPTH
-#define IL_MERGE_DEPTH 1
+#ifndef TF_ILLUMINATION_MERGE_DEPTH
+#define TF_ILLUMINATION_MERGE_DEPTH 1
 #endif
 
 // Host layouts: IlluminationPackage and IlluminationLinePackage in host/illumination/illumination.cpp.
 typedef struct {
-    uint group;  // fragments group * IL_MERGE_FRAGMENTS + m
+    uint group;  // fragments group * TF_ILLUMINATION_MERGE_FRAGMENTS + m
     uint step;   // the first step this package renders
     uint unused0, unused1;
 } IlluminationPackage;
@@ -183,7 +182,8 @@ inline bool il_pixel(const il_geometry *g, int fragment, int step, uint *x, uint
 inline bool il_group_in_image(const il_geometry *g, int group, int step) {
     uint x, y;
     bool any = false;
-    for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) any = any || il_pixel(g, group * IL_MERGE_FRAGMENTS + m, step, &x, &y);
+    for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m)
+        any = any || il_pixel(g, group * TF_ILLUMINATION_MERGE_FRAGMENTS + m, step, &x, &y);
     return any;
 }
 
@@ -194,8 +194,8 @@ inline __global float4 *il_array(__global float4 *shadow, const il_geometry *g, 
 /// S at the fractional sample position q: linear between the two nearest stored bins; bins
 /// outside the array are clear.
 inline float4 il_read(__global const float4 *array, int storedBins, float q) {
-#if IL_MERGE_DEPTH != 1
-    q = (q + 0.5f) / (float)IL_MERGE_DEPTH - 0.5f;
+#if TF_ILLUMINATION_MERGE_DEPTH != 1
+    q = (q + 0.5f) / (float)TF_ILLUMINATION_MERGE_DEPTH - 0.5f;
 #endif
     if (!(q > -1.0f && q < (float)storedBins)) return (float4)(0.0f);
     float base = floor(q);
@@ -323,18 +323,18 @@ inline float4 il_layer(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_g
 
 /// The group's members at `step`: pixel, ray direction and <w, dir>; false outside the image.
 typedef struct {
-    bool inImage[IL_MERGE_FRAGMENTS];
-    uint x[IL_MERGE_FRAGMENTS], y[IL_MERGE_FRAGMENTS];
-    float3 direction[IL_MERGE_FRAGMENTS];
-    float cosView[IL_MERGE_FRAGMENTS];
+    bool inImage[TF_ILLUMINATION_MERGE_FRAGMENTS];
+    uint x[TF_ILLUMINATION_MERGE_FRAGMENTS], y[TF_ILLUMINATION_MERGE_FRAGMENTS];
+    float3 direction[TF_ILLUMINATION_MERGE_FRAGMENTS];
+    float cosView[TF_ILLUMINATION_MERGE_FRAGMENTS];
     int count;
 } il_members;
 
 inline void il_members_at(const rc_scene *scene, const il_geometry *g, int group, int step, il_members *members) {
     members->count = 0;
-    for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) {
+    for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
         uint x = 0, y = 0;
-        members->inImage[m] = il_pixel(g, group * IL_MERGE_FRAGMENTS + m, step, &x, &y);
+        members->inImage[m] = il_pixel(g, group * TF_ILLUMINATION_MERGE_FRAGMENTS + m, step, &x, &y);
         members->x[m] = x;
         members->y[m] = y;
         members->direction[m] = rc_ray_direction(scene, x, y);
@@ -343,15 +343,16 @@ inline void il_members_at(const rc_scene *scene, const il_geometry *g, int group
     }
 }
 
-/// Composites partial[0 .. IL_GROUP_SIZE) in order into partial[0]: radix-8 levels, each work-item
+/// Composites partial[0 .. TF_ILLUMINATION_GROUP_SIZE) in order into partial[0]: radix-8 levels, each work-item
 /// of a level compositing 8 consecutive runs, so a group of 64 needs 2 barriers rather than a
 /// binary tree's 6 (barriers dominate on CPU drivers; on GPUs the runs are short). Expects the
 /// group's writes to partial fenced; ends with a barrier.
 inline void il_reduce(__local float4 *partial, int lane) {
-    for (int width = 1; width < IL_GROUP_SIZE; width *= 8) {
+    for (int width = 1; width < TF_ILLUMINATION_GROUP_SIZE; width *= 8) {
         if (lane % (8 * width) == 0) {
             float4 run = partial[lane];
-            for (int j = 1; j < 8 && lane + j * width < IL_GROUP_SIZE; ++j) run = il_over(run, partial[lane + j * width]);
+            for (int j = 1; j < 8 && lane + j * width < TF_ILLUMINATION_GROUP_SIZE; ++j)
+                run = il_over(run, partial[lane + j * width]);
             partial[lane] = run;
         }
         barrier(CLK_LOCAL_MEM_FENCE);
@@ -366,13 +367,13 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
     __local uint scratch[2];
     // partial: the along-ray scan's sample light, then the compositing, then the stored-bin
     // means; 36 bytes per work-item in all, so 1024 work-items fit in 48 KiB of local memory.
-    __local float4 partial[IL_GROUP_SIZE];
-    __local float4 inflowLight[IL_GROUP_SIZE];  // the along-ray scan
-    __local float inflowKeep[IL_GROUP_SIZE];
+    __local float4 partial[TF_ILLUMINATION_GROUP_SIZE];
+    __local float4 inflowLight[TF_ILLUMINATION_GROUP_SIZE];  // the along-ray scan
+    __local float inflowKeep[TF_ILLUMINATION_GROUP_SIZE];
     const int lane = (int)get_local_id(0);
     const int bins = g.fragments.z;
     const int order = il_light_order(&g);
-    const int chunks = (bins + IL_GROUP_SIZE - 1) / IL_GROUP_SIZE;
+    const int chunks = (bins + TF_ILLUMINATION_GROUP_SIZE - 1) / TF_ILLUMINATION_GROUP_SIZE;
     TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
         IlluminationPackage package = *(__global const IlluminationPackage *)tf_package(&tf, i);
         const int group = (int)package.group;
@@ -395,19 +396,20 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
             __global const float4 *previous = il_array(shadow, &g, step - 1, group);
             __global float4 *current = il_array(shadow, &g, step, group);
             const float rate = g.rate[step];
-            float4 accumulated[IL_MERGE_FRAGMENTS], carry[IL_MERGE_FRAGMENTS];  // lane 0's
-            for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) accumulated[m] = carry[m] = (float4)(0.0f);
+            // Lane 0's, one per merged fragment.
+            float4 accumulated[TF_ILLUMINATION_MERGE_FRAGMENTS], carry[TF_ILLUMINATION_MERGE_FRAGMENTS];
+            for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) accumulated[m] = carry[m] = (float4)(0.0f);
             for (int c = 0; c < chunks; ++c) {
-                const int first = (order > 0 ? c : chunks - 1 - c) * IL_GROUP_SIZE;
+                const int first = (order > 0 ? c : chunks - 1 - c) * TF_ILLUMINATION_GROUP_SIZE;
                 const int k = first + lane;
                 const bool inRange = k < bins;
                 const il_inflow inflow = il_inflow_at(&g, previous, upstream, rate, inRange ? k : bins - 1);
                 // The chunk needs the sequential along-ray scan when its deepest bin takes
                 // light from its own ray (reach grows with depth); the same for every work-item.
-                const int deepest = min(first + IL_GROUP_SIZE, bins) - 1;
+                const int deepest = min(first + TF_ILLUMINATION_GROUP_SIZE, bins) - 1;
                 const bool alongRay = il_depth(&g, deepest) * fabs(g.depth.z) > g.depth.y * rate;
                 float4 merged = (float4)(0.0f);
-                for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) {
+                for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
                     if (!members.inImage[m]) continue;  // the same for every work-item
                     il_sample sample;
                     sample.alpha = 0.0f;
@@ -422,8 +424,8 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
                         barrier(CLK_LOCAL_MEM_FENCE);
                         if (lane == 0) {
                             float4 upstreamWritten = carry[m];
-                            for (int j = 0; j < IL_GROUP_SIZE; ++j) {
-                                const int at = order > 0 ? j : IL_GROUP_SIZE - 1 - j;
+                            for (int j = 0; j < TF_ILLUMINATION_GROUP_SIZE; ++j) {
+                                const int at = order > 0 ? j : TF_ILLUMINATION_GROUP_SIZE - 1 - j;
                                 if (first + at >= bins) continue;
                                 const float4 arriving = inflowKeep[at] * upstreamWritten + inflowLight[at];
                                 inflowLight[at] = arriving;
@@ -439,7 +441,7 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
                     const float4 written = il_written(light, sample.light);
                     merged += written;
                     // The last bin of a chunk without the scan hands its W on to the next chunk's.
-                    if (!alongRay && lane == (order > 0 ? IL_GROUP_SIZE - 1 : 0)) inflowLight[0] = written;
+                    if (!alongRay && lane == (order > 0 ? TF_ILLUMINATION_GROUP_SIZE - 1 : 0)) inflowLight[0] = written;
                     partial[lane] = inRange ? il_layer(volume, &scene, &g, members.direction[m], &sample, light)
                                             : (float4)(0.0f);
                     barrier(CLK_LOCAL_MEM_FENCE);
@@ -452,25 +454,26 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
                     if (lane == 0)
                         accumulated[m] = order > 0 ? il_over(accumulated[m], partial[0]) : il_over(partial[0], accumulated[m]);
                 }
-#if IL_MERGE_FRAGMENTS != 1
+#if TF_ILLUMINATION_MERGE_FRAGMENTS != 1
                 merged /= (float)members.count;
 #endif
-#if IL_MERGE_DEPTH == 1
+#if TF_ILLUMINATION_MERGE_DEPTH == 1
                 if (inRange) current[k] = merged;
 #else
                 partial[lane] = merged;
                 barrier(CLK_LOCAL_MEM_FENCE);
-                if (inRange && lane % IL_MERGE_DEPTH == 0) {
+                if (inRange && lane % TF_ILLUMINATION_MERGE_DEPTH == 0) {
                     float4 sum = (float4)(0.0f);
                     int count = 0;
-                    for (int j = 0; j < IL_MERGE_DEPTH && k + j < bins; ++j, ++count) sum += partial[lane + j];
-                    current[k / IL_MERGE_DEPTH] = sum / (float)count;
+                    for (int j = 0; j < TF_ILLUMINATION_MERGE_DEPTH && k + j < bins; ++j, ++count)
+                        sum += partial[lane + j];
+                    current[k / TF_ILLUMINATION_MERGE_DEPTH] = sum / (float)count;
                 }
                 barrier(CLK_LOCAL_MEM_FENCE);
 #endif
             }
             if (lane == 0)
-                for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m)
+                for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m)
                     if (members.inImage[m])
                         output[(size_t)members.y[m] * width + members.x[m]] = il_pass_pixel(&scene, &g, accumulated[m]);
             // This step's array is the next step's input, read by other work-items.
@@ -510,9 +513,9 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
             __global const float4 *previous = il_array(shadow, &g, step - 1, group);
             __global float4 *current = il_array(shadow, &g, step, group);
             const float rate = g.rate[step];
-            float4 accumulated[IL_MERGE_FRAGMENTS], carry[IL_MERGE_FRAGMENTS];
-            for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) accumulated[m] = carry[m] = (float4)(0.0f);
-#if IL_MERGE_DEPTH != 1
+            float4 accumulated[TF_ILLUMINATION_MERGE_FRAGMENTS], carry[TF_ILLUMINATION_MERGE_FRAGMENTS];
+            for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) accumulated[m] = carry[m] = (float4)(0.0f);
+#if TF_ILLUMINATION_MERGE_DEPTH != 1
             float4 binSum = (float4)(0.0f);
             int binCount = 0;
 #endif
@@ -520,7 +523,7 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
                 const int k = order > 0 ? j : bins - 1 - j;
                 const il_inflow inflow = il_inflow_at(&g, previous, upstream, rate, k);
                 float4 merged = (float4)(0.0f);
-                for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m) {
+                for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
                     if (!members.inImage[m]) continue;
                     const il_sample sample =
                         il_sample_at(volume, &scene, &g, members.direction[m], members.cosView[m], k, inflow.path);
@@ -530,22 +533,23 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
                     const float4 layer = il_layer(volume, &scene, &g, members.direction[m], &sample, light);
                     accumulated[m] = order > 0 ? il_over(accumulated[m], layer) : il_over(layer, accumulated[m]);
                 }
-#if IL_MERGE_FRAGMENTS != 1
+#if TF_ILLUMINATION_MERGE_FRAGMENTS != 1
                 merged /= (float)members.count;
 #endif
-#if IL_MERGE_DEPTH == 1
+#if TF_ILLUMINATION_MERGE_DEPTH == 1
                 current[k] = merged;
 #else
                 binSum += merged;
                 ++binCount;
-                if (k % IL_MERGE_DEPTH == (order > 0 ? IL_MERGE_DEPTH - 1 : 0) || j == bins - 1) {
-                    current[k / IL_MERGE_DEPTH] = binSum / (float)binCount;
+                if (k % TF_ILLUMINATION_MERGE_DEPTH == (order > 0 ? TF_ILLUMINATION_MERGE_DEPTH - 1 : 0) ||
+                    j == bins - 1) {
+                    current[k / TF_ILLUMINATION_MERGE_DEPTH] = binSum / (float)binCount;
                     binSum = (float4)(0.0f);
                     binCount = 0;
                 }
 #endif
             }
-            for (int m = 0; m < IL_MERGE_FRAGMENTS; ++m)
+            for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m)
                 if (members.inImage[m])
                     output[(size_t)members.y[m] * width + members.x[m]] = il_pass_pixel(&scene, &g, accumulated[m]);
         }

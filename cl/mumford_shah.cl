@@ -1,5 +1,5 @@
 // The Mumford-Shah solver's iteration on the device (host/mumford_shah/mumford_shah.h has the model, the
-// discretisation and the parameter mapping). One work-item per pixel, TF_MS_GROUP per group:
+// discretisation and the parameter mapping). One work-item per pixel, TF_MUMFORD_SHAH_GROUP per group:
 //
 //   ms_dual           psi <- P_K(psi + sigma D vbar), Dykstra warm-started from the increments of
 //                     the last iteration (x = x0 - sum of increments), at most maxSweeps sweeps
@@ -14,8 +14,8 @@
 // work-items of a group read neighbouring addresses) or 0 (CPUs, a pixel's state contiguous).
 // v, vbar and w use the same choice. Plain OpenCL C 1.2; float only.
 
-#ifndef TF_MS_GROUP
-#define TF_MS_GROUP 64
+#ifndef TF_MUMFORD_SHAH_GROUP
+#define TF_MUMFORD_SHAH_GROUP 64
 #endif
 #ifndef TF_DYKSTRA_PIXEL_MINOR
 #define TF_DYKSTRA_PIXEL_MINOR 1
@@ -34,14 +34,14 @@ inline void ms_group_sum(__local float *sums, float value, __global float *parti
     const uint lid = get_local_id(0);
     sums[lid] = value;
     barrier(CLK_LOCAL_MEM_FENCE);
-    for (uint width = TF_MS_GROUP / 2; width > 0; width /= 2) {
+    for (uint width = TF_MUMFORD_SHAH_GROUP / 2; width > 0; width /= 2) {
         if (lid < width) sums[lid] += sums[lid + width];
         barrier(CLK_LOCAL_MEM_FENCE);
     }
     if (lid == 0 && store) partials[get_group_id(0)] = sums[0];
 }
 
-__kernel __attribute__((reqd_work_group_size(TF_MS_GROUP, 1, 1))) void ms_dual(
+__kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void ms_dual(
     __global const float *vbar, __global float *x, __global float *psiPrevious, __global float *parabola,
     __global float *range, __global float *shift, __global const float *data, __global uint *sweeps,
     const uint width, const uint height, const uint pixels, const uint labels, const float lambda, const float nu,
@@ -112,11 +112,11 @@ __kernel __attribute__((reqd_work_group_size(TF_MS_GROUP, 1, 1))) void ms_dual(
     sweeps[p] += done;
 }
 
-__kernel __attribute__((reqd_work_group_size(TF_MS_GROUP, 1, 1))) void ms_primal(
+__kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void ms_primal(
     __global float *v, __global float *vbar, __global const float *x, __global const int *fixedLabel,
     __global float *scratch, __global float *partials, const uint width, const uint height, const uint pixels,
     const uint labels, const float tau, const uint measure) {
-    __local float sums[TF_MS_GROUP];
+    __local float sums[TF_MUMFORD_SHAH_GROUP];
     const uint p = get_global_id(0);
     float squares = 0.0f;
     if (p < pixels) {
@@ -150,11 +150,11 @@ __kernel __attribute__((reqd_work_group_size(TF_MS_GROUP, 1, 1))) void ms_primal
     ms_group_sum(sums, squares, partials, measure);
 }
 
-__kernel __attribute__((reqd_work_group_size(TF_MS_GROUP, 1, 1))) void ms_dual_residual(
+__kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void ms_dual_residual(
     __global const float *x, __global const float *psiPrevious, __global const float *scratch,
     __global float *partials, const uint width, const uint height, const uint pixels, const uint labels,
     const float sigma) {
-    __local float sums[TF_MS_GROUP];
+    __local float sums[TF_MUMFORD_SHAH_GROUP];
     const uint p = get_global_id(0);
     float squares = 0.0f;
     if (p < pixels) {

@@ -167,12 +167,12 @@ class SparseTierRunner {
                                         .define("TF_DYKSTRA_FUNCTIONS_ONLY", true)
                                         .define("TF_DYKSTRA_CARRIED", true)
                                         .define("TF_DYKSTRA_DOUBLE", settings.deviceDouble)
-                                        .define("DS_LABELS", set.labels)
-                                        .define("DS_GROUP", kSparseTilePixels)
-                                        .define("DS_PIXEL_MINOR", pixelMinor)
-                                        .define("DS_WORK_LOCAL", placement.workInLocal)
-                                        .define("DS_SHIFT_LOCAL", placement.shiftInLocal)
-                                        .define("DS_PROC", "TF_PROC_dykstra_sparse_" + std::to_string(tier))
+                                        .define("TF_DYKSTRA_SPARSE_LABELS", set.labels)
+                                        .define("TF_DYKSTRA_SPARSE_GROUP", kSparseTilePixels)
+                                        .define("TF_DYKSTRA_SPARSE_PIXEL_MINOR", pixelMinor)
+                                        .define("TF_DYKSTRA_SPARSE_WORK_LOCAL", placement.workInLocal)
+                                        .define("TF_DYKSTRA_SPARSE_SHIFT_LOCAL", placement.shiftInLocal)
+                                        .define("TF_DYKSTRA_SPARSE_PROC", "TF_PROC_dykstra_sparse_" + std::to_string(tier))
                                         .str();
         Procedure procedure("dykstra_sparse_" + std::to_string(tier), source, "dykstra_sparse_tiles",
                             sizeof(DykstraPackage));

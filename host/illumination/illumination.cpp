@@ -181,7 +181,7 @@ struct GlobalIlluminator::Impl {
                                        "\n" + std::string(cl_source::illumination);
             Procedure procedure(name, source, name, packages ? sizeof(IlluminationPackage) : sizeof(IlluminationLinePackage));
             procedure.workGroupPerPackage(size_t(packages ? groupSize : kSweepChunk));
-            procedure.buildOptions(BuildOptions(options).define("IL_GROUP_SIZE", groupSize).str())
+            procedure.buildOptions(BuildOptions(options).define("TF_ILLUMINATION_GROUP_SIZE", groupSize).str())
                 .bind([this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
@@ -244,7 +244,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     }
 
     BuildOptions options = sceneDefines(f, settings, false);  // early termination: off, as in bind()
-    options.define("IL_MERGE_FRAGMENTS", global.fragmentsPerArray).define("IL_MERGE_DEPTH", global.samplesPerBin);
+    options.define("TF_ILLUMINATION_MERGE_FRAGMENTS", global.fragmentsPerArray).define("TF_ILLUMINATION_MERGE_DEPTH", global.samplesPerBin);
     Graph *graph = nullptr;
     const Task task = impl.taskFor(global.method, groupSize, options, graph);
 

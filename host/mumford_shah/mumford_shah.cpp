@@ -134,7 +134,7 @@ struct DeviceSolver {
                                         .define("TF_DYKSTRA_CARRIED", true)
                                         .define("TF_DYKSTRA_DOUBLE", false)
                                         .define("TF_DYKSTRA_PIXEL_MINOR", pixelMinor)
-                                        .define("TF_MS_GROUP", kGroup)
+                                        .define("TF_MUMFORD_SHAH_GROUP", kGroup)
                                         .str();
         dual = device.programs().createKernel(source, options, "ms_dual");
         primal = device.programs().createKernel(source, options, "ms_primal");
