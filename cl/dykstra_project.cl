@@ -108,6 +108,22 @@ inline void dk_project_parabola(real *px, real *py, real *pt, real alpha, real c
     *pt = root * root / a - c;
 }
 
+/// One range set's step (dykstra_detail::rangeStep on the host): the increment (dx, dy) of the
+/// set whose shifted range sum is (sumX, sumY) over n labels, zero while the sum lies inside the
+/// disk of radius nu. dk_sweep, dykstra_project_parallel and the sparse sweep
+/// (cl/dykstra_sparse.cl) all take it from here; the dense and sparse iterates agree bit for bit
+/// (tests/test_dykstra.cpp) only while the operations stay as they are.
+inline void dk_range_step(const real sumX, const real sumY, const real n, const real nu, real *dx, real *dy) {
+    const real norm = sqrt(sumX * sumX + sumY * sumY);
+    *dx = (real)0;
+    *dy = (real)0;
+    if (norm > nu) {
+        const real factor = ((real)1 - nu / norm) / n;
+        *dx = sumX * factor;
+        *dy = sumY * factor;
+    }
+}
+
 /// One sweep over the parabola block and all range sets; returns the summed squared change of
 /// the increments.
 inline real dk_sweep(__global real *x, __global real *parabola, __global real *range, __global real *shift,
@@ -155,13 +171,8 @@ inline real dk_sweep(__global real *x, __global real *parabola, __global real *r
             sumX += n * qx;
             sumY += n * qy;
 #endif
-            const real norm = sqrt(sumX * sumX + sumY * sumY);
-            real dx = (real)0, dy = (real)0;
-            if (norm > nu) {
-                const real factor = ((real)1 - nu / norm) / n;
-                dx = sumX * factor;
-                dy = sumY * factor;
-            }
+            real dx, dy;
+            dk_range_step(sumX, sumY, n, nu, &dx, &dy);
             const real ex = qx - dx, ey = qy - dy;
             change += n * (ex * ex + ey * ey);
             DK_RANGE(s, 0) = dx;
@@ -370,13 +381,8 @@ __kernel __attribute__((reqd_work_group_size(TF_DYKSTRA_GROUP, 1, 1))) void dyks
                     sumX += xs[3 * k];
                     sumY += xs[3 * k + 1];
                 }
-                const real norm = sqrt(sumX * sumX + sumY * sumY);
-                real dx = (real)0, dy = (real)0;
-                if (norm > nu) {
-                    const real factor = ((real)1 - nu / norm) / n;
-                    dx = sumX * factor;
-                    dy = sumY * factor;
-                }
+                real dx, dy;
+                dk_range_step(sumX, sumY, n, nu, &dx, &dy);
                 const real ex = qx - dx, ey = qy - dy;
                 change += n * (ex * ex + ey * ey);
                 DK_RANGE(s, 0) = dx;

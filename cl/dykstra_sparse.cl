@@ -1,8 +1,9 @@
 // Dykstra's projection onto the Mumford-Shah set K with sparse range increments (fast,
 // DykstraStorage::Sparse; the storage, tiers and layouts are described in host/dykstra/dykstra_sparse.h).
 // Built after cl/dykstra_project.cl with TF_DYKSTRA_FUNCTIONS_ONLY=1, which gives `real`,
-// dk_project_parabola and the dense sweep dk_sweep whose arithmetic this sweep repeats operation
-// for operation (so that both give the same iterates), and after cl/dispatcher_queue.cl.
+// dk_project_parabola, the range-set step dk_range_step and the dense sweep dk_sweep whose
+// arithmetic this sweep repeats operation for operation (so that both give the same iterates),
+// and after cl/dispatcher_queue.cl.
 //
 // Kernel dykstra_sparse_tiles: one work-group of TF_DYKSTRA_SPARSE_GROUP work-items per package, a tile of
 // TF_DYKSTRA_SPARSE_GROUP consecutive pixels of this tier (package.pixel is the tile's first). Every work-item
@@ -187,13 +188,8 @@ __kernel void dykstra_sparse_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glob
                         prefixX += w.x;
                         prefixY += w.y;
                         const real sumX = prefixX + massX + n * qx, sumY = prefixY + massY + n * qy;
-                        const real norm = sqrt(sumX * sumX + sumY * sumY);
-                        real dx = (real)0, dy = (real)0;
-                        if (norm > nu) {
-                            const real factor = ((real)1 - nu / norm) / n;
-                            dx = sumX * factor;
-                            dy = sumY * factor;
-                        }
+                        real dx, dy;
+                        dk_range_step(sumX, sumY, n, nu, &dx, &dy);
                         // A violated set keeps a slot unless its increment rounds to zero.
                         const bool active = dx != (real)0 || dy != (real)0;
                         if (active) {
