@@ -84,34 +84,8 @@ void KSet::validate() const {
 
 namespace dykstra_detail {
 
-namespace {
-
-/// The parabola block, shared by both sweep forms.
-double sweepParabola(PixelState &state, double f, const KSet &set) {
-    double change = 0.0;
-    for (size_t k = 0; k < set.labels; ++k) {
-        const double t = set.level(k);
-        const double c = set.lambda * (t - f) * (t - f);
-        double *inc = &state.parabola[3 * k];
-        double *xk = &state.x[3 * k];
-        const double y[3] = {xk[0] + inc[0], xk[1] + inc[1], xk[2] + inc[2]};
-        double p[3] = {y[0], y[1], y[2]};
-        projectParabola(p[0], p[1], p[2], set.alpha, c);
-        for (int i = 0; i < 3; ++i) {
-            const double next = y[i] - p[i];
-            change += (next - inc[i]) * (next - inc[i]);
-            inc[i] = next;
-            xk[i] = p[i];
-        }
-    }
-    return change;
-}
-
-
-}  // namespace
-
 double sweepNaive(PixelState &state, double f, const KSet &set) {
-    double change = sweepParabola(state, f, set);
+    double change = sweepParabola(state.x.data(), state.parabola.data(), f, set);
     const size_t L = set.labels;
     size_t s = 0;
     for (size_t k1 = 0; k1 < L; ++k1)
@@ -140,7 +114,7 @@ double sweepNaive(PixelState &state, double f, const KSet &set) {
 }
 
 double sweepFast(PixelState &state, double f, const KSet &set) {
-    double change = sweepParabola(state, f, set);
+    double change = sweepParabola(state.x.data(), state.parabola.data(), f, set);
     const size_t L = set.labels;
     std::vector<double> shift(2 * L);
     size_t s = 0;

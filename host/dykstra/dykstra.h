@@ -256,6 +256,29 @@ inline size_t rangeIndex(size_t labels, size_t k1, size_t k2) {
     return k1 * labels - (k1 == 0 ? 0 : k1 * (k1 - 1) / 2) + (k2 - k1);
 }
 
+/// The parabola block of a sweep, for every label k: (px, pt) of x and its increment (3 values
+/// each per label) projected onto the label's parabola; returns the block's squared increment
+/// change. Shared by the dense sweeps and the sparse one, which must agree bit for bit.
+inline double sweepParabola(double *x, double *parabola, double f, const KSet &set) {
+    double change = 0.0;
+    for (size_t k = 0; k < set.labels; ++k) {
+        const double t = set.level(k);
+        const double c = set.lambda * (t - f) * (t - f);
+        double *inc = &parabola[3 * k];
+        double *xk = &x[3 * k];
+        const double y[3] = {xk[0] + inc[0], xk[1] + inc[1], xk[2] + inc[2]};
+        double p[3] = {y[0], y[1], y[2]};
+        projectParabola(p[0], p[1], p[2], set.alpha, c);
+        for (int i = 0; i < 3; ++i) {
+            const double next = y[i] - p[i];
+            change += (next - inc[i]) * (next - inc[i]);
+            inc[i] = next;
+            xk[i] = p[i];
+        }
+    }
+    return change;
+}
+
 /// One range set's step of the carried sweep: the increment d of the set whose shifted range
 /// sum is (sumX, sumY) over n labels (zero when the sum is inside the disk of radius nu).
 /// Shared by the dense and the sparse host sweeps, which must agree bit for bit.

@@ -24,22 +24,7 @@ SparseSweepResult sweepSparse(SparsePixelState &state, double f, const KSet &set
     std::vector<double> x = state.x, parabola = state.parabola;
     std::vector<SparseSlot> slots;
     slots.reserve(std::min(capacity, state.slots.size() + L));
-    double change = 0.0;
-    for (size_t k = 0; k < L; ++k) {  // sweepParabola's arithmetic
-        const double t = set.level(k);
-        const double c = set.lambda * (t - f) * (t - f);
-        double *inc = &parabola[3 * k];
-        double *xk = &x[3 * k];
-        const double y[3] = {xk[0] + inc[0], xk[1] + inc[1], xk[2] + inc[2]};
-        double p[3] = {y[0], y[1], y[2]};
-        projectParabola(p[0], p[1], p[2], set.alpha, c);
-        for (int i = 0; i < 3; ++i) {
-            const double next = y[i] - p[i];
-            change += (next - inc[i]) * (next - inc[i]);
-            inc[i] = next;
-            xk[i] = p[i];
-        }
-    }
+    double change = sweepParabola(x.data(), parabola.data(), f, set);
     std::vector<double> shift(2 * L);
     size_t read = 0;
     uint32_t s = 0;
