@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "dispatcher/build_options.h"
 #include "dispatcher/executor.h"
 #include "host/core/device_real.h"
 #include "host/core/input_error.h"
@@ -23,22 +24,7 @@ SparseSweepResult sweepSparse(SparsePixelState &state, double f, const KSet &set
     std::vector<double> x = state.x, parabola = state.parabola;
     std::vector<SparseSlot> slots;
     slots.reserve(std::min(capacity, state.slots.size() + L));
-    double change = 0.0;
-    for (size_t k = 0; k < L; ++k) {  // sweepParabola's arithmetic
-        const double t = set.level(k);
-        const double c = set.lambda * (t - f) * (t - f);
-        double *inc = &parabola[3 * k];
-        double *xk = &x[3 * k];
-        const double y[3] = {xk[0] + inc[0], xk[1] + inc[1], xk[2] + inc[2]};
-        double p[3] = {y[0], y[1], y[2]};
-        projectParabola(p[0], p[1], p[2], set.alpha, c);
-        for (int i = 0; i < 3; ++i) {
-            const double next = y[i] - p[i];
-            change += (next - inc[i]) * (next - inc[i]);
-            inc[i] = next;
-            xk[i] = p[i];
-        }
-    }
+    double change = sweepParabola(x.data(), parabola.data(), f, set);
     std::vector<double> shift(2 * L);
     size_t read = 0;
     uint32_t s = 0;
@@ -162,14 +148,17 @@ class SparseTierRunner {
           roundSweeps_(settings.sparseRoundSweeps == 0 ? size_t(UINT32_MAX) : settings.sparseRoundSweeps),
           pixelMinor_(pixelMinor), placement_(placement), realBytes_(settings.deviceDouble ? sizeof(double) : sizeof(float)) {
         const std::string source = std::string(cl_source::dykstra_project) + "\n" + std::string(cl_source::dykstra_sparse);
-        const std::string options = std::string("-DTF_DYKSTRA_FUNCTIONS_ONLY=1 -DTF_DYKSTRA_CARRIED=1") +
-                                    " -DTF_DYKSTRA_DOUBLE=" + (settings.deviceDouble ? "1" : "0") +
-                                    " -DDS_LABELS=" + std::to_string(set.labels) +
-                                    " -DDS_GROUP=" + std::to_string(kSparseTilePixels) +
-                                    " -DDS_PIXEL_MINOR=" + (pixelMinor ? "1" : "0") +
-                                    " -DDS_WORK_LOCAL=" + (placement.workInLocal ? "1" : "0") +
-                                    " -DDS_SHIFT_LOCAL=" + (placement.shiftInLocal ? "1" : "0") +
-                                    " -DDS_PROC=TF_PROC_dykstra_sparse_" + std::to_string(tier);
+        const std::string options = BuildOptions()
+                                        .define("TF_DYKSTRA_FUNCTIONS_ONLY", true)
+                                        .define("TF_DYKSTRA_CARRIED", true)
+                                        .define("TF_DYKSTRA_DOUBLE", settings.deviceDouble)
+                                        .define("TF_DYKSTRA_SPARSE_LABELS", set.labels)
+                                        .define("TF_DYKSTRA_SPARSE_GROUP", kSparseTilePixels)
+                                        .define("TF_DYKSTRA_SPARSE_PIXEL_MINOR", pixelMinor)
+                                        .define("TF_DYKSTRA_SPARSE_WORK_LOCAL", placement.workInLocal)
+                                        .define("TF_DYKSTRA_SPARSE_SHIFT_LOCAL", placement.shiftInLocal)
+                                        .define("TF_DYKSTRA_SPARSE_PROC", "TF_PROC_dykstra_sparse_" + std::to_string(tier))
+                                        .str();
         Procedure procedure("dykstra_sparse_" + std::to_string(tier), source, "dykstra_sparse_tiles",
                             sizeof(DykstraPackage));
         procedure.workGroupPerPackage(kSparseTilePixels);
