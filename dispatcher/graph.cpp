@@ -1,5 +1,7 @@
 #include "dispatcher/graph.h"
 
+#include "dispatcher/build_options.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cctype>
@@ -115,10 +117,10 @@ void Graph::updateAncestors() {
 }
 
 std::string Graph::sharedDefines() const {
-    std::string defines = "-DTF_PROCEDURE_COUNT=" + std::to_string(procedures_.size());
-    for (size_t i = 0; i < procedures_.size(); ++i)
-        defines += " -DTF_PROC_" + procedures_[i].name() + "=" + std::to_string(i);
-    return defines;
+    BuildOptions defines;
+    defines.define("TF_PROCEDURE_COUNT", procedures_.size());
+    for (size_t i = 0; i < procedures_.size(); ++i) defines.define("TF_PROC_" + procedures_[i].name(), i);
+    return defines.str();
 }
 
 }  // namespace tierflow

@@ -1,5 +1,7 @@
 #include "dispatcher/detail/generation_engine.h"
 
+#include "dispatcher/build_options.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -161,11 +163,14 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
     for (size_t p = 0; p < graph.size(); ++p) {
         const Procedure &procedure = graph.procedure(p);
         std::string source = withQueueLayout(cl_source::dispatcher_queue) + "\n" + procedure.source();
-        std::string options = defines + " " + procedure.options();
+        // The procedure's own options after the graph's, so that its defines win as they would
+        // later on a command line.
+        BuildOptions built = BuildOptions::parse(defines).add(BuildOptions::parse(procedure.options()));
         if (!procedure.priorityFunctionName().empty()) {
             source += "\n" + std::string(cl_source::dispatcher_priority);
-            options += " -DTF_PRIORITY_FUNCTION=" + procedure.priorityFunctionName();
+            built.define("TF_PRIORITY_FUNCTION", procedure.priorityFunctionName());
         }
+        const std::string options = built.str();
         try {
             state->kernels.push_back(context_.programs().createKernel(source, options, procedure.kernelName()));
             state->keyKernels.push_back(procedure.priorityFunctionName().empty()
