@@ -11,6 +11,7 @@
 #include <map>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "host/core/input_error.h"
 #include "host/io/mesh_io.h"
@@ -134,6 +135,69 @@ TEST_CASE("bad mesh files give one-line errors naming the file" * doctest::timeo
     broken = mesh;
     broken.cells[0][2] = 9999;
     CHECK_THROWS_AS(broken.validate(), InputError);
+}
+
+// Issue 14, finding 2: vtkUnstructuredGridReader trusts "CELLS n size" (a list holding more than
+// `size` numbers corrupted the heap) and allocates what a tiny file claims (1e8 cells in 185
+// bytes took 5.9 GB): legacy headers are checked against the file first.
+TEST_CASE("legacy mesh headers that lie about their counts are refused before VTK reads them" * doctest::timeout(10)) {
+    const std::string head = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                             "POINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 1\n";
+    const std::string tail = "CELL_TYPES 2\n10 10\nPOINT_DATA 4\nSCALARS s float 1\nLOOKUP_TABLE default\n0 1 2 3\n";
+    struct Lie {
+        const char *name;
+        std::string text;
+        const char *fragment;
+    };
+    std::string binaryHuge = "# vtk DataFile Version 3.0\nx\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n";
+    binaryHuge += std::string(48, '\0') + "\nCELLS 100000000 500000000\n" + std::string(20, '\0');
+    const std::vector<Lie> lies = {
+        {"overrun.vtk", head + "CELLS 2 5\n4 0 1 2 3\n4 0 1 2 3\n" + tail, "does not fit in the list of 5 numbers"},
+        {"short.vtk", head + "CELLS 2 12\n4 0 1 2 3\n" + tail, "CELLS: expected 12 integers"},
+        {"slack.vtk", head + "CELLS 1 10\n4 0 1 2 3\n4 0 1 2 3\n" + tail, "the cells fill 5 of the 10 numbers"},
+        {"index.vtk", head + "CELLS 2 10\n4 0 1 2 3\n4 0 1 2 7\n" + tail, "names point 7, outside the 4 POINTS"},
+        {"types.vtk", head + "CELLS 2 10\n4 0 1 2 3\n4 0 1 2 3\nCELL_TYPES 3\n10 10 10\n", "CELL_TYPES 3 does not match"},
+        {"pointdata.vtk", head + "CELLS 2 10\n4 0 1 2 3\n4 0 1 2 3\nCELL_TYPES 2\n10 10\nPOINT_DATA 9\n",
+         "POINT_DATA 9 does not match"},
+        {"points.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 100000000 float\n0 0 0\n",
+         "truncated: POINTS 100000000 needs at least"},
+        {"huge.vtk", binaryHuge, "truncated: CELLS needs at least 2000000000 bytes"},
+    };
+    for (const Lie &lie : lies) {
+        CAPTURE(lie.name);
+        writeText(scratch(lie.name), lie.text);
+        try {
+            readTetraMesh(scratch(lie.name));
+            FAIL("no error");
+        } catch (const InputError &error) {
+            const std::string message = error.what();
+            CHECK(message.find(lie.name) != std::string::npos);
+            CHECK_MESSAGE(message.find(lie.fragment) != std::string::npos, message);
+            CHECK(message.find('\n') == std::string::npos);
+        }
+    }
+    // The honest version of the same file reads.
+    writeText(scratch("honest.vtk"), head + "CELLS 2 10\n4 0 1 2 3\n4 0 1 3 2\n" + tail);
+    CHECK(readTetraMesh(scratch("honest.vtk")).cellCount() == 2);
+}
+
+// Issue 14, finding 4: the XML writer's Write() succeeded on a full disk and left a truncated mesh.
+TEST_CASE("a mesh writer that fails (a full disk) is an error naming the file" * doctest::timeout(10)) {
+    const TetraMesh mesh = makeBoxMesh({4, 4, 4}, {0, 0, 0}, {1, 1, 1}, xField);
+    if (!fs::exists("/dev/full")) {
+        MESSAGE("no /dev/full here; skipped");
+        return;
+    }
+    for (const char *name : {"full.vtu", "full.vtk"}) {
+        CAPTURE(name);
+        const fs::path link = scratch(name);
+        std::error_code ignored;
+        fs::remove(link, ignored);
+        fs::create_symlink("/dev/full", link);
+        const std::string expected = std::string(name) + ": could not write the mesh";
+        CHECK_THROWS_WITH_AS(writeTetraMesh(mesh, link), doctest::Contains(expected.c_str()), InputError);
+        fs::remove(link, ignored);
+    }
 }
 
 namespace {

@@ -3,11 +3,13 @@
 #include "host/io/mesh_io.h"
 
 #include "host/core/input_error.h"
+#include "host/io/legacy_mesh_check.h"
 #include "host/io/vtk_messages.h"
 
 #include <vtkCellArray.h>
 #include <vtkCellType.h>
 #include <vtkDataArray.h>
+#include <vtkErrorCode.h>
 #include <vtkFloatArray.h>
 #include <vtkIdList.h>
 #include <vtkNew.h>
@@ -168,6 +170,7 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
         return fromGrid(file, reader->GetOutput(), scalarName);
     }
     if (extension == ".vtk") {
+        mesh_detail::checkLegacyUnstructuredGrid(file);
         vtkNew<vtkUnstructuredGridReader> reader;
         messages.watch(reader);
         reader->SetFileName(file.string().c_str());
@@ -197,24 +200,32 @@ void writeTetraMesh(const TetraMesh &mesh, const fs::path &file, const std::stri
     for (float s : mesh.scalars) scalars->InsertNextValue(s);
     grid->GetPointData()->SetScalars(scalars);
     const std::string extension = lowerExtension(file);
-    int ok = 0;
+    // Write() returns 1 even when the disk filled up (issue 14): the error code and the writer's
+    // error events are what say so.
+    VtkMessages messages;
+    const auto finish = [&](auto *writer) {
+        messages.watch(writer);
+        writer->SetInputData(grid);
+        const int ok = writer->Write();
+        if (!ok || writer->GetErrorCode() != 0 || messages.sawError())
+            fail(file, "could not write the mesh: " +
+                           (messages.sawError() ? messages.first()
+                                                : std::string(vtkErrorCode::GetStringFromErrorCode(writer->GetErrorCode()))));
+    };
     if (extension == ".vtu") {
         vtkNew<vtkXMLUnstructuredGridWriter> writer;
         writer->SetFileName(file.string().c_str());
-        writer->SetInputData(grid);
         writer->SetDataModeToBinary();
         writer->SetCompressorTypeToNone();
-        ok = writer->Write();
+        finish(writer.Get());
     } else if (extension == ".vtk") {
         vtkNew<vtkUnstructuredGridWriter> writer;
         writer->SetFileName(file.string().c_str());
-        writer->SetInputData(grid);
         writer->SetFileTypeToBinary();
-        ok = writer->Write();
+        finish(writer.Get());
     } else {
         fail(file, "unknown mesh extension '" + extension + "' (expected .vtu or .vtk)");
     }
-    if (!ok) fail(file, "could not write the mesh");
 }
 
 }  // namespace tierflow
