@@ -2,6 +2,8 @@
 
 #include "host/io/volume_format_support.h"
 
+#include "host/core/host_memory.h"
+
 #include "host/core/input_error.h"
 
 #include <vtkDataArray.h>
@@ -202,6 +204,9 @@ void decodeSamples(const unsigned char *bytes, size_t count, ScalarType type, bo
 }
 
 Volume emptyVolume(const fs::path &file, const Grid &grid) {
+    // Before any reader allocates: the samples as stored (VTK's copy) and as floats (ours).
+    requireHostBytes(double(grid.dataBytes()) + double(grid.voxels()) * sizeof(float),
+                     file.string() + ": its " + grid.shape() + " " + to_string(grid.type) + " samples");
     Volume volume;
     volume.dims = grid.dims;
     volume.spacing = grid.spacing;

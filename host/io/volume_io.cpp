@@ -3,6 +3,9 @@
 
 #include "host/io/volume_io.h"
 
+#include "host/core/host_memory.h"
+#include "host/core/input_error.h"
+
 #include "host/io/volume_format_support.h"
 
 namespace tierflow {
@@ -17,7 +20,9 @@ bool endsWith(const std::string &text, const std::string &suffix) {
 
 }  // namespace
 
-Volume readVolume(const fs::path &file) {
+namespace {
+
+Volume readByExtension(const fs::path &file) {
     const std::string name = lowercase(file.filename().string());
     const std::string extension = lowercase(file.extension().string());
     if (endsWith(name, ".nii.gz")) return readNifti(file, true);
@@ -30,6 +35,19 @@ Volume readVolume(const fs::path &file) {
     fail(file, "unknown volume extension " + excerpt(extension) +
                    "; expected .vti, .vtk, .nrrd, .nhdr, .mhd, .mha, .nii, .nii.gz or .den (headerless files need an "
                    "explicit raw layout)");
+}
+
+}  // namespace
+
+Volume readVolume(const fs::path &file) {
+    // Sizes are checked before allocating (emptyVolume); what a decoder inside VTK allocates on
+    // its own (a lying zlib block header) can still run out, and then says which file did it.
+    try {
+        return readByExtension(file);
+    } catch (const std::bad_alloc &) {
+        throw InputError(file.string() + ": ran out of host memory while reading it (" +
+                         std::to_string(availableHostBytes() >> 20) + " MiB available)");
+    }
 }
 
 Volume readRawVolume(const fs::path &file, const RawLayout &layout) {

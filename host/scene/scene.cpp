@@ -62,6 +62,7 @@
 
 #include "host/scene/scene.h"
 
+#include "host/core/host_memory.h"
 #include "host/core/input_error.h"
 #include "host/core/parameters.h"
 #include "host/io/mesh_io.h"
@@ -288,6 +289,8 @@ Volume loadSceneVolume(const Scene &scene) {
     // Procedural volumes share Marschner-Lobb's frame, n^3 samples on [-1, 1]^3, so one camera
     // and one [0, 1] transfer function fit them all.
     const int n = source.proceduralSize;
+    requireHostBytes(double(n) * double(n) * double(n) * sizeof(float),
+                     scene.file.string() + ": 'volume.size' " + std::to_string(n) + " (" + std::to_string(n) + "^3 samples)");
     const std::array<int, 3> dims{n, n, n};
     const glm::dvec3 spacing(2.0 / double(n - 1));
     const glm::dvec3 origin(-1.0);

@@ -146,6 +146,20 @@ check_empty_device_list() {
   expect_no_leftovers "$work"
 }
 
+# Issue 14, finding 8: a size the host cannot hold is refused with its name and size, never a bare
+# std::bad_alloc (a procedural volume of 1024^3 took 12.7 GB), here under a 3 GB address-space limit.
+check_host_memory() {
+  if ldd "$tierflow" 2>/dev/null | grep -q libasan; then
+    echo "skipped: AddressSanitizer reserves more address space than the limit"
+    return
+  fi
+  (ulimit -v 3000000; "$tierflow" render "$scene" "${small[@]}" -o "$work/big.png" --set volume.procedural=sphere \
+     --set volume.size=1024 >"$work/stdout" 2>"$work/stderr") && fail "a 1024^3 volume rendered under a 3 GB limit"
+  expect_one_line_error_naming "'volume.size' 1024 (1024^3 samples) needs 4096 MiB of host memory"
+  [[ ! -e $work/big.png ]] || fail "an image was written"
+  expect_no_leftovers "$work"
+}
+
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
 # and the image is the one a single device renders.
 check_multi_device() {
@@ -468,7 +482,7 @@ check_bench_plot() {
   done
 }
 
-cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help empty_device_list
+cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help empty_device_list host_memory
        project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
        tune tune_bad_table bench_quick bench_bad_suite bench_plot)
 if [[ $case_name == all ]]; then
