@@ -139,6 +139,25 @@ enum class ShapeCheck { Exact, ValueCountOnly };
 /// Copies VTK's decoded samples after checking they are the grid the header promised.
 void copyFromImage(const fs::path &file, vtkImageData *image, const Grid &grid, ShapeCheck check, Volume &volume);
 
+/// The common tail of the readers that hand a checked file to VTK: a fresh `Reader` on `file`,
+/// its messages watched, its image copied into a volume of `grid`; `inspect(reader, image,
+/// volume)` then reads what else the format keeps in the reader (NIfTI's placement, NRRD's rows).
+template <typename Reader, typename Inspect>
+Volume readThroughVtk(const fs::path &file, const Grid &grid, ShapeCheck check, Inspect inspect) {
+    VtkMessages messages;
+    vtkNew<Reader> reader;
+    messages.watch(reader.Get());
+    reader->SetFileName(file.c_str());
+    Volume volume = emptyVolume(file, grid);
+    vtkImageData *image = runReader(file, reader.Get(), messages);
+    copyFromImage(file, image, grid, check, volume);
+    inspect(*reader, image, volume);
+    return volume;
+}
+template <typename Reader> Volume readThroughVtk(const fs::path &file, const Grid &grid, ShapeCheck check) {
+    return readThroughVtk<Reader>(file, grid, check, [](Reader &, vtkImageData *, Volume &) {});
+}
+
 // ---------------------------------------------------------------------------------------------
 // One reader per format, each in volume_<format>.cpp
 

@@ -152,13 +152,7 @@ Volume readLegacyVtk(const fs::path &file) {
                            " samples) but only " + std::to_string(count) + " ascii values follow");
     }
 
-    VtkMessages messages;
-    vtkNew<vtkStructuredPointsReader> reader;
-    messages.watch(reader.Get());
-    reader->SetFileName(file.c_str());
-    Volume volume = emptyVolume(file, grid);
-    copyFromImage(file, runReader(file, reader.Get(), messages), grid, ShapeCheck::Exact, volume);
-    return volume;
+    return readThroughVtk<vtkStructuredPointsReader>(file, grid, ShapeCheck::Exact);
 }
 
 }  // namespace tierflow::volume_format

@@ -199,13 +199,7 @@ Volume readMetaImage(const fs::path &file) {
         if (inflated < grid.dataBytes()) failTruncated(file, grid, inflated, "decompressed data");
     }
 
-    VtkMessages messages;
-    vtkNew<vtkMetaImageReader> reader;
-    messages.watch(reader.Get());
-    reader->SetFileName(file.c_str());
-    Volume volume = emptyVolume(file, grid);
-    copyFromImage(file, runReader(file, reader.Get(), messages), grid, ShapeCheck::Exact, volume);
-    return volume;
+    return readThroughVtk<vtkMetaImageReader>(file, grid, ShapeCheck::Exact);
 }
 
 }  // namespace tierflow::volume_format

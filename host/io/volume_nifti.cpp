@@ -134,22 +134,18 @@ Volume readNifti(const fs::path &file, bool gzipped) {
     if (total < needed)
         failTruncated(file, grid, total - std::min(total, header.voxelOffset), gzipped ? "decompressed data" : "data");
 
-    VtkMessages messages;
-    vtkNew<vtkNIFTIImageReader> reader;
-    messages.watch(reader.Get());
-    reader->SetFileName(file.c_str());
-    vtkImageData *image = runReader(file, reader.Get(), messages);
-    Volume volume = emptyVolume(file, grid);
-    copyFromImage(file, image, grid, ShapeCheck::Exact, volume);
-    vtkMatrix4x4 *placement = reader->GetSFormMatrix() ? reader->GetSFormMatrix() : reader->GetQFormMatrix();
-    if (placement != nullptr)
-        volume.origin = glm::dvec3(placement->GetElement(0, 3), placement->GetElement(1, 3), placement->GetElement(2, 3));
-    checkSpacingAndOrigin(file, Grid{volume.dims, grid.type, volume.spacing, volume.origin});
-    const double slope = reader->GetRescaleSlope(), intercept = reader->GetRescaleIntercept();
-    // scl_slope 0 means "no scaling" in NIfTI.
-    if (std::isfinite(slope) && std::isfinite(intercept) && slope != 0.0 && (slope != 1.0 || intercept != 0.0))
-        for (float &value : volume.values) value = float(double(value) * slope + intercept);
-    return volume;
+    return readThroughVtk<vtkNIFTIImageReader>(file, grid, ShapeCheck::Exact,
+                                               [&](vtkNIFTIImageReader &reader, vtkImageData *, Volume &volume) {
+        vtkMatrix4x4 *placement = reader.GetSFormMatrix() ? reader.GetSFormMatrix() : reader.GetQFormMatrix();
+        if (placement != nullptr)
+            volume.origin =
+                glm::dvec3(placement->GetElement(0, 3), placement->GetElement(1, 3), placement->GetElement(2, 3));
+        checkSpacingAndOrigin(file, Grid{volume.dims, grid.type, volume.spacing, volume.origin});
+        const double slope = reader.GetRescaleSlope(), intercept = reader.GetRescaleIntercept();
+        // scl_slope 0 means "no scaling" in NIfTI.
+        if (std::isfinite(slope) && std::isfinite(intercept) && slope != 0.0 && (slope != 1.0 || intercept != 0.0))
+            for (float &value : volume.values) value = float(double(value) * slope + intercept);
+    });
 }
 
 }  // namespace tierflow::volume_format

@@ -319,23 +319,18 @@ Volume readNrrd(const fs::path &file) {
         return volume;
     }
 
-    VtkMessages messages;
-    vtkNew<vtkNrrdReader> reader;
-    messages.watch(reader.Get());
-    reader->SetFileName(file.c_str());
-    vtkImageData *image = runReader(file, reader.Get(), messages);
-    Volume volume = emptyVolume(file, grid);
-    copyFromImage(file, image, grid, ShapeCheck::ValueCountOnly, volume);
-    // Only the raw path (vtkImageReader2) honours FileLowerLeft; VTK's gzip path copies the
-    // stream as it is. VTK's rows may be our slices (see the component guess above), so the
-    // flip is undone in VTK's own layout.
-    if (header.rowsFlippedByVtk && header.encoding == NrrdEncoding::Raw) {
-        int vtkDims[3];
-        image->GetDimensions(vtkDims);
-        const size_t components = size_t(pointScalars(image)->GetNumberOfComponents());
-        reverseRows(volume.values, size_t(vtkDims[0]) * components, size_t(vtkDims[1]));
-    }
-    return volume;
+    return readThroughVtk<vtkNrrdReader>(file, grid, ShapeCheck::ValueCountOnly,
+                                         [&](vtkNrrdReader &, vtkImageData *image, Volume &volume) {
+        // Only the raw path (vtkImageReader2) honours FileLowerLeft; VTK's gzip path copies the
+        // stream as it is. VTK's rows may be our slices (see the component guess above), so the
+        // flip is undone in VTK's own layout.
+        if (header.rowsFlippedByVtk && header.encoding == NrrdEncoding::Raw) {
+            int vtkDims[3];
+            image->GetDimensions(vtkDims);
+            const size_t components = size_t(pointScalars(image)->GetNumberOfComponents());
+            reverseRows(volume.values, size_t(vtkDims[0]) * components, size_t(vtkDims[1]));
+        }
+    });
 }
 
 }  // namespace tierflow::volume_format
