@@ -23,6 +23,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/core/camera.h"
+#include "host/core/image.h"
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
 #include "host/raycast/raycaster.h"
@@ -53,18 +54,6 @@ TransferFunction rampTransferFunction() {
     tf.opacity = {{0.0, 0.0}, {0.3, 0.1}, {1.0, 0.9}};
     tf.name = "ramp";
     return tf;
-}
-
-double rmse(const RgbaImage &a, const RgbaImage &b, double *maxError = nullptr) {
-    double sum = 0.0, worst = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int k = 0; k < 4; ++k) {
-            const double e = double(a.pixels[i][k]) - double(b.pixels[i][k]);
-            sum += e * e;
-            worst = std::max(worst, std::abs(e));
-        }
-    if (maxError) *maxError = worst;
-    return std::sqrt(sum / (4.0 * double(a.pixels.size())));
 }
 
 TetraRaycastSettings boxView() {
@@ -120,9 +109,7 @@ TEST_CASE("tetra ray caster: inverted and zero-volume cells change nothing" * do
     mesh.cells.push_back({0u, 1u, 4u, 5u});
     REQUIRE(mesh.cellVolume(mesh.cellCount() - 1) == 0.0);
     const RgbaImage changed = renderTetraRaycastReference(mesh, tf, boxView());
-    double worst = 0.0;
-    rmse(upright, changed, &worst);
-    CHECK(worst < 1e-6);
+    CHECK(imageDifference(upright, changed).maxAbs < 1e-6);
     TetraRaycastSettings late = boxView();
     late.classification = PbvrClassification::Late;
     CHECK_THROWS_AS(renderTetraRaycastReference(mesh, tf, late), InputError);
@@ -205,8 +192,8 @@ TEST_CASE("tetrahedralized voxel grid: the tetra ray caster matches the structur
     tetra.background = structured.background;
     tetra.maxStep = 0.05 / 16.0;
     const RgbaImage image = renderTetraRaycastReference(tetrahedralizeVolume(volume), tf, tetra);
-    double worst = 0.0;
-    const double error = rmse(image, expected, &worst);
+    const ImageDifference difference = imageDifference(image, expected);
+    const double error = difference.rms, worst = difference.maxAbs;
     double maxAlpha = 0.0;
     for (const auto &p : expected.pixels) maxAlpha = std::max(maxAlpha, double(p.a));
     MESSAGE("tetra vs structured: RMSE " << error << ", max " << worst << ", max alpha " << maxAlpha);
@@ -235,7 +222,7 @@ TEST_CASE("calibrated PBVR converges to the tetra ray caster" * doctest::timeout
         settings.repetitions = repetitions;
         PbvrStatistics stats;
         const RgbaImage image = renderer.render(settings, nullptr, &stats);
-        errors.push_back(rmse(image, reference));
+        errors.push_back(imageDifference(image, reference).rms);
         MESSAGE("l " << level << ", R " << repetitions << ": particles " << stats.particles << ", RMSE " << errors.back());
     }
     CHECK(errors[1] < errors[0]);

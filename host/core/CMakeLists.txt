@@ -2,6 +2,7 @@
 target_sources(tierflow_lib PRIVATE
   camera.cpp
   host_memory.cpp
+  image.cpp
   procedural_volume.cpp
   tetra_mesh.cpp
   transfer_function.cpp

@@ -1,5 +1,6 @@
 #pragma once
-// An RGBA float image, premultiplied alpha, row 0 at the top. Its files are host/io/image_io.h.
+// An RGBA float image, premultiplied alpha, row 0 at the top, and how far two images are apart.
+// Its files are host/io/image_io.h.
 
 #include <glm/glm.hpp>
 
@@ -17,5 +18,14 @@ struct RgbaImage {
     glm::vec4 &at(int x, int y) { return pixels[size_t(y) * width + x]; }
     const glm::vec4 &at(int x, int y) const { return pixels[size_t(y) * width + x]; }
 };
+
+/// How far two images of the same size are apart, over all four premultiplied channels of every
+/// pixel (each channel value counts once, so alpha weighs as much as a colour).
+struct ImageDifference {
+    double maxAbs = 0.0;  ///< largest |a - b| of one channel value; infinity where either is NaN
+    double rms = 0.0;     ///< root mean square of a - b over the 4 * pixels channel values
+};
+/// Throws std::invalid_argument when the sizes differ (a caller's mistake, not an input's).
+ImageDifference imageDifference(const RgbaImage &a, const RgbaImage &b);
 
 }  // namespace tierflow

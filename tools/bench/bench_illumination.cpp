@@ -50,6 +50,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/illumination/illumination.h"
+#include "host/core/image.h"
 #include "host/core/input_error.h"
 #include "host/core/procedural_volume.h"
 #include "host/raycast/raycaster.h"
@@ -89,26 +90,9 @@ fs::path dataFolder() {
     return TIERFLOW_SOURCE_DATA_DIR;
 }
 
-double rmsDifference(const RgbaImage &a, const RgbaImage &b) {
-    double sum = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) {
-            const double d = double(a.pixels[i][c]) - double(b.pixels[i][c]);
-            sum += d * d;
-        }
-    return std::sqrt(sum / double(4 * a.pixels.size()));
-}
-
 /// Peak signal-to-noise ratio for values in [0, 1]; a large finite value for identical images
 /// (JSON has no infinity).
 double psnr(double rmse) { return rmse > 0.0 ? -20.0 * std::log10(rmse) : 999.0; }
-
-double maxAbsDifference(const RgbaImage &a, const RgbaImage &b) {
-    double worst = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) worst = std::max(worst, double(std::abs(a.pixels[i][c] - b.pixels[i][c])));
-    return worst;
-}
 
 struct FrameTiming {
     double hostSeconds = 0.0;
@@ -219,7 +203,7 @@ Table sizeTable(GlobalIlluminator &illuminator, RaycastSettings settings, const 
             const FrameTiming s = timeFrames(illuminator, settings, sweep, options.repeats);
             table.row({int64_t(width), int64_t(height), 1e3 * p.hostSeconds, 1e3 * p.kernelSeconds, 1e3 * s.hostSeconds,
                        1e3 * s.kernelSeconds, s.hostSeconds / p.hostSeconds, p.dispatchShare, int64_t(p.generations),
-                       int64_t(s.generations), maxAbsDifference(p.image, s.image)});
+                       int64_t(s.generations), imageDifference(p.image, s.image).maxAbs});
             grid.back().push_back({1e3 * p.hostSeconds, 1e3 * s.hostSeconds, s.hostSeconds / p.hostSeconds,
                                    p.dispatchShare});
             std::fprintf(stderr, "\r%dx%d done   ", width, height);
@@ -288,10 +272,11 @@ Table accuracyTable(GlobalIlluminator &illuminator, RaycastSettings settings, co
         packages.fragmentsPerArray = sweep.fragmentsPerArray = variant.fragmentsPerArray;
         const FrameTiming p = timeFrames(illuminator, settings, packages, options.repeats);
         const FrameTiming s = timeFrames(illuminator, settings, sweep, options.repeats);
-        const double errorPackages = rmsDifference(p.image, finePackages), errorSweep = rmsDifference(s.image, fineSweep);
+        const double errorPackages = imageDifference(p.image, finePackages).rms,
+                     errorSweep = imageDifference(s.image, fineSweep).rms;
         table.row({variant.step, 1.0 / variant.samplesPerBin, int64_t(variant.fragmentsPerArray), 1e3 * p.hostSeconds,
                    errorPackages, psnr(errorPackages), 1e3 * s.hostSeconds, errorSweep, psnr(errorSweep),
-                   rmsDifference(p.image, s.image)});
+                   imageDifference(p.image, s.image).rms});
     }
     table.notes.push_back("reference: step " + std::to_string(fineStep) +
                           " voxels of the same method, shadow resolution 1, no merging; ms: median host time of " +
