@@ -2,8 +2,10 @@
 find_package(doctest REQUIRED)
 include(doctest)
 
-add_library(tierflow_test_main OBJECT test_main.cpp)
-target_link_libraries(tierflow_test_main PUBLIC doctest::doctest)
+# doctest's main and tests/support.h (test executor, data folder, CPU device pair, image metrics).
+add_library(tierflow_test_main OBJECT test_main.cpp support.cpp)
+target_link_libraries(tierflow_test_main PUBLIC doctest::doctest tierflow_lib)
+target_compile_definitions(tierflow_test_main PRIVATE TIERFLOW_TEST_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 
 function(tierflow_add_test name)
   add_executable(${name} ${ARGN} $<TARGET_OBJECTS:tierflow_test_main>)

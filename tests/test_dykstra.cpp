@@ -39,16 +39,12 @@
 #include "host/dykstra/dykstra.h"
 #include "host/dykstra/dykstra_sparse.h"
 #include "host/core/input_error.h"
+#include "support.h"
 
 using namespace tierflow;
 using namespace tierflow::dykstra_detail;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 struct Problem {
     KSet set;

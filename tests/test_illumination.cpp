@@ -44,35 +44,12 @@
 #include "host/core/input_error.h"
 #include "host/raycast/raycaster.h"
 #include "host/scene/scene.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 #include "marschner_lobb_scene.h"
 
 using namespace tierflow;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
-
-double maxAbsDifference(const RgbaImage &a, const RgbaImage &b) {
-    REQUIRE(a.width == b.width);
-    REQUIRE(a.height == b.height);
-    double worst = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) {
-            const double d = std::abs(double(a.pixels[i][c]) - double(b.pixels[i][c]));
-            worst = std::isnan(d) ? std::numeric_limits<double>::infinity() : std::max(worst, d);
-        }
-    return worst;
-}
-
-bool allFinite(const RgbaImage &image) {
-    return std::all_of(image.pixels.begin(), image.pixels.end(), [](const glm::vec4 &p) {
-        return std::isfinite(p.r) && std::isfinite(p.g) && std::isfinite(p.b) && std::isfinite(p.a);
-    });
-}
 
 /// Volume on [-1, 1]^3 with n^3 samples: 1 inside the occluder box, 0.5 inside the wall, 0 elsewhere.
 constexpr glm::dvec3 kOccluderMin{-0.25, 0.3, -0.5}, kOccluderMax{0.25, 0.8, 0.5};
@@ -678,20 +655,6 @@ TEST_CASE("illumination: the kernels agree with renderGlobalReference" * doctest
               tolerance);
     }
 }
-
-namespace {
-
-double rmsDifference(const RgbaImage &a, const RgbaImage &b) {
-    double sum = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) {
-            const double d = double(a.pixels[i][c]) - double(b.pixels[i][c]);
-            sum += d * d;
-        }
-    return std::sqrt(sum / double(4 * a.pixels.size()));
-}
-
-}  // namespace
 
 TEST_CASE("illumination: merged fragments and coarser shadow arrays follow the reference and change little" *
           doctest::timeout(400)) {

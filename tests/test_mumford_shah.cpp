@@ -28,16 +28,11 @@
 #include "host/core/input_error.h"
 #include "host/mumford_shah/mumford_shah.h"
 #include "host/io/volume_io.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 
 using namespace tierflow;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 ChannelImage row(const std::vector<double> &values) { return ChannelImage{int(values.size()), 1, values}; }
 
@@ -384,15 +379,12 @@ TEST_CASE("mumford-shah: warm-started projections give the cold-started solution
 }
 
 TEST_CASE("mumford-shah: noise removal raises the PSNR of a brain slice" * doctest::timeout(120)) {
-    namespace fs = std::filesystem;
-    std::vector<fs::path> candidates{"/usr/share/doc/libvolpack1-dev/examples/brainsmall.den"};
-    if (const char *data = std::getenv("TIERFLOW_DATA")) candidates.insert(candidates.begin(), fs::path(data) / "volumes/brainsmall.den");
-    const auto found = std::find_if(candidates.begin(), candidates.end(), [](const fs::path &p) { return fs::exists(p); });
-    if (found == candidates.end()) {
+    const std::filesystem::path found = brainsmallVolume();
+    if (found.empty()) {
         MESSAGE("brainsmall.den not installed: skipped");
         return;
     }
-    const Volume brain = readVolume(*found);
+    const Volume brain = readVolume(found);
     // The central 64 x 64 of slice 42, scaled to [0, 1], with Gaussian noise of sigma 0.1.
     const int W = 64, x0 = (brain.dims[0] - W) / 2, y0 = (brain.dims[1] - W) / 2, z = brain.dims[2] / 2;
     const float top = brain.range()[1];

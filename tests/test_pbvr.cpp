@@ -50,16 +50,11 @@
 #include "host/pbvr/pbvr.h"
 #include "host/pbvr/pbvr_rng.h"
 #include "tierflow/cl/pbvr.cl.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 
 using namespace tierflow;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 TransferFunction rampTransferFunction(double alpha0, double alpha1) {
     TransferFunction tf;

@@ -26,17 +26,12 @@
 #include "host/core/camera.h"
 #include "host/raycast/raycaster.h"
 #include "host/scene/scene.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 #include "marschner_lobb_scene.h"
 
 using namespace tierflow;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 /// Colour `rgb` everywhere; opacity per unit distance rising linearly from `alpha0` at 0 to
 /// `alpha1` at 1 (clamped outside).
@@ -70,34 +65,6 @@ RaycastSettings unshaded(Camera camera, int width, int height) {
     settings.height = height;
     settings.shading.enabled = false;
     return settings;
-}
-
-double maxAbsDifference(const RgbaImage &a, const RgbaImage &b) {
-    REQUIRE(a.width == b.width);
-    REQUIRE(a.height == b.height);
-    double worst = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) {
-            const double d = std::abs(double(a.pixels[i][c]) - double(b.pixels[i][c]));
-            worst = std::isnan(d) ? std::numeric_limits<double>::infinity() : std::max(worst, d);
-        }
-    return worst;
-}
-
-double rmsDifference(const RgbaImage &a, const RgbaImage &b) {
-    double sum = 0.0;
-    for (size_t i = 0; i < a.pixels.size(); ++i)
-        for (int c = 0; c < 4; ++c) {
-            const double d = double(a.pixels[i][c]) - double(b.pixels[i][c]);
-            sum += d * d;
-        }
-    return std::sqrt(sum / double(a.pixels.size() * 4));
-}
-
-bool allFinite(const RgbaImage &image) {
-    return std::all_of(image.pixels.begin(), image.pixels.end(), [](const glm::vec4 &p) {
-        return std::isfinite(p.r) && std::isfinite(p.g) && std::isfinite(p.b) && std::isfinite(p.a);
-    });
 }
 
 /// Midpoint samples t_k = tNear + (k + 0.5) * step with t_k < tFar: the kernels' count.

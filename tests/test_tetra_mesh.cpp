@@ -14,6 +14,7 @@
 
 #include "host/core/input_error.h"
 #include "host/io/mesh_io.h"
+#include "support.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;
@@ -135,15 +136,6 @@ TEST_CASE("bad mesh files give one-line errors naming the file" * doctest::timeo
     broken.cells[0][2] = 9999;
     CHECK_THROWS_AS(broken.validate(), InputError);
 }
-
-namespace {
-
-fs::path dataFolder() {
-    if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA")) return fromEnvironment;
-    return fs::path(__FILE__).parent_path().parent_path() / "data";
-}
-
-}  // namespace
 
 TEST_CASE("the converted gmsh ablation grid reads with its heat scalar and graded cells" * doctest::timeout(10)) {
     // data/meshes/ablation-coarse.vtk: data/meshes/ablation.geo at scale 1 through

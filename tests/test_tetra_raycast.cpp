@@ -29,15 +29,11 @@
 #include "host/raycast/raycaster.h"
 #include "host/pbvr/tetra_raycast_reference.h"
 #include "host/core/volume_tetrahedralize.h"
+#include "support.h"
 
 using namespace tierflow;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 TransferFunction constantTransferFunction(glm::dvec3 rgb, double alpha, double unit) {
     TransferFunction tf;

@@ -3,6 +3,7 @@
 
 #include "host/core/input_error.h"
 #include "host/core/transfer_function.h"
+#include "support.h"
 
 #include <doctest/doctest.h>
 
@@ -16,12 +17,6 @@
 using namespace tierflow;
 
 namespace {
-
-std::filesystem::path dataDir() {
-    if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA"))
-        return fromEnvironment;
-    return std::filesystem::path(__FILE__).parent_path().parent_path() / "data";
-}
 
 // ParaView's own "Cool to Warm" preset as it exports it: colour only, with keys tierflow ignores.
 const char *coolToWarm = R"([
@@ -93,19 +88,19 @@ TEST_CASE("a single preset object, not in a list, is read too" * doctest::timeou
 }
 
 TEST_CASE("the shipped presets parse and cover their volumes' ranges" * doctest::timeout(30)) {
-    const TransferFunction head = readTransferFunction(dataDir() / "transfer-functions" / "mri-head.json");
+    const TransferFunction head = readTransferFunction(dataFolder() / "transfer-functions" / "mri-head.json");
     CHECK(head.range()[0] == 0.0);
     CHECK(head.range()[1] == 255.0);
     CHECK(head.evaluate(0.0).a == 0.0);      // air stays clear
     CHECK(head.evaluate(255.0).a > 0.5);
 
-    const TransferFunction lobb = readTransferFunction(dataDir() / "transfer-functions" / "marschner-lobb.json");
+    const TransferFunction lobb = readTransferFunction(dataFolder() / "transfer-functions" / "marschner-lobb.json");
     CHECK(lobb.range()[0] == 0.0);
     CHECK(lobb.range()[1] == 1.0);
     CHECK(lobb.unitDistance == doctest::Approx(0.03));
     CHECK(lobb.evaluate(0.5).a > lobb.evaluate(0.3).a);
 
-    const TransferFunction grey = readTransferFunction(dataDir() / "transfer-functions" / "grey-ramp.json");
+    const TransferFunction grey = readTransferFunction(dataFolder() / "transfer-functions" / "grey-ramp.json");
     checkNear(grey.evaluate(0.25), glm::dvec4(0.25));
 }
 

@@ -8,6 +8,7 @@
 
 #include "host/core/input_error.h"
 #include "host/io/volume_io.h"
+#include "support.h"
 
 #include <doctest/doctest.h>
 
@@ -1014,14 +1015,12 @@ TEST_CASE("den: truncated and lying headers" * doctest::timeout(30)) {
 
 TEST_CASE("den: the VolPack example brain, when installed" * doctest::timeout(30)) {
     // Installed by data/fetch-volumes.sh or by libvolpack1-dev itself; skipped without either.
-    std::vector<fs::path> candidates{"/usr/share/doc/libvolpack1-dev/examples/brainsmall.den"};
-    if (const char *data = std::getenv("TIERFLOW_DATA")) candidates.insert(candidates.begin(), fs::path(data) / "volumes/brainsmall.den");
-    const auto found = std::find_if(candidates.begin(), candidates.end(), [](const fs::path &p) { return fs::exists(p); });
-    if (found == candidates.end()) {
+    const fs::path found = brainsmallVolume();
+    if (found.empty()) {
         MESSAGE("brainsmall.den not installed: skipped");
         return;
     }
-    const Volume brain = tierflow::readVolume(*found);
+    const Volume brain = tierflow::readVolume(found);
     CHECK(brain.dims == std::array<int, 3>{128, 128, 84});
     CHECK(brain.storedType == ScalarType::UInt8);
     const auto range = brain.range();

@@ -1,0 +1,43 @@
+#pragma once
+// What the test executables share (tests/support.cpp, linked into each through the test_main
+// object): the executor on the selected device, the data folder, two PoCL CPU devices for the
+// multi-device cases, and the image metrics of host/core/image.h under the names the tests use.
+
+#include <filesystem>
+#include <vector>
+
+#include "dispatcher/device.h"
+#include "dispatcher/executor.h"
+#include "host/core/image.h"
+
+/// One executor on the device TIERFLOW_DEVICE selects (PoCL's CPU device under ctest), made on
+/// first use and kept for the executable's life, so that each kernel variant builds once.
+tierflow::Executor &testExecutor();
+
+/// data/: TIERFLOW_DATA (ctest sets it for every case), else the source tree's.
+std::filesystem::path dataFolder();
+
+/// brainsmall.den (VolPack's 128x128x84 MRI head): in the data folder (data/fetch-volumes.sh),
+/// else where libvolpack1-dev installs it; empty when neither has it, and the case skips.
+std::filesystem::path brainsmallVolume();
+
+/// The first two CPU devices, after setting POCL_DEVICES to `poclDevices` unless the environment
+/// already names some. Fewer than two: the caller skips (another OpenCL implementation).
+///
+/// PoCL exposes several CPU devices through the POCL_DEVICES variable ("pthread pthread": two on
+/// all cores; "pthread basic": one on all cores and one on a single core), which must be set
+/// before the OpenCL platform loads. That works because ctest runs every case in its own process;
+/// the entries that need a pair either set it in their ENVIRONMENT (tests/CMakeLists.txt) or pass
+/// it here before anything touched OpenCL.
+std::vector<tierflow::Device> cpuDevicePair(const char *poclDevices = nullptr);
+
+/// Largest per-channel difference of two images of one size (infinity where a NaN differs).
+inline double maxAbsDifference(const tierflow::RgbaImage &a, const tierflow::RgbaImage &b) {
+    return tierflow::imageDifference(a, b).maxAbs;
+}
+/// Root mean square difference over all four channels of every pixel.
+inline double rmsDifference(const tierflow::RgbaImage &a, const tierflow::RgbaImage &b) {
+    return tierflow::imageDifference(a, b).rms;
+}
+/// Whether every channel of every pixel is finite (no NaN or infinity leaked out of a kernel).
+bool allFinite(const tierflow::RgbaImage &image);
