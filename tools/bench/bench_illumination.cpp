@@ -59,10 +59,6 @@
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 
-#ifndef TIERFLOW_SOURCE_DATA_DIR
-#define TIERFLOW_SOURCE_DATA_DIR "data"
-#endif
-
 namespace tierflow::bench {
 
 namespace {
@@ -84,11 +80,6 @@ struct IlluminationBenchOptions {
     bool quick = false;
     fs::path csv, json;
 };
-
-fs::path dataFolder() {
-    if (const char *env = std::getenv("TIERFLOW_DATA"); env && *env) return env;
-    return TIERFLOW_SOURCE_DATA_DIR;
-}
 
 /// Peak signal-to-noise ratio for values in [0, 1]; a large finite value for identical images
 /// (JSON has no infinity).
@@ -148,7 +139,7 @@ Dataset loadDataset(const IlluminationBenchOptions &options) {
         tf.name = "dragon";
         return dataset;
     }
-    const fs::path data = dataFolder();
+    const fs::path data = cli::resolveDataFolder();
     const fs::path file = options.dataset == "brainsmall" ? data / "volumes" / "brainsmall.den"
                                                           : data / "volumes" / "KmeansTest_T1UCharRaw.nii.gz";
     if (!fs::exists(file))

@@ -49,10 +49,6 @@
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 
-#ifndef TIERFLOW_SOURCE_DATA_DIR
-#define TIERFLOW_SOURCE_DATA_DIR "data"
-#endif
-
 namespace tierflow::bench {
 
 namespace {
@@ -80,11 +76,6 @@ struct PbvrBenchOptions {
     fs::path csv, json;
 };
 
-fs::path dataFolder() {
-    if (const char *env = std::getenv("TIERFLOW_DATA")) return env;
-    return TIERFLOW_SOURCE_DATA_DIR;
-}
-
 TransferFunction heatTransferFunction() {
     TransferFunction tf;
     tf.color = {{0.0, glm::dvec3(0.1, 0.2, 0.9)}, {0.5, glm::dvec3(0.9, 0.8, 0.2)}, {1.0, glm::dvec3(0.9, 0.1, 0.05)}};
@@ -98,7 +89,7 @@ TransferFunction heatTransferFunction() {
 /// The grids of data/make-pbvr-meshes.sh, by name: the two head meshes (MRI transfer function)
 /// and the graded gmsh grid "ablation" (1,214,150 cells, volumes 4.3e6:1, heat transfer function).
 std::vector<GridSpec> generatedGrids() {
-    const fs::path data = dataFolder(), generated = data / "generated-meshes";
+    const fs::path data = cli::resolveDataFolder(), generated = data / "generated-meshes";
     const fs::path head = data / "transfer-functions" / "mri-head.json";
     return {{"head-300k", generated / "head-300k.vtu", head},
             {"head-1250k", generated / "head-1250k.vtu", head},

@@ -39,6 +39,7 @@
 #include "host/scene/scene.h"
 #include "tools/bench/bench_raycast.h"
 #include "tools/bench/bench_report.h"
+#include "tools/cli/cli_common.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;
@@ -86,10 +87,7 @@ Options parse(int argc, char **argv) {
     }
     if (options.quick && !sizeGiven) options.size = 128;
     if (options.quick && !repeatsGiven) options.repeats = 2;
-    if (options.data.empty()) {
-        const char *data = std::getenv("TIERFLOW_DATA");
-        options.data = data && *data ? fs::path(data) : fs::path(TIERFLOW_SOURCE_DATA_DIR);
-    }
+    options.data = cli::resolveDataFolder(options.data);
     if (options.scene.empty()) options.scene = options.data / "scenes" / "default.json";
     return options;
 }

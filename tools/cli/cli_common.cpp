@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <system_error>
 
@@ -23,6 +24,16 @@ std::string joinNames(const std::vector<std::string> &names) {
     std::string joined;
     for (const std::string &name : names) joined += (joined.empty() ? "" : " + ") + name;
     return joined;
+}
+
+fs::path resolveDataFolder(const fs::path &option) {
+    if (!option.empty()) return option;
+    if (const char *data = std::getenv("TIERFLOW_DATA"); data && *data) return data;
+#ifdef TIERFLOW_SOURCE_DATA_DIR
+    return TIERFLOW_SOURCE_DATA_DIR;
+#else
+    return "data";
+#endif
 }
 
 void writeTextAtomically(const fs::path &file, const std::string &text, const char *what) {

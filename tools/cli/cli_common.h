@@ -1,5 +1,6 @@
 #pragma once
-// What the subcommands of the `tierflow` tool share: exit codes, atomic output, progress.
+// What the subcommands of the `tierflow` tool and the benchmarks share: exit codes, atomic output,
+// the data folder, progress.
 // Each subcommand lives in its own command_<name>.cpp and is registered in tierflow_main.cpp.
 
 #include <CLI/CLI.hpp>
@@ -32,6 +33,9 @@ std::string joinNames(const std::vector<std::string> &names);
 void writeTextAtomically(const std::filesystem::path &file, const std::string &text, const char *what);
 /// Creates the folder an output file goes into ("out/" on a fresh checkout).
 void createParentFolder(const std::filesystem::path &file);
+/// data/ for scenes, volumes and tuning tables: `option` (a --data folder) when given, else
+/// TIERFLOW_DATA, else the source tree's (TIERFLOW_SOURCE_DATA_DIR, set by tools/bench/bench.cmake).
+std::filesystem::path resolveDataFolder(const std::filesystem::path &option = {});
 /// The --device option every command that runs kernels takes (also read from TIERFLOW_DEVICE).
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device);
 

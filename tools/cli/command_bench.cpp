@@ -74,17 +74,6 @@ std::vector<std::string> parseSuites(const std::string &list) {
     return suites;
 }
 
-/// data/ for scenes and volumes: --data, else TIERFLOW_DATA, else the source tree's.
-fs::path resolveDataFolder(const fs::path &option) {
-    if (!option.empty()) return option;
-    if (const char *data = std::getenv("TIERFLOW_DATA"); data && *data) return data;
-#ifdef TIERFLOW_SOURCE_DATA_DIR
-    return TIERFLOW_SOURCE_DATA_DIR;
-#else
-    return "data";
-#endif
-}
-
 /// The folder of the running executable, where the standalone peer binaries are built beside it.
 fs::path executableFolder() {
     std::error_code error;

@@ -51,16 +51,6 @@ std::string fileNameFor(const std::string &deviceName) {
     return (slug.empty() ? "device" : slug) + ".json";
 }
 
-fs::path resolveDataFolder(const fs::path &option) {
-    if (!option.empty()) return option;
-    if (const char *data = std::getenv("TIERFLOW_DATA"); data && *data) return data;
-#ifdef TIERFLOW_SOURCE_DATA_DIR
-    return TIERFLOW_SOURCE_DATA_DIR;
-#else
-    return "data";
-#endif
-}
-
 /// The file a tune writes by default: beside the table that runs read.
 fs::path defaultOutput(const std::string &deviceName, const fs::path &dataFolder) {
     std::optional<fs::path> location = tuningTableLocation();
