@@ -522,14 +522,7 @@ int runDykstraBenchmark(int argc, char **argv) {
                    "(default 120)");
     app.add_option("--solver-size", options.solverSize, "solver image width and height (default 512)");
     app.add_option("--solver-labels", options.solverLabels, "solver labels (default 32)");
-    app.add_option("--csv", options.csv, "write every table to this CSV file");
-    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
-    try {
-        app.parse(argc, argv);
-    } catch (const CLI::ParseError &error) {
-        return app.exit(error);
-    }
-    try {
+    return runStandaloneBenchmark(app, argc, argv, "bench_dykstra", options.csv, options.json, [&] {
         if (!options.pixels) options.pixels = options.quick ? 1000 : 250000;
         if (!options.maxLabels) options.maxLabels = options.quick ? 16 : 512;
         if (!options.memoryLabels) options.memoryLabels = options.quick ? 16 : 64;
@@ -564,10 +557,7 @@ int runDykstraBenchmark(int argc, char **argv) {
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "dykstra", options.csv, options.json);
         return 0;
-    } catch (const std::exception &error) {
-        std::fprintf(stderr, "bench_dykstra: error: %s\n", error.what());
-        return 1;
-    }
+    });
 }
 
 }  // namespace tierflow::bench

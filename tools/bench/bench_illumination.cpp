@@ -299,14 +299,7 @@ int runIlluminationBenchmark(int argc, char **argv) {
         ->check(CLI::IsMember({"sizes", "accuracy", "all"}));
     app.add_flag_callback("--accuracy", [&] { options.suite = "accuracy"; }, "the same as --suite accuracy");
     app.add_flag("--quick", options.quick, "CI-sized: images 32 and 64, one timed frame, both tables");
-    app.add_option("--csv", options.csv, "write every table to this CSV file");
-    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
-    try {
-        app.parse(argc, argv);
-    } catch (const CLI::ParseError &error) {
-        return app.exit(error);
-    }
-    try {
+    return runStandaloneBenchmark(app, argc, argv, "bench_illumination", options.csv, options.json, [&] {
         if (options.quick) {
             options.sizes = {32, 64};
             options.repeats = 1;
@@ -339,10 +332,7 @@ int runIlluminationBenchmark(int argc, char **argv) {
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "illumination", options.csv, options.json, {{"dataset", dataset.name}});
         return 0;
-    } catch (const std::exception &error) {
-        std::fprintf(stderr, "bench_illumination: error: %s\n", error.what());
-        return 1;
-    }
+    });
 }
 
 }  // namespace tierflow::bench

@@ -466,14 +466,7 @@ int runPbvrBenchmark(int argc, char **argv) {
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--width", options.width, "image width and height (default 256)");
     app.add_option("--subpixel-level", options.subpixelLevel, "l (default 2)");
-    app.add_option("--csv", options.csv, "write every table to this CSV file");
-    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
-    try {
-        app.parse(argc, argv);
-    } catch (const CLI::ParseError &error) {
-        return app.exit(error);
-    }
-    try {
+    return runStandaloneBenchmark(app, argc, argv, "bench_pbvr", options.csv, options.json, [&] {
         if (options.thesis) {
             if (options.particles.empty()) options.particles = {5e7, 2.5e8, 1e9, 2e9, 4e9};
             if (app.count("--width") == 0) options.width = 512;
@@ -502,10 +495,7 @@ int runPbvrBenchmark(int argc, char **argv) {
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "pbvr", options.csv, options.json);
         return 0;
-    } catch (const std::exception &error) {
-        std::fprintf(stderr, "bench_pbvr: error: %s\n", error.what());
-        return 1;
-    }
+    });
 }
 
 }  // namespace tierflow::bench

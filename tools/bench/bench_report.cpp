@@ -212,6 +212,23 @@ void writeTableFiles(const std::vector<Table> &tables, const Metadata &metadata,
     }
 }
 
+int runStandaloneBenchmark(CLI::App &app, int argc, char **argv, const char *name, std::filesystem::path &csv,
+                           std::filesystem::path &json, const std::function<int()> &body) {
+    app.add_option("--csv", csv, "write every table to this CSV file");
+    app.add_option("--json", json, "write the metadata and every table to this JSON file");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError &error) {
+        return app.exit(error);
+    }
+    try {
+        return body();
+    } catch (const std::exception &error) {
+        std::fprintf(stderr, "%s: error: %s\n", name, error.what());
+        return 1;
+    }
+}
+
 void printSuite(const SuiteResult &result) {
     std::printf("== %s: %s\n", result.suite.c_str(), result.status.c_str());
     for (const Table &table : result.tables) std::printf("%s\n", table.toText().c_str());

@@ -16,6 +16,10 @@
 #include "dispatcher/device.h"
 #include "dispatcher/run_report.h"
 
+namespace CLI {
+class App;
+}
+
 namespace tierflow::bench {
 
 /// The median; the mean of the middle two for an even count. std::invalid_argument when empty.
@@ -76,6 +80,11 @@ void writeSuite(const std::filesystem::path &folder, const Metadata &metadata, c
 void writeTableFiles(const std::vector<Table> &tables, const Metadata &metadata, const std::string &suite,
                      const std::filesystem::path &csv, const std::filesystem::path &json,
                      const nlohmann::json &extra = nlohmann::json::object());
+/// A standalone benchmark's command line after its own options: adds --csv and --json (last, as
+/// its help lists them), parses (help and usage errors as CLI11 prints them), then runs `body`,
+/// whose exception is one line "<name>: error: ..." on stderr and exit status 1.
+int runStandaloneBenchmark(CLI::App &app, int argc, char **argv, const char *name, std::filesystem::path &csv,
+                           std::filesystem::path &json, const std::function<int()> &body);
 /// Prints the suite's tables (or its status) to stdout.
 void printSuite(const SuiteResult &result);
 
