@@ -27,6 +27,12 @@ std::filesystem::path brainsmallVolume() {
     return {};
 }
 
+std::filesystem::path scratchFile(const std::string &folder, const std::string &name) {
+    const std::filesystem::path directory = std::filesystem::temp_directory_path() / folder;
+    std::filesystem::create_directories(directory);
+    return directory / name;
+}
+
 std::vector<tierflow::Device> cpuDevicePair(const char *poclDevices) {
     if (poclDevices) setenv("POCL_DEVICES", poclDevices, 0);
     std::vector<tierflow::Device> devices;

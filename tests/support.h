@@ -4,6 +4,7 @@
 // multi-device cases, and the image metrics of host/core/image.h under the names the tests use.
 
 #include <filesystem>
+#include <string>
 #include <vector>
 
 #include "dispatcher/device.h"
@@ -20,6 +21,10 @@ std::filesystem::path dataFolder();
 /// brainsmall.den (VolPack's 128x128x84 MRI head): in the data folder (data/fetch-volumes.sh),
 /// else where libvolpack1-dev installs it; empty when neither has it, and the case skips.
 std::filesystem::path brainsmallVolume();
+
+/// `name` in the folder `folder` under the system's temporary directory, which is created and
+/// kept (a failed case leaves its files there to look at).
+std::filesystem::path scratchFile(const std::string &folder, const std::string &name);
 
 /// The first two CPU devices, after setting POCL_DEVICES to `poclDevices` unless the environment
 /// already names some. Fewer than two: the caller skips (another OpenCL implementation).

@@ -12,17 +12,14 @@
 
 #include "host/core/input_error.h"
 #include "host/io/npy.h"
+#include "support.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string &name) {
-    fs::path folder = fs::temp_directory_path() / "tierflow_test_npy";
-    fs::create_directories(folder);
-    return folder / name;
-}
+fs::path scratch(const std::string &name) { return scratchFile("tierflow_test_npy", name); }
 
 /// A file with a hand-written header (format 1.0) and `payload` bytes after it.
 fs::path rawNpy(const std::string &name, const std::string &header, const std::string &payload,

@@ -21,11 +21,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string &name) {
-    const fs::path dir = fs::temp_directory_path() / "tierflow_test_tetra_mesh";
-    fs::create_directories(dir);
-    return dir / name;
-}
+fs::path scratch(const std::string &name) { return scratchFile("tierflow_test_tetra_mesh", name); }
 
 void writeText(const fs::path &file, const std::string &text) { std::ofstream(file, std::ios::binary) << text; }
 
