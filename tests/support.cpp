@@ -42,6 +42,12 @@ std::vector<tierflow::Device> cpuDevicePair(const char *poclDevices) {
     return devices;
 }
 
+double maxAbsDifference(const std::vector<double> &a, const std::vector<double> &b) {
+    double worst = 0.0;
+    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
+    return worst;
+}
+
 bool allFinite(const tierflow::RgbaImage &image) {
     return std::all_of(image.pixels.begin(), image.pixels.end(), [](const glm::vec4 &p) {
         return std::isfinite(p.r) && std::isfinite(p.g) && std::isfinite(p.b) && std::isfinite(p.a);

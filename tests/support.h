@@ -44,5 +44,9 @@ inline double maxAbsDifference(const tierflow::RgbaImage &a, const tierflow::Rgb
 inline double rmsDifference(const tierflow::RgbaImage &a, const tierflow::RgbaImage &b) {
     return tierflow::imageDifference(a, b).rms;
 }
+/// Largest |a[i] - b[i]| over `a`'s entries (`b` at least as long), for solver fields and
+/// projections.
+double maxAbsDifference(const std::vector<double> &a, const std::vector<double> &b);
+
 /// Whether every channel of every pixel is finite (no NaN or infinity leaked out of a kernel).
 bool allFinite(const tierflow::RgbaImage &image);

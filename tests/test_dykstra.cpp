@@ -740,12 +740,6 @@ std::vector<double> projectFast(const Problem &problem, DykstraStorage storage, 
     return x;
 }
 
-double maxAbsDifference(const std::vector<double> &a, const std::vector<double> &b) {
-    double worst = 0.0;
-    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
-    return worst;
-}
-
 }  // namespace
 
 TEST_CASE("dykstra: the sparse sweep gives sweepFast's iterates bit for bit in float64" * doctest::timeout(20)) {

@@ -49,12 +49,6 @@ size_t countEdges(const MumfordShahResult &result) {
     return count;
 }
 
-double maxDifference(const std::vector<double> &a, const std::vector<double> &b) {
-    double worst = 0.0;
-    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
-    return worst;
-}
-
 /// A W x H image of `clean(x, y)` plus Gaussian noise of deviation `sigma` (seeded), clamped to
 /// [0, 1]; the noise is drawn row by row.
 template <typename Clean>
@@ -117,12 +111,12 @@ TEST_CASE("mumford-shah: a constant image is returned unchanged" * doctest::time
     const double level = (6 + 0.5) / 16.0;  // a label level: representable exactly
     ChannelImage f{8, 8, std::vector<double>(64, level)};
     MumfordShahResult result = solveMumfordShah(f, parameters, converging(500, 1e-5));
-    CHECK(maxDifference(result.u.values, f.values) <= 1e-12);
+    CHECK(maxAbsDifference(result.u.values, f.values) <= 1e-12);
     CHECK(countEdges(result) == 0);
     // Off the levels: the nearest level, half a label step at most.
     ChannelImage g{8, 8, std::vector<double>(64, 0.43)};
     MumfordShahResult other = solveMumfordShah(g, parameters, converging(500, 1e-5));
-    CHECK(maxDifference(other.u.values, g.values) <= 0.5 / 16 + 1e-12);
+    CHECK(maxAbsDifference(other.u.values, g.values) <= 0.5 / 16 + 1e-12);
 }
 
 TEST_CASE("mumford-shah: 1-D Dirichlet problem is linear when alpha (m1 - m2)^2 <= nu and one jump otherwise" * doctest::timeout(120)) {
@@ -160,7 +154,7 @@ TEST_CASE("mumford-shah: 1-D Dirichlet problem is linear when alpha (m1 - m2)^2 
                 if (nu >= 0.5) {
                     std::vector<double> linear(N);
                     for (size_t i = 0; i < N; ++i) linear[i] = m1 + (m2 - m1) * double(i) / double(N - 1);
-                    CHECK(maxDifference(result.u.values, linear) <= (rising ? 2.0 : 1.0) * step + 1e-9);
+                    CHECK(maxAbsDifference(result.u.values, linear) <= (rising ? 2.0 : 1.0) * step + 1e-9);
                     CHECK(countEdges(result) == 0);
                 } else {
                     size_t jumps = 0;
@@ -204,8 +198,8 @@ TEST_CASE("mumford-shah: nu very large: the H1 smoothing of a linear system" * d
     std::vector<double> smooth(N);
     smooth[N - 1] = rhs[N - 1] / diagonal[N - 1];
     for (size_t i = N - 1; i-- > 0;) smooth[i] = (rhs[i] - upper[i] * smooth[i + 1]) / diagonal[i];
-    MESSAGE("iterations " << result.iterations << ", max |u - H1| " << maxDifference(result.u.values, smooth));
-    CHECK(maxDifference(result.u.values, smooth) <= 1.0 / 16 + 1e-9);
+    MESSAGE("iterations " << result.iterations << ", max |u - H1| " << maxAbsDifference(result.u.values, smooth));
+    CHECK(maxAbsDifference(result.u.values, smooth) <= 1.0 / 16 + 1e-9);
     CHECK(countEdges(result) == 0);
 }
 
@@ -223,8 +217,8 @@ TEST_CASE("mumford-shah: a noisy 1-D step against the exact discrete minimiser (
     for (size_t i = 0; i < N; ++i) f[i] = std::clamp((i < 20 ? 0.25 : 0.75) + noise(random), 0.0, 1.0);
     MumfordShahResult result = solveMumfordShah(row(f), parameters, converging(6000, 1e-5));
     const std::vector<double> exact = truncatedQuadraticMinimiser(f, parameters, h);
-    MESSAGE("iterations " << result.iterations << ", max |u - DP| " << maxDifference(result.u.values, exact));
-    CHECK(maxDifference(result.u.values, exact) <= 1.0 / 16 + 1e-9);
+    MESSAGE("iterations " << result.iterations << ", max |u - DP| " << maxAbsDifference(result.u.values, exact));
+    CHECK(maxAbsDifference(result.u.values, exact) <= 1.0 / 16 + 1e-9);
     const double threshold = jumpThreshold(parameters, int(N), 1);
     for (size_t i = 0; i + 1 < N; ++i) {
         CAPTURE(i);
@@ -243,10 +237,10 @@ TEST_CASE("mumford-shah: changing L changes accuracy, not the model" * doctest::
     parameters.labels = 16;
     MumfordShahResult fine = solveMumfordShah(f, parameters, converging(3000, 1e-4));
     MESSAGE("iterations " << coarse.iterations << ", " << fine.iterations << "; edges " << countEdges(coarse) << ", "
-                          << countEdges(fine) << "; max |u8 - u16| " << maxDifference(coarse.u.values, fine.u.values));
+                          << countEdges(fine) << "; max |u8 - u16| " << maxAbsDifference(coarse.u.values, fine.u.values));
     CHECK(countEdges(coarse) > 0);
     CHECK(coarse.edges == fine.edges);
-    CHECK(maxDifference(coarse.u.values, fine.u.values) <= 1.0 / 8 + 1e-9);
+    CHECK(maxAbsDifference(coarse.u.values, fine.u.values) <= 1.0 / 8 + 1e-9);
 }
 
 TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches the Dykstra form's solution" *
@@ -270,12 +264,12 @@ TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches th
             squares += (reference.lifted[i] - multipliers.lifted[i]) * (reference.lifted[i] - multipliers.lifted[i]);
         const double liftedRms = std::sqrt(squares / double(reference.lifted.size()));
         MESSAGE("L " << parameters.labels << ": iterations dykstra " << reference.iterations << " lagrange "
-                     << multipliers.iterations << ", max |du| " << maxDifference(reference.u.values, multipliers.u.values)
+                     << multipliers.iterations << ", max |du| " << maxAbsDifference(reference.u.values, multipliers.u.values)
                      << ", lifted RMS " << liftedRms);
         CHECK(reference.converged);
         CHECK(multipliers.converged);
         CHECK(liftedRms <= 1e-3);
-        CHECK(maxDifference(reference.u.values, multipliers.u.values) <= 1e-3);
+        CHECK(maxAbsDifference(reference.u.values, multipliers.u.values) <= 1e-3);
         CHECK(reference.edges == multipliers.edges);
     };
     SUBCASE("1-D Dirichlet ends: linear (nu = 1) and one jump (nu = 0.125)") {
@@ -331,12 +325,12 @@ TEST_CASE("mumford-shah: the device method matches cpu" * doctest::timeout(300))
     size_t equal = 0;
     for (size_t i = 0; i < cpu.u.values.size(); ++i) equal += std::abs(cpu.u.values[i] - device.u.values[i]) <= 1e-3;
     MESSAGE("device " << device.device << ": lifted RMS " << liftedRms << ", max |du| "
-                      << maxDifference(cpu.u.values, device.u.values) << ", equal " << equal << "/" << cpu.u.values.size()
+                      << maxAbsDifference(cpu.u.values, device.u.values) << ", equal " << equal << "/" << cpu.u.values.size()
                       << ", residuals cpu " << cpu.residuals.back().primal << "/" << cpu.residuals.back().dual
                       << " device " << device.residuals.back().primal << "/" << device.residuals.back().dual
                       << "; sweeps " << cpu.sweeps << " vs " << device.sweeps);
     CHECK(liftedRms <= 1e-3);
-    CHECK(maxDifference(cpu.u.values, device.u.values) <= 1.0 / 8);
+    CHECK(maxAbsDifference(cpu.u.values, device.u.values) <= 1.0 / 8);
     CHECK(double(equal) >= 0.95 * double(cpu.u.values.size()));
     CHECK(device.edges == cpu.edges);
     // The residuals agree too (float32 against double).
@@ -365,16 +359,16 @@ TEST_CASE("mumford-shah: warm-started projections give the cold-started solution
                            << coldResult.sweeps << " (" << coldResult.iterations << ")");
     CHECK(warmResult.converged);
     CHECK(coldResult.converged);
-    CHECK(maxDifference(warmResult.u.values, coldResult.u.values) <= 1e-2);
+    CHECK(maxAbsDifference(warmResult.u.values, coldResult.u.values) <= 1e-2);
     CHECK(warmResult.edges == coldResult.edges);
     CHECK(warmResult.sweeps < coldResult.sweeps);
     // The default, a few warm-started sweeps per iteration, reaches the same solution.
     MumfordShahResult few = solveMumfordShah(f, parameters, converging(3000, 1e-4));
     MESSAGE("sweeps with at most " << MumfordShahSettings{}.sweepsPerIteration << " per iteration: " << few.sweeps
                                    << " (" << few.iterations << " iterations), max |u - u_exact| "
-                                   << maxDifference(few.u.values, warmResult.u.values));
+                                   << maxAbsDifference(few.u.values, warmResult.u.values));
     CHECK(few.converged);
-    CHECK(maxDifference(few.u.values, warmResult.u.values) <= 1e-2);
+    CHECK(maxAbsDifference(few.u.values, warmResult.u.values) <= 1e-2);
     CHECK(few.edges == warmResult.edges);
 }
 
@@ -481,7 +475,7 @@ TEST_CASE("mumford-shah: its PNG channels round-trip at 8 and 16 bits in gray an
             CHECK(back.height == 3);
             CHECK(back.channels == channels);
             CHECK(back.bitDepth == bits);
-            for (int c = 0; c < channels; ++c) CHECK(maxDifference(back.planes[c], image.planes[c]) <= 1e-12);
+            for (int c = 0; c < channels; ++c) CHECK(maxAbsDifference(back.planes[c], image.planes[c]) <= 1e-12);
         }
     // Not a PNG, and a missing file: InputErrors naming the file.
     const fs::path text = folder / "not-a-png.png";
@@ -505,11 +499,11 @@ TEST_CASE("mumford-shah: an image over the device budget is solved in overlappin
     settings.deviceMemoryLimit = 22 * W * mumfordShahBytesPerPixel(8) + 4096;  // + the partial sums
     settings.tileOverlap = 6;
     const MumfordShahResult bands = solveMumfordShah(f, parameters, settings, &testExecutor());
-    MESSAGE("bands " << bands.tiles << ", max |u_bands - u_whole| " << maxDifference(bands.u.values, whole.u.values));
+    MESSAGE("bands " << bands.tiles << ", max |u_bands - u_whole| " << maxAbsDifference(bands.u.values, whole.u.values));
     CHECK(whole.tiles == 0);
     CHECK(bands.tiles == 4);
     CHECK(bands.deviceBytes <= settings.deviceMemoryLimit);
-    CHECK(maxDifference(bands.u.values, whole.u.values) <= 1.0 / 8);
+    CHECK(maxAbsDifference(bands.u.values, whole.u.values) <= 1.0 / 8);
     CHECK(bands.edges == whole.edges);
     // Overlap 11 leaves no room for a band: refused, naming the size.
     settings.tileOverlap = 11;
@@ -537,11 +531,11 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
     settings.splitAcrossDevices = false;
     const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &pair);
     MESSAGE("devices " << split.devices << " (" << split.device << "), bands " << split.tiles
-                       << ", max |u_split - u_whole| " << maxDifference(split.u.values, whole.u.values));
+                       << ", max |u_split - u_whole| " << maxAbsDifference(split.u.values, whole.u.values));
     CHECK(split.devices == 2);
     CHECK(split.tiles == 2);
     CHECK(whole.tiles == 0);
-    CHECK(maxDifference(split.u.values, whole.u.values) <= 1.0 / 8);
+    CHECK(maxAbsDifference(split.u.values, whole.u.values) <= 1.0 / 8);
     CHECK(split.edges == whole.edges);
 }
 
