@@ -1,7 +1,8 @@
 #pragma once
 // What the test executables share (tests/support.cpp, linked into each through the test_main
-// object): the executor on the selected device, the data folder, two PoCL CPU devices for the
-// multi-device cases, and the image metrics of host/core/image.h under the names the tests use.
+// object): the executor on the selected device, the data folder, scratch files, two PoCL CPU
+// devices for the multi-device cases, and the image metrics of host/core/image.h under the names
+// the tests use. Global names, so a test file that includes this keeps no copy of its own.
 
 #include <filesystem>
 #include <string>
