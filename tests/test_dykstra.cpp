@@ -39,16 +39,12 @@
 #include "host/dykstra/dykstra.h"
 #include "host/dykstra/dykstra_sparse.h"
 #include "host/core/input_error.h"
+#include "support.h"
 
 using namespace tierflow;
 using namespace tierflow::dykstra_detail;
 
 namespace {
-
-Executor &testExecutor() {
-    static Executor executor(selectDevices(""));
-    return executor;
-}
 
 struct Problem {
     KSet set;
@@ -742,12 +738,6 @@ std::vector<double> projectFast(const Problem &problem, DykstraStorage storage, 
     settings.sparseMinimumChunk = minimumChunk;
     *stats = projectOntoK(x, problem.data, problem.set, settings, &testExecutor());
     return x;
-}
-
-double maxAbsDifference(const std::vector<double> &a, const std::vector<double> &b) {
-    double worst = 0.0;
-    for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, std::abs(a[i] - b[i]));
-    return worst;
 }
 
 }  // namespace

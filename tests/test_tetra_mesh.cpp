@@ -15,17 +15,14 @@
 
 #include "host/core/input_error.h"
 #include "host/io/mesh_io.h"
+#include "support.h"
 
 using namespace tierflow;
 namespace fs = std::filesystem;
 
 namespace {
 
-fs::path scratch(const std::string &name) {
-    const fs::path dir = fs::temp_directory_path() / "tierflow_test_tetra_mesh";
-    fs::create_directories(dir);
-    return dir / name;
-}
+fs::path scratch(const std::string &name) { return scratchFile("tierflow_test_tetra_mesh", name); }
 
 void writeText(const fs::path &file, const std::string &text) { std::ofstream(file, std::ios::binary) << text; }
 
@@ -199,15 +196,6 @@ TEST_CASE("a mesh writer that fails (a full disk) is an error naming the file" *
         fs::remove(link, ignored);
     }
 }
-
-namespace {
-
-fs::path dataFolder() {
-    if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA")) return fromEnvironment;
-    return fs::path(__FILE__).parent_path().parent_path() / "data";
-}
-
-}  // namespace
 
 TEST_CASE("the converted gmsh ablation grid reads with its heat scalar and graded cells" * doctest::timeout(10)) {
     // data/meshes/ablation-coarse.vtk: data/meshes/ablation.geo at scale 1 through

@@ -49,10 +49,6 @@
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 
-#ifndef TIERFLOW_SOURCE_DATA_DIR
-#define TIERFLOW_SOURCE_DATA_DIR "data"
-#endif
-
 namespace tierflow::bench {
 
 namespace {
@@ -80,11 +76,6 @@ struct PbvrBenchOptions {
     fs::path csv, json;
 };
 
-fs::path dataFolder() {
-    if (const char *env = std::getenv("TIERFLOW_DATA")) return env;
-    return TIERFLOW_SOURCE_DATA_DIR;
-}
-
 TransferFunction heatTransferFunction() {
     TransferFunction tf;
     tf.color = {{0.0, glm::dvec3(0.1, 0.2, 0.9)}, {0.5, glm::dvec3(0.9, 0.8, 0.2)}, {1.0, glm::dvec3(0.9, 0.1, 0.05)}};
@@ -98,7 +89,7 @@ TransferFunction heatTransferFunction() {
 /// The grids of data/make-pbvr-meshes.sh, by name: the two head meshes (MRI transfer function)
 /// and the graded gmsh grid "ablation" (1,214,150 cells, volumes 4.3e6:1, heat transfer function).
 std::vector<GridSpec> generatedGrids() {
-    const fs::path data = dataFolder(), generated = data / "generated-meshes";
+    const fs::path data = cli::resolveDataFolder(), generated = data / "generated-meshes";
     const fs::path head = data / "transfer-functions" / "mri-head.json";
     return {{"head-300k", generated / "head-300k.vtu", head},
             {"head-1250k", generated / "head-1250k.vtu", head},
@@ -475,14 +466,7 @@ int runPbvrBenchmark(int argc, char **argv) {
     app.add_option("--repeats", options.repeats, "timed runs per configuration after the warm-up (default 3)");
     app.add_option("--width", options.width, "image width and height (default 256)");
     app.add_option("--subpixel-level", options.subpixelLevel, "l (default 2)");
-    app.add_option("--csv", options.csv, "write every table to this CSV file");
-    app.add_option("--json", options.json, "write the metadata and every table to this JSON file");
-    try {
-        app.parse(argc, argv);
-    } catch (const CLI::ParseError &error) {
-        return app.exit(error);
-    }
-    try {
+    return runStandaloneBenchmark(app, argc, argv, "bench_pbvr", options.csv, options.json, [&] {
         if (options.thesis) {
             if (options.particles.empty()) options.particles = {5e7, 2.5e8, 1e9, 2e9, 4e9};
             if (app.count("--width") == 0) options.width = 512;
@@ -511,10 +495,7 @@ int runPbvrBenchmark(int argc, char **argv) {
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "pbvr", options.csv, options.json);
         return 0;
-    } catch (const std::exception &error) {
-        std::fprintf(stderr, "bench_pbvr: error: %s\n", error.what());
-        return 1;
-    }
+    });
 }
 
 }  // namespace tierflow::bench
