@@ -209,6 +209,30 @@ inline real dk_sweep(__global real *x, __global real *parabola, __global real *r
 #endif
 #if !TF_DYKSTRA_FUNCTIONS_ONLY
 
+/// One package's sweeps of pixel p, both packagings: at most sweepsPerPackage (0: all up to
+/// maxSweeps) from the count it reached; 1 when the pixel needs another package.
+uint dk_sweep_package(__global real *x, __global real *parabola, __global real *range, __global real *shift,
+                      __global const real *data, __global const real *threshold, __global uint *sweeps,
+                      __global uint *converged, const uint p, const uint pixels, const uint labels,
+                      const uint rangeSets, const real lambda, const real nu, const real alpha, const uint maxSweeps,
+                      const uint sweepsPerPackage) {
+    const real f = data[p];
+    uint done = sweeps[p];
+    const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
+    uint finished = 0;
+    while (done < budget) {
+        const real change = dk_sweep(x, parabola, range, shift, p, pixels, labels, rangeSets, f, lambda, nu, alpha);
+        ++done;
+        if (change <= threshold[p]) {
+            finished = 1;
+            break;
+        }
+    }
+    sweeps[p] = done;
+    converged[p] = finished;
+    return !finished && done < maxSweeps;
+}
+
 __kernel void dykstra_project(TF_PROCEDURE_PARAMS, __global real *x, __global real *parabola, __global real *range,
                               __global real *shift, __global const real *data, __global const real *threshold,
                               __global uint *sweeps, __global uint *converged, const uint pixels, const uint labels,
@@ -219,21 +243,8 @@ __kernel void dykstra_project(TF_PROCEDURE_PARAMS, __global real *x, __global re
     TF_FOR_EACH_PACKAGE(tf, i) {
         const DykstraPackage package = *(__global const DykstraPackage *)tf_package(&tf, i);
         const uint p = package.pixel;
-        const real f = data[p];
-        uint done = sweeps[p];
-        const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
-        uint finished = 0;
-        while (done < budget) {
-            const real change = dk_sweep(x, parabola, range, shift, p, pixels, labels, rangeSets, f, lambda, nu, alpha);
-            ++done;
-            if (change <= threshold[p]) {
-                finished = 1;
-                break;
-            }
-        }
-        sweeps[p] = done;
-        converged[p] = finished;
-        if (!finished && done < maxSweeps) {
+        if (dk_sweep_package(x, parabola, range, shift, data, threshold, sweeps, converged, p, pixels, labels,
+                             rangeSets, lambda, nu, alpha, maxSweeps, sweepsPerPackage)) {
             uint base;
             if (!tf_reserve(&tf, TF_PROC_dykstra_project, 1, &base)) {
                 tf_defer(&tf, i);
@@ -265,24 +276,10 @@ __kernel void dykstra_project_tiles(TF_PROCEDURE_PARAMS, __global real *x, __glo
         barrier(CLK_LOCAL_MEM_FENCE);  // the previous package's readers of `unfinished` are done
         if (get_local_id(0) == 0) unfinished = 0;
         barrier(CLK_LOCAL_MEM_FENCE);
-        if (p < pixels && !converged[p] && sweeps[p] < maxSweeps) {
-            const real f = data[p];
-            uint done = sweeps[p];
-            const uint budget = sweepsPerPackage == 0 ? maxSweeps : min(maxSweeps, done + sweepsPerPackage);
-            uint finished = 0;
-            while (done < budget) {
-                const real change =
-                    dk_sweep(x, parabola, range, shift, p, pixels, labels, rangeSets, f, lambda, nu, alpha);
-                ++done;
-                if (change <= threshold[p]) {
-                    finished = 1;
-                    break;
-                }
-            }
-            sweeps[p] = done;
-            converged[p] = finished;
-            if (!finished && done < maxSweeps) atomic_or(&unfinished, 1u);
-        }
+        if (p < pixels && !converged[p] && sweeps[p] < maxSweeps &&
+            dk_sweep_package(x, parabola, range, shift, data, threshold, sweeps, converged, p, pixels, labels,
+                             rangeSets, lambda, nu, alpha, maxSweeps, sweepsPerPackage))
+            atomic_or(&unfinished, 1u);
         barrier(CLK_LOCAL_MEM_FENCE);
         if (unfinished) {
             uint base;

@@ -37,6 +37,15 @@ std::filesystem::path scratchFile(const std::string &folder, const std::string &
 /// it here before anything touched OpenCL.
 std::vector<tierflow::Device> cpuDevicePair(const char *poclDevices = nullptr);
 
+/// Ends the test case, saying so, when `devices` (from cpuDevicePair) holds fewer than two.
+#define TF_SKIP_UNLESS_TWO_DEVICES(devices)                                                          \
+    do {                                                                                            \
+        if ((devices).size() < 2) {                                                                 \
+            MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)"); \
+            return;                                                                                 \
+        }                                                                                           \
+    } while (false)
+
 /// Largest per-channel difference of two images of one size (infinity where a NaN differs).
 inline double maxAbsDifference(const tierflow::RgbaImage &a, const tierflow::RgbaImage &b) {
     return tierflow::imageDifference(a, b).maxAbs;

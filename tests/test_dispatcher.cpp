@@ -12,7 +12,7 @@
 
 #include "dispatcher/cl_error.h"
 #include "dispatcher/executor.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 
 using namespace tierflow;
 
@@ -457,10 +457,7 @@ TEST_CASE("tier one: two PoCL devices share a split event and the results do not
     // PoCL exposes two CPU devices with POCL_DEVICES; this must happen before the platform loads,
     // which is why ctest runs every case in its own process.
     const std::vector<Device> devices = cpuDevicePair("pthread pthread");
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     const char *source = R"(
     __kernel void square(TF_PROCEDURE_PARAMS, __global uint *out) {
         TF_CONTEXT(tf);

@@ -794,10 +794,7 @@ TEST_CASE("illumination: a small initial queue capacity changes nothing" * docte
 // (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
 TEST_CASE("illumination: fragments split over two devices give the one-device image" * doctest::timeout(180)) {
     const std::vector<Device> devices = cpuDevicePair();
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     Executor single({devices[0]}), pair(devices);
     const Volume volume = marschnerLobb(24);
     const TransferFunction tf = marschnerLobbTransferFunction();

@@ -13,7 +13,7 @@
 
 #include "dispatcher/executor.h"
 #include "dispatcher/load_balance.h"
-#include "cpu_device_pair.h"
+#include "support.h"
 
 using namespace tierflow;
 
@@ -82,10 +82,7 @@ TEST_CASE("load balance: apportion sums to the count and follows the shares with
 TEST_CASE("tier one: on pthread + basic PoCL devices the split is the model's split of the measurements" *
           doctest::timeout(300)) {
     const std::vector<Device> devices = cpuDevicePair("pthread basic");
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     // Enough arithmetic per package that kernel time dominates the launch.
     const char *source = R"(
     __kernel void spin(TF_PROCEDURE_PARAMS, __global float *out) {

@@ -516,10 +516,7 @@ TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(12
     // skipped with one device. Two bands, one per device, each extended by the overlap: the jump
     // set of the whole image's solve and u within a label step.
     const std::vector<Device> devices = cpuDevicePair();
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     Executor pair(devices);
     const ChannelImage f =
         noisyImage(24, 40, 17, 0.05, [](int x, int y) { return std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2; });

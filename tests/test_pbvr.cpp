@@ -868,10 +868,7 @@ TEST_CASE("particles past the last column and row are dropped, not wrapped" * do
 // (tests/CMakeLists.txt); elsewhere it finds one CPU device and skips.
 TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit for bit" * doctest::timeout(120)) {
     const std::vector<Device> devices = cpuDevicePair();
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped (POCL_DEVICES=\"pthread pthread\" gives two)");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     Executor single({devices[0]}), pair(devices);
     const TetraMesh mesh = makeGradedMesh({6, 6, 6}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 1000.0,
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });

@@ -235,10 +235,7 @@ TEST_CASE("raycast: frames over pthread + basic PoCL devices match one device, f
     // A heterogeneous pair (pthread runs on every core, basic on one): tier one splits each frame
     // by the costs it measured on the frames before, and the image must not depend on the split.
     const std::vector<Device> devices = cpuDevicePair("pthread basic");
-    if (devices.size() < 2) {
-        MESSAGE("fewer than two CPU devices; skipped");
-        return;
-    }
+    TF_SKIP_UNLESS_TWO_DEVICES(devices);
     Executor single({devices[0]}), pair(devices);
     const Volume volume = marschnerLobb(24);
     const TransferFunction tf = marschnerLobbTransferFunction();
