@@ -159,6 +159,9 @@ GlobalIlluminator::GlobalIlluminator(Executor &executor, const Volume &volume, c
 
 GlobalIlluminator::~GlobalIlluminator() = default;
 
+// About 150 lines, kept whole on purpose: one frame is one sequence (shadow geometry per light, a
+// graph per method, tier one's split over devices, the merge by fragment) whose steps share the
+// frame's arguments; cut apart, each piece would take most of them as parameters.
 RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                                     RunReport *report, ShadowMapImage *shadowMap) {
     validate(settings);

@@ -40,6 +40,9 @@ std::optional<bool> metaBool(std::string_view text) {
 
 }  // namespace
 
+// Over 150 lines, kept whole on purpose: the checks follow MetaIO's own order of reading the header
+// (lines, then NDims before the per-axis fields, then the data file and its size), and each check
+// depends on what the ones before it established.
 Volume readMetaImage(const fs::path &file) {
     const uintmax_t fileSize = requireRegularFile(file);
     constexpr uintmax_t maxHeaderBytes = 1 << 20;

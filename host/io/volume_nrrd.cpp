@@ -76,6 +76,9 @@ std::optional<std::vector<double>> nrrdVector(std::string_view text, size_t coun
     return values;
 }
 
+// Over 150 lines, kept whole on purpose: one pass over the header's fields in file order, mirroring
+// vtkNrrdReader's parse (which fields it reads, in which spelling), then the checks that need all
+// of them; the field table would otherwise be split from the rules that read it.
 NrrdHeader parseNrrdHeader(const fs::path &file, uintmax_t fileSize) {
     // vtkNrrdReader looks for the end of the header in the first 4 MiB only.
     constexpr uintmax_t maxHeaderBytes = 0x400000 - 1;
