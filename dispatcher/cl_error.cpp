@@ -86,6 +86,7 @@ ClError::ClError(cl_int status, std::string call, std::string detail, std::sourc
     : std::runtime_error(describe(status, call, detail, where)),
       status_(status),
       call_(std::move(call)),
+      detail_(std::move(detail)),
       where_(where) {}
 
 }  // namespace tierflow

@@ -20,11 +20,15 @@ class ClError : public std::runtime_error {
 
     cl_int status() const { return status_; }
     const std::string &call() const { return call_; }
+    /// What was being done, without the status, call and place that what() puts before it: a
+    /// caller adding context rethrows with "context: " + detail(), so the prefix appears once.
+    const std::string &detail() const { return detail_; }
     const std::source_location &where() const { return where_; }
 
   private:
     cl_int status_;
     std::string call_;
+    std::string detail_;
     std::source_location where_;
 };
 

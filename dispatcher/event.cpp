@@ -3,6 +3,12 @@
 namespace tierflow {
 
 Event &Event::addBytes(Task procedure, const void *records, size_t count, size_t recordBytes) {
+    // Issue 13: a default Task{} or another graph's task indexed this graph's procedures silently.
+    if (!procedure.valid())
+        throw std::invalid_argument("event '" + name_ + "': packages for an empty Task (not made by Graph::add)");
+    if (!procedure.belongsTo(*graph_))
+        throw std::invalid_argument("event '" + name_ + "': task '" + procedure.name() +
+                                    "' belongs to another graph than the event's");
     const Procedure &target = graph_->procedure(procedure.index());
     if (recordBytes != target.packageBytes())
         throw std::invalid_argument("event '" + name_ + "': packages of " + std::to_string(recordBytes) +

@@ -93,6 +93,8 @@ class Task {
     size_t index() const { return index_; }
     const std::string &name() const;
     bool valid() const { return graph_ != nullptr; }
+    /// Whether this task was made by `graph.add` (a task indexes its own graph's procedures only).
+    bool belongsTo(const Graph &graph) const { return graph_ == &graph; }
 
   private:
     friend class Graph;

@@ -423,7 +423,7 @@ TEST_CASE("an event without packages and a graph without procedures drain at onc
 
 TEST_CASE("a procedure whose kernel fails to build gives a clear error with the build log" * doctest::timeout(300)) {
     Graph graph;
-    Task broken = graph.add(Procedure("broken", "__kernel void broken(TF_PROCEDURE_PARAMS) { this is not C; }",
+    Task broken = graph.add(Procedure("broken", "// line 1\n// line 2\n__kernel void broken(TF_PROCEDURE_PARAMS) { this is not C; }",
                                       "broken", 4));
     Executor executor({testDevice()});
     std::vector<cl_uint> packages{1};
@@ -436,7 +436,28 @@ TEST_CASE("a procedure whose kernel fails to build gives a clear error with the 
         CHECK(message.find("CL_BUILD_PROGRAM_FAILURE") != std::string::npos);
         CHECK(message.find("procedure 'broken'") != std::string::npos);
         CHECK(message.find("error") != std::string::npos);  // the log
+        // Issue 13, finding 5: the status, call and place once, not again inside the detail...
+        size_t prefixes = 0;
+        for (size_t at = message.find("CL_BUILD_PROGRAM_FAILURE"); at != std::string::npos;
+             at = message.find("CL_BUILD_PROGRAM_FAILURE", at + 1))
+            ++prefixes;
+        CHECK(prefixes == 1);
+        // ...and the log names the procedure's own source and line (3), not the prepended API's.
+        CHECK_MESSAGE(message.find("broken:3:") != std::string::npos, message);
     }
+}
+
+// Issue 13, finding 5: a Task of another graph, or a default Task{}, sent its packages to procedure 0.
+TEST_CASE("an event refuses tasks that are not of its graph" * doctest::timeout(60)) {
+    Graph graph, other;
+    const char *source = "__kernel void k(TF_PROCEDURE_PARAMS) {}";
+    graph.add(Procedure("mine", source, "k", 4));
+    Task foreign = other.add(Procedure("theirs", source, "k", 4));
+    const std::vector<cl_uint> packages{1, 2};
+    Event event(graph, "checked");
+    CHECK_THROWS_WITH_AS(event.add(foreign, packages), doctest::Contains("task 'theirs' belongs to another graph"),
+                         std::invalid_argument);
+    CHECK_THROWS_WITH_AS(event.add(Task{}, packages), doctest::Contains("an empty Task"), std::invalid_argument);
 }
 
 TEST_CASE("bad procedures and events are rejected with the name in the message" * doctest::timeout(300)) {

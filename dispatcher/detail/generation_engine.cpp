@@ -162,12 +162,15 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
     const std::string defines = graph.sharedDefines();
     for (size_t p = 0; p < graph.size(); ++p) {
         const Procedure &procedure = graph.procedure(p);
-        std::string source = withQueueLayout(cl_source::dispatcher_queue) + "\n" + procedure.source();
+        // The #line directives make a build log name the procedure's own source and its lines,
+        // not lines shifted by the device API prepended to it (procedure names are identifiers).
+        std::string source = withQueueLayout(cl_source::dispatcher_queue) + "\n#line 1 \"" + procedure.name() +
+                             "\"\n" + procedure.source();
         // The procedure's own options after the graph's, so that its defines win as they would
         // later on a command line.
         BuildOptions built = BuildOptions::parse(defines).add(BuildOptions::parse(procedure.options()));
         if (!procedure.priorityFunctionName().empty()) {
-            source += "\n" + std::string(cl_source::dispatcher_priority);
+            source += "\n#line 1 \"dispatcher_priority.cl\"\n" + std::string(cl_source::dispatcher_priority);
             built.define("TF_PRIORITY_FUNCTION", procedure.priorityFunctionName());
         }
         const std::string options = built.str();
@@ -178,7 +181,7 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
                                             : context_.programs().createKernel(source, options, "tf_priority_keys"));
         } catch (const ClError &error) {
             throw ClError(error.status(), error.call(),
-                          "procedure '" + procedure.name() + "' on " + device_.caps.name + ": " + error.what(),
+                          "procedure '" + procedure.name() + "' on " + device_.caps.name + ": " + error.detail(),
                           error.where());
         }
         size_t kernelLimit = 0;
