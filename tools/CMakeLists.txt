@@ -1,4 +1,4 @@
-# The command-line tool `tierflow` (devices, render) and the libFuzzer targets.
+# The command-line tool `tierflow` (devices, render) and the libFuzzer targets (fuzz/).
 add_executable(tierflow_cli cli/tierflow_main.cpp cli/cli_common.cpp
   cli/command_devices.cpp
   cli/command_render.cpp
@@ -16,10 +16,22 @@ if(TIERFLOW_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "TIERFLOW_FUZZ needs clang (libFuzzer): configure with CXX=clang++")
   endif()
-  add_executable(fuzz_volume_headers cli/fuzz_volume_headers.cpp)
-  target_compile_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
-  target_link_options(fuzz_volume_headers PRIVATE -fsanitize=fuzzer,address,undefined)
-  target_link_libraries(fuzz_volume_headers PRIVATE tierflow_lib)
+  # One libFuzzer target per parser (tests/fuzz/README.md: corpora, the CI run, the long runs).
+  set(tierflow_fuzz_targets
+    fuzz_volume_headers fuzz_vti fuzz_nifti fuzz_mesh_vtu fuzz_mesh_vtk fuzz_npy fuzz_png
+    fuzz_scene fuzz_transfer_function fuzz_tuning)
+  foreach(target IN LISTS tierflow_fuzz_targets)
+    add_executable(${target} fuzz/${target}.cpp)
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_libraries(${target} PRIVATE tierflow_lib ZLIB::ZLIB)
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
+  endforeach()
+  add_custom_target(fuzz_targets DEPENDS ${tierflow_fuzz_targets})
+  # Writes the seed corpus's binary files (tests/fuzz/corpus) with the project's own writers.
+  add_executable(fuzz_make_seeds fuzz/make_seeds.cpp)
+  target_link_libraries(fuzz_make_seeds PRIVATE tierflow_lib ZLIB::ZLIB VTK::CommonCore VTK::CommonDataModel VTK::IOXML VTK::IOLegacy)
+  target_include_directories(fuzz_make_seeds PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
 
 # Dispatcher microbenchmark: cost of a generation and packages per second.

@@ -2,11 +2,14 @@
 # tierflow's own set-up on Debian 12: installs what is missing, builds, renders or tests.
 #
 #   tools/setup.sh render    deps + build, then render data/scenes/default.json to out/default.{png,exr}
-#   tools/setup.sh test      deps + build, then ctest on PoCL (TIERFLOW_DEVICE=cpu unless set)
+#   tools/setup.sh test      deps + build, then ctest on PoCL (TIERFLOW_DEVICE=cpu unless set), then
+#                            every fuzz target for 5 s (TIERFLOW_TEST_FUZZ_SECONDS; 0 skips) from build-fuzz/
 #   tools/setup.sh deps      install missing Debian packages only (quiet when all are there)
 #   tools/setup.sh build     deps + Release build into build/
 #   tools/setup.sh sanitize  deps + Debug build with -fsanitize=address,undefined into build-asan/, then ctest
 #   tools/setup.sh bench     deps + the benchmark peers (StarPU, xvfb, matplotlib) + build, then tierflow bench
+#   tools/setup.sh fuzz [S]  deps + clang-15 + the libFuzzer targets into build-fuzz/, each run S seconds
+#                            (default 600) from a copy of tests/fuzz/corpus; results in out/fuzz/
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,6 +25,9 @@ packages=(
 # ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/bench/plot_bench.py,
 # gmsh and python3 for data/make-pbvr-meshes.sh (the PBVR benchmark grids).
 bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
+# For `fuzz` and `test`: libFuzzer needs clang 15 (Debian 12's default clang 14 lacks
+# std::source_location); its runtime (libclang_rt.fuzzer) is in libclang-common-15-dev.
+fuzz_packages=(clang-15 libclang-common-15-dev)
 extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"
@@ -96,19 +102,47 @@ sanitize() {
   run_ctest build-asan
 }
 
+# The fuzz targets only (tools/fuzz/), Debug with ASan and UBSan; the tests are the regular build's.
+fuzz_build() {
+  cmake -S "$root" -B build-fuzz -DCMAKE_BUILD_TYPE=Debug -DTIERFLOW_FUZZ=ON -DTIERFLOW_BUILD_TESTS=OFF \
+    -DCMAKE_C_COMPILER=clang-15 -DCMAKE_CXX_COMPILER=clang++-15
+  cmake --build build-fuzz -j"$jobs" --target fuzz_targets
+}
+
+# fuzz_run SECONDS OUT_DIR: every target at once, as many running as there are cores.
+fuzz_run() {
+  FUZZ_JOBS="$jobs" tests/fuzz/run_all.sh build-fuzz "$1" "$2"
+}
+
+fuzz() {
+  local seconds="${1:-600}"
+  [[ $seconds =~ ^[0-9]+$ && $seconds -gt 0 ]] || die "fuzz: SECONDS must be a positive integer, not '$seconds'"
+  fuzz_build
+  fuzz_run "$seconds" out/fuzz
+}
+
+# CI's short run: seconds per target, enough to replay the seed corpus and mutate it a little.
+test_fuzz() {
+  local seconds="${TIERFLOW_TEST_FUZZ_SECONDS:-5}"
+  [[ $seconds == 0 ]] && return 0
+  fuzz_build
+  fuzz_run "$seconds" build-fuzz/fuzz-ci
+}
+
 usage() {
-  sed -n '2,9p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
+  sed -n '2,12p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//' >&2
   exit "${1:-2}"
 }
 
-[[ $# -eq 1 ]] || usage
+[[ $# -eq 1 || ( $# -eq 2 && $1 == fuzz ) ]] || usage
 case "$1" in
   deps) deps ;;
   build) deps; build ;;
   render) deps; build; render ;;
-  test) deps; build; run_ctest build ;;
+  test) extra_packages=("${fuzz_packages[@]}"); deps; build; run_ctest build; test_fuzz ;;
   sanitize) deps; sanitize ;;
   bench) extra_packages=("${bench_packages[@]}"); deps; bench ;;
+  fuzz) extra_packages=("${fuzz_packages[@]}"); deps; fuzz "${2:-600}" ;;
   -h | --help) usage 0 ;;
   *) usage ;;
 esac
