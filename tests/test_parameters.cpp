@@ -68,3 +68,11 @@ TEST_CASE("parameters: keys no reader asked for are reported once, after reading
         CHECK_NOTHROW(params.reportUnused());
     }
 }
+
+// fuzz_scene: a bare-string override with bytes that are not UTF-8 ended the process with an
+// uncaught json::type_error while its error message was formatted.
+TEST_CASE("parameters: an override value that is not UTF-8 is an InputError, not a crash" * doctest::timeout(10)) {
+    const Parameters overridden = Parameters::parse("{}", sceneFile, {std::string("background=[1,\x80,1")});
+    CHECK_THROWS_AS(overridden.numbers("background", 4, Range::any(), "a list of 4 numbers"), InputError);
+}
+

@@ -162,6 +162,11 @@ TEST_CASE("legacy mesh headers that lie about their counts are refused before VT
         {"points.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 100000000 float\n0 0 0\n",
          "truncated: POINTS 100000000 needs at least"},
         {"huge.vtk", binaryHuge, "truncated: CELLS needs at least 2000000000 bytes"},
+        // fuzz_mesh_vtk: a POINTS list one value short swallowed "FIELD"; VTK then crashed.
+        {"shortpoints.vtk",
+         "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0\n"
+         "FIELD 2 16\n8 0 1 2 3 4 5 6 7\n" + tail,
+         "POINTS 4: 'FIELD' where value 12 of 12 was expected"},
     };
     for (const Lie &lie : lies) {
         CAPTURE(lie.name);

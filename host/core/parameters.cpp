@@ -27,8 +27,10 @@ std::string formatNumber(double value) {
 }
 
 /// A JSON value for an error message: one line, and short, since a whole object could be pasted.
+/// A bare-string override is not UTF-8-checked by the JSON parser, so invalid bytes are replaced
+/// rather than thrown as json::type_error (found by fuzz_scene).
 std::string describe(const json &value) {
-    std::string text = value.dump();
+    std::string text = value.dump(-1, ' ', false, json::error_handler_t::replace);
     if (text.size() > 60) text = text.substr(0, 57) + "...";
     return text;
 }

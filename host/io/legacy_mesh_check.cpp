@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <optional>
@@ -136,9 +137,18 @@ class LegacyReader {
             if (!in_) fail("truncated: " + section + " ends early");
             return;
         }
+        // Each value must be a number: a short list would otherwise swallow the next keyword
+        // ("FIELD"), the check would stop at the words after it, and VTK's reader, failing to
+        // parse the list, goes on with a null cell array (a SEGV in ReadMeshSimple; fuzz_mesh_vtk).
         std::string token;
-        for (int64_t i = 0; i < count; ++i)
+        for (int64_t i = 0; i < count; ++i) {
             if (!(in_ >> token)) fail("truncated: " + section + " holds fewer than " + std::to_string(count) + " values");
+            char *end = nullptr;
+            (void)std::strtod(token.c_str(), &end);
+            if (end == token.c_str() || *end != '\0')
+                fail(section + ": '" + printable(token.substr(0, 40)) + "' where value " + std::to_string(i + 1) + " of " +
+                     std::to_string(count) + " was expected");
+        }
     }
 
     /// VTK 8+ writes "METADATA" blocks after arrays, ended by a blank line.

@@ -63,9 +63,11 @@ class StreamCapture {
     std::string firstLine() const;
 
   private:
+    // captured_ before previous_: previous_'s initializer swaps captured_'s buffer in, so it
+    // must already be constructed (UBSan's vptr check in fuzz_nifti caught the other order).
     std::ostream &stream_;
-    std::streambuf *previous_;
     std::ostringstream captured_;
+    std::streambuf *previous_;
 };
 
 }  // namespace tierflow

@@ -37,6 +37,10 @@ options=(-max_len=65536 -rss_limit_mb=2048 -timeout=10 -print_final_stats=1)
 # OpenCL loaders keep allocations until exit by design; the parsers are checked by ASan itself.
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+# Stack traces with names: the sanitizers find llvm-symbolizer only by an explicit path here.
+if [[ -z ${ASAN_SYMBOLIZER_PATH:-} ]] && symbolizer="$(command -v llvm-symbolizer)"; then
+  export ASAN_SYMBOLIZER_PATH="$symbolizer" UBSAN_SYMBOLIZER_PATH="$symbolizer"
+fi
 
 run_one() {
   local binary="$1" target dir
