@@ -183,6 +183,37 @@ TEST_CASE("legacy mesh headers that lie about their counts are refused before VT
     CHECK(readTetraMesh(scratch("honest.vtk")).cellCount() == 2);
 }
 
+// Issue 14: the XML reader allocates what an appended array's header says before it inflates; the
+// fuzz target found a zlib .vtu whose offset, one byte off, made it take 3.2 GB.
+TEST_CASE("vtu appended-data headers are checked against the file before VTK reads them" * doctest::timeout(30)) {
+    const fs::path here = fs::path(__FILE__).parent_path();
+    const fs::path finding = here / "fuzz/findings/fuzz_mesh_vtu-oom-zlib-offset.vtu";
+    CHECK_THROWS_WITH_AS(readTetraMesh(finding), doctest::Contains("DataArray 'connectivity': block size 3221225600"),
+                         InputError);
+    // The fuzz seeds are valid files, raw, zlib-compressed and inline: every one still reads.
+    size_t seeds = 0;
+    for (const auto &entry : fs::directory_iterator(here / "fuzz/corpus/fuzz_mesh_vtu")) {
+        CAPTURE(entry.path().string());
+        const fs::path copy = scratch("seed.vtu");
+        fs::copy_file(entry.path(), copy, fs::copy_options::overwrite_existing);
+        CHECK(readTetraMesh(copy).cellCount() > 0);
+        ++seeds;
+    }
+    CHECK(seeds >= 2);
+    // The zlib seed with its first array's block count raised to about 2^31.
+    std::string bytes;
+    {
+        std::ifstream in(here / "fuzz/corpus/fuzz_mesh_vtu/cube-6-tetra-zlib.vtu", std::ios::binary);
+        bytes.assign(std::istreambuf_iterator<char>(in), {});
+    }
+    const size_t data = bytes.find('_', bytes.find("<AppendedData")) + 1;
+    REQUIRE(data > 0);
+    bytes[data + 3] = char(0x7f);  // little-endian UInt32: the high byte of the block count
+    writeText(scratch("lying.vtu"), bytes);
+    CHECK_THROWS_WITH_AS(readTetraMesh(scratch("lying.vtu")), doctest::Contains("more than the file can describe"),
+                         InputError);
+}
+
 // Issue 14, finding 4: the XML writer's Write() succeeded on a full disk and left a truncated mesh.
 TEST_CASE("a mesh writer that fails (a full disk) is an error naming the file" * doctest::timeout(10)) {
     const TetraMesh mesh = makeBoxMesh({4, 4, 4}, {0, 0, 0}, {1, 1, 1}, xField);

@@ -161,6 +161,7 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
     // warning and returns a partial grid: such warnings count as errors.
     VtkMessages messages(VtkMessages::Warnings::PromoteErrorText);
     if (extension == ".vtu") {
+        mesh_detail::checkXmlUnstructuredGrid(file);
         vtkNew<vtkXMLUnstructuredGridReader> reader;
         messages.watchXml(reader);
         reader->SetFileName(file.string().c_str());
