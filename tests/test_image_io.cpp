@@ -3,6 +3,7 @@
 
 #include "host/io/image_io.h"
 #include "host/core/input_error.h"
+#include "host/io/atomic_file.h"
 
 #include <doctest/doctest.h>
 
@@ -11,6 +12,8 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 using namespace tierflow;
@@ -205,6 +208,72 @@ TEST_CASE("writes are all or nothing" * doctest::timeout(30)) {
         const std::filesystem::path file = folder.path / "empty.png";
         CHECK_THROWS_WITH_AS(writePng(RgbaImage(), file), doctest::Contains(file.string().c_str()), InputError);
         CHECK_THROWS_AS(writeExr(RgbaImage(0, 4), folder.path / "empty.exr"), InputError);
+        CHECK(folder.entries().empty());
+    }
+}
+
+TEST_CASE("an output batch renames all its files or leaves none" * doctest::timeout(30)) {
+    ScratchFolder folder("batch");
+    const RgbaImage image = randomImage(8, 8, true, 5u);
+    SUBCASE("committed: every file in place, no temporary") {
+        OutputBatch batch;
+        writeTextAtomically(folder.path / "stats.json", "{}\n", "statistics", &batch);
+        writeImage(image, folder.path / "image.png", &batch);
+        CHECK_FALSE(std::filesystem::exists(folder.path / "image.png"));  // not before commit()
+        batch.commit();
+        CHECK(readPng(folder.path / "image.png").width == 8);
+        CHECK(std::filesystem::file_size(folder.path / "stats.json") == 3);
+        CHECK(folder.entries().size() == 2);
+        CHECK(registeredTemporaries().empty());
+    }
+    SUBCASE("a rename that fails removes the files renamed before it") {
+        std::filesystem::create_directory(folder.path / "taken.png");
+        {
+            OutputBatch batch;
+            writeTextAtomically(folder.path / "stats.json", "{}\n", "statistics", &batch);
+            writeImage(image, folder.path / "taken.png", &batch);
+            const std::string taken = (folder.path / "taken.png").string();
+            CHECK_THROWS_WITH_AS(batch.commit(), doctest::Contains(taken.c_str()), InputError);
+        }
+        CHECK(folder.entries() == std::vector<std::string>{"taken.png"});
+        CHECK(registeredTemporaries().empty());
+    }
+    SUBCASE("never committed: the temporaries go with the batch") {
+        {
+            OutputBatch batch;
+            writeImage(image, folder.path / "image.exr", &batch);
+            CHECK(registeredTemporaries().size() == 1);
+        }
+        CHECK(folder.entries().empty());
+        CHECK(registeredTemporaries().empty());
+    }
+}
+
+TEST_CASE("SIGTERM and SIGINT during a write unlink the temporaries" * doctest::timeout(30)) {
+    ScratchFolder folder("signal");
+    for (int signal : {SIGTERM, SIGINT}) {
+        const std::filesystem::path target = folder.path / "out.png";
+        const pid_t child = ::fork();
+        REQUIRE(child >= 0);
+        if (child == 0) {
+            // As tierflow's main does, from the default dispositions doctest replaced with its own
+            // crash reporter; the signal arrives while the temporary is half written.
+            ::signal(SIGTERM, SIG_DFL);
+            ::signal(SIGINT, SIG_DFL);
+            removeTemporariesOnSignals();
+            try {
+                writeAtomically(target, "cannot write", [signal](const std::filesystem::path &temporary) {
+                    std::ofstream(temporary) << "half an image";
+                    ::raise(signal);
+                });
+            } catch (...) {
+            }
+            ::_exit(0);  // not reached: the signal's default action ends the child
+        }
+        int status = 0;
+        REQUIRE(::waitpid(child, &status, 0) == child);
+        CHECK(WIFSIGNALED(status));
+        CHECK(WTERMSIG(status) == signal);
         CHECK(folder.entries().empty());
     }
 }

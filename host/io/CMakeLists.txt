@@ -1,5 +1,6 @@
 # File formats: volumes, meshes, images, .npy, channel PNGs.
 target_sources(tierflow_lib PRIVATE
+  atomic_file.cpp
   channel_png.cpp
   mesh_io.cpp
   image_file_support.cpp

@@ -102,7 +102,7 @@ ChannelPng readChannelPng(const std::filesystem::path &file) {
     return image;
 }
 
-void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file) {
+void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file, OutputBatch *batch) {
     if (image.width < 1 || image.height < 1 || (image.channels != 1 && image.channels != 3) ||
         (image.bitDepth != 8 && image.bitDepth != 16) || image.planes.size() != size_t(image.channels))
         throw InputError(file.string() + ": cannot write PNG: bad image description");
@@ -135,7 +135,7 @@ void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file)
         const bool encoded = encodePng(stream, rows, problem);
         const bool closed = std::fclose(stream) == 0;
         if (!encoded || !closed) throw std::runtime_error(encoded ? "write failed" : problem);
-    });
+    }, batch);
 }
 
 }  // namespace tierflow

@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <vector>
 
+#include "host/io/atomic_file.h"
+
 namespace tierflow {
 
 struct ChannelPng {
@@ -21,7 +23,8 @@ struct ChannelPng {
 ChannelPng readChannelPng(const std::filesystem::path &file);
 
 /// Writes the planes (1 or 3, values clamped to [0, 1]) at `bitDepth`, to a temporary name
-/// beside the file and renamed, so the file appears complete or not at all.
-void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file);
+/// beside the file and renamed (with a batch, by batch->commit()), so the file appears complete or
+/// not at all.
+void writeChannelPng(const ChannelPng &image, const std::filesystem::path &file, OutputBatch *batch = nullptr);
 
 }  // namespace tierflow

@@ -1,13 +1,7 @@
 #include "host/io/image_file_support.h"
 
-#include "host/core/input_error.h"
-
-#include <unistd.h>
-
 #include <algorithm>
 #include <csetjmp>
-#include <exception>
-#include <system_error>
 
 namespace tierflow {
 
@@ -60,39 +54,11 @@ png_structp createPngReader(PngErrorSink &errors) {
     return png_create_read_struct(PNG_LIBPNG_VER_STRING, &errors, onPngError, onPngWarning);
 }
 
-std::string oneLine(std::string text) {
-    std::replace(text.begin(), text.end(), '\n', ' ');
-    return text;
-}
-
 bool encodePng(std::FILE *stream, const PngPixels &pixels, std::string &error) {
     PngErrorSink errors;
     if (encodeRows(stream, pixels, errors)) return true;
     error = errors.message;
     return false;
-}
-
-void writeAtomically(const std::filesystem::path &file, const std::string &failure,
-                     const std::function<void(const std::filesystem::path &)> &writeTo) {
-    // Beside the target, not in /tmp: rename is only atomic within one file system.
-    std::filesystem::path temporary = file;
-    temporary += ".tmp-" + std::to_string(::getpid());
-    auto discard = [&temporary] {
-        std::error_code ignored;
-        std::filesystem::remove(temporary, ignored);
-    };
-    try {
-        writeTo(temporary);
-    } catch (const std::exception &error) {
-        discard();
-        throw InputError(file.string() + ": " + failure + ": " + oneLine(error.what()));
-    }
-    std::error_code renameError;
-    std::filesystem::rename(temporary, file, renameError);
-    if (renameError) {
-        discard();
-        throw InputError(file.string() + ": " + failure + ": " + renameError.message());
-    }
 }
 
 }  // namespace tierflow

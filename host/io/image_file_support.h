@@ -1,15 +1,16 @@
 #pragma once
 // What the image writers of host/io share: one libpng encoder (image_io.cpp writes RGBA renders,
-// channel_png.cpp gray or RGB channels at 8 or 16 bits) and the write-beside-then-rename that
-// makes a file appear complete or not at all. Internal to host/io.
+// channel_png.cpp gray or RGB channels at 8 or 16 bits); both write through host/io/atomic_file.h,
+// so a file appears complete or not at all. Internal to host/io.
 
 #include <png.h>
+
+#include "host/io/atomic_file.h"
 
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
-#include <functional>
 #include <string>
 
 namespace tierflow {
@@ -34,14 +35,5 @@ png_structp createPngReader(PngErrorSink &errors);
 /// Encodes `pixels` into the open `stream`; on a libpng error returns false with its message in
 /// `error`. The caller closes the stream (fclose flushes, so a full disk may only show up there).
 bool encodePng(std::FILE *stream, const PngPixels &pixels, std::string &error);
-
-/// Exception text in one line, for messages quoting a library's error.
-std::string oneLine(std::string text);
-
-/// Runs `writeTo(temporary)` and renames the result over `file`, so a reader never sees a
-/// half-written image: a crash or error leaves at most the temporary, which is removed on errors.
-/// Failures are an InputError "file: <failure>: <why>", e.g. failure = "cannot write PNG image".
-void writeAtomically(const std::filesystem::path &file, const std::string &failure,
-                     const std::function<void(const std::filesystem::path &)> &writeTo);
 
 }  // namespace tierflow

@@ -94,22 +94,22 @@ std::string lowercaseExtension(const std::filesystem::path &file) {
 
 }  // namespace
 
-void writePng(const RgbaImage &image, const std::filesystem::path &file) {
+void writePng(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
     requireWritable(image, file);
-    writeAtomically(file, "cannot write PNG image", [&image](const std::filesystem::path &path) { writePngFile(image, path); });
+    writeAtomically(file, "cannot write PNG image", [&image](const std::filesystem::path &path) { writePngFile(image, path); }, batch);
 }
 
-void writeExr(const RgbaImage &image, const std::filesystem::path &file) {
+void writeExr(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
     requireWritable(image, file);
-    writeAtomically(file, "cannot write EXR image", [&image](const std::filesystem::path &path) { writeExrFile(image, path); });
+    writeAtomically(file, "cannot write EXR image", [&image](const std::filesystem::path &path) { writeExrFile(image, path); }, batch);
 }
 
-void writeImage(const RgbaImage &image, const std::filesystem::path &file) {
+void writeImage(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
     const std::string extension = lowercaseExtension(file);
     if (extension == ".png")
-        writePng(image, file);
+        writePng(image, file, batch);
     else if (extension == ".exr")
-        writeExr(image, file);
+        writeExr(image, file, batch);
     else
         throw InputError(file.string() + ": unknown image extension '" + file.extension().string() +
                          "' (expected .png or .exr)");

@@ -163,7 +163,7 @@ NpyArray readNpy(const fs::path &file, bool allowNonFinite) {
 }
 
 void writeNpy(const fs::path &file, const std::vector<size_t> &shape, const std::vector<double> &values,
-              NpyType type) {
+              NpyType type, OutputBatch *batch) {
     size_t count = 1;
     for (size_t extent : shape) count *= extent;
     if (count != values.size())
@@ -181,11 +181,9 @@ void writeNpy(const fs::path &file, const std::vector<size_t> &shape, const std:
     header.push_back('\n');
     if (header.size() > 65535) throw std::invalid_argument("writeNpy: header too long");
 
-    fs::path temporary = file;
-    temporary += ".partial";
-    {
+    writeAtomically(file, "cannot write .npy file", [&](const fs::path &temporary) {
         std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
-        if (!out) throw InputError(file.string() + ": cannot open for writing");
+        if (!out) throw std::runtime_error(errno != 0 ? std::strerror(errno) : "cannot open for writing");
         out.write("\x93NUMPY\x01\x00", 8);
         const unsigned char length[2] = {static_cast<unsigned char>(header.size() & 0xff),
                                          static_cast<unsigned char>(header.size() >> 8)};
@@ -199,19 +197,8 @@ void writeNpy(const fs::path &file, const std::vector<size_t> &shape, const std:
             out.write(reinterpret_cast<const char *>(values.data()), std::streamsize(values.size() * 8));
         }
         out.close();
-        if (!out) {
-            std::error_code ignored;
-            fs::remove(temporary, ignored);
-            throw InputError(file.string() + ": write failed");
-        }
-    }
-    std::error_code error;
-    fs::rename(temporary, file, error);
-    if (error) {
-        std::error_code ignored;
-        fs::remove(temporary, ignored);
-        throw InputError(file.string() + ": cannot rename into place (" + error.message() + ")");
-    }
+        if (!out) throw std::runtime_error("write failed");
+    }, batch);
 }
 
 }  // namespace tierflow

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "host/io/atomic_file.h"
+
 namespace tierflow {
 
 enum class NpyType { Float32, Float64 };
@@ -23,8 +25,9 @@ struct NpyArray {
 /// order, a malformed header, truncated or trailing data, and (unless `allowNonFinite`) NaN or
 /// infinite values.
 NpyArray readNpy(const std::filesystem::path &file, bool allowNonFinite = false);
-/// Writes format 1.0 (little-endian, C order), through a temporary file renamed into place.
+/// Writes format 1.0 (little-endian, C order), through a temporary file renamed into place (with
+/// a batch, by batch->commit()).
 void writeNpy(const std::filesystem::path &file, const std::vector<size_t> &shape, const std::vector<double> &values,
-              NpyType type);
+              NpyType type, OutputBatch *batch = nullptr);
 
 }  // namespace tierflow

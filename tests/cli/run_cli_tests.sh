@@ -160,6 +160,66 @@ check_host_memory() {
   expect_no_leftovers "$work"
 }
 
+# Issue 14, finding 9: a side output that cannot be written (a folder in its place, or a file where
+# its folder should be) fails the run, and a failed run leaves no output: not the image either.
+check_failed_side_output() {
+  mkdir -p "$work/folder.json" "$work/folder.png" "$work/folder.exr"
+  touch "$work/file"
+  local gi=(--set image.width=16 --set image.height=16 --set illumination=global)
+  for side in "--stats $work/folder.json" "--trace $work/folder.json" "--stats $work/file/stats.json" \
+              "--trace $work/file/trace.json" "--shadow-map $work/folder.exr"; do
+    # A good side output beside the bad one must not be left either.
+    local good=(--stats "$work/good.json")
+    [[ $side == --stats* ]] && good=(--trace "$work/good.json")
+    # shellcheck disable=SC2086  # $side is an option and its value
+    expect_failure render "$scene" -o "$work/image.png" "${gi[@]}" "${good[@]}" $side
+    expect_one_line_error_naming "${side#* }"
+    [[ ! -e $work/image.png && ! -e $work/good.json ]] || fail "a failed run ($side) left an output"
+  done
+  local image="$source_dir/data/images/shapes-noisy.png"
+  expect_failure mumford-shah "$image" -o "$work/ms.png" --labels 2 --iterations 2 --edges "$work/folder.png"
+  expect_one_line_error_naming folder.png
+  expect_failure mumford-shah "$image" -o "$work/ms.png" --labels 2 --iterations 2 --edges "$work/edges.png" \
+    --stats "$work/file/stats.json"
+  expect_one_line_error_naming file/stats.json
+  [[ ! -e $work/ms.png && ! -e $work/edges.png ]] || fail "a failed mumford-shah left an output"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_zero$float32_zero$float32_zero"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 1 --method cpu -o "$work/out.npy" \
+    --stats "$work/folder.json"
+  expect_one_line_error_naming folder.json
+  [[ ! -e $work/out.npy ]] || fail "a failed project-k left its output"
+  expect_no_leftovers "$work"
+}
+
+# Issue 14, finding 9: an output that is an input (by any spelling, or through a link) is refused
+# before any work, naming the option, and the input stays as it was.
+check_output_over_input() {
+  cp "$scene" "$work/scene.json"
+  expect_failure render "$work/scene.json" -o "$work/x.png" "${small[@]}" --stats "$work/../${work##*/}/scene.json"
+  expect_one_line_error_naming "--stats"
+  cmp -s "$scene" "$work/scene.json" || fail "the scene was overwritten"
+  expect_failure render "$work/scene.json" -o "$work/x.png" "${small[@]}" --stats "$work/x.png"
+  expect_one_line_error_naming "--stats: $work/x.png is also the output -o"
+  local image="$source_dir/data/images/shapes-noisy.png"
+  cp "$image" "$work/in.png"
+  ln -s in.png "$work/link.png"
+  expect_failure mumford-shah "$work/in.png" -o "$work/link.png" --labels 2 --iterations 2
+  expect_one_line_error_naming "-o: $work/link.png is the same file as the input"
+  expect_failure mumford-shah "$work/in.png" -o "$work/x.png" --edges "$work/./in.png" --labels 2 --iterations 2
+  expect_one_line_error_naming "--edges"
+  cmp -s "$image" "$work/in.png" || fail "the input image was overwritten"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_one$float32_zero$float32_zero"
+  cp "$work/in.npy" "$work/copy.npy"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 0.1 --method cpu -o "$work/./in.npy"
+  expect_one_line_error_naming "-o: $work/./in.npy is the same file as the input"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 0.1 --method cpu -o "$work/f.npy"
+  expect_one_line_error_naming "is the same file as --data"
+  cmp -s "$work/in.npy" "$work/copy.npy" || fail "the input .npy was overwritten"
+  [[ ! -e $work/x.png ]] || fail "an output was written"
+}
+
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
 # and the image is the one a single device renders.
 check_multi_device() {

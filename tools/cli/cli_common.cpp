@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
-#include <fstream>
 #include <system_error>
 
 #include "host/core/input_error.h"
@@ -25,34 +24,35 @@ std::string joinNames(const std::vector<std::string> &names) {
     return joined;
 }
 
-void writeTextAtomically(const fs::path &file, const std::string &text, const char *what) {
-    fs::path temporary = file;
-    temporary += ".tmp-" + std::to_string(::getpid());
-    {
-        std::ofstream stream(temporary, std::ios::binary | std::ios::trunc);
-        if (stream) stream << text;
-        if (stream) stream.flush();
-        if (!stream) {
-            std::error_code ignored;
-            fs::remove(temporary, ignored);
-            throw InputError(file.string() + ": cannot write " + what + " file");
-        }
-    }
-    std::error_code renameError;
-    fs::rename(temporary, file, renameError);
-    if (renameError) {
-        std::error_code ignored;
-        fs::remove(temporary, ignored);
-        throw InputError(file.string() + ": cannot write " + what + " file: " + renameError.message());
-    }
-}
-
 void createParentFolder(const fs::path &file) {
     fs::path parent = file.parent_path();
     if (parent.empty()) return;
     std::error_code error;
     fs::create_directories(parent, error);
     if (error) throw InputError(file.string() + ": cannot create folder " + parent.string() + ": " + error.message());
+}
+
+void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs) {
+    for (size_t i = 0; i < outputs.size(); ++i) {
+        const NamedFile &output = outputs[i];
+        if (output.file.empty()) continue;
+        for (const NamedFile &input : inputs) {
+            std::error_code error;
+            if (!input.file.empty() && fs::equivalent(output.file, input.file, error))
+                throw InputError(output.name + ": " + output.file.string() + " is the same file as " + input.name +
+                                 " " + input.file.string() + "; refusing to overwrite it");
+        }
+        // Outputs do not exist yet, so compare the spellings once resolved.
+        std::error_code error;
+        const fs::path resolved = fs::weakly_canonical(fs::absolute(output.file), error);
+        for (size_t j = 0; j < i; ++j) {
+            std::error_code otherError;
+            if (!outputs[j].file.empty() && !error &&
+                fs::weakly_canonical(fs::absolute(outputs[j].file), otherError) == resolved && !otherError)
+                throw InputError(output.name + ": " + output.file.string() + " is also the output " +
+                                 outputs[j].name);
+        }
+    }
 }
 
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device) {

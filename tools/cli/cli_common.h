@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "host/io/atomic_file.h"
+
 namespace tierflow::cli {
 
 constexpr int kExitError = 1;
@@ -27,11 +29,19 @@ struct Command {
 std::string lowercase(std::string text);
 std::string joinNames(const std::vector<std::string> &names);
 
-/// Writes text beside `file` and renames it into place, so that a failure never leaves a
-/// half-written statistics or trace file (rename is atomic within one file system).
-void writeTextAtomically(const std::filesystem::path &file, const std::string &text, const char *what);
+/// Statistics, traces and benchmark files go through host/io's one atomic writer.
+using tierflow::writeTextAtomically;
 /// Creates the folder an output file goes into ("out/" on a fresh checkout).
 void createParentFolder(const std::filesystem::path &file);
+/// An output option (name and path, e.g. {"-o", out.png}) and the files a command reads.
+struct NamedFile {
+    std::string name;
+    std::filesystem::path file;
+};
+/// Refuses, before any work, an output that is one of the inputs (the same file by
+/// fs::equivalent, whatever the spelling) or the same path as another output: the run would
+/// overwrite its own input, or one output would silently replace another. An empty path is unused.
+void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs);
 /// The --device option every command that runs kernels takes (also read from TIERFLOW_DEVICE).
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device);
 

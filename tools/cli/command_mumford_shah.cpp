@@ -57,6 +57,8 @@ int mumfordShah(MumfordShahOptions options) {
     if (options.settings.maxIterations < 1) throw InputError("--iterations: must be at least 1");
     if (!(options.settings.tolerance >= 0.0)) throw InputError("--tolerance: must be >= 0");
 
+    refuseOutputsOverInputs({{"-o", options.output}, {"--edges", options.edges}, {"--stats", options.stats}},
+                            {{"the input", options.input}});
     ChannelPng image = readChannelPng(options.input);
     std::unique_ptr<Executor> executor;
     if (options.settings.method == MumfordShahMethod::Device)
@@ -77,14 +79,15 @@ int mumfordShah(MumfordShahOptions options) {
         deviceName = solved.device;
     }
 
-    createParentFolder(options.output);
-    writeChannelPng(result, options.output);
+    // Every output is written to its temporary first and renamed into place at the end, the
+    // result last: a run that fails writing any of them leaves none.
+    OutputBatch outputs;
     if (!options.edges.empty()) {
         ChannelPng edgeImage;
         edgeImage.width = image.width, edgeImage.height = image.height;
         edgeImage.planes.assign(1, std::vector<double>(edges.begin(), edges.end()));
         createParentFolder(options.edges);
-        writeChannelPng(edgeImage, options.edges);
+        writeChannelPng(edgeImage, options.edges, &outputs);
     }
     const LiftedParameters lifted = liftedParameters(options.parameters, image.width, image.height);
     if (!options.stats.empty()) {
@@ -110,8 +113,11 @@ int mumfordShah(MumfordShahOptions options) {
             {"channels", channels},
         };
         createParentFolder(options.stats);
-        writeTextAtomically(options.stats, json.dump(2) + "\n", "statistics");
+        writeTextAtomically(options.stats, json.dump(2) + "\n", "statistics", &outputs);
     }
+    createParentFolder(options.output);
+    writeChannelPng(result, options.output, &outputs);
+    outputs.commit();
     int iterations = 0;
     bool converged = true;
     for (const auto &channel : channels) {

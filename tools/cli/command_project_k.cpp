@@ -58,6 +58,8 @@ int projectK(const ProjectKOptions &options) {
     if (options.sweepsPerPackage && *options.sweepsPerPackage < 0)
         throw InputError("--sweeps-per-package: must be >= 0");
 
+    refuseOutputsOverInputs({{"-o", options.output}, {"--stats", options.stats}},
+                            {{"the input", options.input}, {"--data", options.data}});
     NpyArray input = readNpy(options.input);
     if (input.shape.size() != 3 || input.shape[2] != 3) {
         std::string shape;
@@ -91,8 +93,9 @@ int projectK(const ProjectKOptions &options) {
     std::vector<double> x = std::move(input.values);
     ProjectionStatistics stats = projectOntoK(x, data.values, set, settings, executor.get());
 
-    createParentFolder(options.output);
-    writeNpy(options.output, input.shape, x, input.type);
+    // The statistics are renamed into place before the result: a run that fails writing either
+    // leaves neither.
+    OutputBatch outputs;
     if (!options.stats.empty()) {
         nlohmann::json json = {
             {"input", options.input.string()},
@@ -114,8 +117,11 @@ int projectK(const ProjectKOptions &options) {
             {"projection", nlohmann::json::parse(stats.toJson())},
         };
         createParentFolder(options.stats);
-        writeTextAtomically(options.stats, json.dump(2) + "\n", "statistics");
+        writeTextAtomically(options.stats, json.dump(2) + "\n", "statistics", &outputs);
     }
+    createParentFolder(options.output);
+    writeNpy(options.output, input.shape, x, input.type, &outputs);
+    outputs.commit();
     size_t unconverged = 0;
     for (uint8_t flag : stats.converged) unconverged += flag ? 0 : 1;
     char line[256];

@@ -48,6 +48,12 @@ int render(const RenderOptions &options) {
         throw InputError(options.scene.string() + ": scene file not found");
 
     const Scene scene = loadScene(options.scene, options.sets);
+    refuseOutputsOverInputs(
+        {{"-o", options.output}, {"--shadow-map", options.shadowMap}, {"--stats", options.stats}, {"--trace", options.trace}},
+        {{"the scene", options.scene},
+         {"the scene's 'volume'", scene.volume.file},
+         {"the scene's 'mesh'", scene.mesh ? scene.mesh->file : fs::path()},
+         {"the scene's 'transfer_function'", scene.transferFunctionFile}});
     const bool particles = scene.mesh.has_value();
     const bool global = !particles && scene.globalIllumination;
     if (!options.shadowMap.empty()) {
@@ -104,15 +110,16 @@ int render(const RenderOptions &options) {
     double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
     progress.finish();
 
-    createParentFolder(options.output);
-    writeImage(image, options.output);
+    // Every output is written to its temporary first and renamed into place at the end, the
+    // image last: a run that fails writing any of them leaves none.
+    OutputBatch outputs;
     if (!options.shadowMap.empty()) {
         // One row per scan-line fragment, one column per depth bin: the colour layer in RGB
         // (premultiplied, as accumulated from the light), the opacity layer in alpha.
         RgbaImage map(shadowMap.bins, shadowMap.fragments);
         map.pixels = shadowMap.entries;
         createParentFolder(options.shadowMap);
-        writeImage(map, options.shadowMap);
+        writeImage(map, options.shadowMap, &outputs);
     }
 
     std::vector<std::string> deviceNames, driverVersions;
@@ -148,12 +155,15 @@ int render(const RenderOptions &options) {
                 {"chunk_particles", pbvrSettings.chunkParticles},
             };
         createParentFolder(options.stats);
-        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
+        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics", &outputs);
     }
     if (!options.trace.empty()) {
         createParentFolder(options.trace);
-        writeTextAtomically(options.trace, executor.traceJson(), "trace");
+        writeTextAtomically(options.trace, executor.traceJson(), "trace", &outputs);
     }
+    createParentFolder(options.output);
+    writeImage(image, options.output, &outputs);
+    outputs.commit();
 
     char seconds[32];
     std::snprintf(seconds, sizeof seconds, "%.2f", renderSeconds);

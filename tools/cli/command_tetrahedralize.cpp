@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "host/core/input_error.h"
+#include "host/io/atomic_file.h"
 #include "host/io/mesh_io.h"
 #include "host/io/volume_io.h"
 #include "host/core/volume_tetrahedralize.h"
@@ -33,6 +34,7 @@ int tetrahedralize(const TetrahedralizeCommandOptions &options) {
         throw InputError(options.output.string() + ": the output must be a .vtu or legacy .vtk file");
     if (options.stride < 1) throw InputError("--stride: must be at least 1");
     if (options.maxCells < 0) throw InputError("--max-cells: must not be negative");
+    refuseOutputsOverInputs({{"-o", options.output}}, {{"the input", options.input}});
     const Volume volume = readVolume(options.input);
     TetrahedralizeOptions settings;
     settings.stride = options.stride;
@@ -40,17 +42,9 @@ int tetrahedralize(const TetrahedralizeCommandOptions &options) {
     settings.maxCells = size_t(options.maxCells);
     const TetraMesh mesh = tetrahedralizeVolume(volume, settings);
     createParentFolder(options.output);
-    // Written beside the target and renamed, so a failure leaves no partial mesh.
-    fs::path temporary = options.output;
-    temporary += ".partial" + extension;
-    try {
-        writeTetraMesh(mesh, temporary, "density");
-        fs::rename(temporary, options.output);
-    } catch (...) {
-        std::error_code ignored;
-        fs::remove(temporary, ignored);
-        throw;
-    }
+    // The temporary keeps the extension, which picks VTK's writer; a failure leaves no partial mesh.
+    writeAtomically(options.output, "",
+                    [&mesh](const fs::path &temporary) { writeTetraMesh(mesh, temporary, "density"); });
     std::printf("wrote %s: %zu tetrahedra, %zu points (from %s, %dx%dx%d, stride %d)\n", options.output.string().c_str(),
                 mesh.cellCount(), mesh.points.size(), options.input.string().c_str(), volume.dims[0], volume.dims[1],
                 volume.dims[2], options.stride);

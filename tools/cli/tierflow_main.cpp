@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "host/core/input_error.h"
+#include "host/io/atomic_file.h"
 #include "tools/cli/cli_common.h"
 
 namespace tierflow::cli {
@@ -41,6 +42,8 @@ void printError(const std::string &message) {
 
 int main(int argc, char **argv) {
     using namespace tierflow::cli;
+    // Ctrl-C or a kill during a write leaves no "*.tmp-PID" file behind.
+    tierflow::removeTemporariesOnSignals();
     CLI::App app{"tierflow: dynamically scheduled OpenCL volume rendering", "tierflow"};
     app.require_subcommand(1);
     // One line per subcommand.
