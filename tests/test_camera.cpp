@@ -122,6 +122,23 @@ TEST_CASE("degenerate cameras are InputErrors" * doctest::timeout(30)) {
 
     CHECK_THROWS_AS(makeViewPlane(good, 0, 8), InputError);
     CHECK_THROWS_AS(makeViewPlane(good, 8, -1), InputError);
+
+    // Issue 14, finding 10: an eye at 1e308 is finite, but its distance to the target is not;
+    // that is the fault named, not camera.up.
+    for (glm::dvec3 eye : {glm::dvec3(1e308, 0.0, 1e308), glm::dvec3(1e308, 1e308, 1e308)}) {
+        Camera far = good;
+        far.eye = eye;
+        CHECK_THROWS_WITH_AS(makeViewPlane(far, 8, 8), doctest::Contains("overflows"), InputError);
+        CHECK_THROWS_WITH_AS(makeViewPlane(far, 8, 8), doctest::Contains("camera.target"), InputError);
+    }
+    // A huge up vector only gives a direction: the same basis as a unit one.
+    Camera hugeUp = good;
+    hugeUp.up = glm::dvec3(0.0, 1e308, 1e308);
+    Camera unitUp = good;
+    unitUp.up = glm::dvec3(0.0, 1.0, 1.0);
+    const ViewPlane huge = makeViewPlane(hugeUp, 8, 8), unit = makeViewPlane(unitUp, 8, 8);
+    CHECK(glm::length(huge.up - unit.up) < 1e-12);
+    CHECK(glm::length(huge.right - unit.right) < 1e-12);
 }
 
 TEST_CASE("intersectBox: ordinary hits and misses" * doctest::timeout(30)) {

@@ -485,6 +485,13 @@ TEST_CASE("vti: truncated, multi-component and malformed files are refused" * do
                     "<DataArray type=\"Float32\" Name=\"s\" format=\"ascii\">1 2 3</DataArray>\n"
                     "</PointData></Piece></ImageData></VTKFile>\n");
     CHECK_INPUT_ERROR(tierflow::readVolume(huge), huge, "2^31");
+
+    // Issue 14, finding 10: a file without samples is small for its extent, but not truncated.
+    const fs::path empty = dir / "no-point-data.vti";
+    writeFile(empty, "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\">\n"
+                     "<ImageData WholeExtent=\"0 99 0 99 0 99\" Origin=\"0 0 0\" Spacing=\"1 1 1\">\n"
+                     "<Piece Extent=\"0 99 0 99 0 99\"></Piece></ImageData></VTKFile>\n");
+    CHECK_INPUT_ERROR(tierflow::readVolume(empty), empty, "no point data");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -36,12 +36,21 @@ ViewPlane makeViewPlane(const Camera &camera, int width, int height) {
     const double viewLength = glm::length(view);
     if (!(viewLength > 0.0))
         throw InputError("camera.eye equals camera.target " + format(camera.target));
+    // Finite coordinates can still be too far apart for a double (an eye at 1e308): the view
+    // direction would divide to zero and look like an up vector parallel to it.
+    if (!std::isfinite(viewLength))
+        throw InputError("camera: the distance from camera.eye " + format(camera.eye) + " to camera.target " +
+                         format(camera.target) + " overflows a double");
     const double upLength = glm::length(camera.up);
     if (!(upLength > 0.0))
         throw InputError("camera.up is zero");
 
     const glm::dvec3 forward = view / viewLength;
-    const glm::dvec3 upDirection = camera.up / upLength;
+    // Only the up vector's direction matters, so a huge one is scaled down first rather than
+    // refused (its length overflowing is no fault of the scene); a normal one is used as given.
+    const double upScale = std::max({std::abs(camera.up.x), std::abs(camera.up.y), std::abs(camera.up.z)});
+    const glm::dvec3 upDirection =
+        std::isfinite(upLength) ? camera.up / upLength : glm::normalize(camera.up / upScale);
     const glm::dvec3 side = glm::cross(forward, upDirection);
     // Both factors are unit vectors, so |side| is the sine of their angle; below ~1e-9 the
     // right vector would be mostly rounding noise and the image would spin arbitrarily.

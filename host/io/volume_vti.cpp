@@ -54,6 +54,8 @@ Volume readVti(const fs::path &file) {
     reader->SetFileName(file.c_str());
     reader->UpdateInformation();
     if (messages.sawError()) fail(file, "vtkXMLImageDataReader failed: " + messages.first());
+    // Before the size check: a file without samples is small, and would be called truncated.
+    if (reader->GetNumberOfPointArrays() == 0) fail(file, "no point data (the samples of a volume are point data)");
     int extent[6];
     reader->GetOutputInformation(0)->Get(vtkStreamingDemandDrivenPipeline::WHOLE_EXTENT(), extent);
     Grid grid;

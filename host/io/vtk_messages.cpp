@@ -3,9 +3,13 @@
 #include <vtkAlgorithm.h>
 #include <vtkCommand.h>
 #include <vtkExecutive.h>
+#include <vtkLogger.h>
+#include <vtkObjectFactory.h>
+#include <vtkOutputWindow.h>
 #include <vtkXMLReader.h>
 
 #include <cctype>
+#include <mutex>
 #include <string_view>
 
 namespace tierflow {
@@ -21,7 +25,8 @@ std::string_view trim(std::string_view text) {
 
 /// "ERROR: In f.cxx, line 5\nvtkNrrdReader (0x55d0): Unknown endian\n\n" -> "vtkNrrdReader: Unknown endian".
 std::string condense(std::string text) {
-    if (text.rfind("ERROR: In ", 0) == 0 || text.rfind("Warning: In ", 0) == 0) {
+    if (text.rfind("ERROR: In ", 0) == 0 || text.rfind("Warning: In ", 0) == 0 ||
+        text.rfind("Generic Warning: In ", 0) == 0) {
         const size_t lineEnd = text.find('\n');
         text = lineEnd == std::string::npos ? "" : text.substr(lineEnd + 1);
     }
@@ -38,12 +43,42 @@ std::string condense(std::string text) {
 
 }  // namespace
 
+/// The global output window while a VtkMessages lives: what VTK would print goes to its owner.
+class CapturingOutputWindow : public vtkOutputWindow {
+  public:
+    static CapturingOutputWindow *New();
+    vtkTypeMacro(CapturingOutputWindow, vtkOutputWindow);
+    VtkMessages *owner = nullptr;
+    void DisplayText(const char *text) override {
+        if (owner == nullptr || text == nullptr) return;
+        owner->record(GetCurrentMessageType() == MESSAGE_TYPE_ERROR, text);
+    }
+};
+vtkStandardNewMacro(CapturingOutputWindow);
+
 VtkMessages::VtkMessages(Warnings warnings) : warningPolicy_(warnings) {
     command_->SetCallback(&VtkMessages::onMessage);
     command_->SetClientData(this);
+    previousWindow_ = vtkOutputWindow::GetInstance();
+    previousWindow_->Register(nullptr);  // SetInstance drops the global reference
+    CapturingOutputWindow *window = CapturingOutputWindow::New();
+    window->owner = this;
+    window_ = window;
+    vtkOutputWindow::SetInstance(window);
+    // VTK's macros also hand each message to vtkLogger, which prints it on stderr before any
+    // output window sees it. tierflow logs nothing through it, and vtkLogger has no getter to
+    // restore a level from, so its stderr output is off for the process, once.
+    static std::once_flag silenced;
+    std::call_once(silenced, [] { vtkLogger::SetStderrVerbosity(vtkLogger::VERBOSITY_OFF); });
 }
 
-VtkMessages::~VtkMessages() { command_->SetClientData(nullptr); }
+VtkMessages::~VtkMessages() {
+    command_->SetClientData(nullptr);
+    static_cast<CapturingOutputWindow *>(window_)->owner = nullptr;
+    vtkOutputWindow::SetInstance(previousWindow_);
+    previousWindow_->UnRegister(nullptr);
+    window_->Delete();
+}
 
 void VtkMessages::watch(vtkAlgorithm *algorithm) {
     for (vtkObject *source : {static_cast<vtkObject *>(algorithm), static_cast<vtkObject *>(algorithm->GetExecutive())}) {
@@ -67,13 +102,15 @@ std::string VtkMessages::first() const {
 void VtkMessages::onMessage(vtkObject *, unsigned long event, void *clientData, void *callData) {
     auto *self = static_cast<VtkMessages *>(clientData);
     if (self == nullptr) return;
-    const std::string raw = callData ? static_cast<const char *>(callData) : "";
-    bool isError = event == vtkCommand::ErrorEvent;
-    if (!isError && self->warningPolicy_ == Warnings::PromoteErrorText) {
+    self->record(event == vtkCommand::ErrorEvent, callData ? static_cast<const char *>(callData) : "");
+}
+
+void VtkMessages::record(bool isError, const std::string &raw) {
+    if (!isError && warningPolicy_ == Warnings::PromoteErrorText) {
         if (raw.find("rror") == std::string::npos) return;
         isError = true;
     }
-    (isError ? self->errors_ : self->warnings_).push_back(condense(raw));
+    (isError ? errors_ : warnings_).push_back(condense(raw));
 }
 
 StreamCapture::StreamCapture(std::ostream &stream) : stream_(stream), previous_(stream.rdbuf(captured_.rdbuf())) {}

@@ -13,6 +13,7 @@
 
 class vtkAlgorithm;
 class vtkObject;
+class vtkOutputWindow;
 class vtkXMLReader;
 
 namespace tierflow {
@@ -30,7 +31,7 @@ class VtkMessages {
     explicit VtkMessages(Warnings warnings = Warnings::Quote);
     VtkMessages(const VtkMessages &) = delete;
     VtkMessages &operator=(const VtkMessages &) = delete;
-    // The reader may outlive this object and still hold the command.
+    // The reader may outlive this object and still hold the command. Restores the output window.
     ~VtkMessages();
 
     /// An observer on the object that raises a message replaces VTK's default of logging it to
@@ -44,8 +45,15 @@ class VtkMessages {
 
   private:
     static void onMessage(vtkObject *, unsigned long event, void *clientData, void *callData);
+    void record(bool isError, const std::string &raw);
+    friend class CapturingOutputWindow;
 
     Warnings warningPolicy_;
+    // VTK code that reports without an object (vtkGenericWarningMacro in the legacy readers'
+    // ASCII parsing) writes to the global output window, past any observer: while this object
+    // lives, that window is one that records here, and the previous one comes back after.
+    vtkOutputWindow *previousWindow_ = nullptr;
+    vtkOutputWindow *window_ = nullptr;
     vtkNew<vtkCallbackCommand> command_;
     std::vector<std::string> errors_, warnings_;
 };

@@ -220,6 +220,51 @@ check_output_over_input() {
   [[ ! -e $work/x.png ]] || fail "an output was written"
 }
 
+# Issue 14, finding 10: messages that name the real cause, in one line.
+check_messages() {
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set 'camera.eye=[1e308,0,1e308]'
+  expect_one_line_error_naming "overflows"
+  grep -qF "camera.up" "$work/stderr" && fail "an eye at 1e308 was blamed on camera.up"
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1">\n<ImageData WholeExtent="0 99 0 99 0 99" Origin="0 0 0" Spacing="1 1 1">\n<Piece Extent="0 99 0 99 0 99"></Piece></ImageData></VTKFile>\n' >"$work/empty.vti"
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set "volume=$work/empty.vti"
+  expect_one_line_error_naming "empty.vti: no point data"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_zero$float32_zero$float32_zero"
+  for option in --sparse-first-capacity --sparse-growth; do
+    expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 1 -o "$work/x.npy" "$option" -1
+    expect_one_line_error_naming "$option: must not be negative"
+    [[ $status -eq 2 ]] || fail "$option -1 exited $status, expected 2 (a usage error)"
+  done
+  [[ ! -e $work/x.png && ! -e $work/x.npy ]] || fail "an output was written"
+}
+
+# Issue 14, finding 10: a bad file of each VTK-read format is one error line; nothing VTK, MetaIO
+# or vtkLogger prints reaches stderr besides it.
+check_vtk_messages() {
+  local volumes=() meshes=()
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1"><ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 1 0 1 0 1"><PointData Scalars="s"><DataArray type="Float32" Name="s" format="binary">@@@@</DataArray></PointData></Piece></ImageData></VTKFile>\n' >"$work/binary.vti"
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1"><ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 1 0 1 0 1"><PointData Scalars="s"><DataArray type="Float32" Name="s" format="ascii">1 2 3</DataArray></PointData></Piece></ImageData></VTKFile>\n' >"$work/short.vti"
+  printf '# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 2 2\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 8\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 x\n' >"$work/short.vtk"
+  printf 'ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_FLOAT\nElementDataFile = missing.raw\n' >"$work/missing.mhd"
+  head -c 400 /dev/zero | tr '\0' 'x' | gzip >"$work/garbage.nii.gz"
+  volumes+=(binary.vti short.vti short.vtk missing.mhd garbage.nii.gz)
+  printf 'garbage' >"$work/garbage.vtu"
+  printf '<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="0.1"><UnstructuredGrid><Piece NumberOfPoints="4" NumberOfCells="1"><Points><DataArray type="Float32" NumberOfComponents="3" format="ascii">0 0 0 1 0</DataArray></Points><Cells><DataArray type="Int32" Name="connectivity" format="ascii">0 1 2 3</DataArray><DataArray type="Int32" Name="offsets" format="ascii">4</DataArray><DataArray type="UInt8" Name="types" format="ascii">10</DataArray></Cells></Piece></UnstructuredGrid></VTKFile>\n' >"$work/short.vtu"
+  # The legacy reader's ASCII parsing warns through vtkGenericWarningMacro and vtkLogger.
+  printf '# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 q\nCELLS 1 5\n4 0 1 2 3\nCELL_TYPES 1\n10\nPOINT_DATA 4\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 4\n' >"$work/letter.vtk"
+  meshes+=(garbage.vtu short.vtu letter.vtk)
+  for file in "${volumes[@]}"; do
+    expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set "volume=$work/$file"
+    expect_one_line_error_naming "$file"
+  done
+  local pbvr_scene="$source_dir/data/scenes/pbvr-graded.json"
+  for file in "${meshes[@]}"; do
+    expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set "mesh=$work/$file"
+    expect_one_line_error_naming "$file"
+  done
+  [[ ! -e $work/x.png ]] || fail "an image was written for a bad file"
+}
+
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
 # and the image is the one a single device renders.
 check_multi_device() {

@@ -55,6 +55,16 @@ void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::v
     }
 }
 
+CLI::Validator nonNegativeCount() {
+    return CLI::Validator(
+        [](std::string &value) -> std::string {
+            const size_t first = value.find_first_not_of(" \t");
+            if (first != std::string::npos && value[first] == '-') return "must not be negative, got " + value;
+            return {};
+        },
+        "COUNT");
+}
+
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device) {
     return command
         .add_option("-d,--device", device, "Devices: index, gpu, cpu, all, a name substring, or a comma-separated list")

@@ -42,6 +42,9 @@ struct NamedFile {
 /// fs::equivalent, whatever the spelling) or the same path as another output: the run would
 /// overwrite its own input, or one output would silently replace another. An empty path is unused.
 void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs);
+/// For every size_t or unsigned option: CLI11 reads "-1" into one as 2^64 - 1 (strtoull wraps),
+/// so the text is checked first. The usage error names the option.
+CLI::Validator nonNegativeCount();
 /// The --device option every command that runs kernels takes (also read from TIERFLOW_DEVICE).
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device);
 

@@ -161,9 +161,11 @@ Command addProjectKCommand(CLI::App &app) {
                     "fast: sparse (default: per pixel only the range sets with a non-zero increment, in tiers "
                     "of 32, 128, ... slots) or dense (every set)");
     sub->add_option("--sparse-first-capacity", options->sparseFirstCapacity,
-                    "fast, sparse: slots per pixel of the first tier (default 32)");
+                    "fast, sparse: slots per pixel of the first tier (default 32)")
+        ->check(nonNegativeCount());
     sub->add_option("--sparse-growth", options->sparseGrowth,
-                    "fast, sparse: each further tier has G times the slots, up to every set (default 4)");
+                    "fast, sparse: each further tier has G times the slots, up to every set (default 4)")
+        ->check(nonNegativeCount());
     addDeviceOption(*sub, options->device);
     sub->add_option("--stats", options->stats, "Write statistics as JSON");
     command.app = sub;
