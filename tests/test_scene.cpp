@@ -588,3 +588,47 @@ TEST_CASE("loadSceneMesh generates procedural meshes in [-1, 1]^3" * doctest::ti
     CHECK(function.range()[0] == 0.0);
     CHECK(function.range()[1] == 1.0);
 }
+
+// Issue 14, finding 11: a scene may cost only so much by default; each refusal names the key and
+// the limit, and CostLimits::Lifted (tierflow render --no-cost-limit) lets it through.
+TEST_CASE("scenes beyond the cost limits are refused unless lifted" * doctest::timeout(30)) {
+    const std::string mesh = R"({"mesh": {"procedural": "graded", "cells": 4}, "transfer_function": "tf.json", )";
+    std::string manyLights = "[";
+    for (int i = 0; i < 100000; ++i) manyLights += std::string(i ? "," : "") + R"({"direction": [0, 0, 1]})";
+    manyLights += "]";
+    const std::vector<std::pair<std::string, std::vector<std::string>>> costly = {
+        {withKey("lights", manyLights), {"'lights'", "100000 lights", "limit of 16", "--no-cost-limit"}},
+        {mesh + R"("pbvr": {"p_max": 1e12}})", {"'pbvr.p_max'", "limit of 200000000"}},
+        {mesh + R"("pbvr": {"repetitions": 100000}})", {"'pbvr.repetitions'", "limit of 1000"}},
+        {mesh + R"("pbvr": {"p_max": 1e8, "repetitions": 20}})", {"'pbvr.p_max' x 'pbvr.repetitions'", "limit of 1000000000"}},
+        {withKey("image", R"({"width": 16384, "height": 16384})"), {"'image'", "/ 'step'", "limit of 33554432"}},
+        {withKey("step", "0.001"), {"'image'", "/ 'step'"}},
+    };
+    for (const auto &[json, fragments] : costly) {
+        CAPTURE(json.substr(0, 120));
+        try {
+            parseScene(json, sceneFile);
+            FAIL("a costly scene was accepted");
+        } catch (const InputError &error) {
+            const std::string message = error.what();
+            CAPTURE(message);
+            CHECK(message.find('\n') == std::string::npos);
+            for (const std::string &fragment : fragments) CHECK(message.find(fragment) != std::string::npos);
+        }
+        CHECK_NOTHROW(parseScene(json, sceneFile, {}, CostLimits::Lifted));
+    }
+    // An override names itself.
+    requireRejected(mesh + R"("pbvr": {}})", {"'pbvr.repetitions'", "set by override 'pbvr.repetitions=5000'"},
+                    {"pbvr.repetitions=5000"});
+    // At the limits themselves, and every committed scene, within them.
+    std::string sixteen = "[";
+    for (int i = 0; i < 16; ++i) sixteen += std::string(i ? "," : "") + R"({"direction": [0, 0, 1]})";
+    CHECK_NOTHROW(parseScene(withKey("lights", sixteen + "]"), sceneFile));
+    CHECK_NOTHROW(parseScene(mesh + R"("pbvr": {"p_max": 2e8, "repetitions": 5}})", sceneFile));
+    CHECK_NOTHROW(parseScene(withKey("image", R"({"width": 4096, "height": 4096})"), sceneFile));
+    for (const auto &entry : fs::directory_iterator(dataDir() / "scenes")) {
+        if (entry.path().extension() != ".json") continue;
+        CAPTURE(entry.path());
+        CHECK_NOTHROW(loadScene(entry.path()));
+    }
+}

@@ -2,4 +2,5 @@
 target_sources(tierflow_lib PRIVATE
   device_tuning.cpp
   renderer_choice.cpp
-  scene.cpp)
+  scene.cpp
+  scene_cost.cpp)

@@ -61,6 +61,7 @@
 // override resolve against the current directory, where the command was typed.
 
 #include "host/scene/scene.h"
+#include "host/scene/scene_cost.h"
 
 #include "host/core/host_memory.h"
 #include "host/core/input_error.h"
@@ -208,7 +209,7 @@ Camera readCamera(const Parameters &camera, Camera defaults) {
 }
 
 /// The keys of the scene as a whole; the wings read theirs.
-Scene readScene(const Parameters &document) {
+Scene readScene(const Parameters &document, CostLimits limits) {
     Scene scene;
     scene.file = document.file();
     (void)document.has("$comment");
@@ -257,20 +258,21 @@ Scene readScene(const Parameters &document) {
     scene.pbvr.width = view.width;
     scene.pbvr.height = view.height;
     scene.pbvr.background = view.background;
+    if (limits == CostLimits::Enforced) checkSceneCost(scene, document);
     return scene;
 }
 
 }  // namespace
 
 Scene parseScene(const std::string &text, const std::filesystem::path &origin,
-                 const std::vector<std::string> &overrides) {
+                 const std::vector<std::string> &overrides, CostLimits limits) {
     const Parameters document = Parameters::parse(text, origin, overrides);
-    Scene scene = readScene(document);
+    Scene scene = readScene(document, limits);
     scene.givenKeys = document.givenKeys();
     return scene;
 }
 
-Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides) {
+Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides, CostLimits limits) {
     std::ifstream stream(file, std::ios::binary);
     if (!stream)
         throw InputError(file.string() + ": cannot open scene file");
@@ -278,7 +280,7 @@ Scene loadScene(const std::filesystem::path &file, const std::vector<std::string
     text << stream.rdbuf();
     if (stream.bad())
         throw InputError(file.string() + ": cannot read scene file");
-    return parseScene(text.str(), file, overrides);
+    return parseScene(text.str(), file, overrides, limits);
 }
 
 Volume loadSceneVolume(const Scene &scene) {

@@ -43,11 +43,16 @@ struct Scene {
     bool gave(const std::string &key) const { return givenKeys.count(key) > 0; }
 };
 
+/// Whether a scene is held to host/scene/scene_cost.h's limits (lights, particles, repetitions,
+/// image size per step); Lifted is `tierflow render --no-cost-limit`.
+enum class CostLimits { Enforced, Lifted };
+
 /// Parses and validates a scene; `overrides` are "key=value" strings applied before validation
 /// (value is JSON, or a bare string). Throws InputError naming the file, key or override.
-Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides = {});
+Scene loadScene(const std::filesystem::path &file, const std::vector<std::string> &overrides = {},
+                CostLimits limits = CostLimits::Enforced);
 Scene parseScene(const std::string &json, const std::filesystem::path &origin,
-                 const std::vector<std::string> &overrides = {});
+                 const std::vector<std::string> &overrides = {}, CostLimits limits = CostLimits::Enforced);
 
 /// The ray caster's and the global illuminator's settings as the scene gave them, before tuning
 /// (host/scene/renderer_choice.h adds the tuned values).

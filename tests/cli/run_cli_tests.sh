@@ -265,6 +265,25 @@ check_vtk_messages() {
   [[ ! -e $work/x.png ]] || fail "an image was written for a bad file"
 }
 
+# Issue 14, finding 11: what a scene may cost is bounded by default, each refusal naming the key
+# and the limit; --no-cost-limit lifts the limits for a user who means it.
+check_cost_limits() {
+  local pbvr_scene="$source_dir/data/scenes/pbvr-graded.json"
+  expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set pbvr.p_max=1e12
+  expect_one_line_error_naming "'pbvr.p_max' 1000000000000 exceeds the cost limit of 200000000"
+  expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set pbvr.repetitions=100000
+  expect_one_line_error_naming "'pbvr.repetitions' 100000 exceeds the cost limit of 1000"
+  expect_failure render "$scene" -o "$work/x.png" --set image.width=16384 --set image.height=16384
+  expect_one_line_error_naming "'image' width x height / 'step'"
+  local lights=()
+  for i in $(seq 0 16); do lights+=(--set "lights.$i={\"direction\": [0, 0, 1]}"); done
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" "${lights[@]}"
+  expect_one_line_error_naming "'lights' has 17 lights, which exceeds the cost limit of 16"
+  [[ ! -e $work/x.png ]] || fail "an image was written beyond a limit"
+  expect_success render "$scene" --set image.width=16 --set image.height=16 -o "$work/x.png" "${lights[@]}" --no-cost-limit
+  [[ -s $work/x.png ]] || fail "--no-cost-limit did not render"
+}
+
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
 # and the image is the one a single device renders.
 check_multi_device() {

@@ -35,6 +35,7 @@ struct RenderOptions {
     fs::path trace;
     fs::path shadowMap;
     std::vector<std::string> sets;
+    bool noCostLimit = false;
 };
 
 int render(const RenderOptions &options) {
@@ -47,7 +48,8 @@ int render(const RenderOptions &options) {
     if (!fs::is_regular_file(options.scene, statusError))
         throw InputError(options.scene.string() + ": scene file not found");
 
-    const Scene scene = loadScene(options.scene, options.sets);
+    const Scene scene =
+        loadScene(options.scene, options.sets, options.noCostLimit ? CostLimits::Lifted : CostLimits::Enforced);
     refuseOutputsOverInputs(
         {{"-o", options.output}, {"--shadow-map", options.shadowMap}, {"--stats", options.stats}, {"--trace", options.trace}},
         {{"the scene", options.scene},
@@ -199,6 +201,9 @@ Command addRenderCommand(CLI::App &app) {
                 return {};
             },
             "KEY=VALUE"));
+    render->add_flag("--no-cost-limit", options->noCostLimit,
+                     "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
+                     "image size per step; README 'Cost limits'), which keep a render well under an hour");
     command.app = render;
     command.run = [options] { return cli::render(*options); };
     return command;
