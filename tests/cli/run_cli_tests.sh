@@ -160,6 +160,130 @@ check_host_memory() {
   expect_no_leftovers "$work"
 }
 
+# Issue 14, finding 9: a side output that cannot be written (a folder in its place, or a file where
+# its folder should be) fails the run, and a failed run leaves no output: not the image either.
+check_failed_side_output() {
+  mkdir -p "$work/folder.json" "$work/folder.png" "$work/folder.exr"
+  touch "$work/file"
+  local gi=(--set image.width=16 --set image.height=16 --set illumination=global)
+  for side in "--stats $work/folder.json" "--trace $work/folder.json" "--stats $work/file/stats.json" \
+              "--trace $work/file/trace.json" "--shadow-map $work/folder.exr"; do
+    # A good side output beside the bad one must not be left either.
+    local good=(--stats "$work/good.json")
+    [[ $side == --stats* ]] && good=(--trace "$work/good.json")
+    # shellcheck disable=SC2086  # $side is an option and its value
+    expect_failure render "$scene" -o "$work/image.png" "${gi[@]}" "${good[@]}" $side
+    expect_one_line_error_naming "${side#* }"
+    [[ ! -e $work/image.png && ! -e $work/good.json ]] || fail "a failed run ($side) left an output"
+  done
+  local image="$source_dir/data/images/shapes-noisy.png"
+  expect_failure mumford-shah "$image" -o "$work/ms.png" --labels 2 --iterations 2 --edges "$work/folder.png"
+  expect_one_line_error_naming folder.png
+  expect_failure mumford-shah "$image" -o "$work/ms.png" --labels 2 --iterations 2 --edges "$work/edges.png" \
+    --stats "$work/file/stats.json"
+  expect_one_line_error_naming file/stats.json
+  [[ ! -e $work/ms.png && ! -e $work/edges.png ]] || fail "a failed mumford-shah left an output"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_zero$float32_zero$float32_zero"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 1 --method cpu -o "$work/out.npy" \
+    --stats "$work/folder.json"
+  expect_one_line_error_naming folder.json
+  [[ ! -e $work/out.npy ]] || fail "a failed project-k left its output"
+  expect_no_leftovers "$work"
+}
+
+# Issue 14, finding 9: an output that is an input (by any spelling, or through a link) is refused
+# before any work, naming the option, and the input stays as it was.
+check_output_over_input() {
+  cp "$scene" "$work/scene.json"
+  expect_failure render "$work/scene.json" -o "$work/x.png" "${small[@]}" --stats "$work/../${work##*/}/scene.json"
+  expect_one_line_error_naming "--stats"
+  cmp -s "$scene" "$work/scene.json" || fail "the scene was overwritten"
+  expect_failure render "$work/scene.json" -o "$work/x.png" "${small[@]}" --stats "$work/x.png"
+  expect_one_line_error_naming "--stats: $work/x.png is also the output -o"
+  local image="$source_dir/data/images/shapes-noisy.png"
+  cp "$image" "$work/in.png"
+  ln -s in.png "$work/link.png"
+  expect_failure mumford-shah "$work/in.png" -o "$work/link.png" --labels 2 --iterations 2
+  expect_one_line_error_naming "-o: $work/link.png is the same file as the input"
+  expect_failure mumford-shah "$work/in.png" -o "$work/x.png" --edges "$work/./in.png" --labels 2 --iterations 2
+  expect_one_line_error_naming "--edges"
+  cmp -s "$image" "$work/in.png" || fail "the input image was overwritten"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_one$float32_zero$float32_zero"
+  cp "$work/in.npy" "$work/copy.npy"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 0.1 --method cpu -o "$work/./in.npy"
+  expect_one_line_error_naming "-o: $work/./in.npy is the same file as the input"
+  expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 0.1 --method cpu -o "$work/f.npy"
+  expect_one_line_error_naming "is the same file as --data"
+  cmp -s "$work/in.npy" "$work/copy.npy" || fail "the input .npy was overwritten"
+  [[ ! -e $work/x.png ]] || fail "an output was written"
+}
+
+# Issue 14, finding 10: messages that name the real cause, in one line.
+check_messages() {
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set 'camera.eye=[1e308,0,1e308]'
+  expect_one_line_error_naming "overflows"
+  grep -qF "camera.up" "$work/stderr" && fail "an eye at 1e308 was blamed on camera.up"
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1">\n<ImageData WholeExtent="0 99 0 99 0 99" Origin="0 0 0" Spacing="1 1 1">\n<Piece Extent="0 99 0 99 0 99"></Piece></ImageData></VTKFile>\n' >"$work/empty.vti"
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set "volume=$work/empty.vti"
+  expect_one_line_error_naming "empty.vti: no point data"
+  write_npy "$work/f.npy" '<f4' '(1,)' "$float32_half"
+  write_npy "$work/in.npy" '<f4' '(1, 1, 3)' "$float32_zero$float32_zero$float32_zero"
+  for option in --sparse-first-capacity --sparse-growth; do
+    expect_failure project-k "$work/in.npy" --data "$work/f.npy" --lambda 1 --nu 1 -o "$work/x.npy" "$option" -1
+    expect_one_line_error_naming "$option: must not be negative"
+    [[ $status -eq 2 ]] || fail "$option -1 exited $status, expected 2 (a usage error)"
+  done
+  [[ ! -e $work/x.png && ! -e $work/x.npy ]] || fail "an output was written"
+}
+
+# Issue 14, finding 10: a bad file of each VTK-read format is one error line; nothing VTK, MetaIO
+# or vtkLogger prints reaches stderr besides it.
+check_vtk_messages() {
+  local volumes=() meshes=()
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1"><ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 1 0 1 0 1"><PointData Scalars="s"><DataArray type="Float32" Name="s" format="binary">@@@@</DataArray></PointData></Piece></ImageData></VTKFile>\n' >"$work/binary.vti"
+  printf '<?xml version="1.0"?>\n<VTKFile type="ImageData" version="0.1"><ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 1 1"><Piece Extent="0 1 0 1 0 1"><PointData Scalars="s"><DataArray type="Float32" Name="s" format="ascii">1 2 3</DataArray></PointData></Piece></ImageData></VTKFile>\n' >"$work/short.vti"
+  printf '# vtk DataFile Version 3.0\nx\nASCII\nDATASET STRUCTURED_POINTS\nDIMENSIONS 2 2 2\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA 8\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 x\n' >"$work/short.vtk"
+  printf 'ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_FLOAT\nElementDataFile = missing.raw\n' >"$work/missing.mhd"
+  head -c 400 /dev/zero | tr '\0' 'x' | gzip >"$work/garbage.nii.gz"
+  volumes+=(binary.vti short.vti short.vtk missing.mhd garbage.nii.gz)
+  printf 'garbage' >"$work/garbage.vtu"
+  printf '<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="0.1"><UnstructuredGrid><Piece NumberOfPoints="4" NumberOfCells="1"><Points><DataArray type="Float32" NumberOfComponents="3" format="ascii">0 0 0 1 0</DataArray></Points><Cells><DataArray type="Int32" Name="connectivity" format="ascii">0 1 2 3</DataArray><DataArray type="Int32" Name="offsets" format="ascii">4</DataArray><DataArray type="UInt8" Name="types" format="ascii">10</DataArray></Cells></Piece></UnstructuredGrid></VTKFile>\n' >"$work/short.vtu"
+  # The legacy reader's ASCII parsing warns through vtkGenericWarningMacro and vtkLogger.
+  printf '# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n0 0 0 1 0 0 0 1 0 0 0 q\nCELLS 1 5\n4 0 1 2 3\nCELL_TYPES 1\n10\nPOINT_DATA 4\nSCALARS s float\nLOOKUP_TABLE default\n1 2 3 4\n' >"$work/letter.vtk"
+  meshes+=(garbage.vtu short.vtu letter.vtk)
+  for file in "${volumes[@]}"; do
+    expect_failure render "$scene" "${small[@]}" -o "$work/x.png" --set "volume=$work/$file"
+    expect_one_line_error_naming "$file"
+  done
+  local pbvr_scene="$source_dir/data/scenes/pbvr-graded.json"
+  for file in "${meshes[@]}"; do
+    expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set "mesh=$work/$file"
+    expect_one_line_error_naming "$file"
+  done
+  [[ ! -e $work/x.png ]] || fail "an image was written for a bad file"
+}
+
+# Issue 14, finding 11: what a scene may cost is bounded by default, each refusal naming the key
+# and the limit; --no-cost-limit lifts the limits for a user who means it.
+check_cost_limits() {
+  local pbvr_scene="$source_dir/data/scenes/pbvr-graded.json"
+  expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set pbvr.p_max=1e12
+  expect_one_line_error_naming "'pbvr.p_max' 1000000000000 exceeds the cost limit of 200000000"
+  expect_failure render "$pbvr_scene" "${small[@]}" -o "$work/x.png" --set pbvr.repetitions=100000
+  expect_one_line_error_naming "'pbvr.repetitions' 100000 exceeds the cost limit of 1000"
+  expect_failure render "$scene" -o "$work/x.png" --set image.width=16384 --set image.height=16384
+  expect_one_line_error_naming "'image' width x height / 'step'"
+  local lights=()
+  for i in $(seq 0 16); do lights+=(--set "lights.$i={\"direction\": [0, 0, 1]}"); done
+  expect_failure render "$scene" "${small[@]}" -o "$work/x.png" "${lights[@]}"
+  expect_one_line_error_naming "'lights' has 17 lights, which exceeds the cost limit of 16"
+  [[ ! -e $work/x.png ]] || fail "an image was written beyond a limit"
+  expect_success render "$scene" --set image.width=16 --set image.height=16 -o "$work/x.png" "${lights[@]}" --no-cost-limit
+  [[ -s $work/x.png ]] || fail "--no-cost-limit did not render"
+}
+
 # Tier one over two PoCL devices of different speed (issue 7): `--device all` splits the frame,
 # and the image is the one a single device renders.
 check_multi_device() {

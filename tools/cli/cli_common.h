@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "host/io/atomic_file.h"
+
 namespace tierflow::cli {
 
 constexpr int kExitError = 1;
@@ -28,14 +30,25 @@ struct Command {
 std::string lowercase(std::string text);
 std::string joinNames(const std::vector<std::string> &names);
 
-/// Writes text beside `file` and renames it into place, so that a failure never leaves a
-/// half-written statistics or trace file (rename is atomic within one file system).
-void writeTextAtomically(const std::filesystem::path &file, const std::string &text, const char *what);
+/// Statistics, traces and benchmark files go through host/io's one atomic writer.
+using tierflow::writeTextAtomically;
 /// Creates the folder an output file goes into ("out/" on a fresh checkout).
 void createParentFolder(const std::filesystem::path &file);
 /// data/ for scenes, volumes and tuning tables: `option` (a --data folder) when given, else
 /// TIERFLOW_DATA, else the source tree's (TIERFLOW_SOURCE_DATA_DIR, set by tools/bench/bench.cmake).
 std::filesystem::path resolveDataFolder(const std::filesystem::path &option = {});
+/// An output option (name and path, e.g. {"-o", out.png}) and the files a command reads.
+struct NamedFile {
+    std::string name;
+    std::filesystem::path file;
+};
+/// Refuses, before any work, an output that is one of the inputs (the same file by
+/// fs::equivalent, whatever the spelling) or the same path as another output: the run would
+/// overwrite its own input, or one output would silently replace another. An empty path is unused.
+void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs);
+/// For every size_t or unsigned option: CLI11 reads "-1" into one as 2^64 - 1 (strtoull wraps),
+/// so the text is checked first. The usage error names the option.
+CLI::Validator nonNegativeCount();
 /// The --device option every command that runs kernels takes (also read from TIERFLOW_DEVICE).
 CLI::Option *addDeviceOption(CLI::App &command, std::string &device);
 

@@ -35,6 +35,7 @@ struct RenderOptions {
     fs::path trace;
     fs::path shadowMap;
     std::vector<std::string> sets;
+    bool noCostLimit = false;
 };
 
 int render(const RenderOptions &options) {
@@ -47,7 +48,14 @@ int render(const RenderOptions &options) {
     if (!fs::is_regular_file(options.scene, statusError))
         throw InputError(options.scene.string() + ": scene file not found");
 
-    const Scene scene = loadScene(options.scene, options.sets);
+    const Scene scene =
+        loadScene(options.scene, options.sets, options.noCostLimit ? CostLimits::Lifted : CostLimits::Enforced);
+    refuseOutputsOverInputs(
+        {{"-o", options.output}, {"--shadow-map", options.shadowMap}, {"--stats", options.stats}, {"--trace", options.trace}},
+        {{"the scene", options.scene},
+         {"the scene's 'volume'", scene.volume.file},
+         {"the scene's 'mesh'", scene.mesh ? scene.mesh->file : fs::path()},
+         {"the scene's 'transfer_function'", scene.transferFunctionFile}});
     const bool particles = scene.mesh.has_value();
     const bool global = !particles && scene.globalIllumination;
     if (!options.shadowMap.empty()) {
@@ -104,15 +112,16 @@ int render(const RenderOptions &options) {
     double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
     progress.finish();
 
-    createParentFolder(options.output);
-    writeImage(image, options.output);
+    // Every output is written to its temporary first and renamed into place at the end, the
+    // image last: a run that fails writing any of them leaves none.
+    OutputBatch outputs;
     if (!options.shadowMap.empty()) {
         // One row per scan-line fragment, one column per depth bin: the colour layer in RGB
         // (premultiplied, as accumulated from the light), the opacity layer in alpha.
         RgbaImage map(shadowMap.bins, shadowMap.fragments);
         map.pixels = shadowMap.entries;
         createParentFolder(options.shadowMap);
-        writeImage(map, options.shadowMap);
+        writeImage(map, options.shadowMap, &outputs);
     }
 
     std::vector<std::string> deviceNames, driverVersions;
@@ -148,12 +157,15 @@ int render(const RenderOptions &options) {
                 {"chunk_particles", pbvrSettings.chunkParticles},
             };
         createParentFolder(options.stats);
-        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics");
+        writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics", &outputs);
     }
     if (!options.trace.empty()) {
         createParentFolder(options.trace);
-        writeTextAtomically(options.trace, executor.traceJson(), "trace");
+        writeTextAtomically(options.trace, executor.traceJson(), "trace", &outputs);
     }
+    createParentFolder(options.output);
+    writeImage(image, options.output, &outputs);
+    outputs.commit();
 
     char seconds[32];
     std::snprintf(seconds, sizeof seconds, "%.2f", renderSeconds);
@@ -189,6 +201,9 @@ Command addRenderCommand(CLI::App &app) {
                 return {};
             },
             "KEY=VALUE"));
+    render->add_flag("--no-cost-limit", options->noCostLimit,
+                     "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
+                     "image size per step; README 'Cost limits'), which keep a render well under an hour");
     command.app = render;
     command.run = [options] { return cli::render(*options); };
     return command;
