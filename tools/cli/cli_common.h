@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -26,6 +27,16 @@ struct Command {
     CLI::App *app = nullptr;
     std::function<int()> run;
 };
+
+/// Registers subcommand `name` whose options live in one `Options` object as long as the command:
+/// `declare(sub, options)` binds its CLI11 options to it, and the command runs `run(options)`.
+template <typename Options, typename Declare, typename Run>
+Command addSubcommand(CLI::App &app, const char *name, const char *description, Declare declare, Run run) {
+    auto options = std::make_shared<Options>();
+    CLI::App *sub = app.add_subcommand(name, description);
+    declare(*sub, *options);
+    return {sub, [options, run] { return run(*options); }};
+}
 
 std::string lowercase(std::string text);
 std::string joinNames(const std::vector<std::string> &names);

@@ -220,21 +220,20 @@ int bench(const BenchOptions &given) {
 }  // namespace
 
 Command addBenchCommand(CLI::App &app) {
-    auto options = std::make_shared<BenchOptions>();
-    Command command;
-    CLI::App *sub = app.add_subcommand("bench", "Run the benchmark suites on one device; tables on stdout, CSV and "
-                                                "JSON per suite in --out");
-    sub->add_option("--suite", options->suites,
-                    "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, starpu, vtk (default: all)");
-    sub->add_flag("--quick", options->quick, "CI-sized runs (seconds on two cores)");
-    sub->add_option("-o,--out", options->out, "Folder for the result files (default out/bench)");
-    sub->add_option("--data", options->data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
-    sub->add_option("--scene", options->scene,
-                    "Volume scene of the raycast and vtk suites (default: the data folder's scenes/default.json)");
-    addDeviceOption(*sub, options->device);
-    command.app = sub;
-    command.run = [options] { return cli::bench(*options); };
-    return command;
+    return addSubcommand<BenchOptions>(
+        app, "bench", "Run the benchmark suites on one device; tables on stdout, CSV and "
+                                                "JSON per suite in --out",
+        [](CLI::App &sub, BenchOptions &options) {
+            sub.add_option("--suite", options.suites,
+                            "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, starpu, vtk (default: all)");
+            sub.add_flag("--quick", options.quick, "CI-sized runs (seconds on two cores)");
+            sub.add_option("-o,--out", options.out, "Folder for the result files (default out/bench)");
+            sub.add_option("--data", options.data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
+            sub.add_option("--scene", options.scene,
+                            "Volume scene of the raycast and vtk suites (default: the data folder's scenes/default.json)");
+            addDeviceOption(sub, options.device);
+        },
+        cli::bench);
 }
 
 }  // namespace tierflow::cli

@@ -136,34 +136,33 @@ int mumfordShah(MumfordShahOptions options) {
 }  // namespace
 
 Command addMumfordShahCommand(CLI::App &app) {
-    auto options = std::make_shared<MumfordShahOptions>();
-    Command command;
-    CLI::App *sub = app.add_subcommand("mumford-shah", "Piecewise-smooth Mumford-Shah approximation of a PNG image");
-    sub->add_option("input", options->input, "Image: 8/16-bit gray or colour PNG")->required();
-    sub->add_option("-o,--output", options->output, "Result (.png, the input's channels and bit depth)")->required();
-    sub->add_option("--lambda", options->parameters.lambda, "Data weight lambda > 0 (default 500)");
-    sub->add_option("--alpha", options->parameters.alpha, "Smoothness weight alpha > 0 (default 0.05)");
-    sub->add_option("--nu", options->parameters.nu, "Jump-length weight nu > 0 (default 0.5)");
-    sub->add_option("--labels", options->labels, "Labels L in [2, 1024] (default 16)");
-    sub->add_option("--pixel-spacing", options->parameters.pixelSpacing,
-                    "Pixel spacing h; 0 (default): 1 / max(width, height), the image on the unit square");
-    sub->add_option("--iterations", options->settings.maxIterations, "Primal-dual iterations at most (default 2000)");
-    sub->add_option("--tolerance", options->settings.tolerance,
-                    "Stop when both residuals (RMS) are at most E; 0 runs all iterations (default 1e-3)");
-    sub->add_option("--residual-interval", options->settings.residualInterval,
-                    "Iterations between residual checks (default 10)");
-    sub->add_option("--sweeps", options->settings.sweepsPerIteration,
-                    "Dykstra sweeps per iteration at most, warm-started (default 4)");
-    sub->add_option("--overlap", options->settings.tileOverlap,
-                    "device: rows each band (of an image too large for the device, or one band per device with "
-                    "several) is extended by on both sides; < 0 refuses images that do not fit (default 16)");
-    sub->add_option("--method", options->method, "cpu (double, host; default), device (float, OpenCL) or lagrange (double, host, no inner loop: a cross-check)");
-    sub->add_option("--edges", options->edges, "Write the jump set as an 8-bit PNG (255 on edges)");
-    addDeviceOption(*sub, options->device);
-    sub->add_option("--stats", options->stats, "Write statistics (residuals per check) as JSON");
-    command.app = sub;
-    command.run = [options] { return cli::mumfordShah(*options); };
-    return command;
+    return addSubcommand<MumfordShahOptions>(
+        app, "mumford-shah", "Piecewise-smooth Mumford-Shah approximation of a PNG image",
+        [](CLI::App &sub, MumfordShahOptions &options) {
+            sub.add_option("input", options.input, "Image: 8/16-bit gray or colour PNG")->required();
+            sub.add_option("-o,--output", options.output, "Result (.png, the input's channels and bit depth)")->required();
+            sub.add_option("--lambda", options.parameters.lambda, "Data weight lambda > 0 (default 500)");
+            sub.add_option("--alpha", options.parameters.alpha, "Smoothness weight alpha > 0 (default 0.05)");
+            sub.add_option("--nu", options.parameters.nu, "Jump-length weight nu > 0 (default 0.5)");
+            sub.add_option("--labels", options.labels, "Labels L in [2, 1024] (default 16)");
+            sub.add_option("--pixel-spacing", options.parameters.pixelSpacing,
+                            "Pixel spacing h; 0 (default): 1 / max(width, height), the image on the unit square");
+            sub.add_option("--iterations", options.settings.maxIterations, "Primal-dual iterations at most (default 2000)");
+            sub.add_option("--tolerance", options.settings.tolerance,
+                            "Stop when both residuals (RMS) are at most E; 0 runs all iterations (default 1e-3)");
+            sub.add_option("--residual-interval", options.settings.residualInterval,
+                            "Iterations between residual checks (default 10)");
+            sub.add_option("--sweeps", options.settings.sweepsPerIteration,
+                            "Dykstra sweeps per iteration at most, warm-started (default 4)");
+            sub.add_option("--overlap", options.settings.tileOverlap,
+                            "device: rows each band (of an image too large for the device, or one band per device with "
+                            "several) is extended by on both sides; < 0 refuses images that do not fit (default 16)");
+            sub.add_option("--method", options.method, "cpu (double, host; default), device (float, OpenCL) or lagrange (double, host, no inner loop: a cross-check)");
+            sub.add_option("--edges", options.edges, "Write the jump set as an 8-bit PNG (255 on edges)");
+            addDeviceOption(sub, options.device);
+            sub.add_option("--stats", options.stats, "Write statistics (residuals per check) as JSON");
+        },
+        cli::mumfordShah);
 }
 
 }  // namespace tierflow::cli

@@ -135,42 +135,41 @@ int projectK(const ProjectKOptions &options) {
 }  // namespace
 
 Command addProjectKCommand(CLI::App &app) {
-    auto options = std::make_shared<ProjectKOptions>();
-    Command command;
-    CLI::App *sub = app.add_subcommand("project-k", "Project (P, L, 3) points onto the Mumford-Shah set K (Dykstra)");
-    sub->add_option("input", options->input, "Points to project: .npy of shape (P, L, 3), float32 or float64")
-        ->required();
-    sub->add_option("--data", options->data, "Data values f: .npy of shape (P,)")->required();
-    sub->add_option("--lambda", options->lambda, "Data weight lambda > 0")->required();
-    sub->add_option("--nu", options->nu, "Jump penalty nu > 0")->required();
-    sub->add_option("--alpha", options->alpha, "Smoothness weight alpha > 0 (default 1)");
-    sub->add_option("-o,--output", options->output, "Projected points (.npy, the input's shape and dtype)")
-        ->required();
-    sub->add_option("--method", options->method,
-                    "cpu (double, host), linear (thesis form), parallel (thesis 5.3: a work-group per pixel), "
-                    "fast (default)");
-    sub->add_option("--tolerance", options->tolerance,
-                    "Stop a pixel when the sweep's increment change is at most E (1 + |x0|) (default 1e-5)");
-    sub->add_option("--max-sweeps", options->maxSweeps, "Sweeps per pixel at most (default 10000)");
-    sub->add_option("--sweeps-per-package", options->sweepsPerPackage,
-                    "Device methods: sweeps before an unconverged pixel is re-emitted; 0: one launch "
-                    "(default: the device's tuned value, 32 without a table)");
-    sub->add_option("--precision", options->precision,
-                    "Device methods: float (default) or double (needs cl_khr_fp64); cpu is always double");
-    sub->add_option("--storage", options->storage,
-                    "fast: sparse (default: per pixel only the range sets with a non-zero increment, in tiers "
-                    "of 32, 128, ... slots) or dense (every set)");
-    sub->add_option("--sparse-first-capacity", options->sparseFirstCapacity,
-                    "fast, sparse: slots per pixel of the first tier (default 32)")
-        ->check(nonNegativeCount());
-    sub->add_option("--sparse-growth", options->sparseGrowth,
-                    "fast, sparse: each further tier has G times the slots, up to every set (default 4)")
-        ->check(nonNegativeCount());
-    addDeviceOption(*sub, options->device);
-    sub->add_option("--stats", options->stats, "Write statistics as JSON");
-    command.app = sub;
-    command.run = [options] { return cli::projectK(*options); };
-    return command;
+    return addSubcommand<ProjectKOptions>(
+        app, "project-k", "Project (P, L, 3) points onto the Mumford-Shah set K (Dykstra)",
+        [](CLI::App &sub, ProjectKOptions &options) {
+            sub.add_option("input", options.input, "Points to project: .npy of shape (P, L, 3), float32 or float64")
+                ->required();
+            sub.add_option("--data", options.data, "Data values f: .npy of shape (P,)")->required();
+            sub.add_option("--lambda", options.lambda, "Data weight lambda > 0")->required();
+            sub.add_option("--nu", options.nu, "Jump penalty nu > 0")->required();
+            sub.add_option("--alpha", options.alpha, "Smoothness weight alpha > 0 (default 1)");
+            sub.add_option("-o,--output", options.output, "Projected points (.npy, the input's shape and dtype)")
+                ->required();
+            sub.add_option("--method", options.method,
+                            "cpu (double, host), linear (thesis form), parallel (thesis 5.3: a work-group per pixel), "
+                            "fast (default)");
+            sub.add_option("--tolerance", options.tolerance,
+                            "Stop a pixel when the sweep's increment change is at most E (1 + |x0|) (default 1e-5)");
+            sub.add_option("--max-sweeps", options.maxSweeps, "Sweeps per pixel at most (default 10000)");
+            sub.add_option("--sweeps-per-package", options.sweepsPerPackage,
+                            "Device methods: sweeps before an unconverged pixel is re-emitted; 0: one launch "
+                            "(default: the device's tuned value, 32 without a table)");
+            sub.add_option("--precision", options.precision,
+                            "Device methods: float (default) or double (needs cl_khr_fp64); cpu is always double");
+            sub.add_option("--storage", options.storage,
+                            "fast: sparse (default: per pixel only the range sets with a non-zero increment, in tiers "
+                            "of 32, 128, ... slots) or dense (every set)");
+            sub.add_option("--sparse-first-capacity", options.sparseFirstCapacity,
+                            "fast, sparse: slots per pixel of the first tier (default 32)")
+                ->check(nonNegativeCount());
+            sub.add_option("--sparse-growth", options.sparseGrowth,
+                            "fast, sparse: each further tier has G times the slots, up to every set (default 4)")
+                ->check(nonNegativeCount());
+            addDeviceOption(sub, options.device);
+            sub.add_option("--stats", options.stats, "Write statistics as JSON");
+        },
+        cli::projectK);
 }
 
 }  // namespace tierflow::cli

@@ -177,36 +177,34 @@ int render(const RenderOptions &options) {
 }  // namespace
 
 Command addRenderCommand(CLI::App &app) {
-    auto options = std::make_shared<RenderOptions>();
-    Command command;
-    CLI::App *render = app.add_subcommand("render", "Render a scene file to a PNG or EXR image");
-    render->add_option("scene", options->scene, "Scene file (JSON)")->required();
-    render->add_option("-o,--output", options->output, "Output image: .png (8-bit straight alpha) or "
-                                                       ".exr (half-float premultiplied)")
-        ->required();
-    addDeviceOption(*render, options->device);
-    render->add_option("--stats", options->stats, "Write run statistics as JSON");
-    render->add_option("--trace", options->trace, "Write a Chrome-trace JSON of the kernel launches");
-    render->add_option("--shadow-map", options->shadowMap,
-                       "Global illumination: write the first light's final shadow map as .exr (colour in RGB, "
-                       "opacity in A; a row per scan-line fragment, a column per depth bin)");
-    render
-        ->add_option("--set", options->sets,
-                     "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")
-        ->allow_extra_args(false)
-        ->check(CLI::Validator(
-            [](std::string &value) -> std::string {
-                size_t equals = value.find('=');
-                if (equals == std::string::npos || equals == 0) return "expected key=value, got '" + value + "'";
-                return {};
-            },
-            "KEY=VALUE"));
-    render->add_flag("--no-cost-limit", options->noCostLimit,
-                     "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
-                     "image size per step; README 'Cost limits'), which keep a render well under an hour");
-    command.app = render;
-    command.run = [options] { return cli::render(*options); };
-    return command;
+    return addSubcommand<RenderOptions>(
+        app, "render", "Render a scene file to a PNG or EXR image",
+        [](CLI::App &sub, RenderOptions &options) {
+            sub.add_option("scene", options.scene, "Scene file (JSON)")->required();
+            sub.add_option("-o,--output", options.output, "Output image: .png (8-bit straight alpha) or "
+                                                               ".exr (half-float premultiplied)")
+                ->required();
+            addDeviceOption(sub, options.device);
+            sub.add_option("--stats", options.stats, "Write run statistics as JSON");
+            sub.add_option("--trace", options.trace, "Write a Chrome-trace JSON of the kernel launches");
+            sub.add_option("--shadow-map", options.shadowMap,
+                               "Global illumination: write the first light's final shadow map as .exr (colour in RGB, "
+                               "opacity in A; a row per scan-line fragment, a column per depth bin)");
+            sub.add_option("--set", options.sets,
+                             "Override a scene key, e.g. --set image.width=256 --set camera.eye=[0,0,4] (repeatable)")
+                ->allow_extra_args(false)
+                ->check(CLI::Validator(
+                    [](std::string &value) -> std::string {
+                        size_t equals = value.find('=');
+                        if (equals == std::string::npos || equals == 0) return "expected key=value, got '" + value + "'";
+                        return {};
+                    },
+                    "KEY=VALUE"));
+            sub.add_flag("--no-cost-limit", options.noCostLimit,
+                             "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
+                             "image size per step; README 'Cost limits'), which keep a render well under an hour");
+        },
+        cli::render);
 }
 
 }  // namespace tierflow::cli

@@ -54,18 +54,17 @@ int tetrahedralize(const TetrahedralizeCommandOptions &options) {
 }  // namespace
 
 Command addTetrahedralizeCommand(CLI::App &app) {
-    auto options = std::make_shared<TetrahedralizeCommandOptions>();
-    Command command;
-    CLI::App *sub = app.add_subcommand("tetrahedralize", "Split a regular volume into a tetrahedral mesh for PBVR");
-    sub->add_option("volume", options->input, "Input volume (.vti, .vtk, .nrrd, .mhd, .nii, .den)")->required();
-    sub->add_option("-o,--output", options->output, "Output mesh (.vtu or legacy .vtk)")->required();
-    sub->add_option("--stride", options->stride, "Take every N-th sample along each axis (default 1)");
-    sub->add_option("--min-value", options->minValue, "Drop cubes whose eight corners are all below V");
-    sub->add_option("--max-cells", options->maxCells,
-                    "Keep at most C tetrahedra: the cubes of largest corner value (default 0: all)");
-    command.app = sub;
-    command.run = [options] { return cli::tetrahedralize(*options); };
-    return command;
+    return addSubcommand<TetrahedralizeCommandOptions>(
+        app, "tetrahedralize", "Split a regular volume into a tetrahedral mesh for PBVR",
+        [](CLI::App &sub, TetrahedralizeCommandOptions &options) {
+            sub.add_option("volume", options.input, "Input volume (.vti, .vtk, .nrrd, .mhd, .nii, .den)")->required();
+            sub.add_option("-o,--output", options.output, "Output mesh (.vtu or legacy .vtk)")->required();
+            sub.add_option("--stride", options.stride, "Take every N-th sample along each axis (default 1)");
+            sub.add_option("--min-value", options.minValue, "Drop cubes whose eight corners are all below V");
+            sub.add_option("--max-cells", options.maxCells,
+                            "Keep at most C tetrahedra: the cubes of largest corner value (default 0: all)");
+        },
+        cli::tetrahedralize);
 }
 
 }  // namespace tierflow::cli

@@ -293,18 +293,17 @@ int tune(const TuneOptions &options) {
 }  // namespace
 
 Command addTuneCommand(CLI::App &app) {
-    auto options = std::make_shared<TuneOptions>();
-    Command command;
-    CLI::App *sub = app.add_subcommand("tune", "Measure the tuning keys on one device and write its tuning-table entry");
-    sub->add_flag("--quick", options->quick, "Two candidates per key on tiny inputs (for tests)");
-    sub->add_option("-o,--output", options->output,
-                    "Tuning table to write or update (.json; default: <table folder>/<device-name>.json)");
-    sub->add_option("--data", options->data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
-    sub->add_option("--scene", options->scene, "Volume scene for the ray-casting keys (default: scenes/default.json)");
-    addDeviceOption(*sub, options->device);
-    command.app = sub;
-    command.run = [options] { return cli::tune(*options); };
-    return command;
+    return addSubcommand<TuneOptions>(
+        app, "tune", "Measure the tuning keys on one device and write its tuning-table entry",
+        [](CLI::App &sub, TuneOptions &options) {
+            sub.add_flag("--quick", options.quick, "Two candidates per key on tiny inputs (for tests)");
+            sub.add_option("-o,--output", options.output,
+                            "Tuning table to write or update (.json; default: <table folder>/<device-name>.json)");
+            sub.add_option("--data", options.data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
+            sub.add_option("--scene", options.scene, "Volume scene for the ray-casting keys (default: scenes/default.json)");
+            addDeviceOption(sub, options.device);
+        },
+        cli::tune);
 }
 
 }  // namespace tierflow::cli
