@@ -73,6 +73,16 @@ Problem randomProblem(size_t pixels, size_t labels, unsigned seed, double lambda
     return problem;
 }
 
+/// Pixel `pixel` of `problem` before its first sweep: its point, every increment zero.
+PixelState coldPixel(const Problem &problem, size_t pixel) {
+    const size_t labels = problem.set.labels;
+    PixelState state;
+    state.x.assign(&problem.x[pixel * 3 * labels], &problem.x[(pixel + 1) * 3 * labels]);
+    state.parabola.assign(3 * labels, 0.0);
+    state.range.assign(2 * problem.set.rangeSets(), 0.0);
+    return state;
+}
+
 /// max over pixels of max |a - b| / (1 + |x0|).
 double scaledDifference(const std::vector<double> &a, const std::vector<double> &b, const std::vector<double> &x0,
                         size_t labels) {
@@ -199,10 +209,7 @@ TEST_CASE("dykstra: O(L^2) carried sweep gives the naive sweep's iterates in flo
         Problem problem = randomProblem(4, labels, 11 + unsigned(labels), 4.0, 0.3);
         double worst = 0.0;
         for (size_t pixel = 0; pixel < problem.pixels; ++pixel) {
-            PixelState naive;
-            naive.x.assign(&problem.x[pixel * 3 * labels], &problem.x[(pixel + 1) * 3 * labels]);
-            naive.parabola.assign(3 * labels, 0.0);
-            naive.range.assign(2 * problem.set.rangeSets(), 0.0);
+            PixelState naive = coldPixel(problem, pixel);
             PixelState fast = naive;
             double norm = 0.0;
             for (double v : naive.x) norm = std::max(norm, std::abs(v));
@@ -747,10 +754,7 @@ TEST_CASE("dykstra: the sparse sweep gives sweepFast's iterates bit for bit in f
         Problem problem = randomProblem(4, labels, 51 + unsigned(labels), 4.0, 0.3);
         size_t peakSlots = 0;
         for (size_t pixel = 0; pixel < problem.pixels; ++pixel) {
-            PixelState dense;
-            dense.x.assign(&problem.x[pixel * 3 * labels], &problem.x[(pixel + 1) * 3 * labels]);
-            dense.parabola.assign(3 * labels, 0.0);
-            dense.range.assign(2 * problem.set.rangeSets(), 0.0);
+            PixelState dense = coldPixel(problem, pixel);
             SparsePixelState sparse = toSparse(dense);
             CHECK(sparse.slots.empty());
             for (int sweep = 0; sweep < 30; ++sweep) {

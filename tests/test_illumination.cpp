@@ -36,6 +36,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -122,19 +123,27 @@ struct FootprintCount {
 
 /// Where the pixel's ray meets the wall's mid-plane z = 0 inside the wall, a shadow ray towards
 /// the light through the occluder (shrunk or grown by `margin`) decides what to expect.
+/// Where pixel (x, y)'s ray meets the wall's front (z = 0), when that is at least `margin` inside the
+/// wall's edges and the ray passes clear of the occluder and its fuzz: the pixels a test judges.
+std::optional<glm::dvec3> judgedWallPoint(const ViewPlane &plane, int x, int y, double margin) {
+    const glm::dvec3 d = plane.rayDirection(x + 0.5, y + 0.5);
+    const glm::dvec3 hit = plane.eye + d * (-plane.eye.z / d.z);
+    if (hit.x < kWallMin.x + margin || hit.x > kWallMax.x - margin || hit.y < kWallMin.y + margin ||
+        hit.y > kWallMax.y - margin)
+        return std::nullopt;
+    if (rayHitsBox(plane.eye, d, kOccluderMin - margin, kOccluderMax + margin, 1e9)) return std::nullopt;
+    return hit;
+}
+
 FootprintCount checkFootprint(const RgbaImage &image, const RaycastSettings &settings, double margin) {
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
     const glm::dvec3 toLight = -glm::normalize(settings.lights.front().direction);
     FootprintCount count;
     for (int y = 0; y < settings.height; ++y)
         for (int x = 0; x < settings.width; ++x) {
-            const glm::dvec3 d = plane.rayDirection(x + 0.5, y + 0.5);
-            const glm::dvec3 hit = plane.eye + d * (-plane.eye.z / d.z);
-            if (hit.x < kWallMin.x + margin || hit.x > kWallMax.x - margin || hit.y < kWallMin.y + margin ||
-                hit.y > kWallMax.y - margin)
-                continue;
-            // Pixels that see the occluder (or its fuzz) in front of the wall judge nothing.
-            if (rayHitsBox(plane.eye, d, kOccluderMin - margin, kOccluderMax + margin, 1e9)) continue;
+            const std::optional<glm::dvec3> seen = judgedWallPoint(plane, x, y, margin);
+            if (!seen) continue;
+            const glm::dvec3 hit = *seen;
             const glm::vec4 p = image.at(x, y);
             REQUIRE(p.a > 0.0f);
             const double arrived = double(p.r) / double(p.a);
@@ -147,6 +156,15 @@ FootprintCount checkFootprint(const RgbaImage &image, const RaycastSettings &set
             }
         }
     return count;
+}
+
+/// Enough pixels judged on both sides of the shadow's edge, and none of them wrong.
+void checkCounts(const FootprintCount &count, int insideAtLeast) {
+    MESSAGE("inside " << count.inside << ", outside " << count.outside);
+    CHECK(count.inside > insideAtLeast);
+    CHECK(count.outside > 80);
+    CHECK(count.wrongInside == 0);
+    CHECK(count.wrongOutside == 0);
 }
 
 GlobalIlluminationSettings method(IlluminationMethod which, int pixelsPerPackage = 8) {
@@ -182,11 +200,7 @@ TEST_CASE("illumination: a dense occluder darkens the shadow-ray footprint, ligh
         const RgbaImage image = illuminator.render(settings, method(which));
         REQUIRE(allFinite(image));
         const FootprintCount count = checkFootprint(image, settings, kMarginAbove);
-        MESSAGE("inside " << count.inside << ", outside " << count.outside);
-        CHECK(count.inside > 40);
-        CHECK(count.outside > 80);
-        CHECK(count.wrongInside == 0);
-        CHECK(count.wrongOutside == 0);
+        checkCounts(count, 40);
     }
 }
 
@@ -206,11 +220,7 @@ TEST_CASE("illumination: the footprint follows arbitrary light directions" * doc
         REQUIRE(allFinite(image));
         const FootprintCount count =
             checkFootprint(image, settings, direction.z == 0.0 ? kMarginInPlane : kMarginOblique);
-        MESSAGE("inside " << count.inside << ", outside " << count.outside);
-        CHECK(count.inside > 15);
-        CHECK(count.outside > 80);
-        CHECK(count.wrongInside == 0);
-        CHECK(count.wrongOutside == 0);
+        checkCounts(count, 15);
     }
 }
 
@@ -538,12 +548,9 @@ TEST_CASE("illumination: each of two lights casts its own footprint" * doctest::
         int blockedBy[2] = {0, 0}, neither = 0, judged = 0, wrong = 0;
         for (int y = 0; y < settings.height; ++y)
             for (int x = 0; x < settings.width; ++x) {
-                const glm::dvec3 d = plane.rayDirection(x + 0.5, y + 0.5);
-                const glm::dvec3 hit = plane.eye + d * (-plane.eye.z / d.z);
-                if (hit.x < kWallMin.x + margin || hit.x > kWallMax.x - margin || hit.y < kWallMin.y + margin ||
-                    hit.y > kWallMax.y - margin)
-                    continue;
-                if (rayHitsBox(plane.eye, d, kOccluderMin - margin, kOccluderMax + margin, 1e9)) continue;
+                const std::optional<glm::dvec3> seen = judgedWallPoint(plane, x, y, margin);
+                if (!seen) continue;
+                const glm::dvec3 hit = *seen;
                 double low = 0.0, high = 0.0;
                 bool decided = true, blocked[2] = {false, false};
                 for (size_t light = 0; light < 2; ++light) {

@@ -103,6 +103,16 @@ std::vector<double> truncatedQuadraticMinimiser(const std::vector<double> &f, co
     return u;
 }
 
+/// The 1-D cases' operator: 16 labels, lambda 1000 and alpha 1 on a 48-pixel row, jump cost `nu`.
+MumfordShahParameters oneDimensional(double nu) {
+    MumfordShahParameters parameters;
+    parameters.labels = 16;
+    parameters.lambda = 1000.0;
+    parameters.alpha = 1.0;
+    parameters.nu = nu;
+    return parameters;
+}
+
 }  // namespace
 
 TEST_CASE("mumford-shah: a constant image is returned unchanged" * doctest::timeout(60)) {
@@ -175,11 +185,7 @@ TEST_CASE("mumford-shah: nu very large: the H1 smoothing of a linear system" * d
     // min sum lambda h (u_i - f_i)^2 + alpha (u_{i+1} - u_i)^2 / h: a tridiagonal system (Neumann
     // ends), solved by the Thomas algorithm.
     const size_t N = 48;
-    MumfordShahParameters parameters;
-    parameters.labels = 16;
-    parameters.lambda = 1000.0;
-    parameters.alpha = 1.0;
-    parameters.nu = 1e6;
+    const MumfordShahParameters parameters = oneDimensional(1e6);
     const double h = 1.0 / double(N);
     std::vector<double> f(N);
     for (size_t i = 0; i < N; ++i) f[i] = i < N / 2 ? 0.2 : 0.8;
@@ -205,11 +211,7 @@ TEST_CASE("mumford-shah: nu very large: the H1 smoothing of a linear system" * d
 
 TEST_CASE("mumford-shah: a noisy 1-D step against the exact discrete minimiser (dynamic programming)" * doctest::timeout(120)) {
     const size_t N = 48;
-    MumfordShahParameters parameters;
-    parameters.labels = 16;
-    parameters.lambda = 1000.0;
-    parameters.alpha = 1.0;
-    parameters.nu = 0.5;
+    const MumfordShahParameters parameters = oneDimensional(0.5);
     const double h = 1.0 / double(N);
     std::mt19937 random(7);
     std::normal_distribution<double> noise(0.0, 0.03);
@@ -291,11 +293,7 @@ TEST_CASE("mumford-shah: the Lagrange-multiplier form (no inner loop) reaches th
     }
     SUBCASE("a noisy 1-D step") {
         const size_t N = 48;
-        MumfordShahParameters parameters;
-        parameters.labels = 16;
-        parameters.lambda = 1000.0;
-        parameters.alpha = 1.0;
-        parameters.nu = 0.5;
+        const MumfordShahParameters parameters = oneDimensional(0.5);
         std::mt19937 random(7);
         std::normal_distribution<double> noise(0.0, 0.03);
         std::vector<double> f(N);

@@ -83,6 +83,20 @@ PbvrSettings smallSettings() {
     return settings;
 }
 
+/// Mean opacity of the 32 x 32 image's pixels whose centres lie within 10 of its centre
+/// (Chebyshev distance): the face of the slab the coverage tests look through.
+double centralCoverage(const RgbaImage &image) {
+    double coverage = 0.0;
+    int pixels = 0;
+    for (int y = 0; y < 32; ++y)
+        for (int x = 0; x < 32; ++x)
+            if (std::max(std::abs(x + 0.5 - 16.0), std::abs(y + 0.5 - 16.0)) < 10.0) {
+                coverage += image.at(x, y).a;
+                ++pixels;
+            }
+    return coverage / pixels;
+}
+
 }  // namespace
 
 TEST_CASE("Philox-4x32-10 matches the Random123 known answers" * doctest::timeout(5)) {
@@ -467,15 +481,7 @@ TEST_CASE("homogeneous box: subpixel coverage matches the Poisson closed form" *
     const double lambda = settings.particleBudget * 0.5 * footprint * footprint *
                           (std::pow(20.5, 3) - std::pow(19.5, 3)) / 3.0;
     const RgbaImage image = renderer.render(settings);
-    double coverage = 0.0;
-    int pixels = 0;
-    for (int y = 0; y < 32; ++y)
-        for (int x = 0; x < 32; ++x)
-            if (std::max(std::abs(x + 0.5 - 16.0), std::abs(y + 0.5 - 16.0)) < 10.0) {
-                coverage += image.at(x, y).a;
-                ++pixels;
-            }
-    coverage /= pixels;
+    const double coverage = centralCoverage(image);
     MESSAGE("lambda " << lambda << ": coverage " << coverage << ", closed form " << 1.0 - std::exp(-lambda));
     CHECK(std::abs(coverage - (1.0 - std::exp(-lambda))) < 0.02);
 }
@@ -526,15 +532,7 @@ TEST_CASE("calibrated density: a homogeneous slab converges to its emission-abso
             settings.subpixelLevel = level;
             PbvrStatistics stats;
             const RgbaImage image = renderer.render(settings, nullptr, &stats);
-            double coverage = 0.0;
-            int pixels = 0;
-            for (int y = 0; y < 32; ++y)
-                for (int x = 0; x < 32; ++x)
-                    if (std::max(std::abs(x + 0.5 - 16.0), std::abs(y + 0.5 - 16.0)) < 10.0) {
-                        coverage += image.at(x, y).a;
-                        ++pixels;
-                    }
-            coverage /= pixels;
+            const double coverage = centralCoverage(image);
             MESSAGE("alpha " << alpha << ", l " << level << ": coverage " << coverage << " (closed form " << alpha
                              << "), particles per repetition " << stats.particles / 8);
             CHECK(std::abs(coverage - alpha) < 0.02);

@@ -240,6 +240,13 @@ std::string nrrdHeader(const std::string &type, const std::string &sizes, const 
            "\nsizes: " + sizes + "\n" + extra;
 }
 
+/// `file` reads as the reference grid (refDims, refSpacing, `origin`) holding the reference values of `type`.
+void checkReadsReference(const fs::path &file, ScalarType type, glm::dvec3 origin) {
+    const Volume volume = tierflow::readVolume(file);
+    checkGrid(volume, refDims, refSpacing, origin);
+    checkRefValues(volume, type);
+}
+
 std::string metaHeader(const std::string &elementType, const std::string &dimSize, const std::string &extra,
                        const std::string &dataFile = "LOCAL") {
     const int ndims = int(std::count(dimSize.begin(), dimSize.end(), ' ')) + 1;
@@ -517,9 +524,7 @@ TEST_CASE("legacy vtk: ascii uint8" * doctest::timeout(30)) {
     for (size_t i = 0; i < refVoxels; ++i) text += std::to_string(int(refValue(i, ScalarType::UInt8))) + (i % 11 == 10 ? "\n" : " ");
     const fs::path file = dir / "bytes.vtk";
     writeFile(file, legacyVtk("ASCII", "unsigned_char", "11 3 2", 66, text));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, refOrigin);
-    checkRefValues(volume, ScalarType::UInt8);
+    checkReadsReference(file, ScalarType::UInt8, refOrigin);
 }
 
 TEST_CASE("legacy vtk: truncated and lying headers" * doctest::timeout(30)) {
@@ -570,9 +575,7 @@ TEST_CASE("nrrd: attached raw uint16 little-endian with spacings" * doctest::tim
     const fs::path file = dir / "u16.nrrd";
     writeFile(file, nrrdHeader("uint16", "11 3 2", "encoding: raw\nendian: little\nspacings: 0.5 1.5 2.5\n\n") +
                         refSamples(ScalarType::UInt16, false));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, glm::dvec3(0.0));
-    checkRefValues(volume, ScalarType::UInt16);
+    checkReadsReference(file, ScalarType::UInt16, glm::dvec3(0.0));
 }
 
 TEST_CASE("nrrd: big-endian int16 with space directions and origin, CRLF lines" * doctest::timeout(30)) {
@@ -585,9 +588,7 @@ TEST_CASE("nrrd: big-endian int16 with space directions and origin, CRLF lines" 
     std::string crlf;
     for (char c : header) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
     writeFile(file, crlf + refSamples(ScalarType::Int16, true));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, refOrigin);
-    checkRefValues(volume, ScalarType::Int16);
+    checkReadsReference(file, ScalarType::Int16, refOrigin);
 }
 
 TEST_CASE("nrrd: detached header with float data and NaN" * doctest::timeout(30)) {
@@ -767,9 +768,7 @@ TEST_CASE("mha: local uint16 and int8 data" * doctest::timeout(30)) {
     const fs::path file = dir / "u16.mha";
     writeFile(file, metaHeader("MET_USHORT", "11 3 2", "ElementSpacing = 0.5 1.5 2.5\nOffset = -1 0.25 2\nBinaryDataByteOrderMSB = False\n") +
                         refSamples(ScalarType::UInt16, false));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, refOrigin);
-    checkRefValues(volume, ScalarType::UInt16);
+    checkReadsReference(file, ScalarType::UInt16, refOrigin);
 
     const fs::path int8 = dir / "int8.mha";
     writeFile(int8, metaHeader("MET_CHAR", "11 3 2", "") + refSamples(ScalarType::Int8, false));
@@ -856,9 +855,7 @@ TEST_CASE("nii: NIfTI-1 int16 with qform origin, big-endian uint16, float with N
     TempDir dir;
     const fs::path file = dir / "shorts.nii";
     writeFile(file, Nifti1{}.bytes() + refSamples(ScalarType::Int16, false));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, refOrigin);
-    checkRefValues(volume, ScalarType::Int16);
+    checkReadsReference(file, ScalarType::Int16, refOrigin);
 
     Nifti1 big;
     big.bigEndian = true;
@@ -883,9 +880,7 @@ TEST_CASE("nii.gz: gzip-compressed NIfTI-1 uint8" * doctest::timeout(30)) {
     bytes.bitpix = 8;
     const fs::path file = dir / "bytes.nii.gz";
     writeFile(file, gzipStored(bytes.bytes() + refSamples(ScalarType::UInt8, false)));
-    const Volume volume = tierflow::readVolume(file);
-    checkGrid(volume, refDims, refSpacing, refOrigin);
-    checkRefValues(volume, ScalarType::UInt8);
+    checkReadsReference(file, ScalarType::UInt8, refOrigin);
 }
 
 TEST_CASE("nii: sform origin, scaling, NIfTI-2 and qfac -1" * doctest::timeout(30)) {

@@ -84,6 +84,23 @@ void KSet::validate() const {
 
 namespace dykstra_detail {
 
+namespace {
+
+/// Range set s's Dykstra step from the sums the sweep formed: the new increment (dx, dy) stored,
+/// its change (ex, ey) for the sweep to apply to the set's labels, and the change's weighted square.
+double commitRangeStep(PixelState &state, size_t s, double sumX, double sumY, double n, double qx, double qy,
+                       double nu, double &ex, double &ey) {
+    double dx, dy;
+    rangeStep(sumX, sumY, n, nu, dx, dy);
+    ex = qx - dx;
+    ey = qy - dy;
+    state.range[2 * s] = dx;
+    state.range[2 * s + 1] = dy;
+    return n * (ex * ex + ey * ey);
+}
+
+}  // namespace
+
 double sweepNaive(PixelState &state, double f, const KSet &set) {
     double change = sweepParabola(state.x.data(), state.parabola.data(), f, set);
     const size_t L = set.labels;
@@ -99,12 +116,8 @@ double sweepNaive(PixelState &state, double f, const KSet &set) {
             }
             sumX += n * qx;
             sumY += n * qy;
-            double dx, dy;
-            rangeStep(sumX, sumY, n, set.nu, dx, dy);
-            const double ex = qx - dx, ey = qy - dy;
-            change += n * (ex * ex + ey * ey);
-            state.range[2 * s] = dx;
-            state.range[2 * s + 1] = dy;
+            double ex, ey;
+            change += commitRangeStep(state, s, sumX, sumY, n, qx, qy, set.nu, ex, ey);
             for (size_t k = k1; k <= k2; ++k) {
                 state.x[3 * k] += ex;
                 state.x[3 * k + 1] += ey;
@@ -126,12 +139,8 @@ double sweepFast(PixelState &state, double f, const KSet &set) {
             prefixX += state.x[3 * k2];
             prefixY += state.x[3 * k2 + 1];
             const double sumX = prefixX + massX + n * qx, sumY = prefixY + massY + n * qy;
-            double dx, dy;
-            rangeStep(sumX, sumY, n, set.nu, dx, dy);
-            const double ex = qx - dx, ey = qy - dy;
-            change += n * (ex * ex + ey * ey);
-            state.range[2 * s] = dx;
-            state.range[2 * s + 1] = dy;
+            double ex, ey;
+            change += commitRangeStep(state, s, sumX, sumY, n, qx, qy, set.nu, ex, ey);
             shift[2 * k2] = ex;
             shift[2 * k2 + 1] = ey;
             massX += n * ex;

@@ -32,17 +32,16 @@ namespace {
 using namespace raycast_detail;
 using namespace illumination_detail;
 
+// Device layouts in cl/illumination.cl, padded to 16 bytes like every package of the wing.
 struct IlluminationPackage {
     cl_uint group, step;
-    cl_uint unused0 = 0, unused1 = 0;
+    cl_uint padding[2] = {0, 0};
 };
-static_assert(sizeof(IlluminationPackage) == 16);
-
 struct IlluminationLinePackage {
     cl_uint chunk, step;
-    cl_uint unused0 = 0, unused1 = 0;
+    cl_uint padding[2] = {0, 0};
 };
-static_assert(sizeof(IlluminationLinePackage) == 16);
+static_assert(sizeof(IlluminationPackage) == 16 && sizeof(IlluminationLinePackage) == 16);
 
 /// Work-items per sweep package: a chunk of the scan line.
 constexpr int kSweepChunk = 64;
@@ -77,24 +76,15 @@ struct FrameArguments : SceneArguments {
 
 }  // namespace
 
-struct GlobalIlluminator::Impl {
+struct GlobalIlluminator::Impl : BakedVolume {
     Executor &executor;
-    Volume volume;
-    TransferFunction transferFunction;
-    std::vector<glm::vec4> table;
-    std::array<double, 2> tableRange{0.0, 0.0};
-    bool volumeHasNaN = false;
     std::mutex mutex;
     std::map<DeviceContext *, DeviceResources> resources;
     std::map<std::string, std::unique_ptr<Graph>> graphs;
     FrameArguments frame;
 
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
-        : executor(executor), volume(volume), transferFunction(transferFunction) {
-        table = bakeTable(this->volume, this->transferFunction, tableRange);
-        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
-                                   [](float value) { return std::isnan(value); });
-    }
+        : BakedVolume(volume, transferFunction), executor(executor) {}
 
     static void ensure(DeviceContext &device, Buffer &buffer, const std::string &name, size_t bytes, cl_mem_flags flags) {
         if (!buffer || buffer.bytes() != bytes) buffer = device.createBuffer(name, std::max<size_t>(bytes, 16), flags);

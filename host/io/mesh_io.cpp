@@ -160,25 +160,26 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
     // The legacy reader reports short or malformed data ("Error reading ascii data") as a
     // warning and returns a partial grid: such warnings count as errors.
     VtkMessages messages(VtkMessages::Warnings::PromoteErrorText);
+    // Either reader, once its file was checked and its messages watched: read, and any error is ours.
+    const auto run = [&](auto &reader) {
+        reader->SetFileName(file.string().c_str());
+        reader->Update();
+        if (messages.sawError() || reader->GetErrorCode() != 0)
+            fail(file, std::string(reader->GetClassName()) + " failed: " + messages.first());
+    };
     if (extension == ".vtu") {
         mesh_detail::checkXmlUnstructuredGrid(file);
         vtkNew<vtkXMLUnstructuredGridReader> reader;
         messages.watchXml(reader);
-        reader->SetFileName(file.string().c_str());
-        reader->Update();
-        if (messages.sawError() || reader->GetErrorCode() != 0)
-            fail(file, "vtkXMLUnstructuredGridReader failed: " + messages.first());
+        run(reader);
         return fromGrid(file, reader->GetOutput(), scalarName);
     }
     if (extension == ".vtk") {
         mesh_detail::checkLegacyUnstructuredGrid(file);
         vtkNew<vtkUnstructuredGridReader> reader;
         messages.watch(reader);
-        reader->SetFileName(file.string().c_str());
         reader->ReadAllScalarsOn();
-        reader->Update();
-        if (messages.sawError() || reader->GetErrorCode() != 0)
-            fail(file, "vtkUnstructuredGridReader failed: " + messages.first());
+        run(reader);
         if (!reader->IsFileUnstructuredGrid()) fail(file, "not a legacy VTK unstructured grid");
         return fromGrid(file, reader->GetOutput(), scalarName);
     }

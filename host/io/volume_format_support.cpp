@@ -61,23 +61,23 @@ std::string excerpt(std::string_view text) {
     return "'" + shown + "'";
 }
 
-std::optional<int64_t> parseInteger(std::string_view text) {
+namespace {
+
+/// The whole of `text` (trimmed, a leading '+' allowed) as a T, else nothing.
+template <typename T> std::optional<T> parseWhole(std::string_view text) {
     text = trim(text);
     if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-    int64_t value = 0;
+    T value{};
     const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
     if (error != std::errc() || end != text.data() + text.size() || text.empty()) return std::nullopt;
     return value;
 }
 
-std::optional<double> parseNumber(std::string_view text) {
-    text = trim(text);
-    if (!text.empty() && text.front() == '+') text.remove_prefix(1);
-    double value = 0.0;
-    const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), value);
-    if (error != std::errc() || end != text.data() + text.size() || text.empty()) return std::nullopt;
-    return value;
-}
+}  // namespace
+
+std::optional<int64_t> parseInteger(std::string_view text) { return parseWhole<int64_t>(text); }
+
+std::optional<double> parseNumber(std::string_view text) { return parseWhole<double>(text); }
 
 namespace {
 

@@ -134,6 +134,14 @@ NrrdHeader parseNrrdHeader(const fs::path &file, uintmax_t fileSize) {
             if (!dimension) fail(file, where + "'" + field + "' before 'dimension'");
             return size_t(*dimension);
         };
+        // A per-axis field's words, one per axis of 'dimension'.
+        const auto perAxisWords = [&](const char *name) {
+            const auto words = splitWords(value);
+            if (words.size() != requireDimension())
+                fail(file, where + name + " has " + std::to_string(words.size()) + " entries but dimension is " +
+                               std::to_string(*dimension));
+            return words;
+        };
         const auto requireSpace = [&]() {
             if (!spaceDimension) fail(file, where + "'" + field + "' before 'space' or 'space dimension'");
             return size_t(*spaceDimension);
@@ -151,10 +159,7 @@ NrrdHeader parseNrrdHeader(const fs::path &file, uintmax_t fileSize) {
                 fail(file, where + (known64 ? "unsupported type " : "unknown type ") + excerpt(value));
             }
         } else if (field == "sizes") {
-            const auto words = splitWords(value);
-            if (words.size() != requireDimension())
-                fail(file, where + "sizes has " + std::to_string(words.size()) + " entries but dimension is " +
-                               std::to_string(*dimension));
+            const auto words = perAxisWords("sizes");
             sizes.clear();
             for (const std::string &word : words) {
                 const auto size = parseInteger(word);
@@ -162,10 +167,7 @@ NrrdHeader parseNrrdHeader(const fs::path &file, uintmax_t fileSize) {
                 sizes.push_back(*size);
             }
         } else if (field == "spacings") {
-            const auto words = splitWords(value);
-            if (words.size() != requireDimension())
-                fail(file, where + "spacings has " + std::to_string(words.size()) + " entries but dimension is " +
-                               std::to_string(*dimension));
+            const auto words = perAxisWords("spacings");
             spacings.clear();
             for (const std::string &word : words) {
                 const auto spacing = parseNumber(word);

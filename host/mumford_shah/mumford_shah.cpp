@@ -76,15 +76,7 @@ MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const Mumfor
 
         double primalSquares = 0.0;
         for (int y = 0; y < grid.height; ++y)
-            for (int x = 0; x < grid.width; ++x) {
-                const size_t p = size_t(y) * grid.width + x;
-                for (size_t k = 0; k < L; ++k) {
-                    const double next = projectPrimal(grid, p, k, v[p * L + k] - tau * divergenceAt(grid, psi, x, y, k));
-                    const double change = (v[p * L + k] - next) / tau;
-                    primalSquares += change * change;
-                    vNext[p * L + k] = next;
-                }
-            }
+            for (int x = 0; x < grid.width; ++x) primalDescent(grid, psi, v, vNext, x, y, tau, primalSquares);
         // d = (psi^n - psi^{n+1}) / sigma - D (v^{n+1} - vbar^n), with the old vbar.
         if (measure) {
             std::vector<double> difference(v.size());
@@ -97,7 +89,7 @@ MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const Mumfor
             }
             result.residuals.push_back({iteration, rms(primalSquares, v.size()), rms(dualSquares, psi.size())});
         }
-        for (size_t i = 0; i < v.size(); ++i) vbar[i] = 2.0 * vNext[i] - v[i];
+        overRelax(vbar, vNext, v);
         v.swap(vNext);
         result.iterations = iteration;
         if (measure && residualsReached(result.residuals.back(), settings.tolerance)) {
@@ -105,9 +97,7 @@ MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const Mumfor
             break;
         }
     }
-    result.lifted = v;
-    recover(grid, v, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
-    return result;
+    return finishSolve(grid, v, parameters, settings.recovery, result);
 }
 
 // ---- device: float32, every buffer resident ---------------------------------------------------

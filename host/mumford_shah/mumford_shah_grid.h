@@ -41,7 +41,33 @@ double divergenceAt(const Grid &grid, const std::vector<double> &psi, int x, int
 /// held at their lifted indicator, [0, 1] elsewhere.
 double projectPrimal(const Grid &grid, size_t p, size_t k, double value);
 
+/// The primal descent at pixel (x, y): each node's v - tau D^T psi projected onto C into vNext,
+/// the squared change over tau added to `squares` node by node (the residual's order).
+inline void primalDescent(const Grid &grid, const std::vector<double> &psi, const std::vector<double> &v,
+                          std::vector<double> &vNext, int x, int y, double tau, double &squares) {
+    const size_t L = grid.labels, p = size_t(y) * grid.width + x;
+    for (size_t k = 0; k < L; ++k) {
+        const double next = projectPrimal(grid, p, k, v[p * L + k] - tau * divergenceAt(grid, psi, x, y, k));
+        const double change = (v[p * L + k] - next) / tau;
+        squares += change * change;
+        vNext[p * L + k] = next;
+    }
+}
+
 /// The stopping rule: both residuals at most `tolerance` (0: never, run every iteration).
+/// Chambolle-Pock's over-relaxation: bar = 2 next - current, elementwise.
+inline void overRelax(std::vector<double> &bar, const std::vector<double> &next, const std::vector<double> &current) {
+    for (size_t i = 0; i < current.size(); ++i) bar[i] = 2.0 * next[i] - current[i];
+}
+
+/// The end of a solve: the lifted v kept for tests, u and the jump set recovered from it.
+inline MumfordShahResult finishSolve(const Grid &grid, const std::vector<double> &v, const MumfordShahParameters &parameters,
+                                     MumfordShahRecovery recovery, MumfordShahResult &result) {
+    result.lifted = v;
+    recover(grid, v, jumpThreshold(parameters, grid.width, grid.height), recovery, result);
+    return result;
+}
+
 inline bool residualsReached(const ResidualSample &sample, double tolerance) {
     return tolerance > 0.0 && sample.primal <= tolerance && sample.dual <= tolerance;
 }

@@ -96,12 +96,7 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
         for (int y = 0; y < grid.height; ++y)
             for (int x = 0; x < grid.width; ++x) {
                 const size_t p = size_t(y) * grid.width + x;
-                for (size_t k = 0; k < L; ++k) {
-                    const double next = projectPrimal(grid, p, k, v[p * L + k] - tauV * divergenceAt(grid, psi, x, y, k));
-                    const double change = (v[p * L + k] - next) / tauV;
-                    primalSquares += change * change;
-                    vNext[p * L + k] = next;
-                }
+                primalDescent(grid, psi, v, vNext, x, y, tauV, primalSquares);
                 rangeSums(&psi[p * L * 3], L, prefix, sums.data());
                 for (size_t j = 0; j < sets; ++j)
                     for (int c = 0; c < 2; ++c) {
@@ -137,8 +132,8 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
             result.residuals.push_back({iteration, rms(primalSquares, v.size() + mu.size()),
                                         rms(dualSquares, psi.size() + s.size())});
         }
-        for (size_t i = 0; i < v.size(); ++i) vbar[i] = 2.0 * vNext[i] - v[i];
-        for (size_t i = 0; i < mu.size(); ++i) muBar[i] = 2.0 * muNext[i] - mu[i];
+        overRelax(vbar, vNext, v);
+        overRelax(muBar, muNext, mu);
         v.swap(vNext);
         mu.swap(muNext);
         result.iterations = iteration;
@@ -147,9 +142,7 @@ MumfordShahResult solveLagrange(const ChannelImage &f, const Grid &grid, const M
             break;
         }
     }
-    result.lifted = v;
-    recover(grid, v, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
-    return result;
+    return finishSolve(grid, v, parameters, settings.recovery, result);
 }
 
 }  // namespace tierflow::mumford_shah_detail

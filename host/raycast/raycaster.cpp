@@ -74,15 +74,8 @@ struct PixelRange {
 
 }  // namespace
 
-struct Raycaster::Impl {
+struct Raycaster::Impl : BakedVolume {
     Executor &executor;
-    // Copies: uploads happen lazily, per device, on the first render that uses it, so the
-    // caller's objects need not outlive the constructor.
-    Volume volume;
-    TransferFunction transferFunction;
-    std::vector<glm::vec4> table;
-    std::array<double, 2> tableRange{0.0, 0.0};
-    bool volumeHasNaN = false;
 
     std::mutex mutex;  // binders of several devices run on several threads at once
     std::map<DeviceContext *, DeviceResources> resources;
@@ -92,11 +85,7 @@ struct Raycaster::Impl {
     FrameArguments frame;  // the render in progress; binders read it
 
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
-        : executor(executor), volume(volume), transferFunction(transferFunction) {
-        table = bakeTable(this->volume, this->transferFunction, tableRange);
-        volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
-                                   [](float value) { return std::isnan(value); });
-    }
+        : BakedVolume(volume, transferFunction), executor(executor) {}
 
     DeviceResources &resourcesFor(DeviceContext &device) {
         DeviceResources &r = resources[&device];

@@ -1,6 +1,7 @@
 #include "host/raycast/scene_arguments.h"
 
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "host/core/camera.h"
@@ -8,6 +9,13 @@
 #include "host/raycast/raycast_setup.h"
 
 namespace tierflow::raycast_detail {
+
+BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferFunction)
+    : volume(volume), transferFunction(transferFunction) {
+    table = bakeTable(this->volume, this->transferFunction, tableRange);
+    volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
+                               [](float value) { return std::isnan(value); });
+}
 
 void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
                         const RaycastSettings &settings, bool sampleImage) {

@@ -19,6 +19,19 @@
 
 namespace tierflow::raycast_detail {
 
+/// What a volume renderer keeps of its inputs: copies of the volume and transfer function (the
+/// uploads happen lazily, per device, on the first render that uses one, so the caller's objects
+/// need not outlive the constructor), the table baked from them and whether any voxel is NaN.
+struct BakedVolume {
+    Volume volume;
+    TransferFunction transferFunction;
+    std::vector<glm::vec4> table;
+    std::array<double, 2> tableRange{0.0, 0.0};
+    bool volumeHasNaN = false;
+
+    BakedVolume(const Volume &volume, const TransferFunction &transferFunction);
+};
+
 /// RC_SCENE_PARAMS in host form (the output buffer, volume and table come from VolumeUploads).
 struct SceneArguments {
     cl_uint width = 0, height = 0;

@@ -59,6 +59,16 @@ def footer(metadata):
     return " | ".join(part for part in parts if part.strip())
 
 
+
+def finish(figure, axes, table, metadata, out):
+    """Title, footer and file: the same for every plot."""
+    axes.set_title(table["title"], fontsize=9, wrap=True)
+    figure.text(0.01, 0.01, footer(metadata), fontsize=6, alpha=0.7)
+    figure.tight_layout(rect=(0, 0.03, 1, 1))
+    figure.savefig(out, dpi=120)
+    plt.close(figure)
+    return True
+
 def is_number(value):
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -91,12 +101,7 @@ def accuracy_plot(table, metadata, out):
     axes.set_ylabel(error)
     axes.set_yscale("log")
     axes.grid(True, which="both", alpha=0.3)
-    axes.set_title(table["title"], fontsize=9, wrap=True)
-    figure.text(0.01, 0.01, footer(metadata), fontsize=6, alpha=0.7)
-    figure.tight_layout(rect=(0, 0.03, 1, 1))
-    figure.savefig(out, dpi=120)
-    plt.close(figure)
-    return True
+    return finish(figure, axes, table, metadata, out)
 
 
 def bar_plot(table, metadata, out):
@@ -126,12 +131,7 @@ def bar_plot(table, metadata, out):
     if min(values) > 0 and max(values) / min(values) > 100:
         axes.set_xscale("log")
     axes.grid(True, axis="x", alpha=0.3)
-    axes.set_title(table["title"], fontsize=9, wrap=True)
-    figure.text(0.01, 0.01, footer(metadata), fontsize=6, alpha=0.7)
-    figure.tight_layout(rect=(0, 0.03, 1, 1))
-    figure.savefig(out, dpi=120)
-    plt.close(figure)
-    return True
+    return finish(figure, axes, table, metadata, out)
 
 
 def main():
