@@ -5,7 +5,7 @@ target_sources(tierflow_lib PRIVATE
   mesh_io.cpp
   image_file_support.cpp
   image_io.cpp
-  legacy_mesh_check.cpp
+  mesh_header_check.cpp
   npy.cpp
   volume_den.cpp
   volume_format_support.cpp

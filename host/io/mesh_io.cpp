@@ -3,7 +3,7 @@
 #include "host/io/mesh_io.h"
 
 #include "host/core/input_error.h"
-#include "host/io/legacy_mesh_check.h"
+#include "host/io/mesh_header_check.h"
 #include "host/io/vtk_messages.h"
 
 #include <vtkCellArray.h>

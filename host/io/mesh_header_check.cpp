@@ -1,7 +1,7 @@
 // Written by hand: VTK offers no way to read a legacy header's counts without allocating what
-// they claim, which is the very thing to prevent. See legacy_mesh_check.h.
+// they claim, which is the very thing to prevent. See mesh_header_check.h.
 
-#include "host/io/legacy_mesh_check.h"
+#include "host/io/mesh_header_check.h"
 
 #include "host/core/input_error.h"
 
