@@ -472,7 +472,7 @@ TEST_CASE("vti: truncated, multi-component and malformed files are refused" * do
     const std::string bytes = readFile(whole);
     const fs::path cut = dir / "cut.vti";
     writeFile(cut, bytes.substr(0, bytes.size() / 2));
-    CHECK_INPUT_ERROR(tierflow::readVolume(cut), cut, "vtkXMLImageDataReader");
+    CHECK_INPUT_ERROR(tierflow::readVolume(cut), cut, "truncated: DataArray 'values' claims");
 
     const fs::path vectors = dir / "vectors.vti";
     writeFile(vectors, "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\">\n"
@@ -1110,4 +1110,19 @@ TEST_CASE("missing files, directories and unknown extensions name the file" * do
     writeFile(dir / "noextension", "not a volume");
     CHECK_INPUT_ERROR(tierflow::readVolume(dir / "noextension"), dir / "noextension", "unknown volume extension");
     CHECK_INPUT_ERROR(tierflow::readRawVolume(dir / "absent.raw", tierflow::RawLayout{}), dir / "absent.raw", "no such file");
+}
+
+// Issue 14: the fuzz target found a zlib .vti whose appended data lacks its '_' marker, so VTK read
+// a block table from the wrong bytes and asked for 4.3 GB; appended data is checked first
+// (host/io/vtk_xml_check), as the truncated file above shows for the block sizes.
+TEST_CASE("vti: appended-data headers that cannot be true are refused before VTK allocates" * doctest::timeout(30)) {
+    const fs::path finding = fs::path(__FILE__).parent_path() / "fuzz/findings/fuzz_vti-oom-zlib-blocks.vti";
+    try {
+        tierflow::readVolume(finding);
+        FAIL("no error");
+    } catch (const InputError &error) {
+        const std::string message = error.what();
+        CHECK(message.find(finding.string()) != std::string::npos);
+        CHECK(message.find("AppendedData does not start with its '_' marker") != std::string::npos);
+    }
 }

@@ -3,7 +3,7 @@
 #
 #   tools/setup.sh render    deps + build, then render data/scenes/default.json to out/default.{png,exr}
 #   tools/setup.sh test      deps + build, then ctest on PoCL (TIERFLOW_DEVICE=cpu unless set), then
-#                            every fuzz target for 5 s (TIERFLOW_TEST_FUZZ_SECONDS; 0 skips) from build-fuzz/
+#                            every fuzz target on 1000 inputs from a fixed seed (TIERFLOW_TEST_FUZZ_RUNS; 0 skips), build-fuzz/
 #   tools/setup.sh deps      install missing Debian packages only (quiet when all are there)
 #   tools/setup.sh build     deps + Release build into build/
 #   tools/setup.sh sanitize  deps + Debug build with -fsanitize=address,undefined into build-asan/, then ctest
@@ -122,11 +122,14 @@ fuzz() {
 }
 
 # CI's short run: seconds per target, enough to replay the seed corpus and mutate it a little.
+# CI's short run: 1000 inputs per target from a fixed seed (run_all.sh's FUZZ_RUNS), the same
+# inputs every run, so CI fails on a regression, never on a new finding of a random search; the
+# open-ended search is `tools/setup.sh fuzz`. TIERFLOW_TEST_FUZZ_RUNS=0 skips it.
 test_fuzz() {
-  local seconds="${TIERFLOW_TEST_FUZZ_SECONDS:-5}"
-  [[ $seconds == 0 ]] && return 0
+  local runs="${TIERFLOW_TEST_FUZZ_RUNS:-1000}"
+  [[ $runs == 0 ]] && return 0
   fuzz_build
-  fuzz_run "$seconds" build-fuzz/fuzz-ci
+  FUZZ_RUNS="$runs" fuzz_run 600 build-fuzz/fuzz-ci
 }
 
 usage() {

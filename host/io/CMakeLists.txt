@@ -15,4 +15,5 @@ target_sources(tierflow_lib PRIVATE
   volume_nifti.cpp
   volume_nrrd.cpp
   volume_vti.cpp
-  vtk_messages.cpp)
+  vtk_messages.cpp
+  vtk_xml_check.cpp)

@@ -1,5 +1,5 @@
 #pragma once
-// Internal to mesh_io.cpp: what a legacy .vtk (and an XML .vtu) unstructured grid claims, checked against the file
+// Internal to mesh_io.cpp: what a legacy .vtk unstructured grid claims, checked against the file
 // before vtkUnstructuredGridReader sees it. That reader trusts its counts: "CELLS n size" whose
 // cell list holds more than `size` numbers overruns the array it allocated for `size` (a heap
 // corruption, issue 14), and a 185-byte file claiming 1e8 cells makes it allocate gigabytes first.
@@ -17,10 +17,5 @@ namespace tierflow::mesh_detail {
 /// Throws InputError naming the file and the section on the first inconsistency.
 void checkLegacyUnstructuredGrid(const std::filesystem::path &file);
 
-/// The XML form (.vtu): each raw appended array's header (its byte count, or for zlib data its
-/// block count and block sizes) read at its offset and checked against the bytes that follow, and
-/// the decompressed size against what zlib can give from them (at most 1032:1). VTK allocates what
-/// these headers say before it inflates: an offset one byte off made it take 3.2 GB.
-void checkXmlUnstructuredGrid(const std::filesystem::path &file);
 
 }  // namespace tierflow::mesh_detail

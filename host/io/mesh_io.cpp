@@ -5,6 +5,7 @@
 #include "host/core/input_error.h"
 #include "host/io/mesh_header_check.h"
 #include "host/io/vtk_messages.h"
+#include "host/io/vtk_xml_check.h"
 
 #include <vtkCellArray.h>
 #include <vtkCellType.h>
@@ -168,7 +169,7 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
             fail(file, std::string(reader->GetClassName()) + " failed: " + messages.first());
     };
     if (extension == ".vtu") {
-        mesh_detail::checkXmlUnstructuredGrid(file);
+        checkXmlAppendedData(file);
         vtkNew<vtkXMLUnstructuredGridReader> reader;
         messages.watchXml(reader);
         run(reader);

@@ -5,6 +5,7 @@
 // one when compressed (zlib's largest ratio), which stops tiny files claiming huge extents.
 
 #include "host/io/volume_format_support.h"
+#include "host/io/vtk_xml_check.h"
 #include "host/io/volume_io.h"
 
 #include <vtkDataArray.h>
@@ -48,6 +49,7 @@ ScalarType exactStorageType(const Volume &volume) {
 
 Volume readVti(const fs::path &file) {
     const uintmax_t fileSize = requireRegularFile(file);
+    checkXmlAppendedData(file);
     VtkMessages messages;
     vtkNew<vtkXMLImageDataReader> reader;
     messages.watchXml(reader.Get());

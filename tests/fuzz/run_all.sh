@@ -50,7 +50,11 @@ run_one() {
   mkdir -p "$dir/corpus" "$dir/crashes"
   if [[ -d $corpora/$target ]]; then cp -R "$corpora/$target/." "$dir/corpus/"; fi
   # Each target in its own folder, so that scratch files and libFuzzer's own files never mix.
-  (cd "$dir" && exec "$binary" "${options[@]}" -max_total_time="$seconds" \
+  # FUZZ_RUNS (CI): a fixed number of inputs from a fixed seed instead of a time, so that a run
+  # sees the same inputs every time and CI cannot fail by chance on a finding of the day.
+  local budget=(-max_total_time="$seconds")
+  [[ -n ${FUZZ_RUNS:-} ]] && budget=(-runs="$FUZZ_RUNS" -seed=1)
+  (cd "$dir" && exec "$binary" "${options[@]}" "${budget[@]}" \
      -artifact_prefix="$dir/crashes/" corpus) >"$dir/log" 2>&1
   echo $? >"$dir/status"
 }

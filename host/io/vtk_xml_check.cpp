@@ -1,0 +1,132 @@
+// Written by hand: VTK's XML readers allocate what an appended array's header says before they
+// inflate or read it, and offer no way to read those headers without doing so. See vtk_xml_check.h.
+
+#include "host/io/vtk_xml_check.h"
+
+#include "host/core/input_error.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdint>
+#include <fstream>
+#include <string>
+
+namespace tierflow {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string printable(std::string text) {
+    if (text.size() > 60) text = text.substr(0, 57) + "...";
+    for (char &c : text)
+        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
+    return text;
+}
+
+}  // namespace
+
+namespace {
+
+/// The value of attribute `name` in one XML start tag, or empty.
+std::string attribute(const std::string &tag, const std::string &name) {
+    const std::string key = " " + name + "=\"";
+    const size_t at = tag.find(key);
+    if (at == std::string::npos) return "";
+    const size_t begin = at + key.size(), end = tag.find('"', begin);
+    return end == std::string::npos ? "" : tag.substr(begin, end - begin);
+}
+
+}  // namespace
+
+void checkXmlAppendedData(const fs::path &file) {
+    std::ifstream in(file, std::ios::binary);
+    std::error_code error;
+    const uintmax_t fileSize = fs::file_size(file, error);
+    if (!in || error) throw InputError(file.string() + ": cannot open for reading");
+    const auto failAt = [&](const std::string &what) { throw InputError(file.string() + ": " + what); };
+
+    // The XML part ends where the raw appended data begins: "<AppendedData encoding="raw">" then
+    // whitespace and "_". Only that part is read as text (at most 16 MiB of it).
+    std::string text;
+    text.resize(size_t(std::min<uintmax_t>(fileSize, uintmax_t(16) << 20)));
+    in.read(text.data(), std::streamsize(text.size()));
+    text.resize(size_t(in.gcount()));
+    const size_t appendedTag = text.find("<AppendedData");
+    if (appendedTag == std::string::npos) return;  // inline data: VTK decodes it within the text's size
+    const size_t tagEnd = text.find('>', appendedTag);
+    if (tagEnd == std::string::npos) return;
+    if (attribute(text.substr(appendedTag, tagEnd - appendedTag), "encoding") != "raw") return;
+    // VTK takes the first byte after the tag that is not white space as the '_' marker.
+    const size_t underscore = text.find_first_not_of(" \t\r\n", tagEnd + 1);
+    if (underscore == std::string::npos || text[underscore] != '_')
+        failAt("AppendedData does not start with its '_' marker");
+    const uintmax_t dataStart = underscore + 1;
+
+    const size_t fileTagEnd = text.find('>');
+    const std::string fileTag = text.substr(0, fileTagEnd == std::string::npos ? 0 : fileTagEnd);
+    const size_t headerBytes = attribute(fileTag, "header_type") == "UInt64" ? 8 : 4;
+    const bool bigEndian = attribute(fileTag, "byte_order") == "BigEndian";
+    const bool compressed = !attribute(fileTag, "compressor").empty();
+    const auto readWord = [&](uintmax_t at, const std::string &array) -> uint64_t {
+        if (at + headerBytes > fileSize)
+            failAt("DataArray '" + printable(array) + "': its header at byte " + std::to_string(at) +
+                   " lies past the end of the file");
+        unsigned char bytes[8] = {};
+        in.clear();
+        in.seekg(std::streamoff(at));
+        if (!in.read(reinterpret_cast<char *>(bytes), std::streamsize(headerBytes))) failAt("cannot read the appended data");
+        uint64_t word = 0;
+        for (size_t b = 0; b < headerBytes; ++b)
+            word |= uint64_t(bytes[bigEndian ? headerBytes - 1 - b : b]) << (8 * b);
+        return word;
+    };
+
+    for (size_t at = text.find("<DataArray"); at != std::string::npos && at < appendedTag;
+         at = text.find("<DataArray", at + 1)) {
+        const std::string tag = text.substr(at, text.find('>', at) - at);
+        if (attribute(tag, "format") != "appended") continue;
+        const std::string name = attribute(tag, "Name"), offsetText = attribute(tag, "offset");
+        if (offsetText.empty() || offsetText.size() > 18 ||
+            !std::all_of(offsetText.begin(), offsetText.end(), ::isdigit))
+            failAt("DataArray '" + printable(name) + "': offset '" + printable(offsetText) + "' is not a byte count");
+        const uintmax_t start = dataStart + std::stoull(offsetText);
+        if (!compressed) {
+            const uint64_t bytes = readWord(start, name);
+            if (bytes > fileSize - std::min(fileSize, start + headerBytes))
+                failAt("truncated: DataArray '" + printable(name) + "' claims " + std::to_string(bytes) + " bytes but " +
+                       std::to_string(fileSize - std::min(fileSize, start + headerBytes)) + " follow");
+            continue;
+        }
+        // zlib: [blocks][block size][last block size][compressed size of each block]
+        const uint64_t blocks = readWord(start, name), blockSize = readWord(start + headerBytes, name),
+                       lastSize = readWord(start + 2 * headerBytes, name);
+        const uintmax_t sizesEnd = start + 3 * headerBytes;
+        if (blocks > (fileSize - std::min(fileSize, sizesEnd)) / headerBytes)
+            failAt("DataArray '" + printable(name) + "': " + std::to_string(blocks) +
+                   " compressed blocks, more than the file can describe");
+        uint64_t compressedTotal = 0, largestBlock = 0;
+        for (uint64_t b = 0; b < blocks; ++b) {
+            const uint64_t size = readWord(sizesEnd + b * headerBytes, name);
+            compressedTotal += size;
+            largestBlock = std::max(largestBlock, size);
+        }
+        // VTK allocates a block buffer of the stated size even for an empty array: a block can be
+        // no larger than its compressed form inflates to (VTK writes 32 KiB blocks; 1 MiB allowed).
+        if (lastSize > blockSize ||
+            double(blockSize) > std::max(double(1 << 20), 1032.0 * double(largestBlock) + 1024.0))
+            failAt("DataArray '" + printable(name) + "': block size " + std::to_string(blockSize) +
+                   " (last " + std::to_string(lastSize) + ") cannot inflate from its compressed blocks");
+        const uintmax_t payloadStart = sizesEnd + blocks * headerBytes;
+        if (compressedTotal > fileSize - std::min(fileSize, payloadStart))
+            failAt("truncated: DataArray '" + printable(name) + "' claims " + std::to_string(compressedTotal) +
+                   " compressed bytes but " + std::to_string(fileSize - std::min(fileSize, payloadStart)) + " follow");
+        const double inflated = blocks == 0 ? 0.0 : double(blocks - 1) * double(blockSize) + double(lastSize ? lastSize : blockSize);
+        // zlib's deflate expands at most 1032:1 (RFC 1950/1951: a 258-byte match in 2 bits).
+        if (inflated > 1032.0 * double(compressedTotal) + 1024.0 * double(blocks))
+            failAt("DataArray '" + printable(name) + "': " + std::to_string(uint64_t(inflated)) +
+                   " bytes cannot inflate from " + std::to_string(compressedTotal) + " compressed bytes");
+    }
+}
+
+}  // namespace tierflow
