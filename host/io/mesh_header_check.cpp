@@ -34,13 +34,6 @@ std::optional<size_t> typeBytes(const std::string &type) {
     return found == sizes.end() ? std::nullopt : std::optional<size_t>(found->second);
 }
 
-std::string printable(std::string text) {
-    if (text.size() > 60) text = text.substr(0, 57) + "...";
-    for (char &c : text)
-        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
-    return text;
-}
-
 class LegacyReader {
   public:
     explicit LegacyReader(const fs::path &file) : file_(file), in_(file, std::ios::binary) {

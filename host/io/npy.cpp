@@ -33,14 +33,6 @@ namespace {
 
 [[noreturn]] void fail(const fs::path &file, const std::string &why) { throw InputError(file.string() + ": " + why); }
 
-/// Header text quoted in a message: printable and short, so that a newline in the file cannot
-/// forge a second line of output.
-std::string printable(const std::string &text) {
-    std::string out = text.size() > 60 ? text.substr(0, 57) + "..." : text;
-    for (char &c : out)
-        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
-    return out;
-}
 
 /// The value of `key` in the header's Python dict literal, as raw text up to the next top-level
 /// comma or closing brace.

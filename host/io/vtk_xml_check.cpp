@@ -17,17 +17,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string printable(std::string text) {
-    if (text.size() > 60) text = text.substr(0, 57) + "...";
-    for (char &c : text)
-        if (!std::isprint(static_cast<unsigned char>(c))) c = '?';
-    return text;
-}
-
-}  // namespace
-
-namespace {
-
 /// The value of attribute `name` in one XML start tag, or empty.
 std::string attribute(const std::string &tag, const std::string &name) {
     const std::string key = " " + name + "=\"";
