@@ -26,6 +26,9 @@ __kernel void tf_reset_counters(__global uint *counters, __global const uint *la
     counters[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
     counters[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
     counters[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
+    counters[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;
+    counters[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;
+    if (p == 0) counters[TF_SET_FLAGS(procedures)] = 0;
 }
 
 /// Moves every package of `procedure` from the input arena to the front of its output queue

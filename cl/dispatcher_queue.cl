@@ -25,8 +25,17 @@
 // the smallest failing start (so the slots before it stay a dense prefix) and the demand, and
 // the package defers itself: its record is copied to a deferred buffer sized so that it cannot
 // overflow. The dispatcher then grows the queues and feeds the deferred packages back, so no
-// package is lost or run twice. Rule: reserve before any side effect, and at most one
-// reservation per package and generation (a second one could leave a hole behind a failure).
+// package is lost or run twice. Rules: reserve before any side effect, one reservation call per
+// package and generation, and tf_defer after a failed one (a failure without a deferral is
+// lost work: the run ends with outcome lost-work, naming the procedure and generation).
+//
+// Several queues. A package that emits to several procedures reserves in all of them with one
+// call, tf_reserve_many (or tf_reserve2), which succeeds in all or fails as a whole. Slots it
+// won in the queues that had room cannot be given back (others reserved behind them), so they
+// become holes: marked in the output set's hole bitmap, they freeze the generations enqueued
+// behind this one (those run nothing), and the dispatcher compacts them away when it merges
+// the deferred packages back. Two separate tf_reserve calls would leave such holes unmarked,
+// holding stale records that run again.
 //
 // Deferred counters: one uint per procedure, the slot index into its deferred-record buffer,
 // counting since the dispatcher last merged.
@@ -76,6 +85,12 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
     tf.deferred = deferred;
     tf.deferredCount = deferredCount + procedure;
     tf.procedure = procedure;
+    if (inCounters[TF_SET_FLAGS(TF_PROCEDURE_COUNT)] != 0) {
+        // The generation that wrote this input left holes (or was itself frozen): run nothing,
+        // and pass the freeze on to the generations behind, until the dispatcher compacts.
+        tf.count = 0;
+        if (get_global_id(0) == 0) atomic_or(outCounters + TF_SET_FLAGS(TF_PROCEDURE_COUNT), TF_SET_FROZEN);
+    }
     return tf;
 }
 
@@ -88,7 +103,10 @@ inline void tf_reset_spare_counters(__global uint *spare, __global const uint *l
         spare[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
         spare[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
         spare[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
+        spare[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;
+        spare[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;
     }
+    if (get_global_id(0) == 0) spare[TF_SET_FLAGS(TF_PROCEDURE_COUNT)] = 0;
 }
 
 #define TF_CONTEXT(tf)                                                                           \
@@ -108,10 +126,12 @@ inline __global const uchar *tf_package(const tf_context *tf, uint index) {
     return tf->in + (ulong)index * tf->packageBytes;
 }
 
-/// Reserves `n` consecutive slots in `target`'s output queue; false when they do not fit.
-inline bool tf_reserve(const tf_context *tf, uint target, uint n, uint *base) {
-    *base = 0;
-    if (n == 0) return true;
+/// The value a failed reservation leaves in its base.
+#define TF_NO_SLOT 0xffffffffu
+
+/// One queue's part of a reservation: one atomic_add; on failure it records the demand and
+/// lowers the valid end, as the header says.
+inline bool tf_take_slots(const tf_context *tf, uint target, uint n, uint *base) {
     __global volatile uint *counter = tf->outCounters + TF_COUNTER(target, 0);
     uint capacity = tf->layout[TF_LAYOUT(target, TF_LAYOUT_CAPACITY)];
     uint start = atomic_add(counter + TF_COUNTER_HANDED_OUT, n);
@@ -119,9 +139,60 @@ inline bool tf_reserve(const tf_context *tf, uint target, uint n, uint *base) {
         *base = start;
         return true;
     }
+    *base = TF_NO_SLOT;
     atomic_min(counter + TF_COUNTER_VALID_END, start);
     atomic_add(counter + TF_COUNTER_DEMAND, n);
     return false;
+}
+
+/// Marks slots [start, start + n) of `target`'s output queue as a hole the dispatcher skips.
+inline void tf_leave_hole(const tf_context *tf, uint target, uint start, uint n) {
+    __global volatile uint *counters = tf->outCounters;
+    atomic_add(counters + TF_COUNTER(target, TF_COUNTER_HOLES), n);
+    atomic_or(counters + TF_SET_FLAGS(TF_PROCEDURE_COUNT), TF_SET_HAS_HOLES);
+    __global volatile uint *bitmap = counters + tf->layout[TF_LAYOUT(target, TF_LAYOUT_HOLE_WORD)];
+    uint end = start + n;  // no overflow: the slots fitted below the capacity
+    for (uint slot = start; slot < end;) {
+        uint first = slot % 32, bits = min(32u - first, end - slot);
+        uint mask = (bits == 32u ? 0xffffffffu : ((1u << bits) - 1u)) << first;
+        atomic_or(bitmap + slot / 32, mask);
+        slot += bits;
+    }
+}
+
+/// Reserves counts[j] consecutive slots in the output queue of procedure targets[j], for every
+/// j < k, all or none. True when all fit: bases[j] is then the first slot of targets[j]. False
+/// when any queue was full: the package must tf_defer and emit nothing (every base is then
+/// TF_NO_SLOT or a hole). A count of 0 reserves nothing and always fits.
+inline bool tf_reserve_many(const tf_context *tf, uint k, const uint *targets, const uint *counts, uint *bases) {
+    bool all = true;
+    for (uint j = 0; j < k; ++j) {
+        bases[j] = 0;
+        if (counts[j] > 0 && !tf_take_slots(tf, targets[j], counts[j], &bases[j])) all = false;
+    }
+    if (all) return true;
+    for (uint j = 0; j < k; ++j)
+        if (counts[j] > 0 && bases[j] != TF_NO_SLOT) {
+            tf_leave_hole(tf, targets[j], bases[j], counts[j]);
+            bases[j] = TF_NO_SLOT;
+        }
+    atomic_inc(tf->outCounters + TF_COUNTER(tf->procedure, TF_COUNTER_FAILED));
+    return false;
+}
+
+/// Reserves `n` consecutive slots in `target`'s output queue; false when they do not fit.
+inline bool tf_reserve(const tf_context *tf, uint target, uint n, uint *base) {
+    return tf_reserve_many(tf, 1, &target, &n, base);
+}
+
+/// Two queues at once, all or none (tf_reserve_many).
+inline bool tf_reserve2(const tf_context *tf, uint targetA, uint nA, uint *baseA, uint targetB, uint nB,
+                        uint *baseB) {
+    uint targets[2] = {targetA, targetB}, counts[2] = {nA, nB}, bases[2];
+    bool reserved = tf_reserve_many(tf, 2, targets, counts, bases);
+    *baseA = bases[0];
+    *baseB = bases[1];
+    return reserved;
 }
 
 /// The address of a reserved slot; cast it to the target's package type.
@@ -151,6 +222,22 @@ inline bool tf_reserve_group(const tf_context *tf, uint target, uint n, uint *ba
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     *base = scratch[1];
+    return scratch[0] != 0;
+}
+
+/// Two queues at once for a work-group (tf_reserve2); `scratch` is a __local uint[3].
+inline bool tf_reserve2_group(const tf_context *tf, uint targetA, uint nA, uint *baseA, uint targetB, uint nB,
+                              uint *baseB, __local uint *scratch) {
+    barrier(CLK_LOCAL_MEM_FENCE);
+    if (get_local_id(0) == 0) {
+        uint a, b;
+        scratch[0] = tf_reserve2(tf, targetA, nA, &a, targetB, nB, &b) ? 1u : 0u;
+        scratch[1] = a;
+        scratch[2] = b;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    *baseA = scratch[1];
+    *baseB = scratch[2];
     return scratch[0] != 0;
 }
 

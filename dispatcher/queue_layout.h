@@ -12,28 +12,48 @@
      [TF_COUNTER_DEMAND]     packages asked for by reservations that did not fit
      [TF_COUNTER_DEFERRED]   packages of this procedure that deferred themselves in the
                              generation writing this counter set
-   The packages a queue holds are min(handed out, valid end).
+     [TF_COUNTER_FAILED]     packages of this procedure whose reservation failed in that
+                             generation; more failures than deferrals means lost work
+     [TF_COUNTER_HOLES]      slots of this queue that a multi-queue reservation won but may not
+                             fill, because another of its queues was full (tf_reserve_many)
+   The packages a queue holds are min(handed out, valid end), holes included.
+
+   Behind the procedures' blocks: one word of set flags (TF_SET_FLAGS), then one hole bitmap
+   per procedure (a bit per slot, at the word the layout block names). TF_SET_HAS_HOLES says
+   that the generation writing the set left holes; a generation whose input set has holes (or
+   is frozen) runs nothing and marks its output TF_SET_FROZEN, so the generations enqueued
+   behind it are no-ops until the dispatcher has compacted the holes away.
 
    Layout block: TF_LAYOUT_WORDS uints per procedure, the same for every arena.
      [TF_LAYOUT_OFFSET_LO], [TF_LAYOUT_OFFSET_HI]  byte offset of its region (64 bits)
      [TF_LAYOUT_CAPACITY]                          packages the region holds
-     [TF_LAYOUT_PACKAGE_BYTES]                     bytes per package record */
+     [TF_LAYOUT_PACKAGE_BYTES]                     bytes per package record
+     [TF_LAYOUT_HOLE_WORD]                         first word of its hole bitmap in a counter set */
 #ifndef TF_QUEUE_LAYOUT_H
 #define TF_QUEUE_LAYOUT_H
 
-#define TF_COUNTER_WORDS 4
+#define TF_COUNTER_WORDS 6
 #define TF_COUNTER_HANDED_OUT 0
 #define TF_COUNTER_VALID_END 1
 #define TF_COUNTER_DEMAND 2
 #define TF_COUNTER_DEFERRED 3
+#define TF_COUNTER_FAILED 4
+#define TF_COUNTER_HOLES 5
 /* Index of `word` of procedure `p`'s counter block. */
 #define TF_COUNTER(p, word) (TF_COUNTER_WORDS * (p) + (word))
+/* The set's flags word behind the blocks of `procedures` procedures, and the words before the
+   hole bitmaps (what one readback of a set needs). */
+#define TF_SET_FLAGS(procedures) (TF_COUNTER_WORDS * (procedures))
+#define TF_COUNTER_HEADER_WORDS(procedures) (TF_COUNTER_WORDS * (procedures) + 1)
+#define TF_SET_HAS_HOLES 1u
+#define TF_SET_FROZEN 2u
 
-#define TF_LAYOUT_WORDS 4
+#define TF_LAYOUT_WORDS 5
 #define TF_LAYOUT_OFFSET_LO 0
 #define TF_LAYOUT_OFFSET_HI 1
 #define TF_LAYOUT_CAPACITY 2
 #define TF_LAYOUT_PACKAGE_BYTES 3
+#define TF_LAYOUT_HOLE_WORD 4
 /* Index of `word` of procedure `p`'s layout block. */
 #define TF_LAYOUT(p, word) (TF_LAYOUT_WORDS * (p) + (word))
 

@@ -12,6 +12,7 @@ std::string to_string(RunOutcome outcome) {
         case RunOutcome::DeadlineExceeded: return "deadline-exceeded";
         case RunOutcome::Cancelled: return "cancelled";
         case RunOutcome::GenerationLimit: return "generation-limit";
+        case RunOutcome::LostWork: return "lost-work";
     }
     return "unknown";
 }
@@ -63,6 +64,7 @@ void mergeDevices(std::vector<DeviceStatistics> &total, const std::vector<Device
 RunReport &RunReport::append(const RunReport &part) {
     if (event.empty()) event = part.event;
     if (outcome == RunOutcome::Drained) outcome = part.outcome;
+    if (!lostWork) lostWork = part.lostWork;
     if (generations == 0)
         overheadSecondsPerGeneration = part.overheadSecondsPerGeneration;
     else if (part.generations > 0)
@@ -92,6 +94,7 @@ RunReport RunReport::combineConcurrent(const std::vector<RunReport> &parts) {
         total.setupSeconds = std::max(total.setupSeconds, part.setupSeconds);
         total.deviceSeconds += part.deviceSeconds;
         if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
+        if (!total.lostWork) total.lostWork = part.lostWork;
         mergeProcedures(total.procedures, part.procedures);
         mergeDevices(total.devices, part.devices);
         total.placement.insert(total.placement.end(), part.placement.begin(), part.placement.end());
@@ -119,6 +122,14 @@ size_t RunReport::packagesDropped() const {
     return total;
 }
 
+std::string RunReport::describeOutcome() const {
+    if (outcome == RunOutcome::LostWork && lostWork)
+        return "lost-work: " + std::to_string(lostWork->packages) + " package(s) of procedure '" +
+               lostWork->procedure + "' failed a reservation without tf_defer in generation " +
+               std::to_string(lostWork->generation);
+    return to_string(outcome);
+}
+
 std::string RunReport::toJson() const {
     nlohmann::json json;
     json["event"] = event;
@@ -131,6 +142,9 @@ std::string RunReport::toJson() const {
     json["overhead_seconds_per_generation"] = overheadSecondsPerGeneration;
     json["packages_run"] = packagesRun();
     json["packages_dropped"] = packagesDropped();
+    if (lostWork)
+        json["lost_work"] = {{"procedure", lostWork->procedure}, {"generation", lostWork->generation},
+                             {"packages", lostWork->packages}};
     for (const auto &p : procedures)
         json["procedures"].push_back({{"name", p.name}, {"packages", p.packages}, {"launches", p.launches},
                                       {"deferred", p.deferred}, {"dropped", p.dropped},

@@ -2,12 +2,13 @@
 // What one event's run did: the statistics record of a run, written as JSON.
 
 #include <cstddef>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace tierflow {
 
-enum class RunOutcome { Drained, DeadlineExceeded, Cancelled, GenerationLimit };
+enum class RunOutcome { Drained, DeadlineExceeded, Cancelled, GenerationLimit, LostWork };
 std::string to_string(RunOutcome outcome);
 
 struct ProcedureStatistics {
@@ -26,6 +27,14 @@ struct DeviceStatistics {
     double deviceSeconds = 0.0;   ///< kernel time from profiling events
     double wallSeconds = 0.0;     ///< host time of the whole run on this device
     double setupSeconds = 0.0;    ///< of which: kernel builds, package upload, argument binding
+};
+
+/// A package's reservation failed and it did not defer itself (cl/dispatcher_queue.cl): what it
+/// meant to emit is gone, so the run stopped there.
+struct LostWork {
+    std::string procedure;
+    size_t generation = 0;   ///< on the device that saw it
+    size_t packages = 0;     ///< packages of `procedure` that failed without deferring
 };
 
 /// Which device ran which initial packages (tier one's placement of package batches).
@@ -50,6 +59,7 @@ struct RunReport {
     std::vector<ProcedureStatistics> procedures;
     std::vector<DeviceStatistics> devices;
     std::vector<PlacementRecord> placement;
+    std::optional<LostWork> lostWork;   ///< set when outcome is LostWork (the first one seen)
 
     /// Folds in `part`, a run that followed this one (passes of a frame, bands, chunks): counts
     /// and times add, procedures are matched by name (the same index first) and devices by
@@ -65,6 +75,9 @@ struct RunReport {
 
     size_t packagesRun() const;
     size_t packagesDropped() const;
+    /// One line saying how the run ended ("drained", or what stopped it and, for lost work,
+    /// which procedure lost how many packages in which generation).
+    std::string describeOutcome() const;
     std::string toJson() const;
 };
 

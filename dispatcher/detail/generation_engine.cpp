@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <climits>
+#include <cstring>
 #include <deque>
 #include <numeric>
 #include <optional>
@@ -71,7 +72,9 @@ struct DeviceRuntime::GraphState {
     // Counter sets 0..2 rotate: a generation reads set g % 3, writes set (g + 1) % 3 and resets
     // the third, which the next generation writes; so no launch is spent on resetting. Set 3
     // belongs to the selection arena.
-    Buffer counters[4];
+    Buffer counters[4];              // each: header (TF_COUNTER_HEADER_WORDS) and the hole bitmaps
+    size_t counterWords = 0;         // words of each counter set
+    bool holeBitsDirty = false;      // some hole bitmap may have bits set (a generation left holes)
     std::vector<Buffer> deferred;    // per procedure: pipelineDepth x capacity records
     Buffer deferredCounts;           // per procedure: records deferred since the last merge
     std::vector<Buffer> keys;        // per procedure with a priority function
@@ -85,7 +88,9 @@ struct DeviceRuntime::GraphState {
     bool ordered = false;            // tier two orders work at every generation
     uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
 
-    cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * TF_COUNTER_WORDS; }
+    cl_uint *slot(size_t generation) {
+        return readbackHost + (generation % readbackSlots) * 2 * TF_COUNTER_HEADER_WORDS(procedures);
+    }
     ~GraphState() {
         if (readbackHost) clEnqueueUnmapMemObject(queue, readback.get(), readbackHost, 0, nullptr, nullptr);
     }
@@ -99,6 +104,7 @@ struct DeviceRuntime::Generation {
     std::vector<ClEvent> kernelEvents;
     const cl_uint *outCounters = nullptr;       // counter blocks of the output arena
     const cl_uint *selectedCounters = nullptr;  // and of the priority selection (tier two)
+    int outArena = 0, outSet = 0;               // where its output went (to find holes later)
     ClEvent countsRead;
 };
 
@@ -204,8 +210,8 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
             !procedure.priorityFunctionName().empty())
             state->ordered = true;
     }
-    const size_t counterBytes = graph.size() * TF_COUNTER_WORDS * sizeof(cl_uint);
-    for (int set = 0; set < 4; ++set) state->counters[set] = context_.createBuffer("queue counters", counterBytes);
+    // The counter sets are allocated with the queues (resize): their hole bitmaps follow the capacities.
+    const size_t counterBytes = TF_COUNTER_HEADER_WORDS(graph.size()) * sizeof(cl_uint);
     state->deferredCounts = context_.createBuffer("deferred counters", graph.size() * sizeof(cl_uint));
     state->maxKeys = context_.createBuffer("priority maxima", graph.size() * sizeof(cl_int));
     state->queue = context_.queue();
@@ -226,19 +232,29 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
 
 namespace {
 
-/// Lays out queue regions for `capacity`; returns the arena size in bytes.
-size_t computeLayout(const std::vector<size_t> &capacity, const std::vector<size_t> &packageBytes,
-                     std::vector<cl_uint> &layout) {
+size_t bitmapWords(size_t slots) { return (slots + 31) / 32; }
+
+/// Where the queues of one capacity vector lie: arena bytes, and the words of a counter set.
+struct QueueExtent {
+    size_t arenaBytes = 0;
+    size_t counterWords = 0;
+};
+
+/// Lays out queue regions (in the arenas) and hole bitmaps (in the counter sets) for `capacity`.
+QueueExtent computeLayout(const std::vector<size_t> &capacity, const std::vector<size_t> &packageBytes,
+                          std::vector<cl_uint> &layout) {
     layout.assign(capacity.size() * TF_LAYOUT_WORDS, 0);
-    size_t offset = 0;
+    QueueExtent extent{0, TF_COUNTER_HEADER_WORDS(capacity.size())};
     for (size_t p = 0; p < capacity.size(); ++p) {
-        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)] = cl_uint(offset & 0xffffffffu);
-        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)] = cl_uint(uint64_t(offset) >> 32);
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_LO)] = cl_uint(extent.arenaBytes & 0xffffffffu);
+        layout[TF_LAYOUT(p, TF_LAYOUT_OFFSET_HI)] = cl_uint(uint64_t(extent.arenaBytes) >> 32);
         layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)] = cl_uint(capacity[p]);
         layout[TF_LAYOUT(p, TF_LAYOUT_PACKAGE_BYTES)] = cl_uint(packageBytes[p]);
-        offset = roundUp(offset + capacity[p] * packageBytes[p], kRegionAlignment);
+        layout[TF_LAYOUT(p, TF_LAYOUT_HOLE_WORD)] = cl_uint(extent.counterWords);
+        extent.arenaBytes = roundUp(extent.arenaBytes + capacity[p] * packageBytes[p], kRegionAlignment);
+        extent.counterWords += bitmapWords(capacity[p]);
     }
-    return offset;
+    return extent;
 }
 
 size_t regionOffset(const std::vector<cl_uint> &layout, size_t p) {
@@ -284,8 +300,10 @@ class DeviceRuntime::GenerationLoop {
     bool ancestorsDrained(size_t p, const std::vector<size_t> &queued) const;
     std::vector<bool> runnableProcedures() const;
     void absorb(Generation &g);
+    void checkLostWork(const Generation &g);
     void drain();
     void merge();
+    void compactHoles();
     void launch(Generation &g, size_t p, int inputArena, size_t sizeHint, bool resetsSpare);
     void enqueueSmall(cl_kernel kernel, size_t items);
     void resetCounters(int set);
@@ -324,6 +342,14 @@ class DeviceRuntime::GenerationLoop {
     std::vector<size_t> deferredSinceMerge_; // cumulative, as the device counts it
     std::vector<size_t> demandSinceMerge_;
     bool mustMerge_ = false;
+    // A generation that left holes (tf_reserve_many): where its output is, and the holes per
+    // procedure. The generations behind it ran frozen, so their counts say nothing.
+    struct HoleSet {
+        int arena = 0, set = 0;
+        std::vector<size_t> holes;
+    };
+    std::optional<HoleSet> holeSet_;
+    std::optional<LostWork> lostWork_;
     size_t generationsWithWork_ = 0;
     size_t enqueued_ = 0;
     double busySeconds_ = 0.0;
@@ -351,13 +377,13 @@ bool DeviceRuntime::GenerationLoop::resize(const std::vector<size_t> &wanted, in
         grew = grew || capacity[p] != s.capacity[p] || !s.arenas[0];
     }
     std::vector<cl_uint> layout;
-    const size_t arenaBytes = computeLayout(capacity, s.packageBytes, layout);
+    const QueueExtent extent = computeLayout(capacity, s.packageBytes, layout);
     if (grew) {
         Buffer fresh[3];
         const char *names[3] = {"queue arena A", "queue arena B", "priority selection arena"};
         for (int arena = 0; arena < 3; ++arena) {
             if (arena == 2 && !s.ordered) continue;  // the selection is only used by tier two
-            fresh[arena] = context_.createBuffer(names[arena], arenaBytes);
+            fresh[arena] = context_.createBuffer(names[arena], extent.arenaBytes);
         }
         if (keep >= 0)
             for (size_t p = 0; p < P; ++p)
@@ -369,6 +395,16 @@ bool DeviceRuntime::GenerationLoop::resize(const std::vector<size_t> &wanted, in
         if (!s.layoutBuffer || s.layoutBuffer.bytes() < layout.size() * sizeof(cl_uint))
             s.layoutBuffer = context_.createBuffer("queue layout", layout.size() * sizeof(cl_uint));
         context_.write(s.layoutBuffer, layout.data(), layout.size() * sizeof(cl_uint));
+    }
+    if (grew || !s.counters[0]) {
+        // Every caller rewrites the counters after a resize (resetAllCounters): only the hole
+        // bitmaps must start clear.
+        for (int set = 0; set < 4; ++set) {
+            s.counters[set] = context_.createBuffer("queue counters", extent.counterWords * sizeof(cl_uint));
+            context_.fill(s.counters[set], &kZero, sizeof kZero, 0, extent.counterWords * sizeof(cl_uint));
+        }
+        s.counterWords = extent.counterWords;
+        s.holeBitsDirty = false;
     }
     for (size_t p = 0; p < P; ++p)
         if (keep >= 0 && deferredRecords[p] > 0)
@@ -395,7 +431,7 @@ bool DeviceRuntime::GenerationLoop::resize(const std::vector<size_t> &wanted, in
 }
 
 void DeviceRuntime::GenerationLoop::writeCounters(int set, const std::vector<size_t> &counts) {
-    std::vector<cl_uint> words(P * TF_COUNTER_WORDS, 0);
+    std::vector<cl_uint> words(TF_COUNTER_HEADER_WORDS(P), 0);
     for (size_t p = 0; p < P; ++p) {
         words[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = cl_uint(counts[p]);
         words[TF_COUNTER(p, TF_COUNTER_VALID_END)] = cl_uint(s.capacity[p]);
@@ -407,6 +443,12 @@ void DeviceRuntime::GenerationLoop::resetAllCounters(const std::vector<size_t> &
     writeCounters(inSet_, queued);
     writeCounters(outSet_, none_);
     writeCounters(spareSet_, none_);
+    if (s.holeBitsDirty) {
+        const size_t header = TF_COUNTER_HEADER_WORDS(P) * sizeof(cl_uint);
+        for (int set = 0; set < 3; ++set)
+            context_.fill(s.counters[set], &kZero, sizeof kZero, header, s.counterWords * sizeof(cl_uint) - header);
+        s.holeBitsDirty = false;
+    }
 }
 
 // --- initial packages --------------------------------------------------------------------------
@@ -475,6 +517,8 @@ std::vector<bool> DeviceRuntime::GenerationLoop::runnableProcedures() const {
 void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
     cl_event done = g.countsRead.get();
     TF_CHECK_CL(clWaitForEvents(1, &done));
+    // Behind a generation that left holes every launch ran on nothing (tf_make_context).
+    const bool frozen = (g.outCounters[TF_SET_FLAGS(P)] & TF_SET_FROZEN) != 0;
     bool hadWork = false;
     for (size_t j = 0; j < g.launched.size(); ++j) {
         size_t p = g.launched[j];
@@ -483,6 +527,7 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
                                           : counts_[p];
         size_t newlyDeferred = g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
         ProcedureStatistics &stats = report_.procedures[p];
+        if (frozen) input = newlyDeferred = 0;
         stats.packages += input - std::min(input, newlyDeferred);
         stats.launches += 1;
         hadWork = hadWork || input > 0;
@@ -503,6 +548,8 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
         }
     }
     if (hadWork) ++generationsWithWork_;
+    if (frozen) return;
+    checkLostWork(g);
     previousCounts_ = counts_;
     for (size_t p = 0; p < P; ++p) {
         counts_[p] = std::min(g.outCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
@@ -511,7 +558,34 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
         deferredSinceMerge_[p] += g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
         if (deferredSinceMerge_[p] > 0) mustMerge_ = true;
     }
-    if (observer_) observer_({runtime_.index_, g.number, counts_});
+    if (g.outCounters[TF_SET_FLAGS(P)] & TF_SET_HAS_HOLES) {
+        HoleSet &holes = holeSet_.emplace();
+        holes.arena = g.outArena;
+        holes.set = g.outSet;
+        for (size_t p = 0; p < P; ++p) holes.holes.push_back(g.outCounters[TF_COUNTER(p, TF_COUNTER_HOLES)]);
+        s.holeBitsDirty = true;
+        mustMerge_ = true;
+    }
+    if (observer_) {
+        std::vector<size_t> queued = counts_;
+        if (holeSet_)
+            for (size_t p = 0; p < P; ++p) queued[p] -= std::min(queued[p], holeSet_->holes[p]);
+        observer_({runtime_.index_, g.number, queued});
+    }
+}
+
+// A package whose reservation failed and that did not defer itself lost the work it meant to
+// emit; nothing can bring it back, so the run ends and says who lost what.
+void DeviceRuntime::GenerationLoop::checkLostWork(const Generation &g) {
+    if (lostWork_) return;
+    for (size_t p : g.launched) {
+        const size_t failed = g.outCounters[TF_COUNTER(p, TF_COUNTER_FAILED)];
+        const size_t deferred = g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
+        if (failed > deferred) {
+            lostWork_ = LostWork{graph_.procedure(p).name(), g.number, failed - deferred};
+            return;
+        }
+    }
 }
 
 void DeviceRuntime::GenerationLoop::drain() {
@@ -523,6 +597,7 @@ void DeviceRuntime::GenerationLoop::drain() {
 
 // Feeds deferred packages back after growing the queues (the pipeline is drained).
 void DeviceRuntime::GenerationLoop::merge() {
+    if (holeSet_) compactHoles();
     std::vector<size_t> wanted(P);
     for (size_t p = 0; p < P; ++p) {
         size_t needed = counts_[p] + deferredSinceMerge_[p] + demandSinceMerge_[p];
@@ -538,6 +613,37 @@ void DeviceRuntime::GenerationLoop::merge() {
     resetAllCounters(counts_);  // the capacities may have grown: every set's valid end follows them
     context_.fill(s.deferredCounts, &kZero, sizeof kZero, 0, P * sizeof(cl_uint));
     mustMerge_ = false;
+}
+
+// Takes the holes out of the queues of the generation that left them, and makes its output
+// the input again (the frozen generations behind it rotated the arenas and sets but wrote
+// nothing there). On the host: holes arise only when a multi-queue reservation overflows, and
+// every overflow at least doubles a queue, so this runs a few times per run at most, and a
+// device compaction would need a scan for so rare a case.
+void DeviceRuntime::GenerationLoop::compactHoles() {
+    in_ = holeSet_->arena;
+    out_ = 1 - in_;
+    inSet_ = holeSet_->set;
+    outSet_ = (inSet_ + 1) % 3;
+    spareSet_ = (inSet_ + 2) % 3;
+    for (size_t p = 0; p < P; ++p) {
+        if (holeSet_->holes[p] == 0 || counts_[p] == 0) continue;
+        const size_t count = counts_[p], bytes = s.packageBytes[p], offset = regionOffset(s.layout, p);
+        std::vector<cl_uint> bits(bitmapWords(count));
+        context_.read(s.counters[inSet_], bits.data(), bits.size() * sizeof(cl_uint),
+                      s.layout[TF_LAYOUT(p, TF_LAYOUT_HOLE_WORD)] * sizeof(cl_uint));
+        std::vector<std::byte> records(count * bytes);
+        context_.read(s.arenas[in_], records.data(), records.size(), offset);
+        size_t kept = 0;
+        for (size_t slot = 0; slot < count; ++slot) {
+            if (bits[slot / 32] >> (slot % 32) & 1u) continue;
+            if (kept != slot) std::memcpy(&records[kept * bytes], &records[slot * bytes], bytes);
+            ++kept;
+        }
+        if (kept > 0) context_.write(s.arenas[in_], records.data(), kept * bytes, offset);
+        counts_[p] = kept;
+    }
+    holeSet_.reset();
 }
 
 // `resetsSpare`: this launch also resets the spare counter set for the next generation.
@@ -592,12 +698,14 @@ void DeviceRuntime::GenerationLoop::carry(size_t p, size_t count) {
 
 void DeviceRuntime::GenerationLoop::readCounts(Generation &g, bool withSelection) {
     cl_uint *slot = s.slot(g.number);
-    const size_t blockBytes = P * TF_COUNTER_WORDS * sizeof(cl_uint);
+    const size_t headerWords = TF_COUNTER_HEADER_WORDS(P), blockBytes = headerWords * sizeof(cl_uint);
     g.outCounters = slot;
+    g.outArena = out_;
+    g.outSet = outSet_;
     if (withSelection) {
-        g.selectedCounters = slot + P * TF_COUNTER_WORDS;
+        g.selectedCounters = slot + headerWords;
         TF_CHECK_CL(clEnqueueReadBuffer(queue_, s.counters[kSelectionSet].get(), CL_FALSE, 0, blockBytes,
-                                        slot + P * TF_COUNTER_WORDS, 0, nullptr, nullptr));
+                                        slot + headerWords, 0, nullptr, nullptr));
     }
     cl_event done = nullptr;
     TF_CHECK_CL(clEnqueueReadBuffer(queue_, s.counters[outSet_].get(), CL_FALSE, 0, blockBytes, slot, 0, nullptr,
@@ -627,12 +735,14 @@ RunOutcome DeviceRuntime::GenerationLoop::runPipelined() {
     while (true) {
         if (mustMerge_) {
             drain();
+            if (lostWork_) return RunOutcome::LostWork;
             merge();
             runnable = runnableProcedures();
         }
         if (allEmpty() && inflight_.empty()) return RunOutcome::Drained;
         if (auto reason = stopReason()) {
             drain();
+            if (lostWork_) return RunOutcome::LostWork;
             if (mustMerge_) merge();
             return allEmpty() ? RunOutcome::Drained : *reason;
         }
@@ -640,9 +750,11 @@ RunOutcome DeviceRuntime::GenerationLoop::runPipelined() {
         if (inflight_.empty()) return RunOutcome::GenerationLimit;
         absorb(inflight_.front());
         inflight_.pop_front();
+        if (lostWork_) return RunOutcome::LostWork;
         if (mustMerge_) continue;
         if (allEmpty()) {
             drain();  // the rest ran on empty queues
+            if (lostWork_) return RunOutcome::LostWork;
             if (!mustMerge_ && allEmpty()) return RunOutcome::Drained;
             continue;
         }
@@ -688,6 +800,7 @@ void DeviceRuntime::GenerationLoop::enqueuePipelined(const std::vector<bool> &ru
 RunOutcome DeviceRuntime::GenerationLoop::runOrdered() {
     const cl_int lowest = INT_MIN;
     while (true) {
+        if (lostWork_) return RunOutcome::LostWork;
         if (mustMerge_) merge();
         if (allEmpty()) return RunOutcome::Drained;
         if (auto reason = stopReason()) return *reason;
@@ -751,8 +864,13 @@ RunOutcome DeviceRuntime::GenerationLoop::runOrdered() {
 RunReport DeviceRuntime::GenerationLoop::finish(RunOutcome outcome) {
     // Whatever is still queued was dropped by the deadline or cancel.
     drain();
+    if (lostWork_) outcome = RunOutcome::LostWork;
     if (outcome != RunOutcome::Drained)
-        for (size_t p = 0; p < P; ++p) report_.procedures[p].dropped = counts_[p] + deferredSinceMerge_[p];
+        for (size_t p = 0; p < P; ++p) {
+            const size_t holes = holeSet_ ? holeSet_->holes[p] : 0;
+            report_.procedures[p].dropped = counts_[p] - std::min(counts_[p], holes) + deferredSinceMerge_[p];
+        }
+    report_.lostWork = lostWork_;
     context_.finish();
 
     RunReport &report = report_;

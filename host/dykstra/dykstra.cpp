@@ -456,7 +456,7 @@ struct DeviceProjector {
         device = nullptr;
         RunReport report = executor.run(event);
         if (report.outcome != RunOutcome::Drained)
-            throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(report.outcome) + ")");
+            throw std::runtime_error("project-k: the dispatcher stopped early (" + report.describeOutcome() + ")");
         if (!device) throw std::runtime_error("project-k: the dispatcher ran no package");
         stats.dispatcher.append(report);
         stats.device = device->caps().name;

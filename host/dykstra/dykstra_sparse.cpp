@@ -486,7 +486,7 @@ ProjectionStatistics projectDeviceSparse(std::vector<double> &x, const std::vect
         event.cost(cost);
         const RunReport run = executor.run(event);
         if (run.outcome != RunOutcome::Drained)
-            throw std::runtime_error("project-k: the dispatcher stopped early (" + to_string(run.outcome) + ")");
+            throw std::runtime_error("project-k: the dispatcher stopped early (" + run.describeOutcome() + ")");
         stats.dispatcher.append(run);
         ++stats.chunks;
         stats.deviceBytes = std::max(stats.deviceBytes, eventBytes);

@@ -243,7 +243,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         RunReport run = impl.executor.run(event);
         if (run.outcome != RunOutcome::Drained)
             throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" +
-                                     to_string(run.outcome) + ")");
+                                     run.describeOutcome() + ")");
         if (packageCount > 0 && run.placement.empty())
             throw std::runtime_error("global illumination: the dispatcher's report places no package");
         // The device that ran each group.

@@ -755,7 +755,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                 clock.lap(stats.phases.dispatch);
                 if (passReport.outcome != RunOutcome::Drained)
                     throw std::runtime_error("pbvr: the dispatcher stopped a pass early (" +
-                                             to_string(passReport.outcome) + ")");
+                                             passReport.describeOutcome() + ")");
                 if (passReport.placement.empty())
                     throw std::runtime_error("pbvr: the dispatcher's report places no package");
                 std::vector<DeviceContext *> ran;

@@ -193,7 +193,7 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
         // some pixels were never written.
         if (bandReport.outcome != RunOutcome::Drained)
             throw std::runtime_error("raycaster: the dispatcher stopped the frame early (" +
-                                     to_string(bandReport.outcome) + ")");
+                                     bandReport.describeOutcome() + ")");
         for (const PlacementRecord &placed : bandReport.placement)
             for (size_t i = 0; i < placed.packageCount; ++i)
                 packageDevice.at(bandStart + placed.firstPackage + i) = placed.device;
@@ -206,7 +206,7 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     std::set<size_t> devicesUsed(packageDevice.begin(), packageDevice.end());
     if (devicesUsed.count(SIZE_MAX))
         throw std::runtime_error("raycaster: the dispatcher's report does not place every package (event '" +
-                                 total.event + "', outcome " + to_string(total.outcome) + ")");
+                                 total.event + "', outcome " + total.describeOutcome() + ")");
     const size_t imageBytes = image.pixels.size() * sizeof(glm::vec4);
     if (devicesUsed.size() == 1) {
         DeviceContext &device = impl.executor.device(*devicesUsed.begin());
