@@ -1,5 +1,7 @@
 #include "dispatcher/executor.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <fstream>
 #include <numeric>
@@ -166,14 +168,27 @@ std::string Executor::traceJson() const {
 }
 
 void Executor::writeTrace(const std::filesystem::path &file) const {
+    // Into a temporary of this process beside the target, renamed once complete, so that a reader
+    // never sees half a trace; the CLI goes through host/io/atomic_file instead, which the
+    // dispatcher may not use (it knows nothing of host/).
     std::filesystem::path temporary = file;
-    temporary += ".tmp";
+    temporary += ".tmp-" + std::to_string(::getpid());
+    std::error_code error;
     {
-        std::ofstream stream(temporary);
-        stream << traceJson();
-        if (!stream) throw std::runtime_error(file.string() + ": cannot write the trace");
+        std::ofstream stream(temporary, std::ios::binary | std::ios::trunc);
+        if (stream) stream << traceJson();
+        if (stream) stream.flush();
+        if (!stream) {
+            std::filesystem::remove(temporary, error);
+            throw std::runtime_error(file.string() + ": cannot write the trace");
+        }
     }
-    std::filesystem::rename(temporary, file);
+    std::filesystem::rename(temporary, file, error);
+    if (error) {
+        std::error_code ignored;
+        std::filesystem::remove(temporary, ignored);
+        throw std::runtime_error(file.string() + ": cannot write the trace: " + error.message());
+    }
 }
 
 }  // namespace tierflow

@@ -5,7 +5,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <stdexcept>
 
 #include "dispatcher/build_options.h"
@@ -158,6 +162,25 @@ TEST_CASE("statistics and the Chrome trace are valid JSON with one row per devic
     }
     CHECK(slices == 1);
     CHECK(rows == 1);
+
+    // writeTrace puts the whole trace in place or, failing, nothing, and names the file.
+    const std::filesystem::path folder = std::filesystem::temp_directory_path() /
+                                         ("tierflow-trace-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(folder);
+    executor.writeTrace(folder / "trace.json");
+    std::ifstream written(folder / "trace.json");
+    CHECK(nlohmann::json::parse(written) == trace);
+    const std::filesystem::path nowhere = folder / "missing" / "trace.json";
+    try {
+        executor.writeTrace(nowhere);
+        FAIL("writeTrace into a missing folder succeeded");
+    } catch (const std::runtime_error &error) {
+        CHECK(std::string(error.what()).find(nowhere.string()) != std::string::npos);
+    }
+    size_t files = 0;
+    for ([[maybe_unused]] const auto &entry : std::filesystem::directory_iterator(folder)) ++files;
+    CHECK(files == 1);  // no temporary left behind
+    std::filesystem::remove_all(folder);
 }
 
 namespace {

@@ -611,6 +611,19 @@ TEST_CASE("nrrd: gzip, ascii, int8 and 2D volumes" * doctest::timeout(30)) {
     writeFile(gzip, nrrdHeader("uint8", "11 3 2", "encoding: gzip\n\n") + gzipStored(refSamples(ScalarType::UInt8, false)));
     checkRefValues(tierflow::readVolume(gzip), ScalarType::UInt8);
 
+    // zlib would read plain bytes through, and stop before a missing or wrong trailer.
+    const std::string samples = refSamples(ScalarType::UInt8, false);
+    const std::string stream = gzipStored(samples);
+    const fs::path plain = dir / "plain.nrrd", cut = dir / "cut.nrrd", crc = dir / "crc.nrrd";
+    writeFile(plain, nrrdHeader("uint8", "11 3 2", "encoding: gzip\n\n") + samples);
+    CHECK_INPUT_ERROR(tierflow::readVolume(plain), plain, "not gzip-compressed");
+    writeFile(cut, nrrdHeader("uint8", "11 3 2", "encoding: gzip\n\n") + stream.substr(0, stream.size() - 8));
+    CHECK_INPUT_ERROR(tierflow::readVolume(cut), cut, "corrupt gzip data");
+    std::string wrongCrc = stream;
+    wrongCrc[wrongCrc.size() - 8] ^= 0x5a;
+    writeFile(crc, nrrdHeader("uint8", "11 3 2", "encoding: gzip\n\n") + wrongCrc);
+    CHECK_INPUT_ERROR(tierflow::readVolume(crc), crc, "corrupt gzip data");
+
     // VTK's own ascii path would parse these as header text and 8-bit characters.
     struct AsciiCase {
         const char *typeName;

@@ -262,6 +262,17 @@ uint64_t gzipRead(const fs::path &file, uintmax_t offset, uint64_t limit, std::v
         if (out != nullptr) out->insert(out->end(), buffer.begin(), buffer.begin() + got);
         total += uint64_t(got);
     }
+    // zlib passes data that is not gzip through unchanged ("transparent" reading), and stops at
+    // `limit` before the stream's trailer: read one byte further so that a truncated stream or a
+    // wrong CRC shows, and refuse plain bytes where gzip was promised.
+    if (problem.empty() && gzdirect(stream)) problem = "the data is not gzip-compressed";
+    if (problem.empty() && total == limit) {
+        char next;
+        if (gzread(stream, &next, 1) < 0) {
+            int code = 0;
+            problem = gzerror(stream, &code);
+        }
+    }
     gzclose(stream);
     if (!problem.empty()) fail(file, "corrupt gzip data: " + problem);
     return total;
