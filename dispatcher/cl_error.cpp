@@ -89,4 +89,24 @@ ClError::ClError(cl_int status, std::string call, std::string detail, std::sourc
       detail_(std::move(detail)),
       where_(where) {}
 
+std::string kernelName(cl_kernel kernel) {
+    size_t size = 0;
+    if (clGetKernelInfo(kernel, CL_KERNEL_FUNCTION_NAME, 0, nullptr, &size) != CL_SUCCESS || size == 0) return "?";
+    std::string name(size, '\0');
+    if (clGetKernelInfo(kernel, CL_KERNEL_FUNCTION_NAME, size, name.data(), nullptr) != CL_SUCCESS) return "?";
+    while (!name.empty() && name.back() == '\0') name.pop_back();
+    return name;
+}
+
+cl_uint kernelArgumentCount(cl_kernel kernel) {
+    cl_uint count = 0;
+    if (clGetKernelInfo(kernel, CL_KERNEL_NUM_ARGS, sizeof count, &count, nullptr) != CL_SUCCESS) return 0;
+    return count;
+}
+
+std::string describeKernelArgument(cl_kernel kernel, cl_uint index, size_t bytes) {
+    return "kernel '" + kernelName(kernel) + "' argument " + std::to_string(index) + " (" + std::to_string(bytes) +
+           " bytes; the kernel takes " + std::to_string(kernelArgumentCount(kernel)) + " arguments)";
+}
+
 }  // namespace tierflow

@@ -43,6 +43,13 @@ inline void checkCl(cl_int status, const char *call, const std::string &detail,
     if (status != CL_SUCCESS) throw ClError(status, call, detail, where);
 }
 
+/// A kernel's function name and argument count (CL_KERNEL_NUM_ARGS), for messages; "?" and 0
+/// when the driver does not say.
+std::string kernelName(cl_kernel kernel);
+cl_uint kernelArgumentCount(cl_kernel kernel);
+/// "kernel 'k' argument 11 (8 bytes; the kernel takes 12)": what a failed clSetKernelArg set.
+std::string describeKernelArgument(cl_kernel kernel, cl_uint index, size_t bytes);
+
 }  // namespace tierflow
 
 /// Guards an OpenCL call returning cl_int; the error names the call as written.

@@ -5,6 +5,7 @@
 #include <CL/cl.h>
 
 #include <cstdio>
+#include <source_location>
 #include <string>
 #include <utility>
 
@@ -95,26 +96,41 @@ class Image {
     std::string name_;
 };
 
-/// Sets kernel arguments one after another, so call sites read as a list.
+/// Sets kernel arguments one after another, so call sites read as a list. It counts what it
+/// bound (the dispatcher checks a binder's count against the kernel's), and a failed
+/// clSetKernelArg names the kernel, the argument index and size, and the caller's line.
 class KernelArgs {
   public:
-    explicit KernelArgs(cl_kernel kernel, cl_uint first = 0) : kernel_(kernel), index_(first) {}
+    explicit KernelArgs(cl_kernel kernel, cl_uint first = 0) : kernel_(kernel), first_(first), index_(first) {}
     template <typename T>
-    KernelArgs &add(const T &value) {
-        TF_CHECK_CL(clSetKernelArg(kernel_, index_++, sizeof(T), &value));
-        return *this;
+    KernelArgs &add(const T &value, std::source_location where = std::source_location::current()) {
+        return set(sizeof(T), &value, where);
     }
-    KernelArgs &add(const Buffer &buffer) { return add(buffer.get()); }
-    KernelArgs &add(const Image &image) { return add(image.get()); }
+    KernelArgs &add(const Buffer &buffer, std::source_location where = std::source_location::current()) {
+        return add(buffer.get(), where);
+    }
+    KernelArgs &add(const Image &image, std::source_location where = std::source_location::current()) {
+        return add(image.get(), where);
+    }
     /// A __local array of the given size in bytes.
-    KernelArgs &addLocal(size_t bytes) {
-        TF_CHECK_CL(clSetKernelArg(kernel_, index_++, bytes, nullptr));
-        return *this;
+    KernelArgs &addLocal(size_t bytes, std::source_location where = std::source_location::current()) {
+        return set(bytes, nullptr, where);
     }
     cl_uint next() const { return index_; }
+    cl_uint first() const { return first_; }
+    /// Arguments set through this object.
+    cl_uint bound() const { return index_ - first_; }
 
   private:
+    KernelArgs &set(size_t bytes, const void *value, const std::source_location &where) {
+        const cl_int status = clSetKernelArg(kernel_, index_, bytes, value);
+        if (status != CL_SUCCESS)
+            throw ClError(status, "clSetKernelArg", describeKernelArgument(kernel_, index_, bytes), where);
+        ++index_;
+        return *this;
+    }
     cl_kernel kernel_;
+    cl_uint first_;
     cl_uint index_;
 };
 

@@ -8,7 +8,8 @@ Event &Event::addBytes(Task procedure, const void *records, size_t count, size_t
         throw std::invalid_argument("event '" + name_ + "': packages for an empty Task (not made by Graph::add)");
     if (!procedure.belongsTo(*graph_))
         throw std::invalid_argument("event '" + name_ + "': task '" + procedure.name() +
-                                    "' belongs to another graph than the event's");
+                                    "' belongs to another graph than the event's (whose procedures are " +
+                                    graph_->procedureNames() + ")");
     const Procedure &target = graph_->procedure(procedure.index());
     if (recordBytes != target.packageBytes())
         throw std::invalid_argument("event '" + name_ + "': packages of " + std::to_string(recordBytes) +

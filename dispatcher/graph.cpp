@@ -123,4 +123,10 @@ std::string Graph::sharedDefines() const {
     return defines.str();
 }
 
+std::string Graph::procedureNames() const {
+    std::string names;
+    for (const Procedure &procedure : procedures_) names += (names.empty() ? "'" : ", '") + procedure.name() + "'";
+    return names.empty() ? "none" : names;
+}
+
 }  // namespace tierflow

@@ -31,7 +31,9 @@ using ArgumentBinder = std::function<void(DeviceContext &device, KernelArgs &arg
 class Procedure {
   public:
     /// `name` must be a C identifier: kernels emit to it as TF_PROC_<name>. `source` is the
-    /// OpenCL C holding `kernelName`; `packageBytes` the record size (a multiple of 4).
+    /// OpenCL C holding `kernelName`; `packageBytes` the record size (a multiple of 4). The whole
+    /// source is built with the graph's TF_PROC_ names: a source shared by graphs that lack some
+    /// of its targets guards those emissions with #ifdef TF_PROC_<target>.
     Procedure(std::string name, std::string source, std::string kernelName, size_t packageBytes);
 
     /// One work-item per package; `localSize` 0 lets the device choose.
@@ -121,6 +123,8 @@ class Graph {
     const std::vector<size_t> &ancestors(size_t index) const { return ancestors_.at(index); }
     /// The -D options every procedure of this graph is built with (TF_PROC_<name>=<index>, ...).
     std::string sharedDefines() const;
+    /// The procedures' names for messages: "'a', 'b'" (or "none").
+    std::string procedureNames() const;
     /// Unique for the life of the process, to key per-device state.
     uint64_t id() const { return id_; }
 

@@ -30,6 +30,7 @@ foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene m
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()
 tierflow_add_test(test_dispatcher test_dispatcher.cpp)
+tierflow_add_test(test_dispatcher_errors test_dispatcher_errors.cpp)
 tierflow_add_test(test_load_balance test_load_balance.cpp)
 tierflow_add_test(test_runtime test_runtime.cpp)
 tierflow_add_test(test_raycast test_raycast.cpp)

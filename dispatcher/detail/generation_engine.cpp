@@ -3,6 +3,7 @@
 #include "dispatcher/build_options.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <climits>
@@ -54,6 +55,42 @@ std::optional<std::pair<cl_ulong, cl_ulong>> kernelInterval(cl_event event) {
     return std::make_pair(start, end);
 }
 
+/// Issue 13: a source that emits to TF_PROC_x does not build in a graph without x. What a failed
+/// build says about it: the TF_PROC_ names of `source` that `graph` lacks and the build log
+/// mentions, or "" when there are none (a name in a comment or an #ifdef fails no build).
+std::string missingProcedures(const std::string &source, const Graph &graph, const std::string &buildLog) {
+    auto identifierChar = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; };
+    std::vector<std::string> missing;
+    const std::string prefix = "TF_PROC_";
+    for (size_t at = source.find(prefix); at != std::string::npos; at = source.find(prefix, at + 1)) {
+        if (at > 0 && identifierChar(source[at - 1])) continue;
+        size_t end = at + prefix.size();
+        while (end < source.size() && identifierChar(source[end])) ++end;
+        const std::string name = source.substr(at + prefix.size(), end - at - prefix.size());
+        bool known = false;
+        for (size_t p = 0; p < graph.size(); ++p) known = known || graph.procedure(p).name() == name;
+        if (!name.empty() && !known && std::find(missing.begin(), missing.end(), name) == missing.end())
+            missing.push_back(name);
+    }
+    std::vector<std::string> blamed;
+    for (const std::string &name : missing)
+        if (buildLog.find(prefix + name) != std::string::npos) blamed.push_back(name);
+    if (blamed.empty()) return "";
+    std::string names, guards;
+    for (const std::string &name : blamed) {
+        names += (names.empty() ? "" : ", ") + prefix + name;
+        guards += (guards.empty() ? "" : ", ") + ("'" + name + "'");
+    }
+    return "its source emits to " + names + ", but the graph has no procedure " + guards + " (its procedures are " +
+           graph.procedureNames() + "); emit only to procedures of the graph, or guard the emission with #ifdef " +
+           prefix + blamed.front() + " to share the source between graphs; ";
+}
+
+/// "procedure 'name' on <device>": how every error about one procedure on one device starts.
+std::string procedureOn(const Procedure &procedure, const Device &device) {
+    return "procedure '" + procedure.name() + "' on " + device.caps.name;
+}
+
 }  // namespace
 
 /// Per-device state of one graph: kernels and queue memory, kept across events so repeated
@@ -83,6 +120,7 @@ struct DeviceRuntime::GraphState {
     size_t readbackSlots = 0;
     cl_command_queue queue = nullptr;
     bool ordered = false;            // tier two orders work at every generation
+    bool warmedUp = false;           // every kernel launched once (GenerationLoop::warmUp)
     uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
 
     cl_uint *slot(size_t generation) { return readbackHost + (generation % readbackSlots) * 2 * procedures * TF_COUNTER_WORDS; }
@@ -180,10 +218,18 @@ DeviceRuntime::GraphState &DeviceRuntime::stateFor(const Graph &graph) {
                                             ? Kernel()
                                             : context_.programs().createKernel(source, options, "tf_priority_keys"));
         } catch (const ClError &error) {
+            const std::string missing = error.status() == CL_BUILD_PROGRAM_FAILURE
+                                            ? missingProcedures(procedure.source(), graph, error.detail())
+                                            : std::string();
             throw ClError(error.status(), error.call(),
-                          "procedure '" + procedure.name() + "' on " + device_.caps.name + ": " + error.detail(),
-                          error.where());
+                          procedureOn(procedure, device_) + ": " + missing + error.detail(), error.where());
         }
+        const cl_uint arguments = kernelArgumentCount(state->kernels.back().get());
+        if (arguments < kPrefixArguments)
+            throw std::invalid_argument(procedureOn(procedure, device_) + ": kernel '" + procedure.kernelName() +
+                                        "' takes " + std::to_string(arguments) +
+                                        " arguments; a procedure's kernel starts with TF_PROCEDURE_PARAMS (" +
+                                        std::to_string(kPrefixArguments) + " arguments)");
         size_t kernelLimit = 0;
         TF_CHECK_CL(clGetKernelWorkGroupInfo(state->kernels.back().get(), device_.id, CL_KERNEL_WORK_GROUP_SIZE,
                                              sizeof kernelLimit, &kernelLimit, nullptr));
@@ -286,6 +332,9 @@ class DeviceRuntime::GenerationLoop {
     void absorb(Generation &g);
     void drain();
     void merge();
+    void bindArguments(size_t p);
+    void warmUp();
+    void bindPrefix(size_t p, int inputArena, int inputSet, bool resetsSpare);
     void launch(Generation &g, size_t p, int inputArena, size_t sizeHint, bool resetsSpare);
     void enqueueSmall(cl_kernel kernel, size_t items);
     void resetCounters(int set);
@@ -434,11 +483,8 @@ void DeviceRuntime::GenerationLoop::setUp() {
         }
     }
     context_.fill(s.deferredCounts, &kZero, sizeof kZero, 0, P * sizeof(cl_uint));
-    for (size_t p = 0; p < P; ++p)
-        if (const ArgumentBinder &binder = graph_.procedure(p).binder()) {
-            KernelArgs args(s.kernels[p].get(), kPrefixArguments);
-            binder(context_, args);
-        }
+    for (size_t p = 0; p < P; ++p) bindArguments(p);
+    if (!s.warmedUp) warmUp();
     // Building kernels, uploading packages and binding (which may upload data) is set-up; the
     // dispatcher's overhead is what the generation loop adds to the kernels' time.
     context_.finish();
@@ -457,6 +503,65 @@ void DeviceRuntime::GenerationLoop::setUp() {
         Clock::time_point limit = Clock::now() + *event_.timeLimit();
         deadline_ = deadline_ ? std::min(*deadline_, limit) : limit;
     }
+}
+
+// Issue 13: an argument the binder left out surfaced at the first launch as
+// CL_INVALID_KERNEL_ARGS, naming neither the procedure nor the argument; it is checked here,
+// before anything is launched, against the kernel's own count.
+void DeviceRuntime::GenerationLoop::bindArguments(size_t p) {
+    const Procedure &procedure = graph_.procedure(p);
+    cl_kernel kernel = s.kernels[p].get();
+    KernelArgs args(kernel, kPrefixArguments);
+    if (const ArgumentBinder &binder = procedure.binder()) {
+        try {
+            binder(context_, args);
+        } catch (const ClError &error) {
+            throw ClError(error.status(), error.call(),
+                          procedureOn(procedure, runtime_.device_) + ", in its binder: " + error.detail(), error.where());
+        }
+    }
+    const cl_uint expected = kernelArgumentCount(kernel);
+    const cl_uint bound = kPrefixArguments + args.bound();
+    if (bound != expected)
+        throw std::invalid_argument(
+            procedureOn(procedure, runtime_.device_) + ": kernel '" + procedure.kernelName() + "' takes " +
+            std::to_string(expected) + " arguments (" + std::to_string(kPrefixArguments) +
+            " of TF_PROCEDURE_PARAMS, then its own), but " + std::to_string(bound) + " are bound (the binder set " +
+            std::to_string(args.bound()) + "); argument " + std::to_string(bound) + " is the first missing");
+}
+
+// PoCL compiles a kernel's work-group function at its first launch, not in clBuildProgram: one
+// launch of every kernel on empty queues, before a timeout's clock starts, keeps that out of the
+// first event's time limit (and out of tier one's measurements). Kernels already run on empty
+// queues (the pipeline's speculative launches), so this launch does nothing else.
+void DeviceRuntime::GenerationLoop::warmUp() {
+    resetAllCounters(none_);
+    for (size_t p = 0; p < P; ++p) {
+        bindPrefix(p, in_, inSet_, false);
+        const size_t local = s.localSize[p];
+        try {
+            TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, s.kernels[p].get(), 1, nullptr, &local, &local, 0, nullptr,
+                                               nullptr));
+        } catch (const ClError &error) {
+            throw ClError(error.status(), error.call(),
+                          procedureOn(graph_.procedure(p), runtime_.device_) + ", warm-up launch: " + error.detail(),
+                          error.where());
+        }
+        if (s.keyKernels[p]) {
+            KernelArgs(s.keyKernels[p].get())
+                .add(s.arenas[in_]).add(s.counters[inSet_]).add(s.layoutBuffer).add(cl_uint(p))
+                .add(s.keys[p]).add(s.maxKeys);
+            enqueueSmall(s.keyKernels[p].get(), 0);
+            KernelArgs(runtime_.partitionKernel_.get())
+                .add(s.arenas[in_]).add(s.counters[inSet_]).add(s.keys[p]).add(cl_int(0))
+                .add(s.arenas[2]).add(s.counters[kSelectionSet]).add(s.arenas[out_]).add(s.counters[outSet_])
+                .add(s.layoutBuffer).add(cl_uint(p));
+            enqueueSmall(runtime_.partitionKernel_.get(), 0);
+        }
+    }
+    resetCounters(spareSet_);
+    if (P > 0) carry(0, 0);
+    s.warmedUp = true;
 }
 
 bool DeviceRuntime::GenerationLoop::ancestorsDrained(size_t p, const std::vector<size_t> &queued) const {
@@ -545,17 +650,7 @@ void DeviceRuntime::GenerationLoop::launch(Generation &g, size_t p, int inputAre
                                            bool resetsSpare) {
     cl_kernel kernel = s.kernels[p].get();
     const bool fromSelection = inputArena == 2;
-    KernelArgs(kernel)
-        .add(s.arenas[inputArena])
-        .add(s.counters[fromSelection ? kSelectionSet : inSet_])
-        .add(s.arenas[out_])
-        .add(s.counters[outSet_])
-        .add(s.layoutBuffer)
-        .add(s.deferred[p])
-        .add(s.deferredCounts)
-        .add(cl_uint(p))
-        .add(s.counters[spareSet_])
-        .add(cl_uint(resetsSpare ? 1 : 0));
+    bindPrefix(p, inputArena, fromSelection ? kSelectionSet : inSet_, resetsSpare);
     const size_t local = s.localSize[p];
     const size_t units = std::max<size_t>(1, runtime_.device_.caps.computeUnits);
     size_t global;
@@ -566,10 +661,32 @@ void DeviceRuntime::GenerationLoop::launch(Generation &g, size_t p, int inputAre
         global = roundUp(std::clamp<size_t>(sizeHint, 1, units * local * 256), local);
     }
     cl_event done = nullptr;
-    TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
+    try {
+        TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
+    } catch (const ClError &error) {
+        throw ClError(error.status(), error.call(),
+                      procedureOn(graph_.procedure(p), runtime_.device_) + ", generation " + std::to_string(g.number) +
+                          ": " + error.detail(),
+                      error.where());
+    }
     g.launched.push_back(p);
     g.fromSelection.push_back(fromSelection);
     g.kernelEvents.emplace_back(done);
+}
+
+// The TF_PROCEDURE_PARAMS arguments of procedure p's kernel for one launch.
+void DeviceRuntime::GenerationLoop::bindPrefix(size_t p, int inputArena, int inputSet, bool resetsSpare) {
+    KernelArgs(s.kernels[p].get())
+        .add(s.arenas[inputArena])
+        .add(s.counters[inputSet])
+        .add(s.arenas[out_])
+        .add(s.counters[outSet_])
+        .add(s.layoutBuffer)
+        .add(s.deferred[p])
+        .add(s.deferredCounts)
+        .add(cl_uint(p))
+        .add(s.counters[spareSet_])
+        .add(cl_uint(resetsSpare ? 1 : 0));
 }
 
 void DeviceRuntime::GenerationLoop::enqueueSmall(cl_kernel kernel, size_t items) {
