@@ -1,5 +1,7 @@
 #include "dispatcher/event.h"
 
+#include "dispatcher/run_report.h"
+
 namespace tierflow {
 
 Event &Event::addBytes(Task procedure, const void *records, size_t count, size_t recordBytes) {
@@ -19,6 +21,30 @@ Event &Event::addBytes(Task procedure, const void *records, size_t count, size_t
     InitialPackages packages{procedure.index(), std::vector<std::byte>(count * recordBytes), count};
     std::memcpy(packages.records.data(), records, count * recordBytes);
     initial_.push_back(std::move(packages));
+    return *this;
+}
+
+Event &Event::addDropped(const RunReport &stopped) {
+    for (const ProcedureStatistics &statistics : stopped.procedures) {
+        if (statistics.dropped == 0) continue;
+        size_t index = graph_->size();
+        for (size_t p = 0; p < graph_->size(); ++p)
+            if (graph_->procedure(p).name() == statistics.name) index = p;
+        if (index == graph_->size())
+            throw std::invalid_argument("event '" + name_ + "': event '" + stopped.event +
+                                        "' dropped packages of procedure '" + statistics.name +
+                                        "', which this event's graph lacks (its procedures are " +
+                                        graph_->procedureNames() + ")");
+        const size_t bytes = graph_->procedure(index).packageBytes();
+        if (statistics.droppedRecords.size() != statistics.dropped * bytes)
+            throw std::invalid_argument("event '" + name_ + "': event '" + stopped.event + "' dropped " +
+                                        std::to_string(statistics.dropped) + " packages of procedure '" +
+                                        statistics.name + "' but its report holds " +
+                                        std::to_string(statistics.droppedRecords.size()) + " bytes of them, not " +
+                                        std::to_string(statistics.dropped * bytes) +
+                                        " (the stopped event needs keepDropped())");
+        initial_.push_back({index, statistics.droppedRecords, statistics.dropped});
+    }
     return *this;
 }
 

@@ -2,6 +2,16 @@
 // Events start a graph: initial packages for some of its procedures, a priority, optional
 // deadline and cancellation, and hints for tier one (estimated cost, where the data already is,
 // whether the initial packages may be split over devices).
+//
+// Stopping (issue 13, point 7). The dispatcher looks at the cancel token, the deadline and the
+// time limit before it enqueues each generation; generations already enqueued run to the end.
+// Without priorities it keeps ExecutorOptions::pipelineDepth generations enqueued, so a stop seen
+// while generation k is awaited lets generations k + 1 ... k + pipelineDepth - 1 run too (a
+// cancel from the observer of generation k ends after generation k + pipelineDepth - 1); with
+// priorities (tier two) and with pipelineDepth 1, generation k is the last. What they ran counts
+// in `packages`, what is still queued in `dropped`. With keepDropped() the report also holds the
+// dropped packages' records, and addDropped() starts an event from them: the stopped run and the
+// resumed one together run every package exactly once.
 
 #include <atomic>
 #include <chrono>
@@ -18,7 +28,9 @@
 
 namespace tierflow {
 
-/// Shared flag that stops an event between generations; copies share the flag.
+struct RunReport;
+
+/// Shared flag that stops an event before its next generation is enqueued; copies share it.
 class CancelToken {
   public:
     CancelToken() : flag_(std::make_shared<std::atomic<bool>>(false)) {}
@@ -46,11 +58,22 @@ class Event {
         return add(procedure, std::span<const T>(packages));
     }
     Event &addBytes(Task procedure, const void *records, size_t count, size_t recordBytes);
+    /// The packages `stopped` dropped (a report of an event with keepDropped() over a graph with
+    /// procedures of the same names and package sizes) as initial packages, so that this event
+    /// resumes the stopped one.
+    Event &addDropped(const RunReport &stopped);
 
     Event &priority(int value) { priority_ = value; return *this; }
+    /// A point in wall-clock time: whatever the run does before it counts, kernel builds and the
+    /// first launches included where they happen in this run (Executor::prepare does them before).
     Event &deadline(Clock::time_point when) { deadline_ = when; return *this; }
-    /// A time limit counted from the event's first generation (after its kernels are built).
+    /// A time limit counted on each device from its first generation: kernel builds, the first
+    /// launch of each kernel (where PoCL compiles), package upload and the binders come before it.
     Event &timeout(Clock::duration limit) { timeLimit_ = limit; return *this; }
+    /// Keep the records of the packages a stop drops in the report
+    /// (ProcedureStatistics::droppedRecords), to resume with addDropped; they are read back from
+    /// the devices, so this costs a transfer.
+    Event &keepDropped(bool value = true) { keepDropped_ = value; return *this; }
     Event &cancelWith(CancelToken token) { cancel_ = std::move(token); return *this; }
     /// Estimated cost in arbitrary units (say, samples); tier one divides it by each device's
     /// measured throughput.
@@ -75,6 +98,7 @@ class Event {
     double cost() const { return cost_; }
     const std::optional<size_t> &resident() const { return resident_; }
     bool isSplittable() const { return splittable_; }
+    bool keepsDropped() const { return keepDropped_; }
     const std::vector<InitialPackages> &initial() const { return initial_; }
 
   private:
@@ -87,6 +111,7 @@ class Event {
     double cost_ = 1.0;
     std::optional<size_t> resident_;
     bool splittable_ = false;
+    bool keepDropped_ = false;
     std::vector<InitialPackages> initial_;
 };
 

@@ -104,6 +104,10 @@ std::vector<Executor::Placement> Executor::place(const std::vector<const Event *
     return placements;
 }
 
+void Executor::prepare(const Graph &graph) {
+    for (auto &runtime : runtimes_) runtime->prepare(graph);
+}
+
 RunReport Executor::run(const Event &event) { return run(std::vector<const Event *>{&event}).front(); }
 
 std::vector<RunReport> Executor::run(const std::vector<const Event *> &events) {

@@ -11,9 +11,21 @@
 // Tier two. When a graph has priorities (different static priorities, or a priority
 // function), the executor orders work at every generation: it evaluates the priority keys on
 // the device, runs only the packages of the highest queued priority and carries the rest over,
-// so a lower-priority package never runs while a higher one is queued on that device. A
-// deadline or cancel stops an event between generations; the report says what ran and what
-// was dropped.
+// so a lower-priority package never runs while a higher one is queued on that device.
+//
+// Stopping. A deadline, time limit or cancel is looked at before each generation is enqueued;
+// the generations already enqueued run (up to pipelineDepth - 1 after the one the host was
+// waiting for; none with priorities), their packages count as run, the rest as dropped
+// (event.h says exactly). Event::keepDropped keeps the dropped records in the report and
+// Event::addDropped resumes from them. A time limit (Event::timeout) starts on each device after
+// its set-up: kernel builds, one launch of each kernel on empty queues (PoCL compiles work-group
+// functions there, not in clBuildProgram), package upload and the binders. A deadline is a point
+// in time; prepare(graph) does the builds and first launches before it.
+//
+// Errors (issue 13). Build logs name the procedure's own source and lines; a build that fails
+// on a TF_PROC_ name the graph lacks says which; a binder's arguments are counted against the
+// kernel's (CL_KERNEL_NUM_ARGS) before the first launch, and a failed clSetKernelArg names the
+// procedure, the kernel, the argument index and the binder's line.
 //
 // Tier one. Events are placed over devices by priority (higher first), each where it is
 // estimated to finish first: its cost over the device's measured rate for graphs of the same
@@ -80,6 +92,11 @@ class Executor {
 
     size_t deviceCount() const;
     DeviceContext &device(size_t index);
+
+    /// Builds `graph`'s kernels on every device and launches each once on empty queues, running
+    /// the binders once per device as a run does, so that a later run's deadline does not pay
+    /// for compilation on any driver. Optional: a run does what was not done.
+    void prepare(const Graph &graph);
 
     /// Runs one event to completion (or deadline/cancel); tier one picks the device(s).
     RunReport run(const Event &event);

@@ -23,6 +23,7 @@ void addCounts(ProcedureStatistics &total, const ProcedureStatistics &part) {
     total.launches += part.launches;
     total.deferred += part.deferred;
     total.dropped += part.dropped;
+    total.droppedRecords.insert(total.droppedRecords.end(), part.droppedRecords.begin(), part.droppedRecords.end());
     total.deviceSeconds += part.deviceSeconds;
 }
 

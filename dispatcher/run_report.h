@@ -16,6 +16,9 @@ struct ProcedureStatistics {
     size_t launches = 0;   ///< kernel launches
     size_t deferred = 0;   ///< packages that hit a full queue and ran again later
     size_t dropped = 0;    ///< packages still queued when a deadline or cancel stopped the event
+    /// Their records (dropped x package size bytes) when the event asked (Event::keepDropped);
+    /// Event::addDropped resumes from them. Parts of a run append theirs.
+    std::vector<std::byte> droppedRecords{};
     double deviceSeconds = 0.0;
 };
 

@@ -310,6 +310,9 @@ class DeviceRuntime::GenerationLoop {
         for (size_t p = 0; p < P; ++p) report_.procedures.push_back({graph_.procedure(p).name()});
     }
 
+    /// What a run does before its first generation, without one (Executor::prepare).
+    void prepare() { setUp(); }
+
     RunReport run() {
         setUp();
         const RunOutcome outcome = s.ordered ? runOrdered() : runPipelined();
@@ -322,6 +325,7 @@ class DeviceRuntime::GenerationLoop {
     void enqueuePipelined(const std::vector<bool> &runnable);
     RunOutcome runOrdered();
     RunReport finish(RunOutcome outcome);
+    void keepDropped(size_t p);
 
     bool resize(const std::vector<size_t> &wanted, int keep, const std::vector<size_t> &valid,
                 const std::vector<size_t> &deferredRecords);
@@ -869,7 +873,10 @@ RunReport DeviceRuntime::GenerationLoop::finish(RunOutcome outcome) {
     // Whatever is still queued was dropped by the deadline or cancel.
     drain();
     if (outcome != RunOutcome::Drained)
-        for (size_t p = 0; p < P; ++p) report_.procedures[p].dropped = counts_[p] + deferredSinceMerge_[p];
+        for (size_t p = 0; p < P; ++p) {
+            report_.procedures[p].dropped = counts_[p] + deferredSinceMerge_[p];
+            if (event_.keepsDropped()) keepDropped(p);
+        }
     context_.finish();
 
     RunReport &report = report_;
@@ -887,6 +894,25 @@ RunReport DeviceRuntime::GenerationLoop::finish(RunOutcome outcome) {
         report.placement.push_back({runtime_.index_, slice.procedure, slice.firstPackage, slice.count});
     runtime_.recordCost(graph_, slices_, event_, busySeconds_, loopSeconds, report.wallSeconds);
     return std::move(report_);
+}
+
+// The records of procedure p's dropped packages, where merge() would take them from: the queue
+// the next generation would have read, then the deferred records since the last merge.
+void DeviceRuntime::GenerationLoop::keepDropped(size_t p) {
+    const size_t bytes = s.packageBytes[p];
+    std::vector<std::byte> &records = report_.procedures[p].droppedRecords;
+    records.resize((counts_[p] + deferredSinceMerge_[p]) * bytes);
+    if (counts_[p] > 0)
+        context_.read(s.arenas[in_], records.data(), counts_[p] * bytes, regionOffset(s.layout, p));
+    if (deferredSinceMerge_[p] > 0)
+        context_.read(s.deferred[p], records.data() + counts_[p] * bytes, deferredSinceMerge_[p] * bytes);
+}
+
+void DeviceRuntime::prepare(const Graph &graph) {
+    const Event nothing(graph, "prepare");
+    const std::vector<InitialSlice> noSlices;
+    const std::function<void(const GenerationRecord &)> noObserver;
+    GenerationLoop(*this, nothing, noSlices, noObserver).prepare();
 }
 
 // The cost model of tier one (dispatcher/load_balance.h): this part's share of the event's

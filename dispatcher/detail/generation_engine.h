@@ -50,6 +50,10 @@ class DeviceRuntime {
     RunReport run(const Event &event, const std::vector<InitialSlice> &slices,
                   const std::function<void(const GenerationRecord &)> &observer);
 
+    /// Builds `graph`'s kernels here, runs its binders and launches each kernel once on empty
+    /// queues (Executor::prepare).
+    void prepare(const Graph &graph);
+
     /// Cost units per second of kernel time measured so far over all graphs (or a first guess
     /// from the device's size).
     double throughput() const;
