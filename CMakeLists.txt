@@ -49,9 +49,12 @@ if(TIERFLOW_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
-# Installed package: headers, libraries and a CMake config so that
-# find_package(tierflow) + target_link_libraries(app tierflow::tierflow) work.
+# Installed package: headers, libraries and a CMake config with one component per library, so
+# that find_package(tierflow COMPONENTS dispatcher) + tierflow::dispatcher needs OpenCL alone and
+# find_package(tierflow) + tierflow::tierflow (the algorithms) also glm (cmake/tierflowConfig.cmake.in).
 include(CMakePackageConfigHelpers)
+install(EXPORT tierflowDispatcherTargets NAMESPACE tierflow::
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tierflow)
 install(EXPORT tierflowTargets NAMESPACE tierflow::
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tierflow)
 configure_package_config_file(cmake/tierflowConfig.cmake.in

@@ -10,6 +10,7 @@ add_library(tierflow_dispatcher SHARED
   event.cpp
   detail/generation_engine.cpp
   executor.cpp
+  per_device.cpp
   load_balance.cpp
   run_report.cpp
   tuning_table.cpp)
@@ -22,8 +23,22 @@ target_include_directories(tierflow_dispatcher
   PRIVATE ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(tierflow_dispatcher PUBLIC OpenCL::OpenCL PRIVATE nlohmann_json::nlohmann_json)
 
-install(TARGETS tierflow_dispatcher EXPORT tierflowTargets
+# Its own export set, so that find_package(tierflow COMPONENTS dispatcher) needs OpenCL alone.
+install(TARGETS tierflow_dispatcher EXPORT tierflowDispatcherTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/dispatcher
         FILES_MATCHING PATTERN "*.h"
         PATTERN "detail" EXCLUDE)  # the engine's internals are no part of the installed API
+
+# The device-side API (what the dispatcher prepends to procedure sources), installed beside the
+# headers as dispatcher/dispatcher_queue.cl, to be read and for editors (cmake/WriteDeviceApi.cmake).
+set(device_api ${PROJECT_BINARY_DIR}/device_api/dispatcher_queue.cl)
+add_custom_command(OUTPUT ${device_api}
+  COMMAND ${CMAKE_COMMAND} -DQUEUE_LAYOUT=${CMAKE_CURRENT_SOURCE_DIR}/queue_layout.h
+          -DQUEUE_SOURCE=${PROJECT_SOURCE_DIR}/cl/dispatcher_queue.cl -DOUTPUT=${device_api}
+          -P ${PROJECT_SOURCE_DIR}/cmake/WriteDeviceApi.cmake
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/queue_layout.h ${PROJECT_SOURCE_DIR}/cl/dispatcher_queue.cl
+          ${PROJECT_SOURCE_DIR}/cmake/WriteDeviceApi.cmake
+  COMMENT "Writing the installed device API dispatcher_queue.cl" VERBATIM)
+add_custom_target(tierflow_device_api ALL DEPENDS ${device_api})
+install(FILES ${device_api} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/dispatcher)

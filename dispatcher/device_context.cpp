@@ -31,8 +31,9 @@ static CommandQueue createQueue(cl_context context, const Device &device) {
     return queue;
 }
 
-DeviceContext::DeviceContext(const Device &device)
+DeviceContext::DeviceContext(const Device &device, size_t executorIndex)
     : device_(device),
+      executorIndex_(executorIndex),
       context_(createContext(device)),
       queue_(createQueue(context_.get(), device)),
       programs_(context_.get(), device.id) {}

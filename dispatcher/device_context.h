@@ -21,11 +21,15 @@ class DeviceMemoryError : public std::runtime_error {
 
 class DeviceContext {
   public:
-    explicit DeviceContext(const Device &device);
+    /// `executorIndex` is this device's position in its Executor (Executor::device(index)),
+    /// which binders and PerDevice use to tell the devices apart; 0 for a context of its own.
+    explicit DeviceContext(const Device &device, size_t executorIndex = 0);
     DeviceContext(const DeviceContext &) = delete;
     DeviceContext &operator=(const DeviceContext &) = delete;
 
     const Device &device() const { return device_; }
+    /// Position in the executor that made this context (RunReport's DeviceStatistics::device).
+    size_t index() const { return executorIndex_; }
     const DeviceCapabilities &caps() const { return device_.caps; }
     cl_context context() const { return context_.get(); }
     cl_command_queue queue() const { return queue_.get(); }
@@ -48,6 +52,7 @@ class DeviceContext {
 
   private:
     Device device_;
+    size_t executorIndex_;
     Context context_;
     CommandQueue queue_;
     ProgramCache programs_;

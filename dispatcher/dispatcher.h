@@ -25,8 +25,11 @@
 //                 or one work-group per package, striding over the queue (graph.h:
 //                 PackageMapping); queues grow on overflow and deferred packages run again.
 //   binder        a procedure's function that sets its own kernel arguments (those after
-//                 TF_PROCEDURE_PARAMS) once per event and device; it may allocate per-device
-//                 data through the DeviceContext. graph.h: ArgumentBinder.
+//                 TF_PROCEDURE_PARAMS) once per event and device, on that device's thread,
+//                 several devices at once. graph.h: ArgumentBinder.
+//   per-device data  one value or Buffer per device, made by the binder on first use and kept
+//                 across events; read back, concatenated or reduced over the devices that ran
+//                 an event. per_device.h: PerDevice, readEach, concatenate, reduce.
 //   deadline, cancel  stop an event between generations (Event::deadline, Event::timeout,
 //                 CancelToken); what was still queued is reported as dropped.
 //   run report    what a run did: outcome, generations, packages, launches, deferrals, drops,
@@ -36,53 +39,14 @@
 //
 // Headers: device.h, device_context.h (buffers, kernel arguments, the program cache),
 // cl_handle.h and cl_error.h (RAII OpenCL objects, ClError), graph.h, event.h, executor.h,
-// run_report.h; for kernels cl/dispatcher_queue.cl, with the queue words of queue_layout.h.
-// tuning_table.h (per-device tuning values) is not included: few programs need it.
-// dispatcher/detail/ is the engine itself and no part of the API.
+// per_device.h, run_report.h. For kernels: dispatcher/dispatcher_queue.cl in the installed
+// include tree (tf_reserve, tf_slot, tf_defer, TF_FOR_EACH_PACKAGE, ...), which the dispatcher
+// prepends to every procedure's source. tuning_table.h (per-device tuning values) is not
+// included: few programs need it. dispatcher/detail/ is the engine itself and no part of the API.
 //
-// Example: a countdown tree in which every package with n > 0 emits two children with n - 1
-// (the full version is tests/install/example.cpp):
-//
-//   #include "dispatcher/dispatcher.h"
-//
-//   struct Countdown { cl_uint n; };
-//
-//   const char *source = R"CL(
-//   typedef struct { uint n; } Countdown;
-//   __kernel void countdown(TF_PROCEDURE_PARAMS, __global uint *visits) {
-//       TF_CONTEXT(tf);
-//       TF_FOR_EACH_PACKAGE(tf, i) {
-//           Countdown package = *(__global const Countdown *)tf_package(&tf, i);
-//           uint base;
-//           if (package.n > 0 && !tf_reserve(&tf, TF_PROC_countdown, 2, &base)) {
-//               tf_defer(&tf, i);  // queue full: runs again once the dispatcher has grown it
-//               continue;
-//           }
-//           atomic_inc(visits);
-//           if (package.n > 0) {
-//               Countdown child = {package.n - 1};
-//               *(__global Countdown *)tf_slot(&tf, TF_PROC_countdown, base) = child;
-//               *(__global Countdown *)tf_slot(&tf, TF_PROC_countdown, base + 1) = child;
-//           }
-//       }
-//   }
-//   )CL";
-//
-//   int main() {
-//       tierflow::Buffer visits;
-//       tierflow::Graph graph;
-//       auto countdown = graph.add(tierflow::Procedure("countdown", source, "countdown", sizeof(Countdown))
-//                                      .bind([&](tierflow::DeviceContext &device, tierflow::KernelArgs &args) {
-//                                          cl_uint zero = 0;
-//                                          visits = device.createBuffer("visits", sizeof zero,
-//                                                                       CL_MEM_COPY_HOST_PTR, &zero);
-//                                          args.add(visits);
-//                                      }));
-//       tierflow::Executor executor({tierflow::selectDevices("").front()});
-//       std::vector<Countdown> roots{{10}};
-//       tierflow::RunReport report = executor.run(tierflow::Event(graph, "tree").add(countdown, roots));
-//       // report.packagesRun() == 2^11 - 1; report.toJson() has the statistics
-//   }
+// Example: tests/install/example.cpp, also the README's "Writing a procedure": two procedures
+// (a countdown tree and a tally of its leaves), a splittable event over every device, the
+// per-device results reduced to one exact total.
 
 #include "dispatcher/cl_error.h"
 #include "dispatcher/cl_handle.h"
@@ -91,4 +55,5 @@
 #include "dispatcher/event.h"
 #include "dispatcher/executor.h"
 #include "dispatcher/graph.h"
+#include "dispatcher/per_device.h"
 #include "dispatcher/run_report.h"

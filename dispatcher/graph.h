@@ -24,8 +24,11 @@ enum class PackageMapping { WorkItemPerPackage, WorkGroupPerPackage };
 std::string_view to_string(PackageMapping mapping);
 
 /// Sets a procedure's own kernel arguments (those after TF_PROCEDURE_PARAMS) for one device.
-/// Called once per event and device before the first launch; it may allocate and cache
-/// per-device data. With several devices it runs on several threads at once.
+/// Called once per event and device that runs the event, before its first launch, on that
+/// device's thread: with several devices (a splittable event, or several events at once) the
+/// binders of different devices run at the same time. `device.index()` is the executor index.
+/// Keep what a binder allocates in a PerDevice (per_device.h), one value per device, not in a
+/// variable that each device's binder would overwrite.
 using ArgumentBinder = std::function<void(DeviceContext &device, KernelArgs &args)>;
 
 class Procedure {

@@ -19,8 +19,9 @@ endfunction()
 # Components register their test files below (one line each).
 
 # Installs the tree into a scratch prefix and builds tests/install against it (find_package(tierflow)).
-add_test(NAME install_and_consume COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.cmake)
-set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
+# The example (tierflow::dispatcher alone, configured without glm) runs its splittable event on two PoCL devices.
+add_test(NAME install_and_consume COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install -DEXAMPLE_DEVICES=cpu -DEXAMPLE_DEVICE_COUNT=2 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.cmake)
+set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600 ENVIRONMENT "POCL_DEVICES=pthread pthread")
 # The tierflow command line, one ctest entry per case of tests/cli/run_cli_tests.sh.
 foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
                  empty_device_list host_memory failed_side_output output_over_input messages vtk_messages cost_limits
@@ -30,6 +31,7 @@ foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene m
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()
 tierflow_add_test(test_dispatcher test_dispatcher.cpp)
+tierflow_add_test(test_per_device test_per_device.cpp)
 tierflow_add_test(test_load_balance test_load_balance.cpp)
 tierflow_add_test(test_runtime test_runtime.cpp)
 tierflow_add_test(test_raycast test_raycast.cpp)

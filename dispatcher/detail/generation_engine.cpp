@@ -103,7 +103,7 @@ struct DeviceRuntime::Generation {
 };
 
 DeviceRuntime::DeviceRuntime(const Device &device, size_t index, const ExecutorOptions &options)
-    : device_(device), index_(index), options_(options), context_(device) {
+    : device_(device), index_(index), options_(options), context_(device, index) {
     const std::string source = withQueueLayout(cl_source::dispatcher_order);
     resetKernel_ = context_.programs().createKernel(source, "", "tf_reset_counters");
     carryKernel_ = context_.programs().createKernel(source, "", "tf_carry_all");
