@@ -26,10 +26,11 @@
 // Example (the countdown tree of tests/test_dispatcher.cpp):
 //
 //   struct Countdown { cl_uint n; };
+//   tierflow::PerDevice<tierflow::Buffer> visits("visits");  // one buffer per device (per_device.h)
 //   tierflow::Graph graph;
 //   auto countdown = graph.add(tierflow::Procedure("countdown", source, "countdown", sizeof(Countdown))
 //                                  .bind([&](tierflow::DeviceContext &device, tierflow::KernelArgs &args) {
-//                                      args.add(visitsOn(device));
+//                                      args.add(visits.on(device, makeVisits));
 //                                  }));
 //   tierflow::Executor executor(tierflow::selectDevices("cpu"));
 //   std::vector<Countdown> roots{{10}};

@@ -79,7 +79,8 @@ foreach(public dispatcher/dispatcher.h dispatcher/per_device.h dispatcher/queue_
     message(FATAL_ERROR "install test: ${public} is not installed under ${include_root}")
   endif()
 endforeach()
-file(GLOB_RECURSE internals ${include_root}/dispatcher/detail/* ${include_root}/*.cl.h)
+file(GLOB_RECURSE internals ${include_root}/dispatcher/detail/* ${include_root}/*.cl.h
+     ${include_root}/host/io/*_support.h ${include_root}/host/io/vtk_messages.h)
 if(internals)
   message(FATAL_ERROR "install test: internals installed: ${internals}")
 endif()
