@@ -267,11 +267,13 @@ uint64_t gzipRead(const fs::path &file, uintmax_t offset, uint64_t limit, std::v
     // wrong CRC shows, and refuse plain bytes where gzip was promised.
     if (problem.empty() && gzdirect(stream)) problem = "the data is not gzip-compressed";
     if (problem.empty() && total == limit) {
+        // A missing trailer is zlib's Z_BUF_ERROR ("unexpected end of file"), which gzread
+        // reports only through gzerror: it returns 0, as at a proper end.
         char next;
-        if (gzread(stream, &next, 1) < 0) {
-            int code = 0;
-            problem = gzerror(stream, &code);
-        }
+        (void)gzread(stream, &next, 1);
+        int code = Z_OK;
+        const char *message = gzerror(stream, &code);
+        if (code != Z_OK) problem = message;
     }
     gzclose(stream);
     if (!problem.empty()) fail(file, "corrupt gzip data: " + problem);
