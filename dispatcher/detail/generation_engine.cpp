@@ -397,8 +397,8 @@ class DeviceRuntime::GenerationLoop {
     bool mustMerge_ = false;
     // A generation that left holes (tf_reserve_many): where its output is, and the holes per
     // procedure. The generations behind it ran frozen, so their counts say nothing.
-    struct HoleSet {
-        int arena = 0, set = 0;
+    struct HoleSet {  // no default member initializers: clang cannot use them for an optional member
+        int arena, set;
         std::vector<size_t> holes;
     };
     std::optional<HoleSet> holeSet_;
@@ -668,9 +668,7 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
         if (deferredSinceMerge_[p] > 0) mustMerge_ = true;
     }
     if (g.outCounters[TF_SET_FLAGS(P)] & TF_SET_HAS_HOLES) {
-        HoleSet &holes = holeSet_.emplace();
-        holes.arena = g.outArena;
-        holes.set = g.outSet;
+        HoleSet &holes = holeSet_.emplace(HoleSet{g.outArena, g.outSet, {}});
         for (size_t p = 0; p < P; ++p) holes.holes.push_back(g.outCounters[TF_COUNTER(p, TF_COUNTER_HOLES)]);
         s.holeBitsDirty = true;
         mustMerge_ = true;
