@@ -6,7 +6,8 @@ tierflow_embed_kernels(tierflow_dispatcher_kernels
   ${PROJECT_SOURCE_DIR}/dispatcher/queue_layout.h
   dispatcher_queue.cl
   dispatcher_order.cl
-  dispatcher_priority.cl)
+  dispatcher_priority.cl
+  dispatcher_resident.cl)
 tierflow_embed_kernels(tierflow_host_kernels
   common.cl
   raycast.cl

@@ -9,6 +9,7 @@ add_library(tierflow_dispatcher SHARED
   graph.cpp
   event.cpp
   detail/generation_engine.cpp
+  detail/resident_program.cpp
   executor.cpp
   per_device.cpp
   load_balance.cpp

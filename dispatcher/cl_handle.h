@@ -116,6 +116,13 @@ class KernelArgs {
     KernelArgs &addLocal(size_t bytes, std::source_location where = std::source_location::current()) {
         return set(bytes, nullptr, where);
     }
+    /// Sets every later argument also on `other`, from its argument `first` on (the dispatcher
+    /// binds a procedure's arguments into its resident kernel this way, with one binder call).
+    KernelArgs &mirrorTo(cl_kernel other, cl_uint first) {
+        mirror_ = other;
+        mirrorFirst_ = first;
+        return *this;
+    }
     cl_uint next() const { return index_; }
     cl_uint first() const { return first_; }
     /// Arguments set through this object.
@@ -126,12 +133,20 @@ class KernelArgs {
         const cl_int status = clSetKernelArg(kernel_, index_, bytes, value);
         if (status != CL_SUCCESS)
             throw ClError(status, "clSetKernelArg", describeKernelArgument(kernel_, index_, bytes), where);
+        if (mirror_ != nullptr) {
+            const cl_uint at = mirrorFirst_ + (index_ - first_);
+            const cl_int mirrored = clSetKernelArg(mirror_, at, bytes, value);
+            if (mirrored != CL_SUCCESS)
+                throw ClError(mirrored, "clSetKernelArg", describeKernelArgument(mirror_, at, bytes), where);
+        }
         ++index_;
         return *this;
     }
     cl_kernel kernel_;
     cl_uint first_;
     cl_uint index_;
+    cl_kernel mirror_ = nullptr;  // a second kernel that takes the same arguments from mirrorFirst_
+    cl_uint mirrorFirst_ = 0;
 };
 
 }  // namespace tierflow

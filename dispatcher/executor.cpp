@@ -13,6 +13,8 @@
 
 namespace tierflow {
 
+std::string_view to_string(ExecutorMode mode) { return mode == ExecutorMode::Resident ? "resident" : "generations"; }
+
 /// Tier one's decision for one event: which device runs which initial packages.
 struct Executor::Placement {
     const Event *event = nullptr;

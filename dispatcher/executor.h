@@ -64,7 +64,18 @@
 
 namespace tierflow {
 
+/// Where the generation loop runs. Generations: on the host, a launch per procedure and
+/// generation. Resident: one launch of the device runs generation after generation
+/// (cl/dispatcher_resident.cl) and returns to the host only to grow queues, at the end of its
+/// generation budget (to check deadline and cancel) and when the work drained; graphs and
+/// devices it cannot serve (a priority function, procedures built with different options or
+/// work-group sizes, a device that does not run all work-groups of a launch at once: measured)
+/// run in generations, and the report says which mode ran and why.
+enum class ExecutorMode { Generations, Resident };
+std::string_view to_string(ExecutorMode mode);
+
 struct ExecutorOptions {
+    ExecutorMode mode = ExecutorMode::Generations;
     /// Generations kept enqueued ahead of the count readback (fast path without priorities).
     size_t pipelineDepth = 4;
     /// Queue capacity for procedures that give no hint.

@@ -57,4 +57,39 @@
 /* Index of `word` of procedure `p`'s layout block. */
 #define TF_LAYOUT(p, word) (TF_LAYOUT_WORDS * (p) + (word))
 
+/* The resident executor's control block (cl/dispatcher_resident.cl): uints the host writes
+   before a launch and reads after it. */
+#define TF_RESIDENT_START 0        // 0 waiting, 1 all groups arrived, 2 aborted
+#define TF_RESIDENT_ARRIVALS 1
+#define TF_RESIDENT_BARRIER_COUNT 2
+#define TF_RESIDENT_BARRIER_EPOCH 3
+#define TF_RESIDENT_IN_ARENA 4     // 0 or 1: the arena the next generation reads
+#define TF_RESIDENT_IN_SET 5       // counter sets: read, written, and the third
+#define TF_RESIDENT_OUT_SET 6
+#define TF_RESIDENT_SPARE_SET 7
+#define TF_RESIDENT_GENERATIONS 8  // generations run by this launch
+#define TF_RESIDENT_WORKING 9      // of which with packages to run
+#define TF_RESIDENT_EXIT 10        // why the loop ended (TF_EXIT_*), TF_EXIT_RUNNING while it runs
+#define TF_RESIDENT_ANY_CARRY 11
+#define TF_RESIDENT_HEADER 16
+// Per procedure p: its action this generation, and what it ran in this launch.
+#define TF_RESIDENT_ACTION(p) (TF_RESIDENT_HEADER + (p))
+#define TF_RESIDENT_PACKAGES(p, procedures) (TF_RESIDENT_HEADER + (procedures) + (p))
+#define TF_RESIDENT_LAUNCHES(p, procedures) (TF_RESIDENT_HEADER + 2 * (procedures) + (p))
+#define TF_RESIDENT_WORDS(procedures) (TF_RESIDENT_HEADER + 3 * (procedures))
+
+#define TF_EXIT_RUNNING 0u
+#define TF_EXIT_DRAINED 1u
+#define TF_EXIT_BUDGET 2u    // the launch ran its generations; more are queued
+#define TF_EXIT_HOST 3u      // deferrals, holes or lost work: the host must merge or stop
+#define TF_EXIT_ABORTED 4u   // not every group ran at once: nothing was done
+
+#define TF_ACTION_IDLE 0u
+#define TF_ACTION_RUN 1u
+#define TF_ACTION_CARRY 2u
+
+// Plan words (host-written, per procedure): ancestors as a bit mask, the static priority.
+#define TF_PLAN_ANCESTORS(p) (2 * (p))
+#define TF_PLAN_PRIORITY(p) (2 * (p) + 1)
+
 #endif

@@ -60,9 +60,19 @@ void mergeDevices(std::vector<DeviceStatistics> &total, const std::vector<Device
     }
 }
 
+/// `fresh`: `total` is a default report, which takes the part's mode.
+void combineModes(RunReport &total, const RunReport &part, bool fresh) {
+    if (fresh)
+        total.executorMode = part.executorMode;
+    else if (total.executorMode != part.executorMode)
+        total.executorMode = "mixed";
+    if (total.executorNote.empty()) total.executorNote = part.executorNote;
+}
+
 }  // namespace
 
 RunReport &RunReport::append(const RunReport &part) {
+    combineModes(*this, part, event.empty() && generations == 0 && procedures.empty() && devices.empty());
     if (event.empty()) event = part.event;
     if (outcome == RunOutcome::Drained) outcome = part.outcome;
     if (!lostWork) lostWork = part.lostWork;
@@ -96,6 +106,7 @@ RunReport RunReport::combineConcurrent(const std::vector<RunReport> &parts) {
         total.deviceSeconds += part.deviceSeconds;
         if (part.outcome != RunOutcome::Drained) total.outcome = part.outcome;
         if (!total.lostWork) total.lostWork = part.lostWork;
+        combineModes(total, part, false);
         mergeProcedures(total.procedures, part.procedures);
         mergeDevices(total.devices, part.devices);
         total.placement.insert(total.placement.end(), part.placement.begin(), part.placement.end());
@@ -143,6 +154,8 @@ std::string RunReport::toJson() const {
     json["overhead_seconds_per_generation"] = overheadSecondsPerGeneration;
     json["packages_run"] = packagesRun();
     json["packages_dropped"] = packagesDropped();
+    json["executor_mode"] = executorMode;
+    if (!executorNote.empty()) json["executor_note"] = executorNote;
     if (lostWork)
         json["lost_work"] = {{"procedure", lostWork->procedure}, {"generation", lostWork->generation},
                              {"packages", lostWork->packages}};

@@ -63,6 +63,10 @@ struct RunReport {
     std::vector<DeviceStatistics> devices;
     std::vector<PlacementRecord> placement;
     std::optional<LostWork> lostWork;   ///< set when outcome is LostWork (the first one seen)
+    /// How the generations ran: "generations" (the host's loop) or "resident" (on the device),
+    /// "mixed" for parts that ran differently; `executorNote` says why a resident run fell back.
+    std::string executorMode = "generations";
+    std::string executorNote;
 
     /// Folds in `part`, a run that followed this one (passes of a frame, bands, chunks): counts
     /// and times add, procedures are matched by name (the same index first) and devices by

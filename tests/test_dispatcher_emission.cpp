@@ -106,7 +106,7 @@ struct Capacities {
 enum class Scheduling { Pipelined, LeafAfterFork, Prioritized };
 
 RunReport runForkTree(const ForkTree &tree, Capacities capacity, Scheduling scheduling, size_t pipelineDepth,
-                      std::vector<cl_uint> &visits) {
+                      std::vector<cl_uint> &visits, ExecutorMode mode = ExecutorMode::Generations) {
     VisitCounters counters{tree.nodes(), {}};
     Graph graph;
     Procedure forkProcedure("fork", forkSource, "fork", sizeof(Node));
@@ -124,6 +124,7 @@ RunReport runForkTree(const ForkTree &tree, Capacities capacity, Scheduling sche
 
     ExecutorOptions options;
     options.pipelineDepth = pipelineDepth;
+    options.mode = mode;
     Executor executor({testDevice()}, options);
     std::vector<Node> root{{0, tree.depth}};
     RunReport report = executor.run(Event(graph, "fork tree").add(fork, root));
@@ -170,6 +171,30 @@ TEST_CASE("one reservation in three queues of unequal capacities drains with exa
                     CHECK((report.queueGrowths > 0) == overflows);
                 }
             }
+}
+
+TEST_CASE("the resident executor runs the fork tree with the same counts" * doctest::timeout(600)) {
+    const ForkTree tree{9};
+    for (Scheduling scheduling : {Scheduling::Pipelined, Scheduling::LeafAfterFork, Scheduling::Prioritized})
+        for (Capacities capacity : {Capacities{4096, 4096, 4096}, Capacities{2, 1, 1}, Capacities{4096, 1, 4096}}) {
+            CAPTURE(int(scheduling));
+            CAPTURE(capacity.fork);
+            CAPTURE(capacity.leaf);
+            std::vector<cl_uint> visits, reference;
+            RunReport report = runForkTree(tree, capacity, scheduling, 4, visits, ExecutorMode::Resident);
+            INFO("note: ", report.executorNote);
+            CHECK(report.executorMode == "resident");
+            checkForkTree(tree, report, visits);
+            RunReport loop = runForkTree(tree, capacity, scheduling, 1, reference, ExecutorMode::Generations);
+            CHECK(loop.executorMode == "generations");
+            CHECK(reference == visits);
+            for (size_t p = 0; p < 3; ++p) CHECK(report.procedures[p].packages == loop.procedures[p].packages);
+            // Which packages of a full queue win their slots depends on the work-items' timing,
+            // and so do the deferrals and the generations they add; without overflow both loops
+            // run the same generations.
+            if (report.queueGrowths == 0 && loop.queueGrowths == 0) CHECK(report.generations == loop.generations);
+            else CHECK(report.procedures[0].deferred + report.procedures[1].deferred + report.procedures[2].deferred > 0);
+        }
 }
 
 TEST_CASE("holes left by a partial reservation survive carried queues and tier two" * doctest::timeout(600)) {

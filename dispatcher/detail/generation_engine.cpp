@@ -13,10 +13,12 @@
 #include <optional>
 #include <stdexcept>
 
+#include "dispatcher/detail/resident_program.h"
 #include "dispatcher/queue_layout.h"
 #include "tierflow/cl/dispatcher_order.cl.h"
 #include "tierflow/cl/dispatcher_priority.cl.h"
 #include "tierflow/cl/dispatcher_queue.cl.h"
+#include "tierflow/cl/dispatcher_resident.cl.h"
 #include "tierflow/cl/queue_layout.cl.h"
 
 namespace tierflow {
@@ -124,6 +126,14 @@ struct DeviceRuntime::GraphState {
     cl_command_queue queue = nullptr;
     bool ordered = false;            // tier two orders work at every generation
     bool warmedUp = false;           // every kernel launched once (GenerationLoop::warmUp)
+    // The resident executor (ExecutorMode::Resident): its kernel, or why the graph has none here.
+    bool residentTried = false;
+    std::string residentUnavailable;
+    Kernel residentKernel;
+    std::vector<cl_uint> residentFirstOwn;  // per procedure: its first own argument of tf_resident
+    Buffer residentControl, residentPlan;
+    size_t residentGroups = 0;              // work-groups per launch; halved when a launch aborts
+    size_t residentBudget = 64;             // generations per launch, adapted to about 2 ms
     uint64_t lastUse = 0;            // for evicting the state of graphs no longer run
 
     cl_uint *slot(size_t generation) {
@@ -331,12 +341,16 @@ class DeviceRuntime::GenerationLoop {
 
     RunReport run() {
         setUp();
-        const RunOutcome outcome = s.ordered ? runOrdered() : runPipelined();
+        const RunOutcome outcome = s.residentKernel ? runResident() : s.ordered ? runOrdered() : runPipelined();
         return finish(outcome);
     }
 
   private:
     void setUp();
+    void prepareResident();
+    RunOutcome runResident();
+    bool launchResident();
+    std::vector<cl_uint> enqueueResident(size_t budget, double &seconds);
     RunOutcome runPipelined();
     void enqueuePipelined(const std::vector<bool> &runnable);
     RunOutcome runOrdered();
@@ -350,7 +364,7 @@ class DeviceRuntime::GenerationLoop {
     bool ancestorsDrained(size_t p, const std::vector<size_t> &queued) const;
     std::vector<bool> runnableProcedures() const;
     void absorb(Generation &g);
-    void checkLostWork(const Generation &g);
+    void absorbCounters(const cl_uint *counters, size_t generation, int arena, int set);
     void drain();
     void merge();
     void compactHoles();
@@ -405,6 +419,7 @@ class DeviceRuntime::GenerationLoop {
     std::optional<LostWork> lostWork_;
     size_t generationsWithWork_ = 0;
     size_t enqueued_ = 0;
+    size_t residentLaunches_ = 0;
     double busySeconds_ = 0.0;
     std::deque<Generation> inflight_;
 };
@@ -529,6 +544,7 @@ void DeviceRuntime::GenerationLoop::setUp() {
         }
     }
     context_.fill(s.deferredCounts, &kZero, sizeof kZero, 0, P * sizeof(cl_uint));
+    if (options_.mode == ExecutorMode::Resident) prepareResident();
     for (size_t p = 0; p < P; ++p) bindArguments(p);
     if (!s.warmedUp) warmUp();
     // Building kernels, uploading packages and binding (which may upload data) is set-up; the
@@ -558,6 +574,7 @@ void DeviceRuntime::GenerationLoop::bindArguments(size_t p) {
     const Procedure &procedure = graph_.procedure(p);
     cl_kernel kernel = s.kernels[p].get();
     KernelArgs args(kernel, kPrefixArguments);
+    if (s.residentKernel) args.mirrorTo(s.residentKernel.get(), s.residentFirstOwn[p]);
     if (const ArgumentBinder &binder = procedure.binder()) {
         try {
             binder(context_, args);
@@ -607,6 +624,18 @@ void DeviceRuntime::GenerationLoop::warmUp() {
     }
     resetCounters(spareSet_);
     if (P > 0) carry(0, 0);
+    // The resident kernel's first launch, on empty queues, also tells whether all its
+    // work-groups run at once (with this kernel's resources, which the probe could not know).
+    while (s.residentKernel) {
+        double seconds = 0.0;
+        if (enqueueResident(1, seconds)[TF_RESIDENT_EXIT] != TF_EXIT_ABORTED) break;
+        if (s.residentGroups > 1) {
+            s.residentGroups /= 2;
+            continue;
+        }
+        s.residentUnavailable = "the resident kernel's work-groups did not all run at once (measured)";
+        s.residentKernel = Kernel();
+    }
     s.warmedUp = true;
 }
 
@@ -658,18 +687,29 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
     }
     if (hadWork) ++generationsWithWork_;
     if (frozen) return;
-    checkLostWork(g);
+    absorbCounters(g.outCounters, g.number, g.outArena, g.outSet);
+}
+
+// What the counter set a generation wrote (in arena `arena`, counter set `set`) says: the queues
+// for the next generation, overflow, holes and lost work. A package whose reservation failed and
+// that did not defer itself lost the work it meant to emit; nothing can bring it back, so the run
+// ends and says who lost what (only procedures that ran can fail a reservation).
+void DeviceRuntime::GenerationLoop::absorbCounters(const cl_uint *counters, size_t generation, int arena, int set) {
+    for (size_t p = 0; p < P && !lostWork_; ++p) {
+        const size_t failed = counters[TF_COUNTER(p, TF_COUNTER_FAILED)];
+        const size_t deferred = counters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
+        if (failed > deferred) lostWork_ = LostWork{graph_.procedure(p).name(), generation, failed - deferred};
+    }
     previousCounts_ = counts_;
     for (size_t p = 0; p < P; ++p) {
-        counts_[p] = std::min(g.outCounters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)],
-                              g.outCounters[TF_COUNTER(p, TF_COUNTER_VALID_END)]);
-        demandSinceMerge_[p] = std::max<size_t>(demandSinceMerge_[p], g.outCounters[TF_COUNTER(p, TF_COUNTER_DEMAND)]);
-        deferredSinceMerge_[p] += g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
+        counts_[p] = std::min(counters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)], counters[TF_COUNTER(p, TF_COUNTER_VALID_END)]);
+        demandSinceMerge_[p] = std::max<size_t>(demandSinceMerge_[p], counters[TF_COUNTER(p, TF_COUNTER_DEMAND)]);
+        deferredSinceMerge_[p] += counters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
         if (deferredSinceMerge_[p] > 0) mustMerge_ = true;
     }
-    if (g.outCounters[TF_SET_FLAGS(P)] & TF_SET_HAS_HOLES) {
-        HoleSet &holes = holeSet_.emplace(HoleSet{g.outArena, g.outSet, {}});
-        for (size_t p = 0; p < P; ++p) holes.holes.push_back(g.outCounters[TF_COUNTER(p, TF_COUNTER_HOLES)]);
+    if (counters[TF_SET_FLAGS(P)] & TF_SET_HAS_HOLES) {
+        HoleSet &holes = holeSet_.emplace(HoleSet{arena, set, {}});
+        for (size_t p = 0; p < P; ++p) holes.holes.push_back(counters[TF_COUNTER(p, TF_COUNTER_HOLES)]);
         s.holeBitsDirty = true;
         mustMerge_ = true;
     }
@@ -677,21 +717,7 @@ void DeviceRuntime::GenerationLoop::absorb(Generation &g) {
         std::vector<size_t> queued = counts_;
         if (holeSet_)
             for (size_t p = 0; p < P; ++p) queued[p] -= std::min(queued[p], holeSet_->holes[p]);
-        observer_({runtime_.index_, g.number, queued});
-    }
-}
-
-// A package whose reservation failed and that did not defer itself lost the work it meant to
-// emit; nothing can bring it back, so the run ends and says who lost what.
-void DeviceRuntime::GenerationLoop::checkLostWork(const Generation &g) {
-    if (lostWork_) return;
-    for (size_t p : g.launched) {
-        const size_t failed = g.outCounters[TF_COUNTER(p, TF_COUNTER_FAILED)];
-        const size_t deferred = g.outCounters[TF_COUNTER(p, TF_COUNTER_DEFERRED)];
-        if (failed > deferred) {
-            lostWork_ = LostWork{graph_.procedure(p).name(), g.number, failed - deferred};
-            return;
-        }
+        observer_({runtime_.index_, generation, queued});
     }
 }
 
@@ -991,6 +1017,10 @@ RunReport DeviceRuntime::GenerationLoop::finish(RunOutcome outcome) {
             if (event_.keepsDropped()) keepDropped(p);
         }
     report_.lostWork = lostWork_;
+    if (options_.mode == ExecutorMode::Resident) {
+        report_.executorMode = residentLaunches_ == 0 ? "generations" : s.residentKernel ? "resident" : "mixed";
+        report_.executorNote = s.residentUnavailable;
+    }
     context_.finish();
 
     RunReport &report = report_;
@@ -1020,6 +1050,171 @@ void DeviceRuntime::GenerationLoop::keepDropped(size_t p) {
         context_.read(s.arenas[in_], records.data(), counts_[p] * bytes, regionOffset(s.layout, p));
     if (deferredSinceMerge_[p] > 0)
         context_.read(s.deferred[p], records.data() + counts_[p] * bytes, deferredSinceMerge_[p] * bytes);
+}
+
+// --- the resident executor -----------------------------------------------------------------------
+// Builds the graph's resident kernel once per device (or records why it cannot have one). The
+// binders then set each procedure's arguments on it too (bindArguments).
+void DeviceRuntime::GenerationLoop::prepareResident() {
+    if (s.residentTried) return;
+    s.residentTried = true;
+    const ResidentProgram program = writeResidentProgram(graph_, s.localSize);
+    if (!program.unavailable.empty()) {
+        s.residentUnavailable = program.unavailable;
+        return;
+    }
+    const ResidentProbe &probe = runtime_.probeResident(program.localSize);
+    if (probe.groups == 0) {
+        s.residentUnavailable = probe.unavailable;
+        return;
+    }
+    try {
+        s.residentKernel = context_.programs().createKernel(program.source, program.options, "tf_resident");
+    } catch (const ClError &error) {
+        // Sources that build one by one may not build together (two define the same name).
+        const std::string detail = error.detail();
+        s.residentUnavailable = "the procedures' sources do not build as one program: " +
+                                detail.substr(0, std::min(detail.find('\n'), size_t(200)));
+        return;
+    }
+    s.residentFirstOwn = program.firstOwnArgument;
+    s.residentGroups = probe.groups;
+    s.residentControl = context_.createBuffer("resident control", TF_RESIDENT_WORDS(P) * sizeof(cl_uint));
+    std::vector<cl_uint> plan(2 * P, 0);
+    for (size_t p = 0; p < P; ++p) {
+        for (size_t a : graph_.ancestors(p)) plan[TF_PLAN_ANCESTORS(p)] |= cl_uint(1) << a;
+        plan[TF_PLAN_PRIORITY(p)] = cl_uint(graph_.procedure(p).staticPriority());
+    }
+    s.residentPlan = context_.createBuffer("resident plan", plan.size() * sizeof(cl_uint),
+                                           CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, plan.data());
+}
+
+// The host's part of a resident run: merge after overflow, stop on deadline or cancel between
+// launches, and fall back to the generation loop if the device stops running the launch whole.
+RunOutcome DeviceRuntime::GenerationLoop::runResident() {
+    while (true) {
+        if (lostWork_) return RunOutcome::LostWork;
+        if (mustMerge_) merge();
+        if (allEmpty()) return RunOutcome::Drained;
+        if (auto reason = stopReason()) return *reason;
+        if (!launchResident()) return s.ordered ? runOrdered() : runPipelined();
+    }
+}
+
+// One launch of tf_resident from the current arenas and counter sets, waited for; returns its
+// control block, and its kernel time in `seconds`.
+std::vector<cl_uint> DeviceRuntime::GenerationLoop::enqueueResident(size_t budget, double &seconds) {
+    std::vector<cl_uint> control(TF_RESIDENT_WORDS(P), 0);
+    control[TF_RESIDENT_IN_ARENA] = cl_uint(in_);
+    control[TF_RESIDENT_IN_SET] = cl_uint(inSet_);
+    control[TF_RESIDENT_OUT_SET] = cl_uint(outSet_);
+    control[TF_RESIDENT_SPARE_SET] = cl_uint(spareSet_);
+    context_.write(s.residentControl, control.data(), control.size() * sizeof(cl_uint));
+    cl_kernel kernel = s.residentKernel.get();
+    KernelArgs args(kernel);
+    args.add(s.arenas[0]).add(s.arenas[1]).add(s.counters[0]).add(s.counters[1]).add(s.counters[2])
+        .add(s.layoutBuffer).add(s.deferredCounts).add(s.residentControl).add(s.residentPlan).add(cl_uint(budget));
+    for (size_t p = 0; p < P; ++p) args.add(s.deferred[p]);
+    const size_t local = s.localSize.empty() ? 1 : s.localSize[0], global = s.residentGroups * local;
+    cl_event done = nullptr;
+    TF_CHECK_CL(clEnqueueNDRangeKernel(queue_, kernel, 1, nullptr, &global, &local, 0, nullptr, &done));
+    ClEvent launch(done);
+    TF_CHECK_CL(clWaitForEvents(1, &done));
+    context_.read(s.residentControl, control.data(), control.size() * sizeof(cl_uint));
+    seconds = 0.0;
+    if (auto interval = kernelInterval(done)) {
+        seconds = double(interval->second - interval->first) * 1e-9;
+        if (options_.trace) {
+            std::lock_guard lock(runtime_.statsMutex_);
+            if (runtime_.traceOriginMicroseconds_ < 0.0) {
+                runtime_.traceDeviceOrigin_ = interval->first;
+                runtime_.traceOriginMicroseconds_ = 0.0;
+            }
+            size_t packages = 0;
+            for (size_t p = 0; p < P; ++p) packages += control[TF_RESIDENT_PACKAGES(p, P)];
+            runtime_.trace_.push_back({"resident", enqueued_, packages,
+                                       double(interval->first - runtime_.traceDeviceOrigin_) * 1e-3,
+                                       double(interval->second - interval->first) * 1e-3});
+        }
+    }
+    return control;
+}
+
+// Runs up to the generation budget on the device; false when the device can no longer run the
+// launch whole (the run goes on in the generation loop, from the same state: nothing ran).
+bool DeviceRuntime::GenerationLoop::launchResident() {
+    const size_t budget = std::max<size_t>(1, std::min(s.residentBudget, options_.maxGenerations - enqueued_));
+    double seconds = 0.0;
+    std::vector<cl_uint> control = enqueueResident(budget, seconds);
+    if (control[TF_RESIDENT_EXIT] == TF_EXIT_ABORTED) {
+        if (s.residentGroups > 1) {
+            s.residentGroups /= 2;
+            return true;
+        }
+        s.residentUnavailable = "the resident kernel's work-groups did not all run at once (measured)";
+        s.residentKernel = Kernel();
+        return false;
+    }
+    ++residentLaunches_;
+    busySeconds_ += seconds;
+    for (size_t p = 0; p < P; ++p) {
+        report_.procedures[p].packages += control[TF_RESIDENT_PACKAGES(p, P)];
+        report_.procedures[p].launches += control[TF_RESIDENT_LAUNCHES(p, P)];
+    }
+    generationsWithWork_ += control[TF_RESIDENT_WORKING];
+    enqueued_ += control[TF_RESIDENT_GENERATIONS];
+    in_ = int(control[TF_RESIDENT_IN_ARENA]);
+    out_ = 1 - in_;
+    inSet_ = int(control[TF_RESIDENT_IN_SET]);
+    outSet_ = int(control[TF_RESIDENT_OUT_SET]);
+    spareSet_ = int(control[TF_RESIDENT_SPARE_SET]);
+    // The set the next generation reads is the one the last generation wrote.
+    std::vector<cl_uint> counters(TF_COUNTER_HEADER_WORDS(P));
+    context_.read(s.counters[inSet_], counters.data(), counters.size() * sizeof(cl_uint));
+    absorbCounters(counters.data(), enqueued_ - 1, in_, inSet_);
+    // Long enough launches that the round trip does not count, short enough that a deadline or
+    // cancel is seen within a few milliseconds.
+    if (control[TF_RESIDENT_EXIT] == TF_EXIT_BUDGET && seconds < 1e-3)
+        s.residentBudget = std::min<size_t>(s.residentBudget * 2, size_t(1) << 20);
+    else if (seconds > 4e-3)
+        s.residentBudget = std::max<size_t>(s.residentBudget / 2, 1);
+    return true;
+}
+
+// Whether this device runs `groups` work-groups of one launch at once, and their stores are seen
+// by the others after a grid barrier: tried from four per compute unit down to one.
+const DeviceRuntime::ResidentProbe &DeviceRuntime::probeResident(size_t localSize) {
+    auto found = residentProbes_.find(localSize);
+    if (found != residentProbes_.end()) return found->second;
+    ResidentProbe &probe = residentProbes_[localSize];
+    const std::string source = withQueueLayout(cl_source::dispatcher_order) + "\n" + std::string(cl_source::dispatcher_resident);
+    Kernel kernel = context_.programs().createKernel(source, "", "tf_resident_probe");
+    const size_t units = std::max<cl_uint>(device_.caps.computeUnits, 1);
+    for (size_t groups : {4 * units, 2 * units, units}) {
+        const size_t items = groups * localSize;
+        Buffer control = context_.createBuffer("resident probe control", TF_RESIDENT_WORDS(0) * sizeof(cl_uint));
+        Buffer scratch = context_.createBuffer("resident probe scratch", items * sizeof(cl_uint));
+        Buffer result = context_.createBuffer("resident probe result", 2 * sizeof(cl_uint));
+        const cl_uint zero = 0;
+        context_.fill(control, &zero, sizeof zero, 0, TF_RESIDENT_WORDS(0) * sizeof(cl_uint));
+        context_.fill(result, &zero, sizeof zero, 0, 2 * sizeof(cl_uint));
+        KernelArgs(kernel.get()).add(control).add(scratch).add(result);
+        TF_CHECK_CL(clEnqueueNDRangeKernel(context_.queue(), kernel.get(), 1, nullptr, &items, &localSize, 0, nullptr,
+                                           nullptr));
+        cl_uint outcome[2] = {0, 0};
+        context_.read(result, outcome, sizeof outcome);
+        if (outcome[1] == 0) continue;  // not all groups ran at once: try fewer
+        if (outcome[0] != 0) {
+            probe.unavailable = "work-groups did not see each other's stores after a grid barrier (" +
+                                std::to_string(outcome[0]) + " wrong values, measured)";
+            return probe;
+        }
+        probe.groups = groups;
+        return probe;
+    }
+    probe.unavailable = "the device did not run " + std::to_string(units) + " work-groups of " +
+                        std::to_string(localSize) + " work-items of one launch at once (measured)";
+    return probe;
 }
 
 void DeviceRuntime::prepare(const Graph &graph) {

@@ -80,6 +80,14 @@ class DeviceRuntime {
     uint64_t useCounter_ = 0;
     mutable std::mutex statsMutex_;
     double measuredThroughput_ = 0.0;
+    /// The resident executor on this device: how many work-groups one launch may have so that
+    /// all run at once (0: not measured yet), or why it cannot run here.
+    struct ResidentProbe {
+        size_t groups = 0;        ///< work-groups of `localSize` that ran at once; 0: none
+        std::string unavailable;  ///< why not, when groups is 0
+    };
+    std::map<size_t, ResidentProbe> residentProbes_;  ///< by work-group size
+    const ResidentProbe &probeResident(size_t localSize);
     struct MeasuredCost {
         double rate = 0.0, fixedSeconds = 0.0;
         bool hasFixed = false;
