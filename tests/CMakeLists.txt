@@ -32,6 +32,7 @@ foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene m
 endforeach()
 tierflow_add_test(test_dispatcher test_dispatcher.cpp)
 tierflow_add_test(test_dispatcher_emission test_dispatcher_emission.cpp)
+tierflow_add_test(test_dispatcher_resident test_dispatcher_resident.cpp)
 tierflow_add_test(test_dispatcher_errors test_dispatcher_errors.cpp)
 tierflow_add_test(test_per_device test_per_device.cpp)
 tierflow_add_test(test_load_balance test_load_balance.cpp)

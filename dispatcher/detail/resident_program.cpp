@@ -117,6 +117,14 @@ ResidentProgram writeResidentProgram(const Graph &graph, const std::vector<size_
             program.unavailable = "procedure '" + procedure.name() + "' has a priority function";
             return program;
         }
+        if (procedure.mapping() == PackageMapping::WorkGroupPerPackage) {
+            // PoCL 3.1's LLVM 15 crashes (SIGSEGV in its loop passes) compiling a work-group
+            // procedure's barriers inside the resident loop, and a crash in the driver's compiler
+            // cannot be caught or probed; until that is measured to work somewhere, they run in
+            // generations.
+            program.unavailable = "procedure '" + procedure.name() + "' runs one work-group per package";
+            return program;
+        }
         if (procedure.options() != graph.procedure(0).options()) {
             program.unavailable = "procedures '" + graph.procedure(0).name() + "' and '" + procedure.name() +
                                   "' are built with different options";
