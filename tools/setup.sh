@@ -28,6 +28,8 @@ bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
 # For `fuzz` and `test`: libFuzzer needs clang 15 (Debian 12's default clang 14 lacks
 # std::source_location); its runtime (libclang_rt.fuzzer) is in libclang-common-15-dev.
 fuzz_packages=(clang-15 libclang-common-15-dev)
+# For `test`: matplotlib, so that the cli.bench_plot case draws its plots instead of skipping.
+test_packages=(python3-matplotlib)
 extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"
@@ -142,7 +144,7 @@ case "$1" in
   deps) deps ;;
   build) deps; build ;;
   render) deps; build; render ;;
-  test) extra_packages=("${fuzz_packages[@]}"); deps; build; run_ctest build; test_fuzz ;;
+  test) extra_packages=("${fuzz_packages[@]}" "${test_packages[@]}"); deps; build; run_ctest build; test_fuzz ;;
   sanitize) deps; sanitize ;;
   bench) extra_packages=("${bench_packages[@]}"); deps; bench ;;
   fuzz) extra_packages=("${fuzz_packages[@]}"); deps; fuzz "${2:-600}" ;;

@@ -574,6 +574,11 @@ check_bench_quick() {
     done
   done
   grep -q '"driver"' "$work/bench/raycast.json" || fail "raycast.json lacks the driver"
+  # Every algorithm's warm frames, side by side in one file.
+  check_frames_csv "$work/bench/bench.frames.csv" 5
+  for suite in dispatcher illumination pbvr dykstra raycast; do
+    grep -q "^$suite," "$work/bench/bench.frames.csv" || fail "bench.frames.csv lacks the frames of $suite"
+  done
   local finest coarsest
   finest=$(awk -F, '!/^#/ && $1 ~ /^[0-9.]+$/ {print $4; exit}' "$work/bench/raycast.step_accuracy.csv")
   coarsest=$(awk -F, '!/^#/ && $1 ~ /^[0-9.]+$/ {last=$4} END {print last}' "$work/bench/raycast.step_accuracy.csv")
@@ -591,17 +596,56 @@ check_bench_bad_suite() {
   [[ ! -e $work/bench ]] || fail "results were written for bad input"
 }
 
-# tools/bench/plot_bench.py on the --quick output; skipped (77) without matplotlib.
+# check_frames_csv FILE MIN_ROWS: a "frames" CSV (tools/bench/bench_report.h framesTable) has
+# frame_ms, kernel_ms, gpu_busy and executor_mode, at least MIN_ROWS rows, and in each row
+# frame >= kernel >= 0, gpu_busy = kernel / frame and an executor mode named.
+check_frames_csv() {
+  [[ -s $1 ]] || fail "${1##*/} missing"
+  awk -F, -v min="$2" -v file="${1##*/}" '
+    /^#/ || NF == 0 { next }
+    !header { for (i = 1; i <= NF; ++i) col[$i] = i; header = 1
+              if (!col["frame_ms"] || !col["kernel_ms"] || !col["gpu_busy"] || !col["executor_mode"]) {
+                print file ": lacks frame_ms, kernel_ms, gpu_busy or executor_mode"; exit 1 }
+              next }
+    { f = $col["frame_ms"] + 0; k = $col["kernel_ms"] + 0; b = $col["gpu_busy"] + 0; ++rows
+      if (!(f >= k && k >= 0)) { print file ": row " rows ": frame " f " < kernel " k " or kernel < 0"; exit 1 }
+      if (f > 0 && (b - k / f > 1e-6 || k / f - b > 1e-6)) { print file ": row " rows ": gpu_busy " b " != " k / f; exit 1 }
+      if ($col["executor_mode"] == "") { print file ": row " rows ": no executor mode"; exit 1 } }
+    END { if (!header) exit 1; if (rows < min) { print file ": " rows " rows, expected at least " min; exit 1 } }
+  ' "$1" >"$work/frames_check" || fail "$(cat "$work/frames_check")"
+}
+
+# tools/bench/plot_bench.py on the --quick output: a curve per table and per family of warm
+# frames, each PNG written and non-empty; the frames of both suites in their CSV and JSON files.
+# Skipped (77) without matplotlib.
 check_bench_plot() {
   local python=""
   for candidate in python3 /usr/bin/python3; do
     if "$candidate" -c 'import matplotlib' >/dev/null 2>&1; then python=$candidate; break; fi
   done
-  if [[ -z $python ]]; then echo "skipped: no python3 with matplotlib"; exit 77; fi
+  if [[ -z $python ]]; then echo "skipped: no python3 with matplotlib (apt-get install python3-matplotlib)"; exit 77; fi
   expect_success bench --quick --suite dispatcher,raycast --scene "$scene" --out "$work/bench"
+  # --quick: chains of 11, 101 and 201 generations and two trees at pipeline depths 1 and 4,
+  # tiles and rays at two image sizes.
+  check_frames_csv "$work/bench/dispatcher.frames.csv" 10
+  check_frames_csv "$work/bench/raycast.frames.csv" 4
+  check_frames_csv "$work/bench/bench.frames.csv" 14
+  grep -q '^dispatcher,dependent chain,pipeline depth 4,generations,201,' "$work/bench/bench.frames.csv" ||
+    fail "bench.frames.csv lacks the chain of 201 generations at pipeline depth 4"
+  "$python" - "$work/bench" >"$work/stdout" 2>"$work/stderr" <<'PYTHON' || fail "bench.json or dispatcher.json lacks the frames or the launch floor"
+import json, sys
+folder = sys.argv[1]
+frames = json.load(open(folder + "/bench.json"))["frames"]
+assert {row["suite"] for row in frames} == {"dispatcher", "raycast"}, frames
+for row in frames:
+    assert row["frame_ms"] >= row["kernel_ms"] >= 0 and row["executor_mode"], row
+assert json.load(open(folder + "/dispatcher.json"))["extra"]["launch_floor_us"] > 0
+PYTHON
   "$python" "$source_dir/tools/bench/plot_bench.py" "$work/bench" -o "$work/plots" >"$work/stdout" 2>"$work/stderr" ||
     fail "plot_bench.py failed"
-  for plot in raycast.step_accuracy raycast.layouts dispatcher.generation_cost dispatcher.emission_rate; do
+  for plot in raycast.step_accuracy raycast.layouts dispatcher.generation_cost dispatcher.emission_rate \
+              dispatcher.frames.dependent-chain dispatcher.frames.fan-out-tree raycast.frames.local-ray-caster; do
+    [[ -s $work/plots/$plot.png ]] || fail "$plot.png missing or empty"
     [[ $(head -c 4 "$work/plots/$plot.png" | od -An -tx1 | tr -d ' \n') == 89504e47 ]] || fail "$plot.png is not a PNG"
   done
 }

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "dispatcher/executor.h"
+#include "tools/bench/bench_limits.h"
 
 namespace tierflow::bench {
 
@@ -59,14 +60,16 @@ size_t treePackages(unsigned fanOut, unsigned depth) {
 
 struct LoopTiming {
     double wallPerGeneration = 0, devicePerGeneration = 0, overheadPerGeneration = 0, packagesPerSecond = 0;
+    double frameSeconds = 0, kernelSeconds = 0;  ///< the whole run: host wall time, kernel time
     size_t generations = 0, packages = 0;
+    std::string executorMode;
 };
 
 /// Runs `event` once to warm up, then `repeats` times; medians of the generation loop's figures.
 template <typename Check>
 LoopTiming timeRuns(Executor &executor, const Event &event, unsigned repeats, Check &&check) {
     check(executor.run(event));
-    std::vector<double> wall, device, overhead, rate;
+    std::vector<double> wall, device, overhead, rate, frame, kernel;
     LoopTiming timing;
     for (unsigned r = 0; r < repeats; ++r) {
         RunReport report = executor.run(event);
@@ -77,6 +80,9 @@ LoopTiming timeRuns(Executor &executor, const Event &event, unsigned repeats, Ch
         device.push_back(report.deviceSeconds / generations);
         overhead.push_back(report.overheadSecondsPerGeneration);
         rate.push_back(double(report.packagesRun()) / loop);
+        frame.push_back(report.wallSeconds);
+        kernel.push_back(report.deviceSeconds);
+        timing.executorMode = report.executorMode;
         timing.generations = report.generations;
         timing.packages = report.packagesRun();
     }
@@ -84,7 +90,22 @@ LoopTiming timeRuns(Executor &executor, const Event &event, unsigned repeats, Ch
     timing.devicePerGeneration = median(device);
     timing.overheadPerGeneration = median(overhead);
     timing.packagesPerSecond = median(rate);
+    timing.frameSeconds = median(frame);
+    timing.kernelSeconds = median(kernel);
     return timing;
+}
+
+/// Times a chain of `generations` single-package generations, each run checked to the count.
+LoopTiming timeChain(Executor &executor, unsigned generations, unsigned repeats) {
+    Graph chain;
+    Task link = chain.add(Procedure("chain", chainSource, "chain", 4));
+    std::vector<cl_uint> start{generations};
+    Event event = Event(chain, "chain").add(link, start);
+    return timeRuns(executor, event, repeats, [&](const RunReport &report) {
+        if (report.generations != generations + 1 || report.packagesRun() != generations + 1)
+            throw std::runtime_error("the chain ran " + std::to_string(report.generations) + " generations, expected " +
+                                     std::to_string(generations + 1));
+    });
 }
 
 }  // namespace
@@ -114,20 +135,33 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
                    {"graph", "pipeline_depth", "packages", "generations", "us_per_generation", "packages_per_s"},
                    {},
                    {"median of " + std::to_string(options.repeats) + " runs after a warm-up"}};
+    Table floorTable{"launch_floor",
+                     "The device's launch floor: one launch and clFinish from the host",
+                     {"measure", "us"},
+                     {},
+                     {"median of 200 after a warm-up; no generation of the host's loop can be cheaper"}};
+    Table frames = framesTable("Dispatcher runs as frames: whole runs of chains and trees, host wall time and kernel time");
     for (size_t depth : options.pipelineDepths) {
         ExecutorOptions executorOptions;
         executorOptions.pipelineDepth = depth;
         Executor executor({device}, executorOptions);
 
-        Graph chain;
-        Task link = chain.add(Procedure("chain", chainSource, "chain", 4));
-        std::vector<cl_uint> start{options.generations};
-        Event chainEvent = Event(chain, "chain").add(link, start);
-        LoopTiming chainTiming = timeRuns(executor, chainEvent, options.repeats, [&](const RunReport &report) {
-            if (report.generations != options.generations + 1 || report.packagesRun() != options.generations + 1)
-                throw std::runtime_error("the chain ran " + std::to_string(report.generations) +
-                                         " generations, expected " + std::to_string(options.generations + 1));
-        });
+        LoopTiming chainTiming = timeChain(executor, options.generations, options.repeats);
+        if (depth == options.pipelineDepths.front()) {
+            const double floor = launchFloorSeconds(executor.device(0), 200);
+            floorTable.row({std::string("launch + clFinish (empty kernel, one work-item)"), floor * 1e6});
+            result.extra["launch_floor_us"] = floor * 1e6;
+        }
+        // Time against generations: shorter chains beside the table's, as whole runs (a frame).
+        for (unsigned length : {10u, 100u, 1000u}) {
+            if (length >= options.generations) continue;
+            const LoopTiming timing = timeChain(executor, length, options.repeats);
+            addFrame(frames, "dependent chain", "pipeline depth " + std::to_string(depth), "generations",
+                     double(length + 1), timing.frameSeconds, timing.kernelSeconds, timing.executorMode);
+        }
+        addFrame(frames, "dependent chain", "pipeline depth " + std::to_string(depth), "generations",
+                 double(chainTiming.generations), chainTiming.frameSeconds, chainTiming.kernelSeconds,
+                 chainTiming.executorMode);
         generation.row({int64_t(depth), chainTiming.wallPerGeneration * 1e6, chainTiming.devicePerGeneration * 1e6,
                         chainTiming.overheadPerGeneration * 1e6});
 
@@ -142,12 +176,15 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
                     throw std::runtime_error("the fan-out tree ran " + std::to_string(report.packagesRun()) +
                                              " packages, expected " + std::to_string(expected));
             });
+            addFrame(frames, "fan-out tree", "fan-out " + std::to_string(fanOut) + " at pipeline depth " + std::to_string(depth),
+                     "packages", double(expected), treeTiming.frameSeconds, treeTiming.kernelSeconds,
+                     treeTiming.executorMode);
             emission.row({"fan-out " + std::to_string(fanOut) + ", depth " + std::to_string(treeDepth), int64_t(depth),
                           int64_t(expected), int64_t(treeTiming.generations), treeTiming.wallPerGeneration * 1e6,
                           treeTiming.packagesPerSecond});
         }
     }
-    result.tables = {std::move(generation), std::move(emission)};
+    result.tables = {std::move(generation), std::move(emission), std::move(floorTable), std::move(frames)};
     return result;
 }
 
@@ -155,11 +192,7 @@ double chainSecondsPerGeneration(const Device &device, size_t pipelineDepth, uns
     ExecutorOptions executorOptions;
     executorOptions.pipelineDepth = pipelineDepth;
     Executor executor({device}, executorOptions);
-    Graph chain;
-    Task link = chain.add(Procedure("chain", chainSource, "chain", 4));
-    std::vector<cl_uint> start{generations};
-    Event event = Event(chain, "chain").add(link, start);
-    return timeRuns(executor, event, repeats, [](const RunReport &) {}).wallPerGeneration;
+    return timeChain(executor, generations, repeats).wallPerGeneration;
 }
 
 PeerWorkloadTiming tierflowIndependentTasks(const Device &device, size_t tasks, unsigned repeats) {

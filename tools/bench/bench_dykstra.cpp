@@ -184,7 +184,7 @@ struct ProjectionTiming {
 };
 
 void projectionTable(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables,
-                     std::vector<int> &sweepsAtReference, size_t &referenceLabels) {
+                     std::vector<int> &sweepsAtReference, size_t &referenceLabels, Table &frames) {
     Table table;
     table.id = "projection";
     const size_t pixels = options.pixels;
@@ -275,6 +275,10 @@ void projectionTable(Executor &executor, const DykstraBenchOptions &options, std
                        int64_t(unconverged), 1e9 * timing.wallSeconds / std::max(1.0, sweepSum),
                        cpu ? dash : Cell(1e9 * timing.deviceSeconds / std::max(1.0, sweepSum)),
                        cpu ? dash : Cell(double(last.deviceBytes) / 1e6)});
+            // A device method that ran no chunk through the Executor enqueued its kernels itself.
+            addFrame(frames, "Dykstra projection of " + std::to_string(runPixels) + " pixels", name, "labels", double(L),
+                     timing.wallSeconds, timing.deviceSeconds,
+                     cpu ? "host" : last.chunks ? last.dispatcher.executorMode : "direct");
             if (name == "fast" && L == referenceLabels) sweepsAtReference = last.sweeps;
             // The tables print at the end; a progress line per row keeps what was measured when a
             // long run is stopped from outside.
@@ -417,7 +421,7 @@ std::vector<Cell> solverRow(const std::string &label, int width, size_t labels, 
             int64_t(result.deviceBytes)};
 }
 
-void solverTables(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables) {
+void solverTables(Executor &executor, const DykstraBenchOptions &options, std::vector<Table> &tables, Table &frames) {
     const std::vector<std::string> columns = {"run", "W", "L", "iterations", "converged", "seconds", "kernel s",
                                               "sweeps per pixel", "primal", "dual", "device bytes"};
     MumfordShahParameters parameters;
@@ -485,6 +489,16 @@ void solverTables(Executor &executor, const DykstraBenchOptions &options, std::v
     const ChannelImage f = solverImage(options.solverSize);
     const MumfordShahResult result = solveMumfordShah(f, parameters, settings, &executor);
     table.row(solverRow("default parameters", options.solverSize, parameters.labels, result));
+    // The warm frame of the solver: this solve and --repeats - 1 more, medians. The solver
+    // enqueues its kernels itself (no Executor loop): its mode is "direct".
+    std::vector<double> seconds{result.seconds}, kernelSeconds{result.kernelSeconds};
+    for (unsigned r = 1; r < options.repeats; ++r) {
+        const MumfordShahResult again = solveMumfordShah(f, parameters, settings, &executor);
+        seconds.push_back(again.seconds);
+        kernelSeconds.push_back(again.kernelSeconds);
+    }
+    addFrame(frames, "Mumford-Shah solve at L = " + std::to_string(parameters.labels), "device", "image size",
+             double(options.solverSize), median(seconds), median(kernelSeconds), "direct");
     table.notes.push_back("lambda " + std::to_string(parameters.lambda) + ", alpha " + std::to_string(parameters.alpha) +
                           ", nu " + std::to_string(parameters.nu) + ", h = 1 / W; residuals RMS (host/mumford_shah/mumford_shah.h)");
     tables.push_back(std::move(table));
@@ -542,6 +556,7 @@ int runDykstraBenchmark(int argc, char **argv) {
         std::printf("Dykstra benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
                     metadata.buildType.c_str());
         std::vector<Table> tables;
+        Table frames = framesTable("Dykstra projection over the labels L, one curve per method, and the Mumford-Shah solve");
         const auto wanted = [&](const char *name) {
             return std::find(options.tables.begin(), options.tables.end(), name) != options.tables.end();
         };
@@ -549,11 +564,12 @@ int runDykstraBenchmark(int argc, char **argv) {
         if (wanted("projection")) {
             std::vector<int> sweeps;
             size_t sweepLabels = 0;
-            projectionTable(executor, options, tables, sweeps, sweepLabels);
+            projectionTable(executor, options, tables, sweeps, sweepLabels, frames);
             if (!sweeps.empty()) sweepsTable(sweeps, sweepLabels, tables);
         }
         if (wanted("accuracy")) accuracyTable(executor, options, tables);
-        if (wanted("solver")) solverTables(executor, options, tables);
+        if (wanted("solver")) solverTables(executor, options, tables, frames);
+        if (!frames.rows.empty()) tables.push_back(std::move(frames));
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "dykstra", options.csv, options.json);
         return 0;

@@ -90,6 +90,7 @@ struct FrameTiming {
     double kernelSeconds = 0.0;  ///< profiling events; hostSeconds where there are none
     double dispatchShare = 0.0;  ///< (host - kernel) / host
     size_t generations = 0;
+    std::string executorMode;
     RgbaImage image;
 };
 
@@ -106,6 +107,7 @@ FrameTiming timeFrames(GlobalIlluminator &illuminator, const RaycastSettings &se
         host.push_back(wall);
         kernel.push_back(report.deviceSeconds > 0.0 ? report.deviceSeconds : wall);
         timing.generations = report.generations;
+        timing.executorMode = report.executorMode;
     }
     timing.hostSeconds = median(host);
     timing.kernelSeconds = median(kernel);
@@ -168,7 +170,7 @@ RaycastSettings benchSettings(const Volume &volume, const IlluminationBenchOptio
 /// Thesis tables 6.1 and 6.2: rows are image heights (scan-line advances for light from above),
 /// columns widths (fragments); one table row per cell here, the grids printed beside.
 Table sizeTable(GlobalIlluminator &illuminator, RaycastSettings settings, const IlluminationBenchOptions &options,
-                const std::string &datasetName) {
+                const std::string &datasetName, Table &frames) {
     Table table;
     table.id = "sizes";
     table.title = "Time per frame over image width (fragments) and height (scan-line advances), " + datasetName +
@@ -195,6 +197,11 @@ Table sizeTable(GlobalIlluminator &illuminator, RaycastSettings settings, const 
             table.row({int64_t(width), int64_t(height), 1e3 * p.hostSeconds, 1e3 * p.kernelSeconds, 1e3 * s.hostSeconds,
                        1e3 * s.kernelSeconds, s.hostSeconds / p.hostSeconds, p.dispatchShare, int64_t(p.generations),
                        int64_t(s.generations), imageDifference(p.image, s.image).maxAbs});
+            if (width == height) {  // the square images: one curve per method over the image size
+                const std::string work = "global illumination (" + datasetName + ")";
+                addFrame(frames, work, "packages", "image size", width, p.hostSeconds, p.kernelSeconds, p.executorMode);
+                addFrame(frames, work, "sweep", "image size", width, s.hostSeconds, s.kernelSeconds, s.executorMode);
+            }
             grid.back().push_back({1e3 * p.hostSeconds, 1e3 * s.hostSeconds, s.hostSeconds / p.hostSeconds,
                                    p.dispatchShare});
             std::fprintf(stderr, "\r%dx%d done   ", width, height);
@@ -267,7 +274,7 @@ Table accuracyTable(GlobalIlluminator &illuminator, RaycastSettings settings, co
                      errorSweep = imageDifference(s.image, fineSweep).rms;
         table.row({variant.step, 1.0 / variant.samplesPerBin, int64_t(variant.fragmentsPerArray), 1e3 * p.hostSeconds,
                    errorPackages, psnr(errorPackages), 1e3 * s.hostSeconds, errorSweep, psnr(errorSweep),
-                   imageDifference(p.image, s.image).rms});
+                   imageDifference(p.image, s.image).rms, 1e3 * p.kernelSeconds, 1e3 * s.kernelSeconds});
     }
     table.notes.push_back("reference: step " + std::to_string(fineStep) +
                           " voxels of the same method, shadow resolution 1, no merging; ms: median host time of " +
@@ -325,10 +332,12 @@ int runIlluminationBenchmark(int argc, char **argv) {
                     dataset.volume.dims[2], options.step, options.pixelsPerPackage, settings.lights[0].direction.x,
                     settings.lights[0].direction.y, settings.lights[0].direction.z);
         std::vector<Table> tables;
+        Table frames = framesTable("Global illumination, warm frames over the square image size, " + dataset.name);
         if (options.suite == "sizes" || options.suite == "all")
-            tables.push_back(sizeTable(illuminator, settings, options, dataset.name));
+            tables.push_back(sizeTable(illuminator, settings, options, dataset.name, frames));
         if (options.suite == "accuracy" || options.suite == "all")
             tables.push_back(accuracyTable(illuminator, settings, options, dataset.name));
+        if (!frames.rows.empty()) tables.push_back(std::move(frames));
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());
         writeTableFiles(tables, metadata, "illumination", options.csv, options.json, {{"dataset", dataset.name}});
         return 0;

@@ -32,8 +32,6 @@ __kernel void stream_copy(__global const float4 *in, __global float4 *out) {
     out[i] = in[i];
 }
 
-__kernel void empty_kernel(__global int *unused) {}
-
 // Each work-item marches one ray of `steps` samples diagonally through the volume, as the ray
 // caster does, and keeps a sum so that nothing is optimised away.
 __kernel void sample_image(__read_only image3d_t volume, int steps, __global float *out) {
@@ -159,17 +157,7 @@ int runDeviceLimitsBenchmark(int argc, char **argv) {
     rows.push_back({"streaming kernel (read + write)", "GB/s", 2.0 * double(bytes) / streamSeconds * 1e-9});
 
     // The launch floor is host time: enqueue plus clFinish, as the dispatcher pays it.
-    Kernel empty = context.programs().createKernel(kLimitKernels, "", "empty_kernel");
-    KernelArgs(empty.get()).add(target);
-    std::vector<double> launches;
-    const size_t one = 1;
-    for (int r = 0; r < 20 * repeats + 1; ++r) {
-        const auto start = std::chrono::steady_clock::now();
-        TF_CHECK_CL(clEnqueueNDRangeKernel(queue, empty.get(), 1, nullptr, &one, nullptr, 0, nullptr, nullptr));
-        TF_CHECK_CL(clFinish(queue));
-        if (r > 0) launches.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    }
-    rows.push_back({"launch + clFinish", "us", median(launches) * 1e6});
+    rows.push_back({"launch + clFinish", "us", launchFloorSeconds(context, 20 * repeats) * 1e6});
 
     // A volume the size of the MRI head (128 x 128 x 84), smooth values.
     const int nx = 128, ny = 128, nz = 84, steps = 256;

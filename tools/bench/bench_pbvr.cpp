@@ -248,7 +248,7 @@ double imageRmse(const RgbaImage &a, const RgbaImage &b) {
     return std::sqrt(sum / (4.0 * double(a.pixels.size())));
 }
 
-void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::vector<Table> &tables) {
+void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::vector<Table> &tables, Table &frames) {
     const std::vector<GridSpec> grids = gridsOf(options);
     for (const GridSpec &grid : grids) {
         const TetraMesh mesh = loadGrid(grid, options.quick ? 16 : 24);
@@ -310,6 +310,9 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
                     offSeconds = frame.timing.wallSeconds;
                     offKernelSeconds = frame.timing.deviceSeconds;
                 }
+                addFrame(frames, "PBVR " + grid.name + " (" + std::to_string(mesh.cellCount()) + " cells)",
+                         modeName(mode, k), "particles", budget, frame.timing.wallSeconds, frame.timing.deviceSeconds,
+                         frame.timing.executorMode);
                 const PbvrHostPhases &phases = frame.phases;
                 const PackageBalance balance = packageBalance(counts, mode, k);
                 table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
@@ -487,9 +490,11 @@ int runPbvrBenchmark(int argc, char **argv) {
         Executor executor(selectDevices(options.device));
         const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
         std::vector<Table> tables;
-        if (options.suite == "regrouping" || options.suite == "all") regroupingSuite(executor, options, tables);
+        Table frames = framesTable("PBVR, warm frames over the particle budget p_max, one curve per regrouping mode");
+        if (options.suite == "regrouping" || options.suite == "all") regroupingSuite(executor, options, tables, frames);
         if (options.suite == "chunk-size" || options.suite == "all") chunkSizeSuite(executor, options, tables);
         if (options.suite == "accuracy" || options.suite == "all") accuracySuite(executor, options, tables);
+        if (!frames.rows.empty()) tables.push_back(std::move(frames));
         std::printf("PBVR benchmark on %s (%s, %s build)\n", metadata.device.c_str(), metadata.driver.c_str(),
                     metadata.buildType.c_str());
         for (const Table &table : tables) std::printf("%s\n", table.toText().c_str());

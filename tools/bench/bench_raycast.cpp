@@ -47,6 +47,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
                   {},
                   {"median of " + std::to_string(repeats) + " frames after a warm-up frame; ms_per_frame is host wall "
                    "time of render() (readback included), device_ms the kernel time from profiling events"}};
+    Table frames = framesTable("Local ray caster, warm frames over the image size (width = height)");
     const std::vector<int> sizes = options.quick ? std::vector<int>{64, 128} : std::vector<int>{128, 256, 512, 1024};
     for (int size : sizes) {
         for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
@@ -60,6 +61,8 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
             });
             layouts.row({int64_t(size), int64_t(size), to_string(layout), timing.wallSeconds * 1e3,
                          timing.deviceSeconds * 1e3, double(size) * size / timing.wallSeconds * 1e-6});
+            addFrame(frames, "local ray caster", to_string(layout), "image size", size, timing.wallSeconds,
+                     timing.deviceSeconds, timing.executorMode);
         }
     }
 
@@ -90,7 +93,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
         const double error = rmse(image, reference);
         accuracy.row({step, timing.wallSeconds * 1e3, timing.deviceSeconds * 1e3, error, psnr(error)});
     }
-    result.tables = {std::move(layouts), std::move(accuracy)};
+    result.tables = {std::move(layouts), std::move(accuracy), std::move(frames)};
     return result;
 }
 

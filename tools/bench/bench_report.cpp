@@ -42,6 +42,7 @@ RepeatedTiming timeRepeated(unsigned repeats, const std::function<RunReport()> &
         RunReport report = run();
         timing.wallSamples.push_back(std::chrono::duration<double>(Clock::now() - start).count());
         device.push_back(report.deviceSeconds);
+        timing.executorMode = report.executorMode;
     }
     timing.wallSeconds = median(timing.wallSamples);
     timing.deviceSeconds = median(device);
@@ -178,6 +179,21 @@ nlohmann::json Table::toJson() const {
         out["rows"].push_back(row);
     }
     return out;
+}
+
+Table framesTable(const std::string &title) {
+    return Table{"frames",
+                 title,
+                 {"work", "method", "variable", "value", "frame_ms", "kernel_ms", "gpu_busy", "executor_mode"},
+                 {},
+                 {"warm frames: median of the timed repeats after a warm-up; frame_ms is host wall time, kernel_ms "
+                  "the kernels' time from profiling events, gpu_busy = kernel_ms / frame_ms"}};
+}
+
+void addFrame(Table &frames, const std::string &work, const std::string &method, const std::string &variable,
+              double value, double frameSeconds, double kernelSeconds, const std::string &executorMode) {
+    frames.row({work, method, variable, value, frameSeconds * 1e3, kernelSeconds * 1e3,
+                frameSeconds > 0.0 ? kernelSeconds / frameSeconds : 0.0, executorMode});
 }
 
 void writeSuite(const fs::path &folder, const Metadata &metadata, const SuiteResult &result) {

@@ -31,6 +31,7 @@ struct RepeatedTiming {
     double wallSeconds = 0.0;
     double deviceSeconds = 0.0;
     std::vector<double> wallSamples;
+    std::string executorMode = "generations";  ///< the RunReport's, of the last timed run
 };
 /// Calls `run` once to warm up, then `repeats` times; `run` returns the dispatcher's report.
 RepeatedTiming timeRepeated(unsigned repeats, const std::function<RunReport()> &run);
@@ -87,6 +88,20 @@ int runStandaloneBenchmark(CLI::App &app, int argc, char **argv, const char *nam
                            std::filesystem::path &json, const std::function<int()> &body);
 /// Prints the suite's tables (or its status) to stdout.
 void printSuite(const SuiteResult &result);
+
+/// Every suite's "frames" table: one row per timed configuration of a warm frame (after a
+/// warm-up, the median of repeats), in the same columns for every algorithm, so that a reader
+/// or plot_bench.py compares them without knowing the suite: `work` (what ran), `method` (one
+/// curve per method), `variable` and `value` (the swept quantity: image size, particles, labels,
+/// generations), frame_ms (host wall time of the frame: what a user waits for), kernel_ms
+/// (device time from profiling events), gpu_busy (kernel over frame) and executor_mode (which
+/// loop of the Executor ran; "host" where no device ran, "direct" where kernels were enqueued
+/// without the Executor).
+Table framesTable(const std::string &title);
+/// Appends a row to a framesTable; `work` and `method` without commas, so that the CSV needs no
+/// quoting for a reader that splits on commas.
+void addFrame(Table &frames, const std::string &work, const std::string &method, const std::string &variable,
+              double value, double frameSeconds, double kernelSeconds, const std::string &executorMode);
 
 /// Shared options of the suite functions.
 struct SuiteOptions {

@@ -2,14 +2,19 @@
 //                 [--out DIR] [--device D] [--data DIR]`
 // Runs the benchmark suites in one process on one device, prints their tables and writes
 // DIR/SUITE.json and DIR/SUITE.TABLE.csv with the device, driver and build in each, plus
-// DIR/bench.json listing what ran. A suite whose peer is missing says "not built" or "skipped"
+// DIR/bench.json listing what ran. Every suite has a "frames" table (its warm frames: host wall
+// time, kernel time, GPU busy share and executor mode per configuration); all of them together
+// are in DIR/bench.frames.csv and bench.json's "frames", and the largest of each curve is printed
+// at the end. A suite whose peer is missing says "not built" or "skipped"
 // and the others still run; a suite that fails is reported and makes the exit status 1.
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <set>
@@ -139,6 +144,53 @@ bench::SuiteResult runVtkSuite(const BenchOptions &options, const std::string &d
     return result;
 }
 
+/// The suite's "frames" rows (tools/bench/bench_report.h framesTable): from its tables, or for a
+/// suite that wrote its own files, from its JSON; none where it has no such table.
+nlohmann::json framesOf(const bench::SuiteResult &result, bool writtenBySuite, const fs::path &out) {
+    nlohmann::json tables = nlohmann::json::array();
+    if (!writtenBySuite) {
+        for (const bench::Table &table : result.tables) tables.push_back(table.toJson());
+    } else {
+        try {
+            std::ifstream file(out / (result.suite + ".json"));
+            tables = nlohmann::json::parse(file).value("tables", tables);
+        } catch (const std::exception &) {
+            return nlohmann::json::array();  // a suite without its JSON has already said why
+        }
+    }
+    for (const nlohmann::json &table : tables)
+        if (table.value("id", "") == "frames") return table["rows"];
+    return nlohmann::json::array();
+}
+
+const std::vector<std::string> kFrameColumns = {"suite", "work", "method", "variable", "value",
+                                                "frame_ms", "kernel_ms", "gpu_busy", "executor_mode"};
+
+/// A table of frame rows (each a suite's frames row with its "suite" added), in kFrameColumns.
+bench::Table frameTable(const std::string &title, const std::vector<nlohmann::json> &rows) {
+    bench::Table table{"frames", title, kFrameColumns, {}, {}};
+    for (const nlohmann::json &row : rows)
+        table.row({row.value("suite", ""), row.value("work", ""), row.value("method", ""), row.value("variable", ""),
+                   row.value("value", 0.0), row.value("frame_ms", 0.0), row.value("kernel_ms", 0.0),
+                   row.value("gpu_busy", 0.0), row.value("executor_mode", "")});
+    return table;
+}
+
+/// The warm frames of every suite in one table: per curve (suite, work, method) its largest
+/// value, the table of frame time, kernel time and GPU busy share.
+bench::Table warmFrameSummary(const nlohmann::json &frames) {
+    std::vector<std::pair<std::string, nlohmann::json>> largest;  // in the order the curves came
+    for (const nlohmann::json &row : frames) {
+        const std::string curve = row.value("suite", "") + "\n" + row.value("work", "") + "\n" + row.value("method", "");
+        auto found = std::find_if(largest.begin(), largest.end(), [&](const auto &entry) { return entry.first == curve; });
+        if (found == largest.end()) largest.emplace_back(curve, row);
+        else if (row.value("value", 0.0) >= found->second.value("value", 0.0)) found->second = row;
+    }
+    std::vector<nlohmann::json> rows;
+    for (const auto &entry : largest) rows.push_back(entry.second);
+    return frameTable("Warm frames: the largest configuration of every curve (all rows in bench.frames.csv)", rows);
+}
+
 int bench(const BenchOptions &given) {
     BenchOptions options = given;
     const std::vector<std::string> suites = parseSuites(options.suites);
@@ -159,6 +211,7 @@ int bench(const BenchOptions &given) {
                 metadata.buildType.c_str(), metadata.gitRevision.c_str(), options.out.string().c_str());
 
     nlohmann::json summary = {{"metadata", metadata.toJson()}, {"suites", nlohmann::json::array()}};
+    nlohmann::json frames = nlohmann::json::array();
     bool failed = false;
     for (const std::string &suite : suites) {
         bench::SuiteResult result;
@@ -211,8 +264,19 @@ int bench(const BenchOptions &given) {
         bench::printSuite(result);
         std::printf("   (%s: %.1f s)\n", suite.c_str(), seconds);
         if (!writtenBySuite && result.status == "ok") bench::writeSuite(options.out, metadata, result);
+        if (result.status == "ok")
+            for (nlohmann::json row : framesOf(result, writtenBySuite, options.out)) {
+                row["suite"] = suite;
+                frames.push_back(row);
+            }
         summary["suites"].push_back({{"suite", suite}, {"status", result.status}, {"seconds", seconds}});
     }
+    // Every suite's warm frames side by side: all rows in bench.frames.csv and bench.json, the
+    // largest of each curve printed.
+    const bench::Table allFrames = frameTable("Warm frames of every suite", frames.get<std::vector<nlohmann::json>>());
+    writeTextAtomically(options.out / "bench.frames.csv", allFrames.toCsv(metadata, "bench"), "benchmark CSV");
+    summary["frames"] = frames;
+    if (!frames.empty()) std::printf("%s\n", warmFrameSummary(frames).toText().c_str());
     writeTextAtomically(options.out / "bench.json", summary.dump(2) + "\n", "benchmark summary");
     return failed ? kExitError : 0;
 }

@@ -95,6 +95,8 @@ int mumfordShah(MumfordShahOptions options) {
             {"input", options.input.string()},
             {"output", options.output.string()},
             {"method", std::string(to_string(options.settings.method))},
+            // The device method enqueues its kernels itself, without the Executor's loop.
+            {"executor_mode", options.settings.method == MumfordShahMethod::Device ? "direct" : "host"},
             {"device", deviceName},
             {"image", {{"width", image.width}, {"height", image.height}, {"channels", image.channels},
                        {"bit_depth", image.bitDepth}}},

@@ -102,6 +102,9 @@ int projectK(const ProjectKOptions &options) {
             {"data", options.data.string()},
             {"output", options.output.string()},
             {"method", std::string(to_string(settings.method))},
+            {"executor_mode", settings.method == DykstraMethod::Cpu ? "host"
+                              : stats.chunks                        ? stats.dispatcher.executorMode
+                                                                    : "direct"},
             {"pixels", input.shape[0]},
             {"labels", set.labels},
             {"lambda", set.lambda},

@@ -138,6 +138,7 @@ int render(const RenderOptions &options) {
             {"driver", driverVersions},
             {"image", {{"width", image.width}, {"height", image.height}}},
             {"render_seconds", renderSeconds},
+            {"executor_mode", report.executorMode},
             {"dispatcher", nlohmann::json::parse(report.toJson())},
             {"tuning", {{"device", tuning.device},
                         {"tile_size", settings.tileSize},
