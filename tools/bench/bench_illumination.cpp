@@ -239,7 +239,8 @@ Table accuracyTable(GlobalIlluminator &illuminator, RaycastSettings settings, co
     table.title = "Time and error over step, shadow resolution and merged fragments, " + datasetName + ", " +
                   std::to_string(settings.width) + "x" + std::to_string(settings.height);
     table.columns = {"step",          "shadow resolution", "merge fragments", "packages ms", "packages RMSE",
-                     "packages PSNR", "sweep ms",          "sweep RMSE",      "sweep PSNR",  "RMSE packages vs sweep"};
+                     "packages PSNR", "sweep ms",          "sweep RMSE",      "sweep PSNR",  "RMSE packages vs sweep",
+                     "packages kernel ms", "sweep kernel ms"};
     GlobalIlluminationSettings packages;
     packages.pixelsPerPackage = options.pixelsPerPackage;
     packages.groupSize = options.groupSize;

@@ -121,7 +121,7 @@ def log_axes(axes, xs, ys):
     if xs and min(xs) > 0:
         axes.set_xscale("log")
         ticks = sorted(set(xs))
-        if len(ticks) <= 12:
+        if len(ticks) <= 6:
             axes.set_xticks(ticks)
             axes.set_xticklabels([f"{t:g}" for t in ticks], fontsize=8)
             axes.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
