@@ -145,7 +145,6 @@ std::string RunReport::describeOutcome() const {
 std::string RunReport::toJson() const {
     nlohmann::json json;
     json["event"] = event;
-    json["executor_mode"] = executorMode;
     json["outcome"] = to_string(outcome);
     json["generations"] = generations;
     json["queue_growths"] = queueGrowths;

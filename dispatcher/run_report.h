@@ -50,7 +50,6 @@ struct PlacementRecord {
 
 struct RunReport {
     std::string event;
-    std::string executorMode = "generations";  ///< which loop of the Executor ran the event
     RunOutcome outcome = RunOutcome::Drained;
     size_t generations = 0;       ///< the most any device ran
     size_t queueGrowths = 0;      ///< times a queue overflowed and grew

@@ -141,30 +141,24 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
                      {},
                      {"median of 200 after a warm-up; no generation of the host's loop can be cheaper"}};
     Table frames = framesTable("Dispatcher runs as frames: whole runs of chains and trees, host wall time and kernel time");
-    for (size_t depth : options.pipelineDepths) {
-        ExecutorOptions executorOptions;
-        executorOptions.pipelineDepth = depth;
-        Executor executor({device}, executorOptions);
-
+    Table resident{"resident_generation_cost",
+                   "The same chain with the resident executor: one launch runs the generations on the device",
+                   {"executor_mode", "us_per_generation", "device_us_per_generation"},
+                   {},
+                   {"median of " + std::to_string(options.repeats) + " runs after a warm-up; executor_mode says "
+                    "'generations' where the device could not run the resident loop (the run's executor_note says why)"}};
+    // One executor's chains and trees: rows labelled `label` in the frames and emission tables.
+    auto measure = [&](Executor &executor, const std::string &label, int64_t depth) {
         LoopTiming chainTiming = timeChain(executor, options.generations, options.repeats);
-        if (depth == options.pipelineDepths.front()) {
-            const double floor = launchFloorSeconds(executor.device(0), 200);
-            floorTable.row({std::string("launch + clFinish (empty kernel, one work-item)"), floor * 1e6});
-            result.extra["launch_floor_us"] = floor * 1e6;
-        }
         // Time against generations: shorter chains beside the table's, as whole runs (a frame).
         for (unsigned length : {10u, 100u, 1000u}) {
             if (length >= options.generations) continue;
             const LoopTiming timing = timeChain(executor, length, options.repeats);
-            addFrame(frames, "dependent chain", "pipeline depth " + std::to_string(depth), "generations",
-                     double(length + 1), timing.frameSeconds, timing.kernelSeconds, timing.executorMode);
+            addFrame(frames, "dependent chain", label, "generations", double(length + 1), timing.frameSeconds,
+                     timing.kernelSeconds, timing.executorMode);
         }
-        addFrame(frames, "dependent chain", "pipeline depth " + std::to_string(depth), "generations",
-                 double(chainTiming.generations), chainTiming.frameSeconds, chainTiming.kernelSeconds,
-                 chainTiming.executorMode);
-        generation.row({int64_t(depth), chainTiming.wallPerGeneration * 1e6, chainTiming.devicePerGeneration * 1e6,
-                        chainTiming.overheadPerGeneration * 1e6});
-
+        addFrame(frames, "dependent chain", label, "generations", double(chainTiming.generations),
+                 chainTiming.frameSeconds, chainTiming.kernelSeconds, chainTiming.executorMode);
         for (auto [fanOut, treeDepth] : {std::pair{2u, options.treeDepth}, std::pair{16u, options.fanOutDepth}}) {
             const size_t expected = treePackages(fanOut, treeDepth);
             Graph tree;
@@ -176,15 +170,37 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
                     throw std::runtime_error("the fan-out tree ran " + std::to_string(report.packagesRun()) +
                                              " packages, expected " + std::to_string(expected));
             });
-            addFrame(frames, "fan-out tree", "fan-out " + std::to_string(fanOut) + " at pipeline depth " + std::to_string(depth),
-                     "packages", double(expected), treeTiming.frameSeconds, treeTiming.kernelSeconds,
-                     treeTiming.executorMode);
-            emission.row({"fan-out " + std::to_string(fanOut) + ", depth " + std::to_string(treeDepth), int64_t(depth),
+            addFrame(frames, "fan-out tree", "fan-out " + std::to_string(fanOut) + ", " + label, "packages",
+                     double(expected), treeTiming.frameSeconds, treeTiming.kernelSeconds, treeTiming.executorMode);
+            emission.row({"fan-out " + std::to_string(fanOut) + ", depth " + std::to_string(treeDepth), depth,
                           int64_t(expected), int64_t(treeTiming.generations), treeTiming.wallPerGeneration * 1e6,
                           treeTiming.packagesPerSecond});
         }
+        return chainTiming;
+    };
+    for (size_t depth : options.pipelineDepths) {
+        ExecutorOptions executorOptions;
+        executorOptions.pipelineDepth = depth;
+        Executor executor({device}, executorOptions);
+        if (depth == options.pipelineDepths.front()) {
+            const double floor = launchFloorSeconds(executor.device(0), 200);
+            floorTable.row({std::string("launch + clFinish (empty kernel, one work-item)"), floor * 1e6});
+            result.extra["launch_floor_us"] = floor * 1e6;
+        }
+        const LoopTiming chainTiming = measure(executor, "pipeline depth " + std::to_string(depth), int64_t(depth));
+        generation.row({int64_t(depth), chainTiming.wallPerGeneration * 1e6, chainTiming.devicePerGeneration * 1e6,
+                        chainTiming.overheadPerGeneration * 1e6});
     }
-    result.tables = {std::move(generation), std::move(emission), std::move(floorTable), std::move(frames)};
+    {
+        ExecutorOptions executorOptions;
+        executorOptions.mode = ExecutorMode::Resident;
+        Executor executor({device}, executorOptions);
+        // Pipeline depth 0 in the emission table: the resident executor.
+        const LoopTiming chainTiming = measure(executor, "resident", 0);
+        resident.row({chainTiming.executorMode, chainTiming.wallPerGeneration * 1e6, chainTiming.devicePerGeneration * 1e6});
+    }
+    result.tables = {std::move(generation), std::move(emission), std::move(floorTable), std::move(resident),
+                     std::move(frames)};
     return result;
 }
 
