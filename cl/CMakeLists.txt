@@ -15,4 +15,5 @@ tierflow_embed_kernels(tierflow_host_kernels
   dykstra_sparse.cl
   mumford_shah.cl
   pbvr.cl
-  pbvr_superimpose.cl)
+  pbvr_superimpose.cl
+  image_encode.cl)

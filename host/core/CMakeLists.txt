@@ -1,6 +1,7 @@
 # Shared data types of every wing: volumes, meshes, transfer functions, cameras, images, errors, parallel loops.
 target_sources(tierflow_lib PRIVATE
   camera.cpp
+  device_image.cpp
   host_memory.cpp
   image.cpp
   parameters.cpp

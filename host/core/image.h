@@ -4,6 +4,7 @@
 
 #include <glm/glm.hpp>
 
+#include <cstdint>
 #include <vector>
 
 namespace tierflow {
@@ -18,6 +19,23 @@ struct RgbaImage {
     glm::vec4 &at(int x, int y) { return pixels[size_t(y) * width + x]; }
     const glm::vec4 &at(int x, int y) const { return pixels[size_t(y) * width + x]; }
 };
+
+/// How an image leaves a renderer: as floats (RgbaImage), or already in a file's pixel format,
+/// converted on the device (host/core/device_image.h) or by the host (host/io/image_io.h's
+/// encodeImage, the reference), so that only 8 or 16 bits a channel cross the bus.
+enum class PixelEncoding {
+    Rgba8,  ///< PNG's: 4 bytes a pixel, straight alpha, clamped to [0, 1] and rounded
+    Half,   ///< EXR's: 4 IEEE half floats a pixel (their bits, host byte order), premultiplied
+};
+
+struct EncodedImage {
+    int width = 0;
+    int height = 0;
+    PixelEncoding encoding = PixelEncoding::Rgba8;
+    std::vector<uint8_t> bytes;  ///< row-major, row 0 at the top; 4 or 8 bytes a pixel
+};
+/// Bytes a pixel of `encoding`.
+inline size_t bytesPerPixel(PixelEncoding encoding) { return encoding == PixelEncoding::Rgba8 ? 4 : 8; }
 
 /// How far two images of the same size are apart, over all four premultiplied channels of every
 /// pixel (each channel value counts once, so alpha weighs as much as a colour).

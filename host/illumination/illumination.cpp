@@ -13,6 +13,8 @@
 
 #include "dispatcher/build_options.h"
 #include "host/core/camera.h"
+#include "host/core/device_image.h"
+#include "host/io/image_io.h"
 #include "host/illumination/illumination_setup.h"
 #include "host/core/input_error.h"
 #include "host/raycast/raycast_setup.h"
@@ -82,6 +84,7 @@ struct GlobalIlluminator::Impl : BakedVolume {
     std::map<DeviceContext *, DeviceResources> resources;
     std::map<std::string, std::unique_ptr<Graph>> graphs;
     FrameArguments frame;
+    EncodedReadback encoded;  // renderEncoded's conversion on the device
 
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
         : BakedVolume(volume, transferFunction), executor(executor) {}
@@ -202,7 +205,8 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     Graph *graph = nullptr;
     const Task task = impl.taskFor(global.method, groupSize, options, graph);
 
-    RgbaImage image(settings.width, settings.height);
+    // Allocated where floats come back (16 MB at 1024^2, zeroed: its cost shows in a GPU's frame).
+    RgbaImage image;
     // Only further lights need a second image (16 MB at 1024^2: its allocation shows beside a
     // GPU's frame time).
     RgbaImage passImage = passCount > 1 ? RgbaImage(settings.width, settings.height) : RgbaImage(0, 0);
@@ -258,7 +262,14 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                     groupDevice[size_t(group)] = placed.device;
         }
         RgbaImage &target = light == 0 ? image : passImage;
-        if (devicesUsed.size() == 1) {
+        const bool encodeHere = impl.encoded.wanted && passCount == 1 && devicesUsed.size() == 1;
+        if (light == 0 && !encodeHere) image = RgbaImage(settings.width, settings.height);
+        if (encodeHere) {
+            // Converted where it lies; renderEncoded takes impl.encoded, the float image stays empty.
+            DeviceContext &device = impl.executor.device(devicesUsed.front());
+            impl.encoded.result = impl.encoded.encoder.encode(device, impl.resources.at(&device).output, settings.width,
+                                               settings.height, *impl.encoded.wanted);
+        } else if (devicesUsed.size() == 1) {
             DeviceContext &device = impl.executor.device(devicesUsed.front());
             device.read(impl.resources.at(&device).output, target.pixels.data(), target.pixels.size() * sizeof(glm::vec4));
         } else if (devicesUsed.size() > 1) {
@@ -307,6 +318,12 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     }
     if (report) *report = std::move(combined);
     return image;
+}
+
+EncodedImage GlobalIlluminator::renderEncoded(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                              PixelEncoding encoding, RunReport *report, ShadowMapImage *shadowMap) {
+    return impl_->encoded.run(encoding, [&] { return render(settings, global, report, shadowMap); },
+                              [&](const RgbaImage &image) { return encodeImage(image, encoding); });
 }
 
 }  // namespace tierflow

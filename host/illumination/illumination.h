@@ -73,6 +73,10 @@ class GlobalIlluminator {
     ~GlobalIlluminator();
     RgbaImage render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                      RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
+    /// The same frame in a file's pixel format: converted on the device where one device ran
+    /// the frame's one sweep (host/core/device_image.h), else on the host; the same bits.
+    EncodedImage renderEncoded(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                               PixelEncoding encoding, RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
 
   private:
     struct Impl;

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <functional>
 #include <string>
@@ -41,7 +42,7 @@ uint8_t toByte(float value) {
 
 // ---- PNG -------------------------------------------------------------------------------------
 
-void writePngFile(const RgbaImage &image, const std::filesystem::path &path) {
+std::vector<uint8_t> toRgba8(const RgbaImage &image) {
     // PNG stores straight alpha; an alpha-0 pixel carries no colour, so it becomes 0,0,0,0.
     std::vector<uint8_t> bytes(image.pixels.size() * 4);
     for (size_t i = 0; i < image.pixels.size(); ++i) {
@@ -53,14 +54,18 @@ void writePngFile(const RgbaImage &image, const std::filesystem::path &path) {
         bytes[4 * i + 2] = toByte(straight.b);
         bytes[4 * i + 3] = toByte(alpha);
     }
+    return bytes;
+}
+
+void writePngFile(int width, int height, const std::vector<uint8_t> &bytes, const std::filesystem::path &path) {
     std::FILE *stream = std::fopen(path.c_str(), "wb");
     if (stream == nullptr)
         throw std::system_error(errno, std::generic_category(), "cannot create " + path.filename().string());
     PngPixels pixels;
-    pixels.width = uint32_t(image.width);
-    pixels.height = uint32_t(image.height);
+    pixels.width = uint32_t(width);
+    pixels.height = uint32_t(height);
     pixels.channels = 4;
-    pixels.rows = bytes.data();
+    pixels.rows = const_cast<uint8_t *>(bytes.data());
     std::string problem;
     const bool encoded = encodePng(stream, pixels, problem);
     // fclose flushes, so a full disk may only show up here.
@@ -73,16 +78,30 @@ void writePngFile(const RgbaImage &image, const std::filesystem::path &path) {
 
 // ---- EXR -------------------------------------------------------------------------------------
 
-void writeExrFile(const RgbaImage &image, const std::filesystem::path &path) {
+std::vector<Imf::Rgba> toHalves(const RgbaImage &image) {
     // OpenEXR's own convention is premultiplied alpha, which is what the image holds.
     std::vector<Imf::Rgba> halves(image.pixels.size());
     for (size_t i = 0; i < image.pixels.size(); ++i) {
         const glm::vec4 &pixel = image.pixels[i];
         halves[i] = Imf::Rgba(pixel.r, pixel.g, pixel.b, pixel.a);
     }
-    Imf::RgbaOutputFile output(path.c_str(), image.width, image.height, Imf::WRITE_RGBA);
-    output.setFrameBuffer(halves.data(), 1, size_t(image.width));
-    output.writePixels(image.height);
+    return halves;
+}
+
+void writeExrFile(int width, int height, const Imf::Rgba *halves, const std::filesystem::path &path) {
+    Imf::RgbaOutputFile output(path.c_str(), width, height, Imf::WRITE_RGBA);
+    output.setFrameBuffer(halves, 1, size_t(width));
+    output.writePixels(height);
+}
+
+void requireWritable(const EncodedImage &image, const std::filesystem::path &file) {
+    if (image.width <= 0 || image.height <= 0)
+        throw InputError(file.string() + ": cannot write an empty image (" + std::to_string(image.width) + "x" +
+                         std::to_string(image.height) + ")");
+    if (image.bytes.size() != size_t(image.width) * size_t(image.height) * bytesPerPixel(image.encoding))
+        throw InputError(file.string() + ": image has " + std::to_string(image.bytes.size()) + " bytes, expected " +
+                         std::to_string(image.width) + "x" + std::to_string(image.height) + " pixels of " +
+                         std::to_string(bytesPerPixel(image.encoding)));
 }
 
 std::string lowercaseExtension(const std::filesystem::path &file) {
@@ -96,12 +115,17 @@ std::string lowercaseExtension(const std::filesystem::path &file) {
 
 void writePng(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
     requireWritable(image, file);
-    writeAtomically(file, "cannot write PNG image", [&image](const std::filesystem::path &path) { writePngFile(image, path); }, batch);
+    const std::vector<uint8_t> bytes = toRgba8(image);
+    writeAtomically(file, "cannot write PNG image",
+                    [&](const std::filesystem::path &path) { writePngFile(image.width, image.height, bytes, path); }, batch);
 }
 
 void writeExr(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
     requireWritable(image, file);
-    writeAtomically(file, "cannot write EXR image", [&image](const std::filesystem::path &path) { writeExrFile(image, path); }, batch);
+    const std::vector<Imf::Rgba> halves = toHalves(image);
+    writeAtomically(file, "cannot write EXR image",
+                    [&](const std::filesystem::path &path) { writeExrFile(image.width, image.height, halves.data(), path); },
+                    batch);
 }
 
 void writeImage(const RgbaImage &image, const std::filesystem::path &file, OutputBatch *batch) {
@@ -113,6 +137,47 @@ void writeImage(const RgbaImage &image, const std::filesystem::path &file, Outpu
     else
         throw InputError(file.string() + ": unknown image extension '" + file.extension().string() +
                          "' (expected .png or .exr)");
+}
+
+void writeImage(const EncodedImage &image, const std::filesystem::path &file, OutputBatch *batch) {
+    const std::string extension = lowercaseExtension(file);
+    const PixelEncoding wanted = extension == ".png" ? PixelEncoding::Rgba8 : PixelEncoding::Half;
+    if (extension != ".png" && extension != ".exr")
+        throw InputError(file.string() + ": unknown image extension '" + file.extension().string() +
+                         "' (expected .png or .exr)");
+    if (image.encoding != wanted)
+        throw InputError(file.string() + ": writeImage got " +
+                         (image.encoding == PixelEncoding::Rgba8 ? "8-bit RGBA" : "half-float") + " pixels for a " +
+                         extension + " file");
+    requireWritable(image, file);
+    if (wanted == PixelEncoding::Rgba8) {
+        writeAtomically(file, "cannot write PNG image",
+                        [&](const std::filesystem::path &path) { writePngFile(image.width, image.height, image.bytes, path); },
+                        batch);
+        return;
+    }
+    // Imf::Rgba is four halves, which is what the bytes hold.
+    static_assert(sizeof(Imf::Rgba) == 8);
+    std::vector<Imf::Rgba> halves(size_t(image.width) * size_t(image.height));
+    std::memcpy(halves.data(), image.bytes.data(), image.bytes.size());
+    writeAtomically(file, "cannot write EXR image",
+                    [&](const std::filesystem::path &path) { writeExrFile(image.width, image.height, halves.data(), path); },
+                    batch);
+}
+
+EncodedImage encodeImage(const RgbaImage &image, PixelEncoding encoding) {
+    EncodedImage encoded;
+    encoded.width = image.width;
+    encoded.height = image.height;
+    encoded.encoding = encoding;
+    if (encoding == PixelEncoding::Rgba8) {
+        encoded.bytes = toRgba8(image);
+    } else {
+        const std::vector<Imf::Rgba> halves = toHalves(image);
+        encoded.bytes.resize(halves.size() * sizeof(Imf::Rgba));
+        std::memcpy(encoded.bytes.data(), halves.data(), encoded.bytes.size());
+    }
+    return encoded;
 }
 
 RgbaImage readPng(const std::filesystem::path &file) {

@@ -16,7 +16,9 @@
 #include "dispatcher/device_context.h"
 #include "dispatcher/event.h"
 #include "dispatcher/graph.h"
+#include "host/core/device_image.h"
 #include "host/core/input_error.h"
+#include "host/io/image_io.h"
 #include "host/pbvr/pbvr_rng.h"
 #include "host/core/cl_vector.h"
 #include "tierflow/cl/pbvr.cl.h"
@@ -429,6 +431,7 @@ struct PbvrRenderer::Impl {
     // Scratch of the readback, kept so that frames do not reallocate subpixel-sized buffers.
     std::vector<uint64_t> part64;
     std::vector<uint32_t> part32, depthOnly, colourOnly;
+    EncodedReadback encoded;  // renderEncoded's conversion on the device
 
     Impl(Executor &executor, const TetraMesh &mesh, const TransferFunction &transferFunction)
         : executor(executor), mesh(mesh), transferFunction(transferFunction) {
@@ -822,20 +825,36 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
             pbvrSuperimpose(depth, impl.table, settings, sum);
         clock.lap(stats.phases.superimpose);
     }
-    if (superimposeOnDevice) {
-        sum.resize(size_t(settings.width) * size_t(settings.height));
-        sumDevice->read(impl.resources.at(sumDevice).imageSum, sum.data(), sum.size() * sizeof(glm::vec4));
+    const float inverse = 1.0f / float(settings.repetitions);
+    RgbaImage image;
+    if (superimposeOnDevice && impl.encoded.wanted) {
+        // The mean over the repetitions and the conversion on the device; only the file's
+        // pixels come back, and renderEncoded takes them from impl.encoded.
+        impl.encoded.result = impl.encoded.encoder.encode(*sumDevice, impl.resources.at(sumDevice).imageSum, settings.width,
+                                           settings.height, *impl.encoded.wanted, inverse);
         impl.depthPending = sumDevice;
         clock.lap(stats.phases.superimpose);
+    } else {
+        if (superimposeOnDevice) {
+            sum.resize(size_t(settings.width) * size_t(settings.height));
+            sumDevice->read(impl.resources.at(sumDevice).imageSum, sum.data(), sum.size() * sizeof(glm::vec4));
+            impl.depthPending = sumDevice;
+            clock.lap(stats.phases.superimpose);
+        }
+        image = RgbaImage(settings.width, settings.height);
+        for (size_t i = 0; i < sum.size(); ++i) image.pixels[i] = sum[i] * inverse;
+        clock.lap(stats.phases.superimpose);
     }
-    RgbaImage image(settings.width, settings.height);
-    const float inverse = 1.0f / float(settings.repetitions);
-    for (size_t i = 0; i < sum.size(); ++i) image.pixels[i] = sum[i] * inverse;
-    clock.lap(stats.phases.superimpose);
     stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     if (report) *report = std::move(total);
     if (statistics) *statistics = stats;
     return image;
+}
+
+EncodedImage PbvrRenderer::renderEncoded(const PbvrSettings &settings, PixelEncoding encoding, RunReport *report,
+                                         PbvrStatistics *statistics) {
+    return impl_->encoded.run(encoding, [&] { return render(settings, report, statistics); },
+                              [&](const RgbaImage &image) { return encodeImage(image, encoding); });
 }
 
 }  // namespace tierflow

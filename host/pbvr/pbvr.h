@@ -232,6 +232,10 @@ class PbvrRenderer {
     PbvrRenderer &operator=(const PbvrRenderer &) = delete;
 
     RgbaImage render(const PbvrSettings &settings, RunReport *report = nullptr, PbvrStatistics *statistics = nullptr);
+    /// The same frame in a file's pixel format: where the device superimposed, it also divides
+    /// by R and converts (host/core/device_image.h), else the host converts; the same bits.
+    EncodedImage renderEncoded(const PbvrSettings &settings, PixelEncoding encoding, RunReport *report = nullptr,
+                               PbvrStatistics *statistics = nullptr);
     /// The resolved z-buffer of the last repetition rendered: (depth bits << 32 | colour index)
     /// per subpixel, row-major, UINT64_MAX where empty. For tests; after a frame superimposed
     /// on the device, the first call reads it from there.

@@ -13,6 +13,8 @@
 
 #include "dispatcher/build_options.h"
 #include "host/core/camera.h"
+#include "host/core/device_image.h"
+#include "host/io/image_io.h"
 #include "host/core/input_error.h"
 #include "host/raycast/raycast_setup.h"
 #include "host/raycast/scene_arguments.h"
@@ -83,6 +85,7 @@ struct Raycaster::Impl : BakedVolume {
     /// kernels per graph, so reusing the graph reuses them across frames.
     std::map<std::string, std::unique_ptr<Graph>> graphs;
     FrameArguments frame;  // the render in progress; binders read it
+    EncodedReadback encoded;  // renderEncoded's conversion on the device
 
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
         : BakedVolume(volume, transferFunction), executor(executor) {}
@@ -202,19 +205,26 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
         if (settings.progress) settings.progress(double(band + 1) / double(bandCount));
     }
 
-    RgbaImage image(settings.width, settings.height);
+    RgbaImage image;  // allocated only where floats come back
     std::set<size_t> devicesUsed(packageDevice.begin(), packageDevice.end());
     if (devicesUsed.count(SIZE_MAX))
         throw std::runtime_error("raycaster: the dispatcher's report does not place every package (event '" +
                                  total.event + "', outcome " + total.describeOutcome() + ")");
-    const size_t imageBytes = image.pixels.size() * sizeof(glm::vec4);
-    if (devicesUsed.size() == 1) {
+    const size_t imageBytes = size_t(settings.width) * size_t(settings.height) * sizeof(glm::vec4);
+    if (devicesUsed.size() == 1 && impl.encoded.wanted) {
+        // Converted where it lies; renderEncoded takes impl.encoded, the float image stays empty.
+        DeviceContext &device = impl.executor.device(*devicesUsed.begin());
+        impl.encoded.result = impl.encoded.encoder.encode(device, impl.resources.at(&device).output, settings.width, settings.height,
+                                           *impl.encoded.wanted);
+    } else if (devicesUsed.size() == 1) {
+        image = RgbaImage(settings.width, settings.height);
         DeviceContext &device = impl.executor.device(*devicesUsed.begin());
         device.read(impl.resources.at(&device).output, image.pixels.data(), imageBytes);
     } else {
         // Each device wrote only the pixels of its packages: take each package's from its device.
         // Tier one splits into contiguous package ranges, so a device's packages cover a band of
         // rows, and only that band is read back.
+        image = RgbaImage(settings.width, settings.height);
         std::vector<glm::vec4> deviceImage(image.pixels.size());
         const size_t rowBytes = size_t(settings.width) * sizeof(glm::vec4);
         for (size_t d : devicesUsed) {
@@ -238,6 +248,11 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     }
     if (report) *report = std::move(total);
     return image;
+}
+
+EncodedImage Raycaster::renderEncoded(const RaycastSettings &settings, PixelEncoding encoding, RunReport *report) {
+    return impl_->encoded.run(encoding, [&] { return render(settings, report); },
+                              [&](const RgbaImage &image) { return encodeImage(image, encoding); });
 }
 
 }  // namespace tierflow

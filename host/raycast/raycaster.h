@@ -96,6 +96,9 @@ class Raycaster {
     ~Raycaster();
     /// The premultiplied image; `report` (optional) receives the dispatcher statistics.
     RgbaImage render(const RaycastSettings &settings, RunReport *report = nullptr);
+    /// The same frame in a file's pixel format, converted on the device where one device wrote
+    /// the whole image (host/core/device_image.h), else on the host; the same bits either way.
+    EncodedImage renderEncoded(const RaycastSettings &settings, PixelEncoding encoding, RunReport *report = nullptr);
 
   private:
     struct Impl;

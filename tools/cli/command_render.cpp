@@ -95,19 +95,21 @@ int render(const RenderOptions &options) {
     RunReport report;
     Clock::time_point start = Clock::now();
     ShadowMapImage shadowMap;
-    RgbaImage image;
+    // Converted to the file's pixels on the device where the renderer can (host/core/device_image.h).
+    const PixelEncoding encoding = extension == ".png" ? PixelEncoding::Rgba8 : PixelEncoding::Half;
+    EncodedImage image;
     PbvrStatistics pbvrStatistics;
     if (particles) {
         PbvrRenderer renderer(executor, mesh, transferFunction);
-        image = renderer.render(pbvrSettings, &report, &pbvrStatistics);
+        image = renderer.renderEncoded(pbvrSettings, encoding, &report, &pbvrStatistics);
     } else if (global) {
         // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
         GlobalIlluminator illuminator(executor, volume, transferFunction);
-        image = illuminator.render(settings, globalSettings, &report,
-                                   options.shadowMap.empty() ? nullptr : &shadowMap);
+        image = illuminator.renderEncoded(settings, globalSettings, encoding, &report,
+                                          options.shadowMap.empty() ? nullptr : &shadowMap);
     } else {
         Raycaster raycaster(executor, volume, transferFunction);
-        image = raycaster.render(settings, &report);
+        image = raycaster.renderEncoded(settings, encoding, &report);
     }
     double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
     progress.finish();
