@@ -15,6 +15,10 @@
 // cuts it into pbvr_flat packages of chunkParticles and emits them, so the host uploads a few
 // spans per frame instead of one record per chunk (25 million records at 4e9 particles).
 // Either way a particle is named by (cell, index within the cell), so the modes agree.
+// pbvr_cells (off and chunks, budget density, rejection): the frame's first procedure. A package
+// is a range of cells of one repetition; its work-item draws each cell's count on the device
+// (the host's pbvrCellCounts, in integers) and emits one pbvr_particles package per cell with
+// particles: cells emit particle packages, as in the thesis' work-package form.
 
 #ifndef TF_PBVR_PASS
 #define TF_PBVR_PASS 0
@@ -46,6 +50,10 @@ typedef struct {
 typedef struct {
     uint startLo, startHi, count, repetition;
 } PbvrFlatPackage;
+
+typedef struct {
+    uint firstCell, cellCount, repetition, unused;
+} PbvrCellRange;
 
 // Every kernel of this file is compiled for each procedure, also in graphs without the targets
 // they emit to (pbvr_particles emits to itself, pbvr_span to pbvr_flat); those are never launched.
@@ -275,5 +283,56 @@ __kernel void pbvr_span(TF_PROCEDURE_PARAMS, const uint chunkParticles) {
             piece.repetition = span.repetition;
             *(__global PbvrFlatPackage *)tf_slot(&tf, TF_PROC_pbvr_flat, base + k) = piece;
         }
+    }
+}
+
+/// The count of `cell` in `repetition` from its rule (whole, threshold), uploaded once per budget:
+/// floor(p_cell) plus one where the count stream's 24-bit uniform index m has
+/// (m + 1/2) / 2^24 < p_cell - floor(p_cell), which the host turned into m < threshold exactly
+/// (host/pbvr/pbvr.cpp, pbvrCountRules). Rule (0, 0): a skipped or invisible cell.
+inline uint tf_pbvr_cell_count(__global const uint2 *countRules, const uint2 seed, uint cell, uint repetition) {
+    const uint2 rule = countRules[cell];
+    if (rule.y == 0u) return rule.x;
+    const uint4 r = tf_philox4x32_10((uint4)(cell, repetition, 0xFFFFFFFFu, 0u), seed);  // kPbvrCountStream
+    return rule.x + ((r.x >> 8) < rule.y ? 1u : 0u);
+}
+
+/// One work-item per range of cells: counts its cells' packages, reserves them with one call,
+/// then writes them, and adds the range's particles to the device's 64-bit total (two uints:
+/// 32-bit atomics with a carry, so devices without 64-bit atomics count too). The second pass of
+/// the two-pass test generates the same particles and does not count them again.
+__kernel void pbvr_cells(TF_PROCEDURE_PARAMS, __global const uint2 *countRules, const uint2 seed,
+                         __global uint *particleTotal) {
+    TF_CONTEXT(tf);
+    TF_FOR_EACH_PACKAGE(tf, i) {
+        const PbvrCellRange range = *(__global const PbvrCellRange *)tf_package(&tf, i);
+        uint packages = 0;
+        for (uint k = 0; k < range.cellCount; ++k)
+            packages += tf_pbvr_cell_count(countRules, seed, range.firstCell + k, range.repetition) > 0u ? 1u : 0u;
+        uint slot = 0;
+        if (packages > 0u && !tf_reserve(&tf, TF_PROC_pbvr_particles, packages, &slot)) {
+            tf_defer(&tf, i);
+            continue;
+        }
+        ulong total = 0;
+        for (uint k = 0; k < range.cellCount && packages > 0u; ++k) {
+            const uint cell = range.firstCell + k;
+            const uint count = tf_pbvr_cell_count(countRules, seed, cell, range.repetition);
+            if (count == 0u) continue;
+            PbvrPackage package;
+            package.cell = cell;
+            package.first = 0;
+            package.count = count;
+            package.repetition = range.repetition;
+            *(__global PbvrPackage *)tf_slot(&tf, TF_PROC_pbvr_particles, slot++) = package;
+            total += count;
+        }
+#if TF_PBVR_PASS != 2
+        if (total > 0) {
+            const uint low = (uint)total, old = atomic_add(particleTotal, low);
+            const uint carry = old + low < old ? 1u : 0u;
+            if ((uint)(total >> 32) + carry > 0u) atomic_add(particleTotal + 1, (uint)(total >> 32) + carry);
+        }
+#endif
     }
 }

@@ -359,6 +359,69 @@ TEST_CASE("regrouping and depth-test variants give identical z-buffers" * doctes
     CHECK(renderer.lastDepthBuffer() == offDepth);
 }
 
+TEST_CASE("count rules give pbvrCellCounts exactly" * doctest::timeout(10)) {
+    // Fractions at and around the uniform's steps ((m + 1/2) / 2^24) and random ones: the
+    // integer rule the device applies against the double comparison of the host.
+    std::vector<double> expected{0.0, 1e-12, 0.5 / 16777216.0, std::nextafter(0.5 / 16777216.0, 1.0), 3.0,
+                                 7.0 + 1.5 / 16777216.0, 2.0 - 0.5 / 16777216.0, 1e6 + 0.25, 4294967294.5};
+    for (int c = 0; c < 20000; ++c) expected.push_back(std::ldexp(double((c * 2654435761u) % 1000003u), -12) + 0.5 * (c % 3));
+    PbvrSettings settings;
+    settings.seed = 99;
+    const auto rules = pbvrCountRules(expected);
+    for (uint32_t repetition : {0u, 5u}) {
+        const std::vector<uint32_t> counts = pbvrCellCounts(expected, settings, repetition);
+        size_t differing = 0;
+        for (size_t c = 0; c < expected.size(); ++c) {
+            const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+            const uint32_t count = rules[c][1] == 0 ? rules[c][0] : rules[c][0] + ((r[0] >> 8) < rules[c][1] ? 1u : 0u);
+            differing += count != counts[c] ? 1 : 0;
+        }
+        CHECK(differing == 0);
+    }
+    CHECK(rules[0] == std::array<uint32_t, 2>{0u, 0u});
+    CHECK(rules[2] == std::array<uint32_t, 2>{0u, 0u});  // (0 + 1/2) / 2^24 < 1/2 / 2^24 never holds
+    CHECK(rules[3] == std::array<uint32_t, 2>{0u, 1u});
+    CHECK_THROWS_AS(pbvrCountRules({4294967295.5}), InputError);
+}
+
+TEST_CASE("counts and packages drawn on the device give the host-prepared z-buffer" * doctest::timeout(60)) {
+    // pbvr_cells draws each cell's count and emits its package on the device; the host path
+    // uploads the packages it built. The same particles, so the same z-buffer, image and count.
+    const TetraMesh mesh = makeGradedMesh({5, 4, 3}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 300.0,
+                                          [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
+    const TransferFunction tf = rampTransferFunction(0.1, 0.9);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.particleBudget = 20000.5;  // fractional counts in every cell
+    settings.repetitions = 3;
+    for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks})
+        for (PbvrDepthTest test : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            CAPTURE(to_string(regrouping));
+            CAPTURE(int(test));
+            settings.regrouping = regrouping;
+            settings.chunkParticles = 9;
+            settings.depthTest = test;
+            settings.preparation = PbvrPreparation::Host;
+            PbvrStatistics hostStats, deviceStats;
+            RunReport hostReport, deviceReport;
+            const RgbaImage host = renderer.render(settings, &hostReport, &hostStats);
+            const std::vector<uint64_t> hostDepth = renderer.lastDepthBuffer();
+            settings.preparation = PbvrPreparation::Device;
+            const RgbaImage device = renderer.render(settings, &deviceReport, &deviceStats);
+            CHECK(renderer.lastDepthBuffer() == hostDepth);
+            CHECK(device.pixels == host.pixels);
+            CHECK(deviceStats.particles == hostStats.particles);
+            CHECK(deviceStats.particles > 50000);
+            REQUIRE(deviceReport.procedures.size() == 2);
+            CHECK(deviceReport.procedures[0].name == "pbvr_cells");
+            // One range of up to 256 cells per repetition and pass, and then the host's packages.
+            const size_t passes = deviceStats.atomic64 ? 1 : 2;
+            CHECK(deviceReport.procedures[0].packages == passes * 3 * ((mesh.cellCount() + 255) / 256));
+            REQUIRE(hostReport.procedures.size() == 1);
+            CHECK(deviceReport.procedures[1].packages == hostReport.procedures[0].packages);
+        }
+}
+
 TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(30)) {
     // One device with 64-bit atomics superimposes on the device; the two-pass test and the CPU
     // function pbvrSuperimpose superimpose on the host. l = 3 makes the weight 1/9 inexact, so

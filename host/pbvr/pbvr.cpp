@@ -221,6 +221,17 @@ std::vector<double> pbvrExpectedCounts(const std::vector<double> &volume, const 
     return expected;
 }
 
+namespace {
+/// floor(p_cell), or the InputError of a cell that would need 2^32 particles or more.
+double wholeCount(size_t cell, double expected) {
+    const double whole = std::floor(expected);
+    if (whole >= 4294967295.0)
+        throw InputError("pbvr: cell " + std::to_string(cell) + " would need " + std::to_string(expected) +
+                         " particles, more than 2^32 - 1; lower p_max or refine the mesh");
+    return whole;
+}
+}  // namespace
+
 std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const PbvrSettings &settings,
                                      uint32_t repetition) {
     std::vector<uint32_t> counts(expected.size(), 0);
@@ -228,15 +239,27 @@ std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const 
     parallelFor(expected.size(), [&](size_t begin, size_t end) {
         for (size_t c = begin; c < end; ++c) {
             if (expected[c] <= 0.0) continue;
-            const double whole = std::floor(expected[c]);
-            if (whole >= 4294967295.0)
-                throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(expected[c]) +
-                                 " particles, more than 2^32 - 1; lower p_max or refine the mesh");
+            const double whole = wholeCount(c, expected[c]);
             const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
             counts[c] = uint32_t(whole) + (pbvrUniform(r[0]) < expected[c] - whole ? 1u : 0u);
         }
     });
     return counts;
+}
+
+std::vector<std::array<uint32_t, 2>> pbvrCountRules(const std::vector<double> &expected) {
+    std::vector<std::array<uint32_t, 2>> rules(expected.size(), {0u, 0u});
+    parallelFor(expected.size(), [&](size_t begin, size_t end) {
+        for (size_t c = begin; c < end; ++c) {
+            if (expected[c] <= 0.0) continue;
+            const double whole = wholeCount(c, expected[c]);
+            // m + 1/2 < F with F = fraction * 2^24 (exact): m < floor(F) + (F - floor(F) > 1/2).
+            const double scaled = (expected[c] - whole) * 16777216.0;
+            const double below = std::floor(scaled);
+            rules[c] = {uint32_t(whole), uint32_t(below) + (scaled - below > 0.5 ? 1u : 0u)};
+        }
+    });
+    return rules;
 }
 
 PbvrProjection makePbvrProjection(const PbvrSettings &settings) {
@@ -333,6 +356,15 @@ struct PbvrFlatPackage {
 };
 static_assert(sizeof(PbvrFlatPackage) == 16);
 
+/// pbvr_cells: a range of cells whose counts the device draws.
+struct PbvrCellRange {
+    cl_uint firstCell, cellCount, repetition, unused = 0;
+};
+static_assert(sizeof(PbvrCellRange) == 16);
+/// Cells per pbvr_cells package: 4,600 packages at 1.2M cells, long enough loops that the range
+/// records cost nothing, short enough that a GPU still gets thousands of work-items.
+constexpr cl_uint kCellsPerRange = 256;
+
 
 /// Adds the time since the previous lap to one phase of PbvrHostPhases.
 class PhaseClock {
@@ -355,6 +387,10 @@ struct DeviceResources {
     uint64_t tableVersion = 0, prefixVersion = 0;
     Buffer imageSum;                 // device superimposition: the repetitions' sum per pixel
     Kernel superimpose[2];           // by TF_PBVR_PRE_CLASSIFICATION
+    // Device preparation: the count rules (version countRulesVersion) and the frame's particle
+    // total (two uints, zeroed once per frame: totalFrame).
+    Buffer countRules, particleTotal;
+    uint64_t countRulesVersion = 0, totalFrame = 0;
 };
 
 /// What one pass passes to the kernel besides the per-device buffers.
@@ -426,6 +462,12 @@ struct PbvrRenderer::Impl {
     uint64_t cellsSkipped = 0;
     std::vector<RepetitionWork> repetitionWork;
     RepetitionWork uncachedWork;  // a repetition past cachedRepetitions, rebuilt per frame
+    // Device preparation: the count rules of `expected` (built on first use, version
+    // countRulesVersion), the sum of the expected counts, and the frame number that zeroes the
+    // devices' particle totals.
+    std::vector<std::array<uint32_t, 2>> countRules;
+    uint64_t countRulesVersion = 0, frameNumber = 0;
+    double expectedTotal = 0.0;
     // Device superimposition: the device whose z-buffer lastDepth has not been read from yet.
     DeviceContext *depthPending = nullptr;
     // Scratch of the readback, kept so that frames do not reallocate subpixel-sized buffers.
@@ -459,6 +501,43 @@ struct PbvrRenderer::Impl {
             repetitionWork.clear();
         }
         cellsSkipped = uint64_t(std::count(expected.begin(), expected.end(), 0.0));
+        expectedTotal = 0.0;
+        for (double e : expected) expectedTotal += e;
+        countRules.clear();
+    }
+
+    /// pbvr_cells' arguments: the count rules (uploaded when they changed) and the particle total.
+    void bindCells(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        const size_t ruleBytes = countRules.size() * sizeof(cl_uint2);
+        if (!r.countRules || r.countRules.bytes() != std::max<size_t>(ruleBytes, 1)) {
+            r.countRules = device.createBuffer("pbvr count rules", ruleBytes, CL_MEM_READ_ONLY);
+            r.countRulesVersion = 0;
+        }
+        if (r.countRulesVersion != countRulesVersion) {
+            device.write(r.countRules, countRules.data(), ruleBytes);
+            r.countRulesVersion = countRulesVersion;
+        }
+        if (!r.particleTotal) r.particleTotal = device.createBuffer("pbvr particle total", 2 * sizeof(cl_uint));
+        if (r.totalFrame != frameNumber) {
+            const cl_uint zero = 0;
+            device.fill(r.particleTotal, &zero, sizeof(zero), 0, 2 * sizeof(cl_uint));
+            r.totalFrame = frameNumber;
+        }
+        args.add(r.countRules).add(frame.seed).add(r.particleTotal);
+    }
+
+    /// The particles pbvr_cells counted this frame on every device.
+    uint64_t deviceParticleTotal() {
+        uint64_t total = 0;
+        for (auto &[device, r] : resources) {
+            if (r.totalFrame != frameNumber) continue;
+            cl_uint words[2];
+            device->read(r.particleTotal, words, sizeof(words));
+            total += uint64_t(words[0]) | (uint64_t(words[1]) << 32);
+        }
+        return total;
     }
 
     /// One repetition's counts and the records `regrouping` needs, from the cache where they are.
@@ -594,9 +673,10 @@ struct PbvrRenderer::Impl {
 
     /// The graph of one variant and the task that takes its initial packages: pbvr_particles
     /// (off, chunks) or pbvr_span, which emits into pbvr_flat (flat).
-    Task taskFor(int pass, bool flat, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
+    Task taskFor(int pass, bool flat, bool cellsOnDevice, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
         const char *name = flat ? "pbvr_flat" : "pbvr_particles";
-        const std::string key = std::to_string(pass) + name + std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
+        const std::string key = std::to_string(pass) + name + std::to_string(int(cellsOnDevice)) +
+                                std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
                                 std::to_string(int(pre));
         auto &graph = graphs[key];
         const std::string options = BuildOptions()
@@ -615,18 +695,26 @@ struct PbvrRenderer::Impl {
                     [this](DeviceContext &, KernelArgs &args) { args.add(frame.flatChunk); });
                 graph->add(std::move(span));
             }
+            if (cellsOnDevice) {
+                Procedure cells("pbvr_cells", std::string(cl_source::pbvr), "pbvr_cells", sizeof(PbvrCellRange));
+                cells.workItemPerPackage().buildOptions(options).priority(0).bind(
+                    [this](DeviceContext &device, KernelArgs &args) { bindCells(device, args); });
+                graph->add(std::move(cells));
+            }
             Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
             // Flat: a higher priority than pbvr_span makes the graph ordered (tier two), which
             // launches every generation for the count it has read back. The pipelined path
             // launches ahead of its counts and would size the first pbvr_flat launch for a queue
             // it saw empty (a few work-items striding over millions of packages); ordered, the
             // frame is two generations: spans, then all flat packages in one full-size launch.
-            procedure.workItemPerPackage().buildOptions(options).priority(flat ? 1 : 0).bind(
+            // pbvr_cells: the same reason, the first launch of pbvr_particles sized for every
+            // package the cells emitted.
+            procedure.workItemPerPackage().buildOptions(options).priority(flat || cellsOnDevice ? 1 : 0).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
         graphOut = graph.get();
-        return graph->task(flat ? "pbvr_span" : name);
+        return graph->task(flat ? "pbvr_span" : cellsOnDevice ? "pbvr_cells" : name);
     }
 };
 
@@ -714,9 +802,25 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
         const float zero = 0.0f;
         sumDevice->fill(r.imageSum, &zero, sizeof(zero), 0, sumBytes);
     }
+    // Off and chunks with the budget density and rejection: pbvr_cells draws the counts and
+    // emits the packages on the device; the host sends cell ranges and reads the particle total.
+    const bool cellsOnDevice = settings.preparation == PbvrPreparation::Device && !f.flat && !transformed && !calibrated;
+    if (cellsOnDevice && impl.countRules.empty() && !impl.expected.empty()) {
+        impl.countRules = pbvrCountRules(impl.expected);
+        impl.countRulesVersion = impl.nextVersion++;
+    }
+    ++impl.frameNumber;
     for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
-        const RepetitionWork &work = impl.workFor(settings, uint32_t(repetition), !calibrated);
-        const uint64_t particles = work.particles;
+        static const RepetitionWork noWork;
+        const RepetitionWork &work = cellsOnDevice ? noWork : impl.workFor(settings, uint32_t(repetition), !calibrated);
+        std::vector<PbvrCellRange> ranges;
+        if (cellsOnDevice && impl.expectedTotal > 0.0)
+            for (size_t first = 0; first < impl.expected.size(); first += kCellsPerRange)
+                ranges.push_back({cl_uint(first), cl_uint(std::min<size_t>(kCellsPerRange, impl.expected.size() - first)),
+                                  cl_uint(repetition)});
+        // On the device the count is known after the frame; any expected particle may be drawn.
+        const uint64_t particles = cellsOnDevice ? (ranges.empty() ? 0 : 1) : work.particles;
+        const double cost = cellsOnDevice ? impl.expectedTotal : double(particles);
         std::vector<PbvrFlatPackage> spans;
         if (f.flat) {
             f.prefix = &work.prefix;
@@ -725,7 +829,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                 spans.push_back({cl_uint(start), cl_uint(start >> 32), cl_uint(std::min(spanStep, particles - start)),
                                  cl_uint(repetition)});
         }
-        stats.particles += particles;
+        if (!cellsOnDevice) stats.particles += particles;
         clock.lap(stats.phases.counts);
         if (particles == 0) {
             if (superimposeOnDevice) {
@@ -740,7 +844,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
             for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
                 f.pass = pass;
                 Graph *graph = nullptr;
-                const Task task = impl.taskFor(pass, f.flat, transformed, calibrated,
+                const Task task = impl.taskFor(pass, f.flat, cellsOnDevice, transformed, calibrated,
                                                settings.classification == PbvrClassification::Pre, graph);
                 // With several devices the event is split (tier one divides the packages by
                 // throughput); each device has its own z-buffer and the host merges them by the
@@ -750,9 +854,11 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                 Event event(*graph, "pbvr repetition " + std::to_string(repetition));
                 if (f.flat)
                     event.add(task, spans);
+                else if (cellsOnDevice)
+                    event.add(task, ranges);
                 else
                     event.add(task, work.packages);
-                event.cost(double(particles)).splittable(split);
+                event.cost(cost).splittable(split);
                 clock.lap(stats.phases.counts);
                 RunReport passReport = impl.executor.run(event);
                 clock.lap(stats.phases.dispatch);
@@ -825,6 +931,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
             pbvrSuperimpose(depth, impl.table, settings, sum);
         clock.lap(stats.phases.superimpose);
     }
+    if (cellsOnDevice) stats.particles = impl.deviceParticleTotal();
     const float inverse = 1.0f / float(settings.repetitions);
     RgbaImage image;
     if (superimposeOnDevice && impl.encoded.wanted) {

@@ -23,6 +23,10 @@
 // sum of the counts and gives each work-item `chunkParticles` consecutive ones. The host uploads
 // the prefix sum and a few spans of `spanParticles`; a first procedure (pbvr_span) cuts them on
 // the device into the flat packages. All three give the same image for the same seed.
+// Off and chunks with the budget density and rejection draw the per-cell counts on the device:
+// a first procedure (pbvr_cells) takes ranges of cells and emits one pbvr_particles package per
+// cell with particles (cells emit particle packages, the thesis' work-package form), so the host
+// keeps per budget only each cell's integer count rule (pbvrCountRules) and uploads it once.
 // Per frame the renderer reuses what the camera does not change: cell volumes (per mesh), the
 // budget mode's expected and per-cell counts, packages and prefix sums (while budget, skip
 // threshold, seed and generation stay), and on each device the table and prefix sum uploads.
@@ -83,6 +87,13 @@ enum class PbvrDensity { Budget, Calibrated };
 enum class PbvrClassification { Post, Pre, Late };
 std::string_view to_string(PbvrClassification classification);
 
+/// Who draws the per-cell counts and makes the particle packages of regrouping off and chunks
+/// with the budget density and rejection. Device: a first procedure (pbvr_cells) draws them and
+/// emits the packages, so a frame uploads a few cell ranges; the host keeps only each cell's
+/// count rule per budget (pbvrCountRules). Host: the host draws and uploads one package per cell,
+/// the reference the device path is tested against; flat, transformed and calibrated always do.
+enum class PbvrPreparation { Device, Host };
+
 /// How the z-buffer resolves concurrent writes. Auto takes 64-bit atomics where every device
 /// has them.
 enum class PbvrDepthTest { Auto, Atomic64, TwoPass32 };
@@ -105,6 +116,7 @@ struct PbvrSettings {
     /// flat packages of chunkParticles. Rounded down to a multiple of chunkParticles, at least one.
     uint32_t spanParticles = 1u << 18;
     PbvrDepthTest depthTest = PbvrDepthTest::Auto;
+    PbvrPreparation preparation = PbvrPreparation::Device;
     int tableEntries = 1024;          ///< transfer-function table over the mesh's scalar range
     /// Particle depth enhancement (equation 4.15): a hit subpixel of depth z gets the weight
     /// zeta = (z_max - z) / (z_max - z_min) over the pixel's hit subpixels (1 when they share one
@@ -144,6 +156,12 @@ std::vector<double> pbvrExpectedCounts(const std::vector<double> &volumes, const
 /// a cell would need 2^32 particles or more.
 std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const PbvrSettings &settings,
                                      uint32_t repetition);
+
+/// pbvrCellCounts as integers, for the device: per cell (floor(p_cell), threshold) so that the
+/// count is floor(p_cell) + 1 exactly where the count stream's (r0 >> 8) < threshold, that is
+/// where ((r0 >> 8) + 1/2) / 2^24 < p_cell - floor(p_cell). (0, 0) for a cell without particles.
+/// The same InputError as pbvrCellCounts for a cell that would need 2^32 particles.
+std::vector<std::array<uint32_t, 2>> pbvrCountRules(const std::vector<double> &expected);
 
 /// Calibrated density per cell: the expected count rho_max V (0 for cells behind the eye or
 /// without opacity) and the kernel's (-ln(1 - alpha_max), z_ref). z_ref is at least 1e-3 of the
