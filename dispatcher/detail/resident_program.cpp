@@ -158,6 +158,13 @@ ResidentProgram writeResidentProgram(const Graph &graph, const std::vector<size_
                                   procedure.name() + "' were not found after TF_PROCEDURE_PARAMS in its source";
             return program;
         }
+        for (const std::string &parameter : *own)
+            if (std::all_of(parameter.begin(), parameter.end(), isIdentifier)) {
+                // A macro standing for parameters: their names are not in the text.
+                program.unavailable = "kernel '" + procedure.kernelName() + "' of procedure '" + procedure.name() +
+                                      "' declares parameters through the macro " + parameter;
+                return program;
+            }
         program.firstOwnArgument.push_back(next);
         next += cl_uint(own->size());
         const std::string index = std::to_string(p);

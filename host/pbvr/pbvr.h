@@ -116,7 +116,10 @@ struct PbvrSettings {
     /// flat packages of chunkParticles. Rounded down to a multiple of chunkParticles, at least one.
     uint32_t spanParticles = 1u << 18;
     PbvrDepthTest depthTest = PbvrDepthTest::Auto;
-    PbvrPreparation preparation = PbvrPreparation::Device;
+    /// Host by default for now: on PoCL (2 cores) the device path made `off` and `chunks` frames
+    /// of the 1,170,672-cell graded grid about 2.5x slower (kernel time, not yet profiled), and
+    /// it is unmeasured on a GPU; tests run both and compare them bit for bit.
+    PbvrPreparation preparation = PbvrPreparation::Host;
     int tableEntries = 1024;          ///< transfer-function table over the mesh's scalar range
     /// Particle depth enhancement (equation 4.15): a hit subpixel of depth z gets the weight
     /// zeta = (z_max - z) / (z_max - z_min) over the pixel's hit subpixels (1 when they share one

@@ -95,6 +95,24 @@ check_unknown_scene_key() {
   [[ ! -e $work/typo.png ]] || fail "an image was written for a bad scene"
 }
 
+# --executor resident gives the image of the host's loop, bit for bit, and --stats names the mode
+# that ran (and, where the run fell back, why); an unknown mode is a usage error.
+check_executor() {
+  local scene_file
+  for scene_file in "$scene" "$source_dir/data/scenes/pbvr-ablation-coarse.json"; do
+    expect_success render "$scene_file" -o "$work/loop.png" "${small[@]}"
+    expect_success render "$scene_file" -o "$work/resident.png" "${small[@]}" --executor resident --stats "$work/stats.json"
+    cmp -s "$work/loop.png" "$work/resident.png" || fail "--executor resident changed the image of $scene_file"
+    grep -q '"executor_mode": "\(resident\|generations\|mixed\)"' "$work/stats.json" || fail "stats lack executor_mode"
+    if ! grep -q '"executor_mode": "resident"' "$work/stats.json"; then
+      grep -q '"executor_note": ".' "$work/stats.json" || fail "a fallback from resident says not why"
+    fi
+  done
+  expect_failure render "$scene" -o "$work/x.png" --executor sometimes
+  expect_one_line_error_naming "--executor"
+  [[ $status -eq 2 ]] || fail "a bad --executor exited $status, expected 2"
+}
+
 check_unknown_option() {
   expect_failure render "$scene" -o "$work/x.png" --no-such-option
   grep -qF -- "--no-such-option" "$work/stderr" || fail "the message does not name the option"
@@ -652,7 +670,7 @@ PYTHON
 
 cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help empty_device_list host_memory
        project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
-       tune tune_bad_table bench_quick bench_bad_suite bench_plot)
+       tune tune_bad_table bench_quick bench_bad_suite bench_plot executor)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0

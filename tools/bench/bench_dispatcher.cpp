@@ -170,7 +170,7 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
                     throw std::runtime_error("the fan-out tree ran " + std::to_string(report.packagesRun()) +
                                              " packages, expected " + std::to_string(expected));
             });
-            addFrame(frames, "fan-out tree", "fan-out " + std::to_string(fanOut) + ", " + label, "packages",
+            addFrame(frames, "fan-out tree", "fan-out " + std::to_string(fanOut) + " at " + label, "packages",
                      double(expected), treeTiming.frameSeconds, treeTiming.kernelSeconds, treeTiming.executorMode);
             emission.row({"fan-out " + std::to_string(fanOut) + ", depth " + std::to_string(treeDepth), depth,
                           int64_t(expected), int64_t(treeTiming.generations), treeTiming.wallPerGeneration * 1e6,
@@ -196,7 +196,7 @@ SuiteResult runDispatcherSuite(const Device &device, const DispatcherBenchOption
         executorOptions.mode = ExecutorMode::Resident;
         Executor executor({device}, executorOptions);
         // Pipeline depth 0 in the emission table: the resident executor.
-        const LoopTiming chainTiming = measure(executor, "resident", 0);
+        const LoopTiming chainTiming = measure(executor, "resident executor", 0);
         resident.row({chainTiming.executorMode, chainTiming.wallPerGeneration * 1e6, chainTiming.devicePerGeneration * 1e6});
     }
     result.tables = {std::move(generation), std::move(emission), std::move(floorTable), std::move(resident),

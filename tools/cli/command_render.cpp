@@ -36,6 +36,7 @@ struct RenderOptions {
     fs::path shadowMap;
     std::vector<std::string> sets;
     bool noCostLimit = false;
+    std::string executor = "generations";
 };
 
 int render(const RenderOptions &options) {
@@ -76,6 +77,7 @@ int render(const RenderOptions &options) {
 
     ExecutorOptions executorOptions;
     executorOptions.trace = !options.trace.empty();
+    executorOptions.mode = options.executor == "resident" ? ExecutorMode::Resident : ExecutorMode::Generations;
     // An empty specification lets selectDevices() read TIERFLOW_DEVICE.
     std::vector<Device> devices = selectDevices(options.device);
     // Per-device tuned values (data/tuning, written by `tierflow tune`) for the first device,
@@ -203,6 +205,11 @@ Command addRenderCommand(CLI::App &app) {
                         return {};
                     },
                     "KEY=VALUE"));
+            sub.add_option("--executor", options.executor,
+                           "Where the dispatcher's generations run: 'generations' (the host's loop, default) or "
+                           "'resident' (one launch on the device runs them; graphs and devices it cannot serve fall "
+                           "back, and --stats says which ran and why)")
+                ->check(CLI::IsMember({"generations", "resident"}));
             sub.add_flag("--no-cost-limit", options.noCostLimit,
                              "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
                              "image size per step; README 'Cost limits'), which keep a render well under an hour");
