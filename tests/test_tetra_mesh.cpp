@@ -185,6 +185,32 @@ TEST_CASE("legacy mesh headers that lie about their counts are refused before VT
 
 // Issue 14: the XML reader allocates what an appended array's header says before it inflates; the
 // fuzz target found a zlib .vtu whose offset, one byte off, made it take 3.2 GB.
+// Issue 14: the 10-minute fuzz runs found a legacy mesh whose "FIELDCELLS" line VTK's reader
+// takes for a FIELD (it compares keyword prefixes) and then crashes on, and a .vtu whose inline
+// cell offsets ask VTK for 1.7e18 bytes, which reached the user as a bare "std::bad_alloc".
+TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absurd inline offsets" * doctest::timeout(30)) {
+    const fs::path here = fs::path(__FILE__).parent_path();
+    const fs::path keyword = here / "fuzz/findings/fuzz_mesh_vtk-segv-prefixed-keyword.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(keyword), doctest::Contains("'FIELDCELLS' is no keyword"), InputError);
+    const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
+    try {
+        (void)readTetraMesh(offsets);
+        FAIL("the .vtu with absurd offsets was read");
+    } catch (const InputError &error) {
+        const std::string message = error.what();
+        CHECK(message.find(offsets.string()) != std::string::npos);
+        CHECK(message.find("bad_alloc") == std::string::npos);
+    }
+    // Keywords in lower case are VTK's too, and checked as the upper-case ones are.
+    const fs::path lower = scratch("lower.vtk");
+    {
+        std::ofstream out(lower);
+        out << "# vtk DataFile Version 3.0\nlower\nASCII\ndataset unstructured_grid\npoints 4 float\n"
+               "0 0 0 1 0 0 0 1 0 0 0 1\ncells 1000000000 5\n4 0 1 2 3\ncell_types 1\n10\n";
+    }
+    CHECK_THROWS_AS(readTetraMesh(lower), InputError);
+}
+
 TEST_CASE("vtu appended-data headers are checked against the file before VTK reads them" * doctest::timeout(30)) {
     const fs::path here = fs::path(__FILE__).parent_path();
     const fs::path finding = here / "fuzz/findings/fuzz_mesh_vtu-oom-zlib-offset.vtu";

@@ -181,9 +181,24 @@ void checkLegacyUnstructuredGrid(const fs::path &file) {
 
     int64_t points = -1, cells = -1;
     for (std::vector<std::string> words = reader.keywordLine(); !words.empty(); words = reader.keywordLine()) {
-        const std::string keyword = words[0];
+        // vtkUnstructuredGridReader lower-cases a keyword and compares only its first letters, so
+        // to it "FIELDCELLS" is a FIELD and "points" a POINTS (and a FIELD read from such a line
+        // crashed it). Keywords are taken in any case, as it takes them, but the longer words
+        // it would mistake for one are refused.
+        std::string keyword = words[0];
+        for (char &c : keyword) c = char(std::toupper(static_cast<unsigned char>(c)));
+        for (const char *known : {"DATASET", "METADATA", "FIELD", "POINTS", "CELLS", "CELL_TYPES", "POINT_DATA",
+                                  "CELL_DATA"})
+            if (keyword != known && keyword.rfind(known, 0) == 0)
+                reader.fail("'" + printable(words[0]) + "' is no keyword (VTK's reader would take it for " +
+                            known + ")");
         if (keyword == "DATASET") {
-            if (words.size() < 2 || words[1] != "UNSTRUCTURED_GRID") return;  // VTK reports other types itself
+            std::string type = words.size() < 2 ? std::string() : words[1];
+            for (char &c : type) c = char(std::toupper(static_cast<unsigned char>(c)));
+            if (type != "UNSTRUCTURED_GRID" && type.rfind("UNSTRUCTURED_GRID", 0) == 0)
+                reader.fail("'" + printable(words[1]) + "' is no dataset type (VTK's reader would take it for "
+                            "UNSTRUCTURED_GRID)");
+            if (type != "UNSTRUCTURED_GRID") return;  // VTK reports other types itself
         } else if (keyword == "METADATA") {
             reader.skipMetadata();
         } else if (keyword == "FIELD") {

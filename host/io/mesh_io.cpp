@@ -2,6 +2,8 @@
 
 #include "host/io/mesh_io.h"
 
+#include <new>
+
 #include "host/core/input_error.h"
 #include "host/io/mesh_header_check.h"
 #include "host/io/vtk_messages.h"
@@ -164,7 +166,13 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
     // Either reader, once its file was checked and its messages watched: read, and any error is ours.
     const auto run = [&](auto &reader) {
         reader->SetFileName(file.string().c_str());
-        reader->Update();
+        try {
+            reader->Update();
+        } catch (const std::bad_alloc &) {
+            // VTK sizes some arrays from values inside the data (a cell array's last offset).
+            fail(file, std::string(reader->GetClassName()) + " could not allocate what the file's data asks for "
+                       "(an array size or offset larger than the file holds or than memory allows)");
+        }
         if (messages.sawError() || reader->GetErrorCode() != 0)
             fail(file, std::string(reader->GetClassName()) + " failed: " + messages.first());
     };

@@ -35,7 +35,10 @@ done
 # it against the file is a finding), 10 s per input (a hang is a finding too).
 options=(-max_len=65536 -rss_limit_mb=2048 -timeout=10 -print_final_stats=1)
 # OpenCL loaders keep allocations until exit by design; the parsers are checked by ASan itself.
-export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0}"
+# allocator_may_return_null: an allocation past ASan's limit (a size read from the data) fails as
+# it would in a release build, so the parser's handling of it is what runs (-rss_limit_mb still
+# catches allocations that succeed and are too large).
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0:allocator_may_return_null=1}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 # Stack traces with names: the sanitizers find llvm-symbolizer only by an explicit path here.
 if [[ -z ${ASAN_SYMBOLIZER_PATH:-} ]] && symbolizer="$(command -v llvm-symbolizer)"; then
