@@ -192,6 +192,9 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
     const fs::path here = fs::path(__FILE__).parent_path();
     const fs::path keyword = here / "fuzz/findings/fuzz_mesh_vtk-segv-prefixed-keyword.vtk";
     CHECK_THROWS_WITH_AS(readTetraMesh(keyword), doctest::Contains("'FIELDCELLS' is no keyword"), InputError);
+    // A version 0.1 file with 5.x cells, which VTK reads in the old layout (and crashed on).
+    const fs::path version = here / "fuzz/findings/fuzz_mesh_vtk-segv-offsets-in-old-version.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(version), doctest::Contains("which VTK reads only from version 5 on"), InputError);
     const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
     try {
         (void)readTetraMesh(offsets);

@@ -172,8 +172,12 @@ size_t integerBytes(LegacyReader &reader, const std::string &type, const std::st
 
 void checkLegacyUnstructuredGrid(const fs::path &file) {
     LegacyReader reader(file);
-    if (reader.line("the version line").rfind("# vtk DataFile Version", 0) != 0)
+    const std::string versionLine = reader.line("the version line");
+    if (versionLine.rfind("# vtk DataFile Version", 0) != 0)
         reader.fail("not a legacy VTK file (no '# vtk DataFile Version' line)");
+    // vtkDataReader takes the cells' layout from the major version, not from the keywords that
+    // follow: from 5 on OFFSETS and CONNECTIVITY, before 5 the list of counts and ids.
+    const int majorVersion = std::atoi(versionLine.c_str() + std::string("# vtk DataFile Version").size());
     reader.line("the title line");
     const std::string format = reader.line("ASCII or BINARY");
     if (format.rfind("BINARY", 0) == 0) reader.binary_ = true;
@@ -222,7 +226,12 @@ void checkLegacyUnstructuredGrid(const fs::path &file) {
             const int64_t first = reader.count(words, 1, "CELLS"), second = reader.count(words, 2, "CELLS");
             const std::streampos listStart = reader.position();
             const std::vector<std::string> next = reader.keywordLine();
-            if (!next.empty() && next[0] == "OFFSETS") {
+            const bool offsetsFollow = !next.empty() && next[0] == "OFFSETS";
+            if (offsetsFollow != (majorVersion >= 5))
+                reader.fail(std::string("CELLS of a version ") + std::to_string(majorVersion) + " file " +
+                            (offsetsFollow ? "come as OFFSETS, which VTK reads only from version 5 on"
+                                           : "lack the OFFSETS that VTK expects from version 5 on"));
+            if (offsetsFollow) {
                 // 5.x: first = offsets (cells + 1), second = connectivity entries.
                 if (first < 1) reader.fail("CELLS: " + std::to_string(first) + " offsets, at least 1 expected");
                 const std::vector<int64_t> offsets =
