@@ -204,6 +204,10 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
         CHECK(message.find(offsets.string()) != std::string::npos);
         CHECK(message.find("bad_alloc") == std::string::npos);
     }
+    // A mutation whose inline offsets' base64 header claims 6 GB (and its points' more than they
+    // hold): refused before VTK allocates.
+    const fs::path inlineHeader = here / "fuzz/findings/fuzz_mesh_vtu-oom-inline-header.vtu";
+    CHECK_THROWS_WITH_AS(readTetraMesh(inlineHeader), doctest::Contains("truncated: inline DataArray"), InputError);
     // Keywords in lower case are VTK's too, and checked as the upper-case ones are.
     const fs::path lower = scratch("lower.vtk");
     {
