@@ -124,6 +124,9 @@ std::vector<TuningTable::Entry> TuningTable::parseFile(const fs::path &file) con
         document = json::parse(readWholeFile(file));
     } catch (const json::parse_error &error) {
         throw TuningError(name + ": invalid JSON at byte " + std::to_string(error.byte));
+    } catch (const json::exception &error) {
+        // A number beyond a double's range is out_of_range (406), not a parse error.
+        throw TuningError(name + ": invalid JSON: " + std::string(error.what()).substr(0, 120));
     }
     if (!document.is_object()) throw TuningError(name + ": expected an object with \"entries\"");
     for (const auto &[key, value] : document.items())

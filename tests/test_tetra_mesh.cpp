@@ -195,6 +195,9 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
     // A version 0.1 file with 5.x cells, which VTK reads in the old layout (and crashed on).
     const fs::path version = here / "fuzz/findings/fuzz_mesh_vtk-segv-offsets-in-old-version.vtk";
     CHECK_THROWS_WITH_AS(readTetraMesh(version), doctest::Contains("which VTK reads only from version 5 on"), InputError);
+    // "Version 5<control>1" is no "%d.%d" to VTK, so version 0: its OFFSETS are refused too.
+    const fs::path unparsed = here / "fuzz/findings/fuzz_mesh_vtk-segv-unparsed-version.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(unparsed), doctest::Contains("CELLS of a version 0 file"), InputError);
     const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
     try {
         (void)readTetraMesh(offsets);

@@ -170,6 +170,9 @@ TEST_CASE("bad tables are a one-line error naming the file" * doctest::timeout(1
         {"bad_type.json", R"({"entries": [{"match": {"type": "fpga"}, "values": {}}]})", "match.type"},
         {"top_level.json", R"({"entries": [], "entry": []})", "unknown key 'entry'"},
         {"no_entries.json", R"([1, 2])", "expected an object"},
+        // Issue 14, the 10-minute fuzz run: a number beyond a double's range is nlohmann's
+        // out_of_range, not a parse error, and ended the program.
+        {"overflow.json", R"({"entries": [], "$comment": 8888888888888888888888888888888e886})", "invalid JSON"},
     };
     for (const Case &bad : cases) {
         CAPTURE(bad.name);

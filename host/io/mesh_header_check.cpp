@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <map>
@@ -177,7 +178,10 @@ void checkLegacyUnstructuredGrid(const fs::path &file) {
         reader.fail("not a legacy VTK file (no '# vtk DataFile Version' line)");
     // vtkDataReader takes the cells' layout from the major version, not from the keywords that
     // follow: from 5 on OFFSETS and CONNECTIVITY, before 5 the list of counts and ids.
-    const int majorVersion = std::atoi(versionLine.c_str() + std::string("# vtk DataFile Version").size());
+    // It reads "%d.%d" and takes 0.0 when that fails.
+    int majorVersion = 0, minorVersion = 0;
+    if (std::sscanf(versionLine.c_str(), "# vtk DataFile Version %d.%d", &majorVersion, &minorVersion) != 2)
+        majorVersion = 0;
     reader.line("the title line");
     const std::string format = reader.line("ASCII or BINARY");
     if (format.rfind("BINARY", 0) == 0) reader.binary_ = true;
