@@ -198,6 +198,9 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
     // "Version 5<control>1" is no "%d.%d" to VTK, so version 0: its OFFSETS are refused too.
     const fs::path unparsed = here / "fuzz/findings/fuzz_mesh_vtk-segv-unparsed-version.vtk";
     CHECK_THROWS_WITH_AS(readTetraMesh(unparsed), doctest::Contains("CELLS of a version 0 file"), InputError);
+    // A METADATA key without its DATA line, on which VTK's reader reads on without end.
+    const fs::path hang = here / "fuzz/findings/fuzz_mesh_vtk-hang-metadata.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(hang), doctest::Contains("not followed by its DATA line"), InputError);
     const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
     try {
         (void)readTetraMesh(offsets);

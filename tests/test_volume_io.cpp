@@ -1125,6 +1125,13 @@ TEST_CASE("missing files, directories and unknown extensions name the file" * do
     CHECK_INPUT_ERROR(tierflow::readRawVolume(dir / "absent.raw", tierflow::RawLayout{}), dir / "absent.raw", "no such file");
 }
 
+// Issue 14, the 10-minute fuzz run: a .vti that makes the reader ask for 2^50 bytes is an error
+// naming the file, not an abort.
+TEST_CASE("vti: a file that asks for more memory than there is names itself" * doctest::timeout(30)) {
+    const fs::path finding = fs::path(__FILE__).parent_path() / "fuzz/findings/fuzz_vti-huge-allocation.vti";
+    CHECK_INPUT_ERROR(tierflow::readVolume(finding), finding, "");
+}
+
 // Issue 14: the fuzz target found a zlib .vti whose appended data lacks its '_' marker, so VTK read
 // a block table from the wrong bytes and asked for 4.3 GB; appended data is checked first
 // (host/io/vtk_xml_check), as the truncated file above shows for the block sizes.

@@ -147,9 +147,15 @@ class LegacyReader {
 
     /// VTK 8+ writes "METADATA" blocks after arrays, ended by a blank line.
     void skipMetadata() {
+        bool afterName = false;
         for (int lines = 0; lines < 100000; ++lines) {
             std::string text = line("the end of a METADATA block");
             if (text.find_first_not_of(" \t") == std::string::npos) return;
+            // vtkDataReader::ReadInformation reads a DATA line after each NAME line and, when the
+            // line is something else, reads on without end (a 10-minute fuzz run found it hang).
+            if (afterName && text.rfind("DATA ", 0) != 0)
+                fail("METADATA: an INFORMATION key's NAME line is not followed by its DATA line");
+            afterName = text.rfind("NAME ", 0) == 0;
         }
         fail("a METADATA block without end");
     }
