@@ -201,6 +201,9 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
     // A METADATA key without its DATA line, on which VTK's reader reads on without end.
     const fs::path hang = here / "fuzz/findings/fuzz_mesh_vtk-hang-metadata.vtk";
     CHECK_THROWS_WITH_AS(readTetraMesh(hang), doctest::Contains("not followed by its DATA line"), InputError);
+    // A METADATA block with lines VTK does not expect and more keys announced than given: a hang too.
+    const fs::path count = here / "fuzz/findings/fuzz_mesh_vtk-hang-information-count.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(count), doctest::Contains("METADATA: "), InputError);
     const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
     try {
         (void)readTetraMesh(offsets);

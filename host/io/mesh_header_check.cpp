@@ -146,16 +146,42 @@ class LegacyReader {
     }
 
     /// VTK 8+ writes "METADATA" blocks after arrays, ended by a blank line.
+    /// A METADATA block as vtkDataWriter writes it, to its blank line: COMPONENT_NAMES and its
+    /// names, then INFORMATION n and exactly n keys, each a NAME line and a DATA line. Anything else
+    /// is refused: vtkDataReader::ReadInformation reads on without end past what it does not expect
+    /// (the 10-minute fuzz runs found two such hangs).
     void skipMetadata() {
+        enum class Part { Start, Names, Keys } part = Part::Start;
+        long long expectedKeys = -1, keys = 0;
         bool afterName = false;
         for (int lines = 0; lines < 100000; ++lines) {
             std::string text = line("the end of a METADATA block");
-            if (text.find_first_not_of(" \t") == std::string::npos) return;
-            // vtkDataReader::ReadInformation reads a DATA line after each NAME line and, when the
-            // line is something else, reads on without end (a 10-minute fuzz run found it hang).
-            if (afterName && text.rfind("DATA ", 0) != 0)
-                fail("METADATA: an INFORMATION key's NAME line is not followed by its DATA line");
-            afterName = text.rfind("NAME ", 0) == 0;
+            if (text.find_first_not_of(" \t") == std::string::npos) {
+                if (afterName || (expectedKeys >= 0 && keys != expectedKeys))
+                    fail("METADATA: INFORMATION " + std::to_string(expectedKeys) + " is followed by " +
+                         std::to_string(keys) + " complete keys");
+                return;
+            }
+            if (afterName) {
+                if (text.rfind("DATA ", 0) != 0)
+                    fail("METADATA: an INFORMATION key's NAME line is not followed by its DATA line");
+                afterName = false;
+            } else if (part == Part::Start && text == "COMPONENT_NAMES") {
+                part = Part::Names;
+            } else if (part != Part::Keys && text.rfind("INFORMATION ", 0) == 0) {
+                const std::string count = text.substr(12);
+                if (count.empty() || count.size() > 6 || !std::all_of(count.begin(), count.end(), ::isdigit))
+                    fail("METADATA: 'INFORMATION " + printable(count) + "' is no key count");
+                expectedKeys = std::stoll(count);
+                part = Part::Keys;
+            } else if (part == Part::Names) {
+                // a component name
+            } else if (part == Part::Keys && text.rfind("NAME ", 0) == 0 && keys < expectedKeys) {
+                ++keys;
+                afterName = true;
+            } else {
+                fail("METADATA: unexpected line '" + printable(text.substr(0, 40)) + "'");
+            }
         }
         fail("a METADATA block without end");
     }
