@@ -204,6 +204,9 @@ TEST_CASE("mesh files the 10-minute fuzz runs found: prefixed keywords and absur
     // A METADATA block with lines VTK does not expect and more keys announced than given: a hang too.
     const fs::path count = here / "fuzz/findings/fuzz_mesh_vtk-hang-information-count.vtk";
     CHECK_THROWS_WITH_AS(readTetraMesh(count), doctest::Contains("METADATA: "), InputError);
+    // "DATASET UNSTRUCTURED_GRID<vertical tab>POINTS 8 double": one line to the check, words to VTK.
+    const fs::path tab = here / "fuzz/findings/fuzz_mesh_vtk-segv-vertical-tab.vtk";
+    CHECK_THROWS_WITH_AS(readTetraMesh(tab), doctest::Contains("the DATASET line has 5 words, 2 expected"), InputError);
     const fs::path offsets = here / "fuzz/findings/fuzz_mesh_vtu-huge-offset-inline.vtu";
     try {
         (void)readTetraMesh(offsets);

@@ -232,6 +232,14 @@ void checkLegacyUnstructuredGrid(const fs::path &file) {
             if (keyword != known && keyword.rfind(known, 0) == 0)
                 reader.fail("'" + printable(words[0]) + "' is no keyword (VTK's reader would take it for " +
                             known + ")");
+        // VTK reads words, not lines: a keyword line with more words than its own (a vertical tab
+        // is white space to both) would put the check and VTK at different places in the file.
+        static const std::map<std::string, size_t> wordsOf = {
+            {"DATASET", 2}, {"METADATA", 1}, {"FIELD", 3},      {"POINTS", 3},
+            {"CELLS", 3},   {"CELL_TYPES", 2}, {"POINT_DATA", 2}, {"CELL_DATA", 2}};
+        if (const auto known = wordsOf.find(keyword); known != wordsOf.end() && words.size() > known->second)
+            reader.fail("the " + known->first + " line has " + std::to_string(words.size()) + " words, " +
+                        std::to_string(known->second) + " expected");
         if (keyword == "DATASET") {
             std::string type = words.size() < 2 ? std::string() : words[1];
             for (char &c : type) c = char(std::toupper(static_cast<unsigned char>(c)));
