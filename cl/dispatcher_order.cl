@@ -22,12 +22,7 @@ inline void tf_copy_package(__global const uchar *from, __global uchar *to, uint
 __kernel void tf_reset_counters(__global uint *counters, __global const uint *layout, const uint procedures) {
     uint p = get_global_id(0);
     if (p >= procedures) return;
-    counters[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;
-    counters[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
-    counters[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
-    counters[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
-    counters[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;
-    counters[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;
+    TF_CLEAR_COUNTERS(counters, p, layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)]);
     if (p == 0) counters[TF_SET_FLAGS(procedures)] = 0;
 }
 

@@ -99,12 +99,7 @@ inline tf_context tf_make_context(__global const uchar *inArena, __global const 
 inline void tf_reset_spare_counters(__global uint *spare, __global const uint *layout, uint reset) {
     if (!reset) return;
     for (uint p = get_global_id(0); p < TF_PROCEDURE_COUNT; p += get_global_size(0)) {
-        spare[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;
-        spare[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
-        spare[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
-        spare[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
-        spare[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;
-        spare[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;
+        TF_CLEAR_COUNTERS(spare, p, layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)]);
     }
     if (get_global_id(0) == 0) spare[TF_SET_FLAGS(TF_PROCEDURE_COUNT)] = 0;
 }

@@ -106,14 +106,7 @@ inline void tf_plan_generation(__global volatile uint *control, __global volatil
 
 /// Empties a counter set for the generation that will write it (tf_reset_counters' words).
 inline void tf_clear_set(__global volatile uint *set, __global const uint *layout, uint procedures) {
-    for (uint p = 0; p < procedures; ++p) {
-        set[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;
-        set[TF_COUNTER(p, TF_COUNTER_VALID_END)] = layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)];
-        set[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;
-        set[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;
-        set[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;
-        set[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;
-    }
+    for (uint p = 0; p < procedures; ++p) TF_CLEAR_COUNTERS(set, p, layout[TF_LAYOUT(p, TF_LAYOUT_CAPACITY)]);
     set[TF_SET_FLAGS(procedures)] = 0;
 }
 

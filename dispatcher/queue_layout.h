@@ -41,6 +41,17 @@
 #define TF_COUNTER_HOLES 5
 /* Index of `word` of procedure `p`'s counter block. */
 #define TF_COUNTER(p, word) (TF_COUNTER_WORDS * (p) + (word))
+/* Empties procedure `p`'s block of counter set `set`: nothing handed out, the valid prefix the
+   whole `capacity` (the one reset every kernel that empties a set uses). */
+#define TF_CLEAR_COUNTERS(set, p, capacity)                  \
+    do {                                                     \
+        (set)[TF_COUNTER(p, TF_COUNTER_HANDED_OUT)] = 0;     \
+        (set)[TF_COUNTER(p, TF_COUNTER_VALID_END)] = (capacity); \
+        (set)[TF_COUNTER(p, TF_COUNTER_DEMAND)] = 0;         \
+        (set)[TF_COUNTER(p, TF_COUNTER_DEFERRED)] = 0;       \
+        (set)[TF_COUNTER(p, TF_COUNTER_FAILED)] = 0;         \
+        (set)[TF_COUNTER(p, TF_COUNTER_HOLES)] = 0;          \
+    } while (0)
 /* The set's flags word behind the blocks of `procedures` procedures, and the words before the
    hole bitmaps (what one readback of a set needs). */
 #define TF_SET_FLAGS(procedures) (TF_COUNTER_WORDS * (procedures))
