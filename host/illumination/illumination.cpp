@@ -96,7 +96,7 @@ struct GlobalIlluminator::Impl : BakedVolume {
     DeviceResources &resourcesFor(DeviceContext &device) {
         const FrameArguments &f = frame;
         DeviceResources &r = resources[&device];
-        r.prepare(device, volume, table, f);
+        r.prepare(device, *this, f);
         ensure(device, r.output, "global illumination image", size_t(f.width) * f.height * sizeof(cl_float4),
                CL_MEM_WRITE_ONLY);
         // Never cleared: a fragment's first pixel reads nothing, and every later pixel reads
@@ -151,6 +151,10 @@ GlobalIlluminator::GlobalIlluminator(Executor &executor, const Volume &volume, c
 }
 
 GlobalIlluminator::~GlobalIlluminator() = default;
+
+void GlobalIlluminator::setTransferFunction(const TransferFunction &transferFunction) {
+    impl_->setTransferFunction(transferFunction);
+}
 
 // About 150 lines, kept whole on purpose: one frame is one sequence (shadow geometry per light, a
 // graph per method, tier one's split over devices, the merge by fragment) whose steps share the

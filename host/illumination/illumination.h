@@ -71,6 +71,9 @@ class GlobalIlluminator {
   public:
     GlobalIlluminator(Executor &executor, const Volume &volume, const TransferFunction &transferFunction);
     ~GlobalIlluminator();
+    /// A new transfer function for the frames that follow: only its table is re-baked and
+    /// re-uploaded, the volume stays on the devices. The next frame equals a new renderer's.
+    void setTransferFunction(const TransferFunction &transferFunction);
     RgbaImage render(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                      RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
     /// The same frame in a file's pixel format: converted on the device where one device ran

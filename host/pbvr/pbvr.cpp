@@ -723,6 +723,18 @@ PbvrRenderer::PbvrRenderer(Executor &executor, const TetraMesh &mesh, const Tran
 
 PbvrRenderer::~PbvrRenderer() = default;
 
+void PbvrRenderer::setTransferFunction(const TransferFunction &transferFunction) {
+    Impl &impl = *impl_;
+    impl.transferFunction = transferFunction;
+    // What the transfer function decides: which cells are visible (so the expected counts and
+    // the repetitions built on them) and the colour table; the mesh and its uploads stay.
+    impl.visible = pbvrVisibleCells(impl.mesh, impl.transferFunction);
+    impl.countKey = CountKey{};
+    impl.expected.clear();
+    impl.repetitionWork.clear();
+    impl.tableEntries = 0;  // rebuilt by the next frame, with a new version the devices upload
+}
+
 const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const {
     Impl &impl = *impl_;
     if (DeviceContext *device = impl.depthPending) {
@@ -777,6 +789,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     f.cellTerms = &calibration.cellTerms;
     const bool transformed = settings.generation == PbvrGeneration::Transformed;
     stats.atomic64 = atomic64;
+    stats.cells = impl.mesh.cellCount();
     stats.cellsSkipped = impl.cellsSkipped;
     // Spans start at multiples of the chunk, so their pieces are the flat packages of old.
     const uint64_t spanStep = uint64_t(std::max(1u, settings.spanParticles / settings.chunkParticles)) *

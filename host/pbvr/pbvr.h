@@ -237,6 +237,7 @@ struct PbvrHostPhases {
 };
 
 struct PbvrStatistics {
+    uint64_t cells = 0;            ///< the mesh's
     uint64_t particles = 0;        ///< generated (before rejection), all repetitions
     uint64_t cellsSkipped = 0;     ///< per repetition
     bool atomic64 = false;         ///< which depth test ran
@@ -251,6 +252,10 @@ class PbvrRenderer {
     ~PbvrRenderer();
     PbvrRenderer(const PbvrRenderer &) = delete;
     PbvrRenderer &operator=(const PbvrRenderer &) = delete;
+
+    /// A new transfer function for the frames that follow: the table and the visible cells are
+    /// rebuilt, the mesh stays on the devices. The next frame equals a new renderer's.
+    void setTransferFunction(const TransferFunction &transferFunction);
 
     RgbaImage render(const PbvrSettings &settings, RunReport *report = nullptr, PbvrStatistics *statistics = nullptr);
     /// The same frame in a file's pixel format: where the device superimposed, it also divides

@@ -92,7 +92,7 @@ struct Raycaster::Impl : BakedVolume {
 
     DeviceResources &resourcesFor(DeviceContext &device) {
         DeviceResources &r = resources[&device];
-        r.prepare(device, volume, table, frame);
+        r.prepare(device, *this, frame);
         const size_t outputBytes = size_t(frame.width) * frame.height * sizeof(cl_float4);
         if (!r.output || r.output.bytes() != outputBytes)
             r.output = device.createBuffer("raycast image", outputBytes, CL_MEM_WRITE_ONLY);
@@ -137,6 +137,10 @@ Raycaster::Raycaster(Executor &executor, const Volume &volume, const TransferFun
 }
 
 Raycaster::~Raycaster() = default;
+
+void Raycaster::setTransferFunction(const TransferFunction &transferFunction) {
+    impl_->setTransferFunction(transferFunction);
+}
 
 RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) {
     validate(settings);

@@ -94,6 +94,9 @@ class Raycaster {
   public:
     Raycaster(Executor &executor, const Volume &volume, const TransferFunction &transferFunction);
     ~Raycaster();
+    /// A new transfer function for the frames that follow: only its table is re-baked and
+    /// re-uploaded, the volume stays on the devices. The next frame equals a new renderer's.
+    void setTransferFunction(const TransferFunction &transferFunction);
     /// The premultiplied image; `report` (optional) receives the dispatcher statistics.
     RgbaImage render(const RaycastSettings &settings, RunReport *report = nullptr);
     /// The same frame in a file's pixel format, converted on the device where one device wrote

@@ -17,6 +17,12 @@ BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferF
                                [](float value) { return std::isnan(value); });
 }
 
+void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunction) {
+    transferFunction = newTransferFunction;
+    table = bakeTable(volume, transferFunction, tableRange);
+    ++tableVersion;
+}
+
 void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
                         const RaycastSettings &settings, bool sampleImage) {
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
@@ -55,17 +61,24 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
     return options;
 }
 
-void VolumeUploads::prepare(DeviceContext &device, const Volume &volume, const std::vector<glm::vec4> &tableEntries,
-                            const SceneArguments &scene) {
+void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene) {
+    const Volume &volume = baked.volume;
+    const std::vector<glm::vec4> &tableEntries = baked.table;
     if (scene.sampleImage && !volumeImage)
         volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]), size_t(volume.dims[1]),
                                            size_t(volume.dims[2]), volume.values.data());
     if (!scene.sampleImage && !volumeBuffer)
         volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
                                            CL_MEM_READ_ONLY, volume.values.data());
-    if (!table)
-        table = device.createBuffer("transfer-function table", tableEntries.size() * sizeof(glm::vec4),
-                                    CL_MEM_READ_ONLY, tableEntries.data());
+    const size_t tableBytes = tableEntries.size() * sizeof(glm::vec4);
+    if (!table || table.bytes() != tableBytes) {
+        table = device.createBuffer("transfer-function table", tableBytes, CL_MEM_READ_ONLY);
+        tableVersion = 0;
+    }
+    if (tableVersion != baked.tableVersion) {
+        device.write(table, tableEntries.data(), tableBytes);
+        tableVersion = baked.tableVersion;
+    }
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
     if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
     if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));

@@ -28,8 +28,12 @@ struct BakedVolume {
     std::vector<glm::vec4> table;
     std::array<double, 2> tableRange{0.0, 0.0};
     bool volumeHasNaN = false;
+    /// Names the table's contents: each device re-uploads it when its copy is older.
+    uint64_t tableVersion = 1;
 
     BakedVolume(const Volume &volume, const TransferFunction &transferFunction);
+    /// Re-bakes the table for a new transfer function; the volume's uploads stay.
+    void setTransferFunction(const TransferFunction &transferFunction);
 };
 
 /// RC_SCENE_PARAMS in host form (the output buffer, volume and table come from VolumeUploads).
@@ -58,10 +62,10 @@ struct VolumeUploads {
     Buffer volumeBuffer;
     Image volumeImage;
     Buffer table;
+    uint64_t tableVersion = 0;  ///< the BakedVolume::tableVersion `table` holds
     Buffer lights;
 
-    void prepare(DeviceContext &device, const Volume &volume, const std::vector<glm::vec4> &tableEntries,
-                 const SceneArguments &scene);
+    void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
 
 /// Adds the arguments of RC_SCENE_PARAMS, from `output` to `lights`, in their order.

@@ -3,4 +3,5 @@ target_sources(tierflow_lib PRIVATE
   device_tuning.cpp
   renderer_choice.cpp
   scene.cpp
-  scene_cost.cpp)
+  scene_cost.cpp
+  scene_renderer.cpp)

@@ -18,6 +18,7 @@
 #include "host/raycast/raycaster.h"
 #include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
+#include "host/scene/scene_renderer.h"
 #include "tools/cli/cli_common.h"
 
 namespace tierflow::cli {
@@ -65,16 +66,6 @@ int render(const RenderOptions &options) {
         if (lowercase(options.shadowMap.extension().string()) != ".exr")
             throw InputError(options.shadowMap.string() + ": the shadow map is written as .exr");
     }
-    // A mesh scene has no volume, and a volume scene no mesh: load only the one that renders.
-    Volume volume;
-    TetraMesh mesh;
-    if (particles) {
-        mesh = loadSceneMesh(scene);
-    } else {
-        volume = loadSceneVolume(scene);
-    }
-    TransferFunction transferFunction = loadSceneTransferFunction(scene);
-
     ExecutorOptions executorOptions;
     executorOptions.trace = !options.trace.empty();
     executorOptions.mode = options.executor == "resident" ? ExecutorMode::Resident : ExecutorMode::Generations;
@@ -85,34 +76,27 @@ int render(const RenderOptions &options) {
     const DeviceTuning tuning = tuningFor(devices.front());
     applyTuning(tuning, executorOptions);
     Executor executor(devices, executorOptions);
-    RendererChoice choice = chooseRenderer(scene, tuning);
-    RaycastSettings &settings = choice.raycast;
-    const GlobalIlluminationSettings &globalSettings = choice.global;
-    const PbvrSettings &pbvrSettings = choice.pbvr;
+    // Loads only what renders: a mesh scene has no volume, a volume scene no mesh, and with
+    // "local" nothing of the shadow machinery exists.
+    SceneRenderer renderer(executor, scene, tuning);
     ProgressLine progress;
     // Only when someone can see it: the raycaster splits a watched frame into bands, which costs
     // a little dispatch overhead per band.
-    if (progress.enabled() && !particles) settings.progress = [&progress](double fraction) { progress.update(fraction); };
+    std::function<void(double)> onProgress;
+    if (progress.enabled()) onProgress = [&progress](double fraction) { progress.update(fraction); };
 
-    RunReport report;
     Clock::time_point start = Clock::now();
     ShadowMapImage shadowMap;
     // Converted to the file's pixels on the device where the renderer can (host/core/device_image.h).
     const PixelEncoding encoding = extension == ".png" ? PixelEncoding::Rgba8 : PixelEncoding::Half;
-    EncodedImage image;
-    PbvrStatistics pbvrStatistics;
-    if (particles) {
-        PbvrRenderer renderer(executor, mesh, transferFunction);
-        image = renderer.renderEncoded(pbvrSettings, encoding, &report, &pbvrStatistics);
-    } else if (global) {
-        // Only the global renderer is built: with "local" nothing of the shadow machinery exists.
-        GlobalIlluminator illuminator(executor, volume, transferFunction);
-        image = illuminator.renderEncoded(settings, globalSettings, encoding, &report,
-                                          options.shadowMap.empty() ? nullptr : &shadowMap);
-    } else {
-        Raycaster raycaster(executor, volume, transferFunction);
-        image = raycaster.renderEncoded(settings, encoding, &report);
-    }
+    SceneFrame frame =
+        renderer.render(scene, encoding, options.shadowMap.empty() ? nullptr : &shadowMap, std::move(onProgress));
+    const EncodedImage &image = frame.image;
+    const RunReport &report = frame.report;
+    const RaycastSettings &settings = frame.choice.raycast;
+    const GlobalIlluminationSettings &globalSettings = frame.choice.global;
+    const PbvrSettings &pbvrSettings = frame.choice.pbvr;
+    const PbvrStatistics &pbvrStatistics = frame.pbvr;
     double renderSeconds = std::chrono::duration<double>(Clock::now() - start).count();
     progress.finish();
 
@@ -152,7 +136,7 @@ int render(const RenderOptions &options) {
         };
         if (particles)
             stats["pbvr"] = {
-                {"cells", mesh.cellCount()},
+                {"cells", pbvrStatistics.cells},
                 {"particles_generated", pbvrStatistics.particles},
                 {"cells_skipped_per_repetition", pbvrStatistics.cellsSkipped},
                 {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},

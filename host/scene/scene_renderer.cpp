@@ -1,0 +1,115 @@
+#include "host/scene/scene_renderer.h"
+
+#include <chrono>
+#include <stdexcept>
+
+#include "host/illumination/illumination.h"
+#include "host/pbvr/pbvr.h"
+#include "host/raycast/raycaster.h"
+
+namespace tierflow {
+
+namespace {
+
+bool sameVolumeSource(const VolumeSource &a, const VolumeSource &b) {
+    const bool sameRaw = a.raw.has_value() == b.raw.has_value() &&
+                         (!a.raw || (a.raw->dims == b.raw->dims && a.raw->type == b.raw->type &&
+                                     a.raw->spacing == b.raw->spacing && a.raw->origin == b.raw->origin &&
+                                     a.raw->bigEndian == b.raw->bigEndian && a.raw->headerBytes == b.raw->headerBytes));
+    return a.file == b.file && a.procedural == b.procedural && sameRaw &&
+           (a.procedural.empty() || a.proceduralSize == b.proceduralSize);
+}
+
+bool sameMeshSource(const MeshSource &a, const MeshSource &b) {
+    return a.file == b.file && a.scalar == b.scalar && a.procedural == b.procedural &&
+           (a.procedural.empty() || (a.proceduralCells == b.proceduralCells && a.volumeRatio == b.volumeRatio));
+}
+
+}  // namespace
+
+bool sameSceneData(const Scene &a, const Scene &b) {
+    if (a.mesh.has_value() != b.mesh.has_value()) return false;
+    return a.mesh ? sameMeshSource(*a.mesh, *b.mesh) : sameVolumeSource(a.volume, b.volume);
+}
+
+struct SceneRenderer::Impl {
+    Executor &executor;
+    Scene scene;
+    DeviceTuning tuning;
+    Volume volume;  // empty for a mesh scene
+    TetraMesh mesh;  // empty for a volume scene
+    TransferFunction transferFunction;
+    // What the transfer function was loaded from: a view that names another reloads it.
+    std::filesystem::path transferFunctionFile;
+    std::optional<double> opacityUnitDistance;
+    // Built on the first frame that needs each: a scene that never turns global illumination
+    // on never builds its shadow machinery.
+    std::unique_ptr<Raycaster> raycaster;
+    std::unique_ptr<GlobalIlluminator> illuminator;
+    std::unique_ptr<PbvrRenderer> pbvr;
+
+    Impl(Executor &executor, const Scene &scene, DeviceTuning tuning)
+        : executor(executor), scene(scene), tuning(std::move(tuning)) {
+        if (scene.mesh)
+            mesh = loadSceneMesh(scene);
+        else
+            volume = loadSceneVolume(scene);
+        transferFunction = loadSceneTransferFunction(scene);
+        transferFunctionFile = scene.transferFunctionFile;
+        opacityUnitDistance = scene.opacityUnitDistance;
+    }
+
+    void followTransferFunction(const Scene &view) {
+        if (view.transferFunctionFile == transferFunctionFile && view.opacityUnitDistance == opacityUnitDistance)
+            return;
+        transferFunction = loadSceneTransferFunction(view);
+        transferFunctionFile = view.transferFunctionFile;
+        opacityUnitDistance = view.opacityUnitDistance;
+        if (raycaster) raycaster->setTransferFunction(transferFunction);
+        if (illuminator) illuminator->setTransferFunction(transferFunction);
+        if (pbvr) pbvr->setTransferFunction(transferFunction);
+    }
+};
+
+SceneRenderer::SceneRenderer(Executor &executor, const Scene &scene, DeviceTuning tuning)
+    : impl_(std::make_unique<Impl>(executor, scene, std::move(tuning))) {}
+
+SceneRenderer::~SceneRenderer() = default;
+
+const Scene &SceneRenderer::scene() const { return impl_->scene; }
+const DeviceTuning &SceneRenderer::tuning() const { return impl_->tuning; }
+const TransferFunction &SceneRenderer::transferFunction() const { return impl_->transferFunction; }
+
+SceneFrame SceneRenderer::render(const Scene &view, PixelEncoding encoding, ShadowMapImage *shadowMap,
+                                 std::function<void(double)> progress) {
+    Impl &impl = *impl_;
+    if (!sameSceneData(view, impl.scene))
+        throw std::invalid_argument("SceneRenderer: the view names another volume or mesh than the loaded scene");
+    const auto started = std::chrono::steady_clock::now();
+    impl.followTransferFunction(view);
+    SceneFrame frame;
+    frame.choice = chooseRenderer(view, impl.tuning);
+    switch (frame.choice.kind) {
+        case RendererKind::Pbvr:
+            if (!impl.pbvr) impl.pbvr = std::make_unique<PbvrRenderer>(impl.executor, impl.mesh, impl.transferFunction);
+            frame.image = impl.pbvr->renderEncoded(frame.choice.pbvr, encoding, &frame.report, &frame.pbvr);
+            break;
+        case RendererKind::GlobalIllumination:
+            if (!impl.illuminator)
+                impl.illuminator = std::make_unique<GlobalIlluminator>(impl.executor, impl.volume, impl.transferFunction);
+            frame.image = impl.illuminator->renderEncoded(frame.choice.raycast, frame.choice.global, encoding,
+                                                          &frame.report, shadowMap);
+            break;
+        case RendererKind::RayCasting:
+            if (!impl.raycaster)
+                impl.raycaster = std::make_unique<Raycaster>(impl.executor, impl.volume, impl.transferFunction);
+            frame.choice.raycast.progress = std::move(progress);
+            frame.image = impl.raycaster->renderEncoded(frame.choice.raycast, encoding, &frame.report);
+            frame.choice.raycast.progress = nullptr;
+            break;
+    }
+    frame.frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    return frame;
+}
+
+}  // namespace tierflow
