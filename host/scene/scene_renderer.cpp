@@ -74,6 +74,9 @@ struct SceneRenderer::Impl {
 SceneRenderer::SceneRenderer(Executor &executor, const Scene &scene, DeviceTuning tuning)
     : impl_(std::make_unique<Impl>(executor, scene, std::move(tuning))) {}
 
+SceneRenderer::SceneRenderer(Executor &executor, const Scene &scene)
+    : SceneRenderer(executor, scene, tuningFor(executor.device(0).device())) {}
+
 SceneRenderer::~SceneRenderer() = default;
 
 const Scene &SceneRenderer::scene() const { return impl_->scene; }

@@ -33,6 +33,8 @@ class SceneRenderer {
     /// Loads `scene`'s volume or mesh and its transfer function (InputError naming the file);
     /// nothing touches a device before the first frame. The executor must outlive the renderer.
     SceneRenderer(Executor &executor, const Scene &scene, DeviceTuning tuning);
+    /// The same with the tuned values of the executor's first device (tuningFor).
+    SceneRenderer(Executor &executor, const Scene &scene);
     ~SceneRenderer();
     SceneRenderer(const SceneRenderer &) = delete;
     SceneRenderer &operator=(const SceneRenderer &) = delete;
