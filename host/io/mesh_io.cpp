@@ -2,6 +2,8 @@
 
 #include "host/io/mesh_io.h"
 
+#include "host/core/host_memory.h"
+
 #include <new>
 
 #include "host/core/input_error.h"
@@ -171,7 +173,8 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
         } catch (const std::bad_alloc &) {
             // VTK sizes some arrays from values inside the data (a cell array's last offset).
             fail(file, std::string(reader->GetClassName()) + " could not allocate what the file's data asks for "
-                       "(an array size or offset larger than the file holds or than memory allows)");
+                       "(an array size or offset larger than the file holds or than the " +
+                       std::to_string(availableHostBytes() >> 20) + " MiB of host memory available allow)");
         }
         if (messages.sawError() || reader->GetErrorCode() != 0)
             fail(file, std::string(reader->GetClassName()) + " failed: " + messages.first());

@@ -7,12 +7,14 @@
 // or not at all.
 
 #include <exception>
+#include <new>
 #include <iostream>
 #include <string>
 #include <vector>
 
 #include "host/core/input_error.h"
 #include "host/io/atomic_file.h"
+#include "host/core/host_memory.h"
 #include "tools/cli/cli_common.h"
 
 namespace tierflow::cli {
@@ -70,6 +72,14 @@ int main(int argc, char **argv) {
     try {
         for (const Command &command : commands)
             if (*command.app) return command.run();
+    } catch (const std::bad_alloc &) {
+        // Inputs and solver sizes are checked against memory before allocating; what still runs
+        // out is an allocation no check foresaw, so say which command and how much there was.
+        for (const Command &command : commands)
+            if (*command.app)
+                printError("'tierflow " + command.app->get_name() + "' ran out of host memory (" +
+                           std::to_string(tierflow::availableHostBytes() >> 20) + " MiB available)");
+        return kExitError;
     } catch (const std::exception &error) {  // InputError, ClError, DeviceMemoryError, selection errors
         printError(error.what());
         return kExitError;
