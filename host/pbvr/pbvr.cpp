@@ -153,6 +153,8 @@ void validate(const PbvrSettings &settings) {
     if (subpixels >= (uint64_t(1) << 32))
         throw InputError("pbvr: " + std::to_string(subpixels) + " subpixels exceed the 32-bit subpixel index");
     if (settings.repetitions < 1) throw InputError("pbvr: repetitions R must be at least 1");
+    if (settings.firstRepetition < 0 || settings.firstRepetition > (1 << 30) - settings.repetitions)
+        throw InputError("pbvr: the first repetition must lie in [0, 2^30 - R]");
     if (!(settings.particleBudget >= 0.0) || !std::isfinite(settings.particleBudget))
         throw InputError("pbvr: particle budget p_max must be finite and not negative");
     if (settings.chunkParticles < 1) throw InputError("pbvr: chunk size K must be at least 1");
@@ -823,7 +825,8 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
         impl.countRulesVersion = impl.nextVersion++;
     }
     ++impl.frameNumber;
-    for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
+    for (int repetition = settings.firstRepetition; repetition < settings.firstRepetition + settings.repetitions;
+         ++repetition) {
         static const RepetitionWork noWork;
         const RepetitionWork &work = cellsOnDevice ? noWork : impl.workFor(settings, uint32_t(repetition), !calibrated);
         std::vector<PbvrCellRange> ranges;

@@ -105,6 +105,10 @@ struct PbvrSettings {
     double particleBudget = 1.0e5;    ///< p_max of equation 4.1, per repetition
     int subpixelLevel = 4;            ///< l: l x l subpixels per pixel
     int repetitions = 1;              ///< R
+    /// The first repetition's index: a frame renders repetitions first .. first + R - 1 of the
+    /// ensemble (each drawn from its own streams), so that frames of disjoint ranges can be
+    /// averaged into the ensemble of all of them (progressive refinement). Not a scene key.
+    int firstRepetition = 0;
     uint64_t seed = 1;
     double skipThreshold = 0.0;       ///< cells with p_cell below are skipped
     PbvrGeneration generation = PbvrGeneration::Rejection;

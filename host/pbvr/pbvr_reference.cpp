@@ -31,7 +31,8 @@ RgbaImage renderPbvrReference(const TetraMesh &mesh, const TransferFunction &tra
     const bool transformed = settings.generation == PbvrGeneration::Transformed;
     const bool pre = settings.classification == PbvrClassification::Pre;
     const std::vector<double> meanOpacity = transformed ? pbvrMeanVertexOpacity(mesh, table) : std::vector<double>{};
-    for (int repetition = 0; repetition < settings.repetitions; ++repetition) {
+    for (int repetition = settings.firstRepetition; repetition < settings.firstRepetition + settings.repetitions;
+         ++repetition) {
         const std::vector<uint32_t> counts =
             transformed ? pbvrTransformedCounts(expected, meanOpacity, settings, uint32_t(repetition))
                         : pbvrCellCounts(expected, settings, uint32_t(repetition));

@@ -4,4 +4,5 @@ target_sources(tierflow_lib PRIVATE
   renderer_choice.cpp
   scene.cpp
   scene_cost.cpp
-  scene_renderer.cpp)
+  scene_renderer.cpp
+  frame_budget.cpp)

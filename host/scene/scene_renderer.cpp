@@ -1,6 +1,7 @@
 #include "host/scene/scene_renderer.h"
 
 #include <chrono>
+#include <optional>
 #include <stdexcept>
 
 #include "host/illumination/illumination.h"
@@ -69,6 +70,45 @@ struct SceneRenderer::Impl {
         if (illuminator) illuminator->setTransferFunction(transferFunction);
         if (pbvr) pbvr->setTransferFunction(transferFunction);
     }
+
+    /// One frame, encoded on the device where it can be when `encoding` is given, else as floats.
+    SceneFrame frame(const Scene &view, std::optional<PixelEncoding> encoding, ShadowMapImage *shadowMap,
+                     std::function<void(double)> progress) {
+        if (!sameSceneData(view, scene))
+            throw std::invalid_argument("SceneRenderer: the view names another volume or mesh than the loaded scene");
+        const auto started = std::chrono::steady_clock::now();
+        followTransferFunction(view);
+        SceneFrame frame;
+        frame.choice = chooseRenderer(view, tuning);
+        switch (frame.choice.kind) {
+            case RendererKind::Pbvr:
+                if (!pbvr) pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
+                if (encoding)
+                    frame.image = pbvr->renderEncoded(frame.choice.pbvr, *encoding, &frame.report, &frame.pbvr);
+                else
+                    frame.pixels = pbvr->render(frame.choice.pbvr, &frame.report, &frame.pbvr);
+                break;
+            case RendererKind::GlobalIllumination:
+                if (!illuminator) illuminator = std::make_unique<GlobalIlluminator>(executor, volume, transferFunction);
+                if (encoding)
+                    frame.image = illuminator->renderEncoded(frame.choice.raycast, frame.choice.global, *encoding,
+                                                             &frame.report, shadowMap);
+                else
+                    frame.pixels = illuminator->render(frame.choice.raycast, frame.choice.global, &frame.report, shadowMap);
+                break;
+            case RendererKind::RayCasting:
+                if (!raycaster) raycaster = std::make_unique<Raycaster>(executor, volume, transferFunction);
+                frame.choice.raycast.progress = std::move(progress);
+                if (encoding)
+                    frame.image = raycaster->renderEncoded(frame.choice.raycast, *encoding, &frame.report);
+                else
+                    frame.pixels = raycaster->render(frame.choice.raycast, &frame.report);
+                frame.choice.raycast.progress = nullptr;
+                break;
+        }
+        frame.frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+        return frame;
+    }
 };
 
 SceneRenderer::SceneRenderer(Executor &executor, const Scene &scene, DeviceTuning tuning)
@@ -85,34 +125,9 @@ const TransferFunction &SceneRenderer::transferFunction() const { return impl_->
 
 SceneFrame SceneRenderer::render(const Scene &view, PixelEncoding encoding, ShadowMapImage *shadowMap,
                                  std::function<void(double)> progress) {
-    Impl &impl = *impl_;
-    if (!sameSceneData(view, impl.scene))
-        throw std::invalid_argument("SceneRenderer: the view names another volume or mesh than the loaded scene");
-    const auto started = std::chrono::steady_clock::now();
-    impl.followTransferFunction(view);
-    SceneFrame frame;
-    frame.choice = chooseRenderer(view, impl.tuning);
-    switch (frame.choice.kind) {
-        case RendererKind::Pbvr:
-            if (!impl.pbvr) impl.pbvr = std::make_unique<PbvrRenderer>(impl.executor, impl.mesh, impl.transferFunction);
-            frame.image = impl.pbvr->renderEncoded(frame.choice.pbvr, encoding, &frame.report, &frame.pbvr);
-            break;
-        case RendererKind::GlobalIllumination:
-            if (!impl.illuminator)
-                impl.illuminator = std::make_unique<GlobalIlluminator>(impl.executor, impl.volume, impl.transferFunction);
-            frame.image = impl.illuminator->renderEncoded(frame.choice.raycast, frame.choice.global, encoding,
-                                                          &frame.report, shadowMap);
-            break;
-        case RendererKind::RayCasting:
-            if (!impl.raycaster)
-                impl.raycaster = std::make_unique<Raycaster>(impl.executor, impl.volume, impl.transferFunction);
-            frame.choice.raycast.progress = std::move(progress);
-            frame.image = impl.raycaster->renderEncoded(frame.choice.raycast, encoding, &frame.report);
-            frame.choice.raycast.progress = nullptr;
-            break;
-    }
-    frame.frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    return frame;
+    return impl_->frame(view, encoding, shadowMap, std::move(progress));
 }
+
+SceneFrame SceneRenderer::renderPixels(const Scene &view) { return impl_->frame(view, std::nullopt, nullptr, {}); }
 
 }  // namespace tierflow

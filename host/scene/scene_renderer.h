@@ -17,7 +17,8 @@ namespace tierflow {
 
 /// What one frame produced, and what it cost.
 struct SceneFrame {
-    EncodedImage image;
+    EncodedImage image;     ///< render(): the file's pixels
+    RgbaImage pixels;       ///< renderPixels(): premultiplied float RGBA
     RunReport report;       ///< the dispatcher's statistics; report.executorMode names the mode that ran
     RendererChoice choice;  ///< the settings it ran with: the view's keys, then the device's tuned values
     PbvrStatistics pbvr;    ///< mesh scenes only
@@ -53,6 +54,9 @@ class SceneRenderer {
     /// ray-cast frame that is split into bands.
     SceneFrame render(const Scene &view, PixelEncoding encoding, ShadowMapImage *shadowMap = nullptr,
                       std::function<void(double)> progress = {});
+    /// The same frame as premultiplied float pixels (SceneFrame::pixels), for callers that
+    /// compose or compare images before encoding them (host/scene/frame_budget.h).
+    SceneFrame renderPixels(const Scene &view);
 
   private:
     struct Impl;

@@ -18,6 +18,7 @@
 #include "host/raycast/raycaster.h"
 #include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
+#include "host/scene/frame_budget.h"
 #include "host/scene/scene_renderer.h"
 #include "tools/cli/cli_common.h"
 
@@ -38,6 +39,7 @@ struct RenderOptions {
     std::vector<std::string> sets;
     bool noCostLimit = false;
     std::string executor = "generations";
+    std::string budget;  // empty: no budget
 };
 
 int render(const RenderOptions &options) {
@@ -66,6 +68,11 @@ int render(const RenderOptions &options) {
         if (lowercase(options.shadowMap.extension().string()) != ".exr")
             throw InputError(options.shadowMap.string() + ": the shadow map is written as .exr");
     }
+    std::optional<double> budgetSeconds;
+    if (!options.budget.empty()) {
+        budgetSeconds = parseBudgetSeconds(options.budget, "--budget");
+        if (!options.shadowMap.empty()) throw InputError("--shadow-map and --budget: a budgeted frame keeps no shadow map");
+    }
     ExecutorOptions executorOptions;
     executorOptions.trace = !options.trace.empty();
     executorOptions.mode = options.executor == "resident" ? ExecutorMode::Resident : ExecutorMode::Generations;
@@ -89,8 +96,21 @@ int render(const RenderOptions &options) {
     ShadowMapImage shadowMap;
     // Converted to the file's pixels on the device where the renderer can (host/core/device_image.h).
     const PixelEncoding encoding = extension == ".png" ? PixelEncoding::Rgba8 : PixelEncoding::Half;
-    SceneFrame frame =
-        renderer.render(scene, encoding, options.shadowMap.empty() ? nullptr : &shadowMap, std::move(onProgress));
+    SceneFrame frame;
+    // With a budget: the knobs' levels measured on this scene first (host/scene/frame_budget.h),
+    // then the frame of least predicted error that fits; its pixels are composed on the host.
+    std::optional<BudgetedFrame> budgeted;
+    std::optional<BudgetedRenderer> budgetedRenderer;
+    if (budgetSeconds) {
+        budgetedRenderer.emplace(renderer);
+        budgetedRenderer->measure(scene);
+        start = Clock::now();
+        budgeted = budgetedRenderer->render(scene, *budgetSeconds);
+        frame = budgeted->frame;
+        frame.image = encodeImage(budgeted->pixels, encoding);
+    } else {
+        frame = renderer.render(scene, encoding, options.shadowMap.empty() ? nullptr : &shadowMap, std::move(onProgress));
+    }
     const EncodedImage &image = frame.image;
     const RunReport &report = frame.report;
     const RaycastSettings &settings = frame.choice.raycast;
@@ -145,6 +165,19 @@ int render(const RenderOptions &options) {
                 {"classification", std::string(to_string(pbvrSettings.classification))},
                 {"chunk_particles", pbvrSettings.chunkParticles},
             };
+        if (budgeted) {
+            nlohmann::json curve = nlohmann::json::array();
+            for (const CurvePoint &point : budgetedRenderer->curve())
+                curve.push_back({{"knobs", point.level.describe()}, {"ms", point.seconds * 1e3}, {"rmse", point.rmse}});
+            stats["budget"] = {
+                {"budget_ms", budgeted->budgetSeconds * 1e3},
+                {"frame_ms", budgeted->seconds * 1e3},
+                {"predicted_ms", budgeted->predictedSeconds * 1e3},
+                {"predicted_rmse", budgeted->predictedRmse},
+                {"knobs", budgeted->level.describe()},
+                {"curve", curve},
+            };
+        }
         createParentFolder(options.stats);
         writeTextAtomically(options.stats, stats.dump(2) + "\n", "statistics", &outputs);
     }
@@ -194,6 +227,10 @@ Command addRenderCommand(CLI::App &app) {
                            "'resident' (one launch on the device runs them; graphs and devices it cannot serve fall "
                            "back, and --stats says which ran and why)")
                 ->check(CLI::IsMember({"generations", "resident"}));
+            sub.add_option("--budget", options.budget,
+                           "Render the best image that fits this time, e.g. 40ms or 0.5s: the step, image scale, "
+                           "shadow resolution and PBVR particles are chosen from time and error measured on this "
+                           "scene and device first (--stats lists them)");
             sub.add_flag("--no-cost-limit", options.noCostLimit,
                              "Render a scene beyond the default cost limits (lights, PBVR particles and repetitions, "
                              "image size per step; README 'Cost limits'), which keep a render well under an hour");

@@ -1,0 +1,109 @@
+#pragma once
+// Frames under a time budget, and progressive refinement after the last change (issue 16).
+//
+// The knobs that trade time for error (image scale and step for the ray caster and the global
+// illuminator, shadow resolution and fragment merging for the latter, particles, repetitions and
+// subpixel level for PBVR) are set together by a quality level. A scene's ladder of levels runs
+// from coarse to the scene's own; measure() renders each level once on this device and records
+// its warm frame time and its RMSE against the scene's own image: the time-against-error curve.
+// A budgeted frame takes the level of least error whose time, predicted from the curve and
+// scaled by how the last frames compared with their predictions, fits the budget. After the view
+// stops changing, refine() walks the levels of less error, up to the scene's own image; for PBVR
+// it accumulates repetitions into the ensemble average instead of starting over.
+
+#include <string>
+#include <vector>
+
+#include "host/core/image.h"
+#include "host/scene/scene_renderer.h"
+
+namespace tierflow {
+
+/// One setting of the knobs, relative to the scene's own values (1 and 0 keep them).
+struct QualityLevel {
+    int imageDivisor = 1;          ///< ray casting, global illumination: render at size / d, upsampled
+    double stepFactor = 1.0;       ///< ray casting, global illumination: the step times this
+    int samplesPerBin = 0;         ///< global illumination: shadow samples per bin; 0 keeps the scene's
+    int fragmentsPerArray = 0;     ///< global illumination: merged fragments; 0 keeps the scene's
+    double particleFraction = 1.0; ///< PBVR: p_max times this
+    int repetitions = 0;           ///< PBVR: R; 0 keeps the scene's
+    int subpixelLevel = 0;         ///< PBVR: l; 0 keeps the scene's
+
+    bool operator==(const QualityLevel &) const = default;
+    /// "image 1/2, step x2" and so on; "the scene's own" for the identity.
+    std::string describe() const;
+};
+
+/// `view` with a level's knobs applied: what the renderer is asked for.
+Scene sceneAtLevel(const Scene &view, const QualityLevel &level);
+
+/// The levels worth measuring for `scene`, coarse first; the last is the scene's own (identity).
+std::vector<QualityLevel> qualityLadder(const Scene &scene);
+
+/// `image` resampled bilinearly to width x height, pixel centres aligned (the low-resolution
+/// frame and the full one see the same view through the same camera).
+RgbaImage upsampleBilinear(const RgbaImage &image, int width, int height);
+
+/// A point of the time-against-error curve.
+struct CurvePoint {
+    QualityLevel level;
+    double seconds = 0.0;  ///< warm frame time on this device, upsampling included
+    double rmse = 0.0;     ///< against the scene's own image of the measured view
+};
+
+/// One budgeted or refined frame.
+struct BudgetedFrame {
+    RgbaImage pixels;  ///< premultiplied, the view's full size
+    SceneFrame frame;  ///< the renderer's frame at the level's size
+    QualityLevel level;
+    double budgetSeconds = 0.0;     ///< 0 for a refinement frame
+    double predictedSeconds = 0.0;  ///< from the curve, scaled by the recent frames
+    double predictedRmse = 0.0;     ///< from the curve
+    double seconds = 0.0;           ///< measured: the whole call
+    int repetitionsAccumulated = 0; ///< PBVR refinement: repetitions in the ensemble so far
+};
+
+/// Not thread-safe, like the SceneRenderer it renders through (which must outlive it).
+class BudgetedRenderer {
+  public:
+    explicit BudgetedRenderer(SceneRenderer &renderer);
+
+    /// Renders every level of `view`'s ladder twice (a warm-up, then the measured frame) and
+    /// keeps the curve, levels of more time and no less error dropped. Called by the first
+    /// budgeted frame when no curve exists.
+    void measure(const Scene &view);
+    const std::vector<CurvePoint> &curve() const { return curve_; }
+
+    /// The best frame of `view` that fits `budgetSeconds`: the level of least error predicted to
+    /// fit, else the fastest. Ends any refinement in progress.
+    BudgetedFrame render(const Scene &view, double budgetSeconds);
+
+    /// The next frame of refinement of the view of the last render(): a level of less error than
+    /// the last frame's, or for PBVR more repetitions of the scene's own level in the ensemble.
+    /// After the scene's own image has been returned, refined() is true and refine() returns it
+    /// again without rendering.
+    BudgetedFrame refine();
+    bool refined() const;
+
+  private:
+    BudgetedFrame renderLevel(const Scene &view, const QualityLevel &level);
+    BudgetedFrame accumulateRepetitions();
+    void remember(const BudgetedFrame &frame, size_t curveIndex);
+
+    SceneRenderer &renderer_;
+    std::vector<CurvePoint> curve_;  // by time, ascending; error descending
+    Scene lastView_;
+    bool haveView_ = false;
+    size_t lastIndex_ = 0;            // the curve point of the last frame
+    bool done_ = false;
+    BudgetedFrame lastFrame_;
+    double timeScale_ = 1.0;          // measured over predicted, smoothed over the recent frames
+    // PBVR refinement: the ensemble sum so far and its repetition count.
+    std::vector<glm::vec4> ensembleSum_;
+    int ensembleRepetitions_ = 0;
+};
+
+/// Parses a budget given as "40ms", "0.04s" or "40" (milliseconds); InputError naming `option`.
+double parseBudgetSeconds(const std::string &text, const std::string &option);
+
+}  // namespace tierflow
