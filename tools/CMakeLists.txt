@@ -1,14 +1,17 @@
-# The command-line tool `tierflow` (devices, render) and the libFuzzer targets (fuzz/).
+# The command-line tool `tierflow` (devices, render, view, ...) and the libFuzzer targets (fuzz/).
 add_executable(tierflow_cli cli/tierflow_main.cpp cli/cli_common.cpp
   cli/command_devices.cpp
   cli/command_render.cpp
   cli/command_project_k.cpp
   cli/command_tetrahedralize.cpp
-  cli/command_mumford_shah.cpp)
+  cli/command_mumford_shah.cpp
+  cli/command_view.cpp)
 set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
-target_link_libraries(tierflow_cli PRIVATE tierflow_lib CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(tierflow_cli PRIVATE tierflow_lib tierflow_view CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_cli PRIVATE ${PROJECT_SOURCE_DIR})
 install(TARGETS tierflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# `tierflow view`: the server, its page and its encoders (tools/view/).
+add_subdirectory(view)
 # `tierflow bench` and `tierflow tune`, their optional peers (StarPU, VTK).
 include(bench/bench.cmake)
 

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <functional>
@@ -74,6 +75,26 @@ void writePngFile(int width, int height, const std::vector<uint8_t> &bytes, cons
         throw std::runtime_error(problem);
     if (!closed)
         throw std::system_error(errno, std::generic_category(), "cannot finish " + path.filename().string());
+}
+
+/// open_memstream gives encodePng the FILE* it writes to, so memory and files share one encoder.
+std::vector<uint8_t> pngBytes(int width, int height, const std::vector<uint8_t> &bytes) {
+    char *buffer = nullptr;
+    size_t size = 0;
+    std::FILE *stream = open_memstream(&buffer, &size);
+    if (stream == nullptr) throw std::system_error(errno, std::generic_category(), "cannot open a PNG buffer");
+    PngPixels pixels;
+    pixels.width = uint32_t(width);
+    pixels.height = uint32_t(height);
+    pixels.channels = 4;
+    pixels.rows = bytes.data();
+    std::string problem;
+    const bool encoded = encodePng(stream, pixels, problem);
+    std::fclose(stream);  // sets buffer and size
+    std::vector<uint8_t> result(buffer, buffer + (encoded ? size : 0));
+    std::free(buffer);
+    if (!encoded) throw std::runtime_error(problem);
+    return result;
 }
 
 // ---- EXR -------------------------------------------------------------------------------------
@@ -178,6 +199,12 @@ EncodedImage encodeImage(const RgbaImage &image, PixelEncoding encoding) {
         std::memcpy(encoded.bytes.data(), halves.data(), encoded.bytes.size());
     }
     return encoded;
+}
+
+std::vector<uint8_t> encodePngBytes(const EncodedImage &image) {
+    if (image.encoding != PixelEncoding::Rgba8)
+        throw InputError("encodePngBytes needs 8-bit RGBA pixels, got half-float ones");
+    return pngBytes(image.width, image.height, image.bytes);
 }
 
 RgbaImage readPng(const std::filesystem::path &file) {

@@ -3,7 +3,9 @@
 
 #include "host/core/image.h"
 
+#include <cstdint>
 #include <filesystem>
+#include <vector>
 
 #include "host/io/atomic_file.h"
 
@@ -20,6 +22,10 @@ void writeExr(const RgbaImage &image, const std::filesystem::path &file, OutputB
 /// The same files from pixels already in the file's format (a renderer's renderEncoded): .png
 /// takes PixelEncoding::Rgba8, .exr takes Half; the other is an InputError naming the file.
 void writeImage(const EncodedImage &image, const std::filesystem::path &file, OutputBatch *batch = nullptr);
+
+/// The bytes of the PNG file writeImage writes for Rgba8 pixels, in memory (`tierflow view`'s
+/// still frames go over HTTP); InputError for other pixels.
+std::vector<uint8_t> encodePngBytes(const EncodedImage &image);
 
 /// The host's conversions, which writePng and writeExr apply and the device's
 /// (cl/image_encode.cl) reproduce bit for bit: Rgba8 divides the colour by alpha (clamped to

@@ -2,6 +2,7 @@
 //   tierflow devices
 //   tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
 //                   [--set key=value]...
+//   tierflow view SCENE.json [--port P] [--listen ADDR] [--budget MS] [--device D]
 // Exit status: 0 on success, 1 on any error (bad input, OpenCL failure), 2 on a usage error.
 // Errors are one line on stderr, "tierflow: error: <message>"; output files appear complete
 // or not at all.
@@ -23,6 +24,7 @@ Command addTetrahedralizeCommand(CLI::App &app);
 Command addMumfordShahCommand(CLI::App &app);
 Command addTuneCommand(CLI::App &app);
 Command addBenchCommand(CLI::App &app);
+Command addViewCommand(CLI::App &app);
 }  // namespace tierflow::cli
 
 namespace {
@@ -55,6 +57,7 @@ int main(int argc, char **argv) {
         addMumfordShahCommand(app),
         addTuneCommand(app),
         addBenchCommand(app),
+        addViewCommand(app),
     };
 
     try {

@@ -1,0 +1,198 @@
+#include "tools/view/view_server.h"
+
+#include <httplib.h>
+
+#include <cstdio>
+#include <mutex>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+
+#include "host/core/input_error.h"
+#include "host/scene/scene_renderer.h"
+#include "tierflow/view/page.html.h"
+#include "tools/view/frame_encoding.h"
+#include "tools/view/frame_view.h"
+#include "tools/view/view_state.h"
+
+namespace tierflow::view {
+
+using nlohmann::json;
+
+std::string randomToken() {
+    std::random_device device;
+    std::string token;
+    char digits[9];
+    for (int word = 0; word < 4; ++word) {  // 4 x 32 bits
+        std::snprintf(digits, sizeof digits, "%08x", unsigned(device()));
+        token += digits;
+    }
+    return token;
+}
+
+namespace {
+
+/// Compares in time independent of where the strings differ, so that the answer's timing tells
+/// nothing of the token.
+bool sameToken(const std::string &given, const std::string &token) {
+    if (given.size() != token.size()) return false;
+    unsigned char difference = 0;
+    for (size_t i = 0; i < token.size(); ++i) difference |= (unsigned char)(given[i] ^ token[i]);
+    return difference == 0;
+}
+
+std::string firstLine(const std::string &text) { return text.substr(0, text.find('\n')); }
+
+json vectorJson(const glm::dvec3 &v) { return json::array({v.x, v.y, v.z}); }
+
+std::string formatted(const char *format, double value) {
+    char text[64];
+    std::snprintf(text, sizeof text, format, value);
+    return text;
+}
+
+/// The knobs of a frame for the page's status line, from the settings it ran with.
+std::string knobsOf(const SceneFrame &frame, const ViewState &state) {
+    const RendererChoice &choice = frame.choice;
+    std::ostringstream knobs;
+    knobs << frame.image.width << "x" << frame.image.height;
+    if (choice.kind == RendererKind::Pbvr) {
+        knobs << ", p_max " << formatted("%.3g", choice.pbvr.particleBudget) << ", repetitions "
+              << choice.pbvr.repetitions << ", subpixel " << choice.pbvr.subpixelLevel << ", particles "
+              << frame.pbvr.particles;
+    } else {
+        knobs << ", step " << formatted("%g", choice.raycast.stepVoxels) << ", illumination "
+              << (choice.kind == RendererKind::GlobalIllumination ? "global" : "local");
+    }
+    knobs << ", transfer function " << state.transferFunction << ", opacity x" << formatted("%g", state.opacityScale);
+    return knobs.str();
+}
+
+}  // namespace
+
+struct ViewServer::Impl {
+    Executor &executor;
+    ViewServerOptions options;
+    ViewContext context;
+    Scene loaded;
+    SceneRenderer renderer;
+    std::mutex renderMutex;  // httplib serves on a thread pool; the renderer takes one frame at a time
+    httplib::Server http;
+    int port = 0;
+
+    Impl(Executor &executor_, ViewServerOptions options_)
+        : executor(executor_), options(std::move(options_)),
+          context(makeViewContext(options.scene, options.transferFunctionFolder)),
+          loaded(loadScene(options.scene)), renderer(executor, loaded) {
+        if (options.token.empty()) options.token = randomToken();
+        routes();
+        port = options.port == 0 ? http.bind_to_any_port(options.listen)
+                                 : (http.bind_to_port(options.listen, options.port) ? options.port : -1);
+        if (port < 0)
+            throw InputError("--listen " + options.listen + " --port " + std::to_string(options.port) +
+                             ": cannot listen there (address in use or not this machine's)");
+    }
+
+    void routes() {
+        http.set_payload_max_length(options.maxBodyBytes);
+        http.set_pre_routing_handler([this](const httplib::Request &request, httplib::Response &response) {
+            std::string given = request.get_param_value("token");
+            if (given.empty()) given = request.get_header_value("X-Tierflow-Token");
+            if (sameToken(given, options.token)) return httplib::Server::HandlerResponse::Unhandled;
+            response.status = 403;
+            response.set_content("tierflow view: missing or wrong token (use the URL the server printed)\n",
+                                 "text/plain");
+            return httplib::Server::HandlerResponse::Handled;
+        });
+        http.Get("/", [](const httplib::Request &, httplib::Response &response) {
+            response.set_content(std::string(kPageHtml), "text/html; charset=utf-8");
+        });
+        http.Get("/api/info", [this](const httplib::Request &, httplib::Response &response) {
+            response.set_content(info().dump(), "application/json");
+        });
+        http.Post("/api/frame", [this](const httplib::Request &request, httplib::Response &response) {
+            answer(response, [&] { frame(request, response); });
+        });
+        http.Post("/api/save", [this](const httplib::Request &request, httplib::Response &response) {
+            answer(response, [&] {
+                const ViewState state = parseViewState(request.body, context);
+                (void)sceneOfView(state, context);  // the scene reader's checks, as for a frame
+                response.set_header("Content-Disposition", "attachment; filename=\"view.json\"");
+                response.set_content(savedScene(state, context).dump(4) + "\n", "application/json");
+            });
+        });
+    }
+
+    /// Runs a route's work; a bad request is a 400 with its one line, any other failure a 500,
+    /// and the server keeps serving either way.
+    template <class Work>
+    static void answer(httplib::Response &response, Work work) {
+        try {
+            work();
+        } catch (const ViewRequestError &error) {
+            response.status = 400;
+            response.set_content(firstLine(error.what()) + "\n", "text/plain");
+        } catch (const InputError &error) {
+            response.status = 400;
+            response.set_content(firstLine(error.what()) + "\n", "text/plain");
+        } catch (const std::exception &error) {
+            response.status = 500;
+            response.set_content("tierflow view: " + firstLine(error.what()) + "\n", "text/plain");
+        }
+    }
+
+    void frame(const httplib::Request &request, httplib::Response &response) {
+        const std::string format = request.has_param("format") ? request.get_param_value("format") : "jpeg";
+        if (format != "jpeg" && format != "png")
+            throw ViewRequestError("view request: 'format' must be jpeg or png, got \"" + format + "\"");
+        const ViewState state = parseViewState(request.body, context);
+        const Scene view = frameView(sceneOfView(state, context), state.interacting, options.budgetMilliseconds);
+        const SceneFrame rendered = [&] {
+            const std::lock_guard<std::mutex> lock(renderMutex);
+            return renderer.render(view, PixelEncoding::Rgba8);
+        }();
+        const std::vector<uint8_t> bytes = format == "png" ? encodePng(rendered.image) : encodeJpeg(rendered.image);
+        response.set_header("X-Frame-Ms", formatted("%.1f", rendered.frameSeconds * 1e3));
+        response.set_header("X-Kernel-Ms", formatted("%.1f", rendered.kernelSeconds() * 1e3));
+        response.set_header("X-Budget-Ms", formatted("%g", options.budgetMilliseconds));
+        response.set_header("X-Knobs", knobsOf(rendered, state));
+        response.set_header("Cache-Control", "no-store");
+        response.set_content(std::string(bytes.begin(), bytes.end()), format == "png" ? "image/png" : "image/jpeg");
+    }
+
+    /// What the page starts from: the loaded scene's view and the choices it offers.
+    json info() const {
+        const RaycastSettings &view = loaded.raycast;
+        json result = {
+            {"scene", options.scene.filename().string()},
+            {"mesh", context.mesh},
+            {"camera", {{"eye", vectorJson(view.camera.eye)}, {"target", vectorJson(view.camera.target)},
+                        {"up", vectorJson(view.camera.up)}, {"fov_y", view.camera.fovYDegrees}}},
+            {"image", {{"width", view.width}, {"height", view.height}}},
+            {"max_image_side", kMaxImageSide},
+            {"illumination", loaded.globalIllumination ? "global" : "local"},
+            {"light_direction", view.lights.empty() ? json() : vectorJson(view.lights.front().direction)},
+            {"transfer_functions", transferFunctionNames(context)},
+            {"pbvr_particles", context.mesh ? json(loaded.pbvr.particleBudget) : json()},
+            {"budget_ms", options.budgetMilliseconds},
+        };
+        return result;
+    }
+};
+
+ViewServer::ViewServer(Executor &executor, ViewServerOptions options)
+    : impl_(std::make_unique<Impl>(executor, std::move(options))) {}
+ViewServer::~ViewServer() { stop(); }
+
+int ViewServer::port() const { return impl_->port; }
+const std::string &ViewServer::token() const { return impl_->options.token; }
+std::string ViewServer::url() const {
+    const std::string &host = impl_->options.listen;
+    const bool ipv6 = host.find(':') != std::string::npos;
+    return "http://" + (ipv6 ? "[" + host + "]" : host) + ":" + std::to_string(impl_->port) + "/?token=" + token();
+}
+bool ViewServer::serve() { return impl_->http.listen_after_bind(); }
+void ViewServer::stop() { impl_->http.stop(); }
+
+}  // namespace tierflow::view
