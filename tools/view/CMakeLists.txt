@@ -3,8 +3,8 @@
 # cpp-httplib (libcpp-httplib-dev; Debian builds it as a library, so its pkg-config flags must
 # match the library's: OpenSSL, zlib and brotli on) and TurboJPEG (libturbojpeg0-dev).
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET GLOBAL libturbojpeg)
 
 # The page, embedded as a header the way cl/ sources are (cmake/EmbedKernels.cmake), so that the
 # binary serves it from memory and never reads a file to answer a request.
