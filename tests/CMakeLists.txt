@@ -47,6 +47,12 @@ tierflow_add_test(test_scene_renderer test_scene_renderer.cpp)
 # `tierflow view`'s server in-process, driven by httplib's client (tools/view/).
 tierflow_add_test(test_view test_view.cpp)
 target_link_libraries(test_view PRIVATE tierflow_view PkgConfig::CPP_HTTPLIB PkgConfig::TURBOJPEG)
+# The page in headless chromium through the DevTools protocol (skipped, code 77, without chromium
+# or python3-websocket); its screenshot lands in the build folder (docs/view.png is one of these).
+add_test(NAME view.browser COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test.py $<TARGET_FILE:tierflow_cli>
+         ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view.png
+         --data ${PROJECT_SOURCE_DIR}/data)
+set_tests_properties(view.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 tierflow_add_test(test_parameters test_parameters.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)

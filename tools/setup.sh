@@ -20,6 +20,7 @@ packages=(
   ocl-icd-opencl-dev opencl-headers pocl-opencl-icd clinfo
   libglm-dev libopenexr-dev libvtk9-dev doctest-dev nlohmann-json3-dev libcli11-dev
   libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
+  libcpp-httplib-dev libturbojpeg0-dev
 )
 # Only for `bench`: StarPU (the dispatcher suite's peer), an X server for VTK's ray caster (the
 # ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/bench/plot_bench.py,
@@ -28,8 +29,9 @@ bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
 # For `fuzz` and `test`: libFuzzer needs clang 15 (Debian 12's default clang 14 lacks
 # std::source_location); its runtime (libclang_rt.fuzzer) is in libclang-common-15-dev.
 fuzz_packages=(clang-15 libclang-common-15-dev)
-# For `test`: matplotlib, so that the cli.bench_plot case draws its plots instead of skipping.
-test_packages=(python3-matplotlib)
+# For `test`: matplotlib, so that the cli.bench_plot case draws its plots instead of skipping;
+# chromium and python3-websocket, so that view.browser drives `tierflow view`'s page headless.
+test_packages=(python3-matplotlib chromium python3-websocket)
 extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"
