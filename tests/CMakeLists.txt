@@ -26,7 +26,7 @@ set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600 ENVIRONMENT "POC
 foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
                  empty_device_list host_memory failed_side_output output_over_input messages vtk_messages cost_limits
                  project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
-                 tune tune_bad_table bench_quick bench_bad_suite bench_plot executor)
+                 tune tune_bad_table bench_quick bench_bad_suite bench_plot executor view_bad_input)
   add_test(NAME cli.${cli_case} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_cli_tests.sh $<TARGET_FILE:tierflow_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_test ${cli_case})
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()

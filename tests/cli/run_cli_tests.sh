@@ -668,9 +668,26 @@ PYTHON
   done
 }
 
+# tierflow view refuses bad input before serving: one line, non-zero exit, no server left behind.
+check_view_bad_input() {
+  expect_failure view "$work/none.json"
+  expect_one_line_error_naming "none.json: scene file not found"
+  expect_failure view "$scene" --port 70000
+  [[ $status -eq 2 ]] || fail "--port 70000 exited $status, expected 2 (usage)"
+  expect_failure view "$scene" --budget -5
+  expect_one_line_error_naming "--budget"
+  # 203.0.113.7 is TEST-NET-3: never an address of this machine, so binding fails.
+  expect_failure view "$scene" --port 0 --listen 203.0.113.7
+  expect_one_line_error_naming "--listen 203.0.113.7"
+  printf '{"volume": {"procedural": "sphere"}, "transfer_function": "%s", "zoom": 2}\n' \
+    "$source_dir/data/transfer-functions/grey-ramp.json" >"$work/bad.json"
+  expect_failure view "$work/bad.json" --port 0
+  expect_one_line_error_naming "zoom"
+}
+
 cases=(render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help empty_device_list host_memory
        project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
-       tune tune_bad_table bench_quick bench_bad_suite bench_plot executor)
+       tune tune_bad_table bench_quick bench_bad_suite bench_plot executor view_bad_input)
 if [[ $case_name == all ]]; then
   for c in "${cases[@]}"; do "$0" "$tierflow" "$source_dir" "$3" "$c"; done
   exit 0
