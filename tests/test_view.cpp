@@ -234,6 +234,7 @@ TEST_CASE("view: malformed requests get 400 with a message, and the server keeps
     CHECK(good->get_header_value("Content-Type") == "image/jpeg");
     CHECK(jpegSize(good->body) == std::pair{64, 56});
     CHECK(std::stod(good->get_header_value("X-Frame-Ms")) > 0.0);
+    CHECK(std::stod(good->get_header_value("X-Encode-Ms")) >= 0.0);
     CHECK(good->get_header_value("X-Knobs").find("64x56, step 0.5, illumination local") == 0);
 }
 

@@ -2,6 +2,7 @@
 
 #include <httplib.h>
 
+#include <chrono>
 #include <cstdio>
 #include <mutex>
 #include <random>
@@ -152,9 +153,13 @@ struct ViewServer::Impl {
             const std::lock_guard<std::mutex> lock(renderMutex);
             return renderer.render(view, PixelEncoding::Rgba8);
         }();
+        const auto encodeStart = std::chrono::steady_clock::now();
         const std::vector<uint8_t> bytes = format == "png" ? encodePng(rendered.image) : encodeJpeg(rendered.image);
+        const double encodeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - encodeStart).count();
         response.set_header("X-Frame-Ms", formatted("%.1f", rendered.frameSeconds * 1e3));
         response.set_header("X-Kernel-Ms", formatted("%.1f", rendered.kernelSeconds() * 1e3));
+        // Encoding is part of what a frame costs the viewer, so the budget will have to count it.
+        response.set_header("X-Encode-Ms", formatted("%.1f", encodeSeconds * 1e3));
         response.set_header("X-Budget-Ms", formatted("%g", options.budgetMilliseconds));
         response.set_header("X-Knobs", knobsOf(rendered, state));
         response.set_header("Cache-Control", "no-store");

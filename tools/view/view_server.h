@@ -5,7 +5,7 @@
 //   GET  /               the page
 //   GET  /api/info       the scene's view (camera, image, light, illumination, transfer functions)
 //   POST /api/frame      a view request (tools/view/view_state.h) -> image/jpeg, or image/png with
-//                        ?format=png; headers X-Frame-Ms, X-Kernel-Ms, X-Budget-Ms, X-Knobs
+//                        ?format=png; headers X-Frame-Ms, X-Kernel-Ms, X-Encode-Ms, X-Budget-Ms, X-Knobs
 //   POST /api/save       a view request -> the scene JSON that `tierflow render` reproduces
 //
 // Without the token (query "token" or header X-Tierflow-Token) a request gets 403; a bad view
