@@ -9,6 +9,8 @@
 //   a saved view (volume, local and global; mesh)  parseScene + a fresh SceneRenderer of the saved
 //                                                  JSON give the PNG bytes of the server's still
 //   a view request                                 the overrides and the saved JSON say the same
+//   --budget: an interactive frame, then refine   the level named; refinement ends on the
+//                                                  unbudgeted still's PNG bytes
 
 #include <doctest/doctest.h>
 #include <httplib.h>
@@ -73,8 +75,8 @@ struct RunningServer {
     httplib::Client client;
     httplib::Headers withToken;
 
-    explicit RunningServer(const std::filesystem::path &scene)
-        : server(testExecutor(), options(scene)), thread([this] { server.serve(); }),
+    explicit RunningServer(const std::filesystem::path &scene, double budgetMilliseconds = 0.0)
+        : server(testExecutor(), options(scene, budgetMilliseconds)), thread([this] { server.serve(); }),
           client("127.0.0.1", server.port()), withToken{{"X-Tierflow-Token", server.token()}} {
         // The socket is bound before the thread listens, so this first request waits in the
         // backlog rather than failing; once it is answered, stop() is sure to end serve().
@@ -87,9 +89,10 @@ struct RunningServer {
         server.stop();
         thread.join();
     }
-    static view::ViewServerOptions options(const std::filesystem::path &scene) {
+    static view::ViewServerOptions options(const std::filesystem::path &scene, double budgetMilliseconds) {
         view::ViewServerOptions result;
         result.scene = scene;
+        result.budgetMilliseconds = budgetMilliseconds;
         result.transferFunctionFolder = dataFolder() / "transfer-functions";
         return result;
     }
@@ -272,6 +275,55 @@ TEST_CASE("view: a mesh scene's saved view renders to the server's still, bit fo
     REQUIRE(frame->status == 200);
     CHECK(jpegSize(frame->body) == std::pair{32, 24});
     CHECK(frame->get_header_value("X-Knobs").find("32x24, p_max 1e+04, repetitions 2") == 0);
+}
+
+// With --budget, an interactive frame comes from the budget's levels and names its level; the
+// still then refines frame by frame (X-Refined: more) and ends with the scene's own image, the
+// bytes of a server without a budget; a view change restarts the refinement.
+TEST_CASE("view: with a budget, interactive frames name their level and the still refines to the scene's image" *
+          doctest::timeout(600)) {
+    const std::filesystem::path scene = volumeScene();
+    const json view = {{"camera", {{"eye", {-1.0, 2.5, 1.5}}, {"target", {0.1, 0.0, 0.0}}, {"up", {0, 0, 1}}}},
+                       {"image", {{"width", 64}, {"height", 64}}}};
+    std::string unbudgeted;
+    {
+        RunningServer plain(scene);
+        const httplib::Result still = plain.post("/api/frame?format=png", view.dump());
+        REQUIRE(still);
+        REQUIRE(still->status == 200);
+        unbudgeted = still->body;
+        CHECK(still->get_header_value("X-Refined") == "done");
+    }
+    // 1 ms: only the fastest level fits, so the refinement walks the whole curve.
+    RunningServer running(scene, 1.0);
+    json interactive = view;
+    interactive["interacting"] = true;
+    const httplib::Result first = running.post("/api/frame", interactive.dump());
+    REQUIRE(first);
+    REQUIRE_MESSAGE(first->status == 200, first->body);
+    CHECK(jpegSize(first->body) == std::pair{64, 64});
+    CHECK(first->get_header_value("X-Knobs").find("level: image 1/4") != std::string::npos);
+    CHECK(first->get_header_value("X-Refined") == "more");
+    CHECK(running.post("/api/frame?refine=2", view.dump())->status == 400);
+    std::string last;
+    int frames = 0;
+    for (std::string refined = "more"; refined == "more"; ++frames) {
+        REQUIRE(frames < 16);
+        const httplib::Result frame = running.post("/api/frame?format=png&refine=1", view.dump());
+        REQUIRE(frame);
+        REQUIRE_MESSAGE(frame->status == 200, frame->body);
+        refined = frame->get_header_value("X-Refined");
+        last = frame->body;
+    }
+    CHECK(frames >= 2);
+    CHECK_MESSAGE(last == unbudgeted, "the refined still differs from the unbudgeted one");
+    // Refining another view starts it with a budgeted frame.
+    json other = view;
+    other["opacity_scale"] = 2.0;
+    const httplib::Result restarted = running.post("/api/frame?format=png&refine=1", other.dump());
+    REQUIRE(restarted);
+    CHECK(restarted->get_header_value("X-Refined") == "more");
+    CHECK(restarted->get_header_value("X-Knobs").find("level: image 1/4") != std::string::npos);
 }
 
 TEST_CASE("view: a request's overrides and its saved scene say the same") {

@@ -16,7 +16,7 @@ add_custom_command(OUTPUT ${tierflow_view_page_header}
   COMMENT "Embedding tools/view/page.html" VERBATIM)
 add_custom_target(tierflow_view_page DEPENDS ${tierflow_view_page_header})
 
-add_library(tierflow_view STATIC view_server.cpp view_state.cpp frame_encoding.cpp frame_view.cpp)
+add_library(tierflow_view STATIC view_server.cpp view_state.cpp frame_encoding.cpp)
 add_dependencies(tierflow_view tierflow_view_page)
 target_include_directories(tierflow_view PUBLIC ${PROJECT_SOURCE_DIR} PRIVATE ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(tierflow_view PUBLIC tierflow_lib nlohmann_json::nlohmann_json

@@ -5,16 +5,18 @@
 #include <chrono>
 #include <cstdio>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <stdexcept>
 #include <utility>
 
 #include "host/core/input_error.h"
+#include "host/io/image_io.h"
+#include "host/scene/frame_budget.h"
 #include "host/scene/scene_renderer.h"
 #include "tierflow/view/page.html.h"
 #include "tools/view/frame_encoding.h"
-#include "tools/view/frame_view.h"
 #include "tools/view/view_state.h"
 
 namespace tierflow::view {
@@ -54,10 +56,10 @@ std::string formatted(const char *format, double value) {
 }
 
 /// The knobs of a frame for the page's status line, from the settings it ran with.
-std::string knobsOf(const SceneFrame &frame, const ViewState &state) {
+std::string knobsOf(const SceneFrame &frame, const EncodedImage &image, const ViewState &state) {
     const RendererChoice &choice = frame.choice;
     std::ostringstream knobs;
-    knobs << frame.image.width << "x" << frame.image.height;
+    knobs << image.width << "x" << image.height;
     if (choice.kind == RendererKind::Pbvr) {
         knobs << ", p_max " << formatted("%.3g", choice.pbvr.particleBudget) << ", repetitions "
               << choice.pbvr.repetitions << ", subpixel " << choice.pbvr.subpixelLevel << ", particles "
@@ -78,6 +80,10 @@ struct ViewServer::Impl {
     ViewContext context;
     Scene loaded;
     SceneRenderer renderer;
+    // With --budget: interactive frames under it, refinement after (host/scene/frame_budget.h).
+    // Its curve is measured on the first interactive frame.
+    std::optional<BudgetedRenderer> budgeted;
+    std::string budgetedBody;  // the request of the view being refined
     std::mutex renderMutex;  // httplib serves on a thread pool; the renderer takes one frame at a time
     httplib::Server http;
     int port = 0;
@@ -87,6 +93,7 @@ struct ViewServer::Impl {
           context(makeViewContext(options.scene, options.transferFunctionFolder)),
           loaded(loadScene(options.scene)), renderer(executor, loaded) {
         if (options.token.empty()) options.token = randomToken();
+        if (options.budgetMilliseconds > 0.0) budgeted.emplace(renderer);
         routes();
         port = options.port == 0 ? http.bind_to_any_port(options.listen)
                                  : (http.bind_to_port(options.listen, options.port) ? options.port : -1);
@@ -143,25 +150,64 @@ struct ViewServer::Impl {
         }
     }
 
+    /// What one request renders: the view, or with --budget an interactive frame under the
+    /// budget (host/scene/frame_budget.h) or the next refinement of the last one.
+    struct RenderedFrame {
+        EncodedImage image;
+        SceneFrame frame;
+        std::string knobs;          // the budget's level and its predicted error, if any
+        bool refined = true;        // false while refinement has further frames to give
+        double seconds = 0.0;
+    };
+
+    RenderedFrame renderRequest(const Scene &view, const ViewState &state, const std::string &body, bool refine) {
+        const std::lock_guard<std::mutex> lock(renderMutex);
+        RenderedFrame result;
+        if (!budgeted || (!state.interacting && !refine)) {
+            // The still, or no budget: the requested view as it is.
+            result.frame = renderer.render(view, PixelEncoding::Rgba8);
+            result.image = std::move(result.frame.image);
+            result.seconds = result.frame.frameSeconds;
+            return result;
+        }
+        // A refinement continues the last budgeted view; another view starts with a budgeted frame.
+        const BudgetedFrame frame = refine && body == budgetedBody ? budgeted->refine()
+                                                                   : budgeted->render(view, options.budgetMilliseconds * 1e-3);
+        budgetedBody = body;
+        result.frame = frame.frame;
+        result.image = encodeImage(frame.pixels, PixelEncoding::Rgba8);
+        result.refined = budgeted->refined();
+        result.seconds = frame.seconds;
+        result.knobs = "level: " + frame.level.describe() + formatted(", predicted RMSE %.2g", frame.predictedRmse);
+        if (frame.repetitionsAccumulated > 0)
+            result.knobs += ", " + std::to_string(frame.repetitionsAccumulated) + " repetitions accumulated";
+        return result;
+    }
+
     void frame(const httplib::Request &request, httplib::Response &response) {
         const std::string format = request.has_param("format") ? request.get_param_value("format") : "jpeg";
         if (format != "jpeg" && format != "png")
             throw ViewRequestError("view request: 'format' must be jpeg or png, got \"" + format + "\"");
+        const std::string refineParameter = request.has_param("refine") ? request.get_param_value("refine") : "0";
+        if (refineParameter != "0" && refineParameter != "1")
+            throw ViewRequestError("view request: 'refine' must be 0 or 1, got \"" + refineParameter + "\"");
         const ViewState state = parseViewState(request.body, context);
-        const Scene view = frameView(sceneOfView(state, context), state.interacting, options.budgetMilliseconds);
-        const SceneFrame rendered = [&] {
-            const std::lock_guard<std::mutex> lock(renderMutex);
-            return renderer.render(view, PixelEncoding::Rgba8);
-        }();
+        // The body less its "interacting" flag names the view: a refinement of another view
+        // starts that view with a budgeted frame.
+        json viewKey = json::parse(request.body);
+        viewKey.erase("interacting");
+        const std::string viewBody = viewKey.dump();
+        const RenderedFrame rendered = renderRequest(sceneOfView(state, context), state, viewBody, refineParameter == "1");
         const auto encodeStart = std::chrono::steady_clock::now();
         const std::vector<uint8_t> bytes = format == "png" ? encodePng(rendered.image) : encodeJpeg(rendered.image);
         const double encodeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - encodeStart).count();
-        response.set_header("X-Frame-Ms", formatted("%.1f", rendered.frameSeconds * 1e3));
-        response.set_header("X-Kernel-Ms", formatted("%.1f", rendered.kernelSeconds() * 1e3));
-        // Encoding is part of what a frame costs the viewer, so the budget will have to count it.
+        response.set_header("X-Frame-Ms", formatted("%.1f", rendered.seconds * 1e3));
+        response.set_header("X-Kernel-Ms", formatted("%.1f", rendered.frame.kernelSeconds() * 1e3));
         response.set_header("X-Encode-Ms", formatted("%.1f", encodeSeconds * 1e3));
         response.set_header("X-Budget-Ms", formatted("%g", options.budgetMilliseconds));
-        response.set_header("X-Knobs", knobsOf(rendered, state));
+        response.set_header("X-Knobs", knobsOf(rendered.frame, rendered.image, state) +
+                                           (rendered.knobs.empty() ? "" : "; " + rendered.knobs));
+        response.set_header("X-Refined", rendered.refined ? "done" : "more");
         response.set_header("Cache-Control", "no-store");
         response.set_content(std::string(bytes.begin(), bytes.end()), format == "png" ? "image/png" : "image/jpeg");
     }

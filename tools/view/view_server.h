@@ -28,7 +28,7 @@ struct ViewServerOptions {
     std::filesystem::path transferFunctionFolder;
     std::string listen = "127.0.0.1";
     int port = 0;  ///< 0: any free port (port() says which)
-    double budgetMilliseconds = 0.0;  ///< --budget, passed to frameView (0: none)
+    double budgetMilliseconds = 0.0;  ///< --budget: interactive frames under it, then refinement (0: none)
     size_t maxBodyBytes = 16 * 1024;  ///< a view request is a few hundred bytes
     std::string token;  ///< empty: randomToken()
 };
