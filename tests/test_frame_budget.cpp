@@ -8,6 +8,9 @@
 //     then refinement                              RMSE against the final image never grows; the final
 //                                                  equals a plain render of the view (RMSE < 1e-3)
 //   PBVR, refinement by repetitions                the same, the ensemble accumulated to the scene's R
+//   ray casting against a deadline                 far: the plain image, nothing dropped; past: every
+//                                                  tile dropped; between: the dropped tiles are exactly
+//                                                  the rings from some ring outwards (centre first)
 
 #include <doctest/doctest.h>
 
@@ -183,4 +186,50 @@ TEST_CASE("budget: PBVR refinement accumulates repetitions into the scene's ense
     const RgbaImage plain = renderer.renderPixels(scene).pixels;
     CHECK(rmsDifference(final, plain) < 1e-3);
     CHECK(maxAbsDifference(final, plain) < 1e-5);  // the same repetitions, summed in another order
+}
+
+TEST_CASE("budget: a ray-cast frame against a deadline runs its tiles in rings from the centre out" *
+          doctest::timeout(300)) {
+    const Scene scene = sceneOf(volumeScene, {"image.width=160", "image.height=128", "tile_size=8"});
+    SceneRenderer renderer(testExecutor(), scene);
+    const SceneFrame plain = renderer.renderPixels(scene);
+    const int across = 160 / 8, down = 128 / 8;
+
+    Scene far = scene;
+    far.raycast.deadline = std::chrono::steady_clock::now() + std::chrono::hours(1);
+    const SceneFrame unhurried = renderer.renderPixels(far);
+    CHECK(unfinishedTiles(unhurried.report, unhurried.choice.raycast).empty());
+    CHECK(maxAbsDifference(unhurried.pixels, plain.pixels) == 0.0);
+
+    Scene past = scene;
+    past.raycast.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+    const SceneFrame late = renderer.renderPixels(past);
+    CHECK(unfinishedTiles(late.report, late.choice.raycast).size() == size_t(across * down));
+
+    // Deadlines within the frame: wherever one cuts, it cuts between rings.
+    int cuts = 0;
+    for (const double fraction : {0.2, 0.4, 0.6, 0.8}) {
+        Scene hurried = scene;
+        hurried.raycast.deadline = std::chrono::steady_clock::now() +
+                                   std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                       std::chrono::duration<double>(fraction * plain.frameSeconds));
+        const SceneFrame cut = renderer.renderPixels(hurried);
+        const std::vector<UnfinishedTile> dropped = unfinishedTiles(cut.report, cut.choice.raycast);
+        if (dropped.empty()) continue;
+        ++cuts;
+        int firstDropped = INT32_MAX;
+        for (const UnfinishedTile &tile : dropped) firstDropped = std::min(firstDropped, tile.ring);
+        size_t outer = 0;
+        for (int ty = 0; ty < down; ++ty)
+            for (int tx = 0; tx < across; ++tx) outer += tileRing(cut.choice.raycast, tx, ty) >= firstDropped;
+        CHECK(dropped.size() == outer);
+        // What ran is the plain frame's pixels.
+        for (int ty = 0; ty < down; ++ty)
+            for (int tx = 0; tx < across; ++tx)
+                if (tileRing(cut.choice.raycast, tx, ty) < firstDropped)
+                    CHECK(cut.pixels.at(tx * 8 + 3, ty * 8 + 5) == plain.pixels.at(tx * 8 + 3, ty * 8 + 5));
+    }
+    MESSAGE(cuts << " of 4 deadlines within the frame cut it");
+    CHECK(tileRing(scene.raycast, across / 2, down / 2) == 0);
+    CHECK(tileRing(scene.raycast, 0, 0) == 3);
 }

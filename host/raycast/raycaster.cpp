@@ -42,7 +42,37 @@ using namespace raycast_detail;
 // in the queue arenas.
 struct RaycastTilePackage {
     cl_uint tileX, tileY;
-    cl_uint unused0 = 0, unused1 = 0;
+    cl_uint ring = 0;  // budgeted frames: the tier-two priority is -ring (raycast_tile_priority)
+    cl_uint unused = 0;
+};
+
+/// Budgeted frames' priority function, appended to the ray caster's source: the kernel ignores
+/// the ring field, the dispatcher runs the innermost ring queued first.
+constexpr const char *kTilePrioritySource = R"CL(
+int raycast_tile_priority(__global const uchar *record) {
+    return -(int)(((__global const uint *)record)[2]);
+}
+)CL";
+
+/// Square rings of tiles about the focus, four across the image's larger half-extent.
+struct TileRings {
+    double focusX = 0.0, focusY = 0.0;  // in tiles
+    double width = 1.0;                 // tiles per ring
+
+    TileRings(const RaycastSettings &settings) {
+        const glm::dvec2 focus = settings.focus.value_or(glm::dvec2(settings.width, settings.height) * 0.5);
+        focusX = focus.x / settings.tileSize;
+        focusY = focus.y / settings.tileSize;
+        const double across = std::ceil(double(settings.width) / settings.tileSize);
+        const double down = std::ceil(double(settings.height) / settings.tileSize);
+        const double reach = std::max({focusX, across - focusX, focusY, down - focusY});
+        width = std::max(1.0, std::ceil(reach / 4.0));
+    }
+    cl_uint ring(int tx, int ty) const {
+        // Chebyshev distance of the tile's centre from the focus.
+        const double distance = std::max(std::abs(tx + 0.5 - focusX), std::abs(ty + 0.5 - focusY));
+        return cl_uint(std::floor(distance / width));
+    }
 };
 static_assert(sizeof(RaycastTilePackage) == 16);
 
@@ -109,16 +139,19 @@ struct Raycaster::Impl : BakedVolume {
 
     Task taskFor(const RaycastSettings &settings, const BuildOptions &options, Graph *&graphOut) {
         const bool tiles = settings.layout == PackageLayout::Tiles;
-        const std::string key =
-            to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" + options.str();
+        const bool rings = tiles && settings.deadline.has_value();
+        const std::string key = to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" +
+                                options.str() + (rings ? "|rings" : "");
         auto &graph = graphs[key];
         if (!graph) {
             graph = std::make_unique<Graph>();
-            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast);
+            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast) +
+                                       (rings ? kTilePrioritySource : "");
             Procedure procedure = tiles ? Procedure("raycast_tiles", source, "raycast_tiles", sizeof(RaycastTilePackage))
                                         : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
             if (tiles)
                 procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
+            if (rings) procedure.priorityFunction("raycast_tile_priority");
             else
                 procedure.workItemPerPackage();
             procedure.buildOptions(options.str()).bind(
@@ -175,11 +208,14 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
         const size_t bandStart = packagePixels.size();
         Event event(*graph, "frame");
         event.splittable();
+        const bool rings = tiles && settings.deadline.has_value();
+        if (rings) event.deadline(*settings.deadline).keepDropped();
+        const TileRings ringsAbout(settings);
         if (tiles) {
             std::vector<RaycastTilePackage> packages;
             for (int ty = firstUnit; ty < endUnit; ++ty)
                 for (int tx = 0; tx < tilesAcross; ++tx) {
-                    packages.push_back({cl_uint(tx), cl_uint(ty)});
+                    packages.push_back({cl_uint(tx), cl_uint(ty), rings ? ringsAbout.ring(tx, ty) : 0u});
                     packagePixels.push_back({tx * tileSize, ty * tileSize, std::min((tx + 1) * tileSize, settings.width),
                                              std::min((ty + 1) * tileSize, settings.height)});
                 }
@@ -197,8 +233,9 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
         packageDevice.resize(packagePixels.size(), SIZE_MAX);
         RunReport bandReport = impl.executor.run(event);
         // Without a deadline or cancel only the generation limit stops a run early, and then
-        // some pixels were never written.
-        if (bandReport.outcome != RunOutcome::Drained)
+        // some pixels were never written; a budgeted frame's deadline leaves unfinishedTiles().
+        const bool cutByDeadline = rings && bandReport.outcome == RunOutcome::DeadlineExceeded;
+        if (bandReport.outcome != RunOutcome::Drained && !cutByDeadline)
             throw std::runtime_error("raycaster: the dispatcher stopped the frame early (" +
                                      bandReport.describeOutcome() + ")");
         for (const PlacementRecord &placed : bandReport.placement)
@@ -257,6 +294,28 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
 EncodedImage Raycaster::renderEncoded(const RaycastSettings &settings, PixelEncoding encoding, RunReport *report) {
     return impl_->encoded.run(encoding, [&] { return render(settings, report); },
                               [&](const RgbaImage &image) { return encodeImage(image, encoding); });
+}
+
+}  // namespace tierflow
+
+namespace tierflow {
+
+int tileRing(const RaycastSettings &settings, int tileX, int tileY) { return int(TileRings(settings).ring(tileX, tileY)); }
+
+std::vector<UnfinishedTile> unfinishedTiles(const RunReport &report, const RaycastSettings &settings) {
+    std::vector<UnfinishedTile> tiles;
+    for (const ProcedureStatistics &procedure : report.procedures) {
+        if (procedure.name != "raycast_tiles") continue;
+        const size_t count = procedure.droppedRecords.size() / sizeof(RaycastTilePackage);
+        for (size_t i = 0; i < count; ++i) {
+            RaycastTilePackage package;
+            std::memcpy(&package, procedure.droppedRecords.data() + i * sizeof(package), sizeof(package));
+            const int x0 = int(package.tileX) * settings.tileSize, y0 = int(package.tileY) * settings.tileSize;
+            tiles.push_back({x0, y0, std::min(x0 + settings.tileSize, settings.width),
+                             std::min(y0 + settings.tileSize, settings.height), int(package.ring)});
+        }
+    }
+    return tiles;
 }
 
 }  // namespace tierflow

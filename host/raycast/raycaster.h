@@ -11,7 +11,9 @@
 
 #include <glm/glm.hpp>
 
+#include <chrono>
 #include <functional>
+#include <optional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -82,7 +84,24 @@ struct RaycastSettings {
     VolumeSampling sampling = VolumeSampling::Auto;
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
+    /// Budgeted frames (host/scene/frame_budget.h), tiles layout: tiles run in square rings about
+    /// `focus` (pixel coordinates; the image centre when unset), the innermost first (tier-two
+    /// priorities), and the rings not started by `deadline` are dropped (Event::deadline): their
+    /// pixels are not written, and unfinishedTiles(report) names them for the caller to fill.
+    std::optional<std::chrono::steady_clock::time_point> deadline;
+    std::optional<glm::dvec2> focus;
 };
+
+/// A tile of a frame cut short by its deadline: pixels [x0, x1) x [y0, y1) were not written.
+struct UnfinishedTile {
+    int x0, y0, x1, y1;
+    int ring;  ///< its ring about the focus, 0 innermost
+};
+/// The ring of tile (tx, ty) about `settings`' focus in a budgeted frame: Chebyshev distance of
+/// the tile's centre from the focus over a quarter of the image's larger half-extent, in tiles.
+int tileRing(const RaycastSettings &settings, int tileX, int tileY);
+/// The tiles a deadline dropped from the frame that gave `report`, rendered with `settings`.
+std::vector<UnfinishedTile> unfinishedTiles(const RunReport &report, const RaycastSettings &settings);
 
 /// Reads the ray caster's scene keys into `settings`, whose values are the defaults:
 /// step, early_termination, shading, lights, packages, tile_size (README "Scene files").

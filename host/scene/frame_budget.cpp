@@ -25,6 +25,11 @@ std::pair<int, int> viewSize(const Scene &view) {
 /// PBVR levels at the scene's own particles and subpixels: their repetitions can be accumulated.
 bool fullParticles(const QualityLevel &level) { return level.particleFraction == 1.0 && level.subpixelLevel == 0; }
 
+/// Ray casting in tiles: a frame that a deadline can cut between rings of tiles.
+bool cuttable(const Scene &view) {
+    return !view.mesh && !view.globalIllumination && view.raycast.layout == PackageLayout::Tiles;
+}
+
 int repetitionsOf(const Scene &view, const QualityLevel &level) {
     return level.repetitions > 0 ? level.repetitions : view.pbvr.repetitions;
 }
@@ -150,13 +155,17 @@ BudgetedFrame BudgetedRenderer::renderLevel(const Scene &view, const QualityLeve
 
 void BudgetedRenderer::measure(const Scene &view) {
     const std::vector<QualityLevel> ladder = qualityLadder(view);
+    // Budgeted ray-cast frames run their tiles in rings against a deadline (another kernel
+    // variant, more generations): measure them so, with a deadline that never comes.
+    Scene measured = view;
+    if (cuttable(view)) measured.raycast.deadline = Clock::now() + std::chrono::hours(24 * 365);
     // The scene's own image first (warm), the reference of every level's error.
     (void)renderLevel(view, QualityLevel{});
     const RgbaImage reference = renderLevel(view, QualityLevel{}).pixels;
     std::vector<CurvePoint> points;
     for (const QualityLevel &level : ladder) {
-        (void)renderLevel(view, level);  // warm-up: buffers of this size, kernels of this variant
-        const BudgetedFrame frame = renderLevel(view, level);
+        (void)renderLevel(measured, level);  // warm-up: buffers of this size, kernels of this variant
+        const BudgetedFrame frame = renderLevel(measured, level);
         points.push_back({level, frame.seconds, level == QualityLevel{} ? 0.0 : imageDifference(frame.pixels, reference).rms});
     }
     // By time; a point no better than a faster one is never the best choice, so it goes.
@@ -174,25 +183,62 @@ void BudgetedRenderer::measure(const Scene &view) {
     timeScale_ = 1.0;
 }
 
-void BudgetedRenderer::remember(const BudgetedFrame &frame, size_t curveIndex) {
+void BudgetedRenderer::remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds) {
     lastIndex_ = curveIndex;
     lastFrame_ = frame;
     done_ = curveIndex + 1 == curve_.size();
     // How the frame compared with the curve: predictions follow the view (a zoom costs more
     // pixels) and the machine's load, smoothed so one slow frame does not swing the choice.
-    if (curve_[curveIndex].seconds > 0.0)
-        timeScale_ = 0.7 * timeScale_ + 0.3 * (frame.seconds / curve_[curveIndex].seconds);
+    if (curveSeconds > 0.0) timeScale_ = 0.7 * timeScale_ + 0.3 * (frame.seconds / curveSeconds);
+}
+
+BudgetedFrame BudgetedRenderer::renderAgainstDeadline(const Scene &view, size_t curveIndex,
+                                                      Clock::time_point deadline) {
+    const auto started = Clock::now();
+    const QualityLevel &level = curve_[curveIndex].level;
+    // Coarse before fine: the fastest level, complete, is what a cut leaves in place.
+    const SceneFrame coarse = renderer_.renderPixels(sceneAtLevel(view, curve_.front().level));
+    Scene fine = sceneAtLevel(view, level);
+    fine.raycast.deadline = deadline;
+    BudgetedFrame result;
+    result.level = level;
+    result.frame = renderer_.renderPixels(fine);
+    RgbaImage &pixels = result.frame.pixels;
+    const std::vector<UnfinishedTile> unfinished = unfinishedTiles(result.frame.report, result.frame.choice.raycast);
+    if (!unfinished.empty()) {
+        const RgbaImage filler = upsampleBilinear(coarse.pixels, pixels.width, pixels.height);
+        for (const UnfinishedTile &tile : unfinished)
+            for (int y = tile.y0; y < tile.y1; ++y)
+                for (int x = tile.x0; x < tile.x1; ++x) pixels.at(x, y) = filler.at(x, y);
+    }
+    result.unfinishedTiles = int(unfinished.size());
+    const auto [width, height] = viewSize(view);
+    result.pixels = upsampleBilinear(pixels, width, height);
+    result.frame.pixels = RgbaImage();
+    result.seconds = secondsSince(started);
+    return result;
 }
 
 BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) {
     if (!(budgetSeconds > 0.0)) throw std::invalid_argument("BudgetedRenderer: the budget must be positive");
     if (curve_.empty()) measure(view);
+    const auto started = Clock::now();
+    // A frame that can be cut at a deadline also pays for the coarse level.
+    const bool cut = cuttable(view);
+    const auto predicted = [&](size_t i) {
+        return (curve_[i].seconds + (cut && i > 0 ? curve_.front().seconds : 0.0)) * timeScale_;
+    };
     size_t chosen = 0;
     for (size_t i = 0; i < curve_.size(); ++i)
-        if (curve_[i].seconds * timeScale_ <= budgetSeconds) chosen = i;
-    BudgetedFrame frame = renderLevel(view, curve_[chosen].level);
+        if (predicted(i) <= budgetSeconds) chosen = i;
+    // The deadline leaves a fifth of the budget for what follows the last ring: the generation
+    // in flight, the readback and the upsampling.
+    const auto deadline = started + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(0.8 * budgetSeconds));
+    BudgetedFrame frame = cut && chosen > 0 ? renderAgainstDeadline(view, chosen, deadline)
+                                                 : renderLevel(view, curve_[chosen].level);
     frame.budgetSeconds = budgetSeconds;
-    frame.predictedSeconds = curve_[chosen].seconds * timeScale_;
+    frame.predictedSeconds = predicted(chosen);
     frame.predictedRmse = curve_[chosen].rmse;
     lastView_ = view;
     haveView_ = true;
@@ -206,7 +252,7 @@ BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) 
             ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
         frame.repetitionsAccumulated = ensembleRepetitions_;
     }
-    remember(frame, chosen);
+    remember(frame, chosen, predicted(chosen) / timeScale_);
     return frame;
 }
 
@@ -259,7 +305,7 @@ BudgetedFrame BudgetedRenderer::refine() {
             ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
         frame.repetitionsAccumulated = ensembleRepetitions_;
     }
-    remember(frame, next);
+    remember(frame, next, curve_[next].seconds);
     return frame;
 }
 

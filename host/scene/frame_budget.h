@@ -11,6 +11,7 @@
 // stops changing, refine() walks the levels of less error, up to the scene's own image; for PBVR
 // it accumulates repetitions into the ensemble average instead of starting over.
 
+#include <chrono>
 #include <string>
 #include <vector>
 
@@ -61,11 +62,14 @@ struct BudgetedFrame {
     double predictedRmse = 0.0;     ///< from the curve
     double seconds = 0.0;           ///< measured: the whole call
     int repetitionsAccumulated = 0; ///< PBVR refinement: repetitions in the ensemble so far
+    /// Ray casting: tiles of the chosen level that the deadline cut, filled from the coarsest level.
+    int unfinishedTiles = 0;
 };
 
 /// Not thread-safe, like the SceneRenderer it renders through (which must outlive it).
 class BudgetedRenderer {
   public:
+    using Clock = std::chrono::steady_clock;
     explicit BudgetedRenderer(SceneRenderer &renderer);
 
     /// Renders every level of `view`'s ladder twice (a warm-up, then the measured frame) and
@@ -75,7 +79,10 @@ class BudgetedRenderer {
     const std::vector<CurvePoint> &curve() const { return curve_; }
 
     /// The best frame of `view` that fits `budgetSeconds`: the level of least error predicted to
-    /// fit, else the fastest. Ends any refinement in progress.
+    /// fit, else the fastest. Ends any refinement in progress. A ray-cast frame runs the coarsest
+    /// level first and then the chosen one against a deadline within the budget, its tiles in
+    /// rings from the image centre out: where the deadline cuts, the coarse pixels stay, so a
+    /// frame cut short is a complete coarser image.
     BudgetedFrame render(const Scene &view, double budgetSeconds);
 
     /// The next frame of refinement of the view of the last render(): a level of less error than
@@ -87,8 +94,9 @@ class BudgetedRenderer {
 
   private:
     BudgetedFrame renderLevel(const Scene &view, const QualityLevel &level);
+    BudgetedFrame renderAgainstDeadline(const Scene &view, size_t curveIndex, Clock::time_point deadline);
     BudgetedFrame accumulateRepetitions();
-    void remember(const BudgetedFrame &frame, size_t curveIndex);
+    void remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds);
 
     SceneRenderer &renderer_;
     std::vector<CurvePoint> curve_;  // by time, ascending; error descending

@@ -175,6 +175,7 @@ int render(const RenderOptions &options) {
                 {"predicted_ms", budgeted->predictedSeconds * 1e3},
                 {"predicted_rmse", budgeted->predictedRmse},
                 {"knobs", budgeted->level.describe()},
+                {"unfinished_tiles", budgeted->unfinishedTiles},
                 {"curve", curve},
             };
         }
