@@ -54,6 +54,11 @@ add_test(NAME view.browser COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test
          ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view.png
          --data ${PROJECT_SOURCE_DIR}/data)
 set_tests_properties(view.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+# The same with a frame budget: interactive frames from the budget's levels, then refinement.
+add_test(NAME view.browser_budget COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test.py $<TARGET_FILE:tierflow_cli>
+         ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view-budget.png
+         --data ${PROJECT_SOURCE_DIR}/data --budget 30)
+set_tests_properties(view.browser_budget PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 tierflow_add_test(test_parameters test_parameters.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)

@@ -100,6 +100,8 @@ def main():
     parser.add_argument("scene")
     parser.add_argument("screenshot")
     parser.add_argument("--data", default=None)
+    parser.add_argument("--budget", default=None,
+                        help="serve with --budget MS: after the drag the page refines until the server says done")
     args = parser.parse_args()
 
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -116,6 +118,8 @@ def main():
         command = [args.tierflow, "view", args.scene, "--port", "0"]
         if args.data:
             command += ["--data", args.data]
+        if args.budget:
+            command += ["--budget", args.budget]
         server = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
         processes.append(server)
         url = read_line_with(server.stdout, r"(http://\S+)", "server URL").group(1)
@@ -152,8 +156,12 @@ def main():
             time.sleep(0.05)
         page.call("Input.dispatchMouseEvent", type="mouseReleased", x=x + 80, y=y + 30, button="left", buttons=0,
                   clickCount=1)
-        # The still after the drag: a PNG frame once the mouse is up.
-        page.wait_for("(%s) > %d && %s.includes('still PNG')" % (FRAMES, frames, STATUS), "a frame after the drag")
+        # The still after the drag: a PNG frame once the mouse is up; with a budget, the last of
+        # the refinement frames, the server having said that no more follow.
+        last = "refining PNG (done)" if args.budget else "still PNG"
+        page.wait_for("(%s) > %d && %s.includes('%s')" % (FRAMES, frames, STATUS, last), "a frame after the drag")
+        if args.budget and "level: " not in page.evaluate(STATUS):
+            fail("a budgeted frame's status line names no level: " + repr(page.evaluate(STATUS)))
         after = page.evaluate(CANVAS_PIXELS)
         status = page.evaluate(STATUS)
         if after == before:
