@@ -29,7 +29,7 @@ function(tierflow_bench_targets)
 endfunction()
 cmake_language(DEFER CALL tierflow_bench_targets)
 target_sources(tierflow_cli PRIVATE cli/command_bench.cpp cli/command_tune.cpp bench/bench_report.cpp
-                                    bench/bench_dispatcher.cpp bench/bench_raycast.cpp)
+                                    bench/bench_dispatcher.cpp bench/bench_raycast.cpp bench/bench_budget.cpp)
 
 # StarPU (Debian's libstarpu-dev, `tools/setup.sh bench`): optional, found through pkg-config.
 find_package(PkgConfig QUIET)

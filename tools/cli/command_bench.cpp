@@ -24,6 +24,7 @@
 #include "dispatcher/executor.h"
 #include "host/core/input_error.h"
 #include "tools/bench/bench_dispatcher.h"
+#include "tools/bench/bench_budget.h"
 #include "tools/bench/bench_raycast.h"
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
@@ -47,7 +48,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::vector<std::string> kSuites = {"dispatcher", "illumination", "pbvr", "dykstra", "raycast", "starpu", "vtk"};
+const std::vector<std::string> kSuites = {"dispatcher", "illumination", "pbvr", "dykstra", "raycast", "budget", "starpu", "vtk"};
 
 struct BenchOptions {
     std::string suites = "dispatcher,illumination,pbvr,dykstra,raycast,starpu,vtk";
@@ -224,6 +225,8 @@ int bench(const BenchOptions &given) {
                                                                          : bench::DispatcherBenchOptions{});
             } else if (suite == "raycast") {
                 result = bench::runRaycastSuite(device, suiteOptions);
+            } else if (suite == "budget") {
+                result = bench::runBudgetSuite(device, suiteOptions);
             } else if (suite == "starpu") {
 #ifdef TIERFLOW_HAVE_STARPU
                 result = bench::runStarpuSuite(device, suiteOptions);
@@ -289,7 +292,7 @@ Command addBenchCommand(CLI::App &app) {
                                                 "JSON per suite in --out",
         [](CLI::App &sub, BenchOptions &options) {
             sub.add_option("--suite", options.suites,
-                            "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, starpu, vtk (default: all)");
+                            "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, budget, starpu, vtk (default: all)");
             sub.add_flag("--quick", options.quick, "CI-sized runs (seconds on two cores)");
             sub.add_option("-o,--out", options.out, "Folder for the result files (default out/bench)");
             sub.add_option("--data", options.data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
