@@ -8,6 +8,8 @@
 //   TF_SHADING            1: Blinn-Phong local illumination from the gradient; 0: emission-absorption only.
 //   TF_LIGHT_COUNT        directional lights in the light table; 0 means a headlight along the ray.
 //   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
+//   TF_SKIP_EMPTY         1: rays step over blocks of TF_BLOCK_VOXELS^3 voxels that the transfer
+//                         function makes transparent (host/raycast/empty_space.h); the same image.
 //
 // Conventions shared with the host reference (host/raycast/raycast_reference.cpp), which must do the
 // same arithmetic in double precision:
@@ -28,6 +30,12 @@
 #endif
 #ifndef TF_EARLY_TERMINATION
 #define TF_EARLY_TERMINATION 1
+#endif
+#ifndef TF_SKIP_EMPTY
+#define TF_SKIP_EMPTY 0
+#endif
+#ifndef TF_BLOCK_VOXELS
+#define TF_BLOCK_VOXELS 8
 #endif
 
 // Both package layouts of a renderer call the same helpers from different kernels; without

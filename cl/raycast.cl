@@ -22,6 +22,11 @@
 //   C += (1 - A) * a * c;  A += (1 - A) * a             front to back, premultiplied (eqs 3.4/3.5)
 //   stop once A >= earlyTermination (TF_EARLY_TERMINATION)
 // and the pixel is C + (1 - A) * background, background premultiplied.
+//
+// Empty-space skipping (TF_SKIP_EMPTY) changes which samples are evaluated, never the sum: a
+// sample whose block (rc_block_of) the transfer function makes transparent would composite
+// nothing, so the ray jumps to the first lattice sample t_k past the block's exit, less a margin
+// for float rounding (rc_block_exit); samples inside the margin are evaluated as usual.
 
 #if TF_SAMPLE_IMAGE
 #define RC_VOLUME_PARAM __read_only image3d_t
@@ -55,6 +60,8 @@ typedef struct {
 //   background                      premultiplied RGBA
 //   shading                         (ambient, diffuse, specular, shininess)
 //   lights                          per light: (direction towards the light), (colour * intensity)
+//   occupancy, blockCounts          per block of TF_BLOCK_VOXELS^3 voxels (x fastest) 1 when some
+//                                   sample in it can be visible; the blocks per axis
 #define RC_SCENE_PARAMS                                                                          \
     __global float4 *output, const uint width, const uint height, const float4 eye,             \
         const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
@@ -62,7 +69,8 @@ typedef struct {
         const int4 volumeDims, RC_VOLUME_PARAM volume, __global const float4 *transferTable,     \
         const uint tableEntries, const float tableLo, const float tableScale, const float step,  \
         const float opacityRatio, const float earlyTermination, const float4 background,         \
-        const float4 shading, __global const float4 *lights
+        const float4 shading, __global const float4 *lights, __global const uchar *occupancy,       \
+        const int4 blockCounts
 
 // Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
 typedef struct {
@@ -73,6 +81,8 @@ typedef struct {
     float tableLo, tableScale, step, opacityRatio, earlyTermination;
     float4 background, shading;
     __global const float4 *lights;
+    __global const uchar *occupancy;
+    int4 blocks;
 } rc_scene;
 
 #define RC_SCENE(scene)                                                                          \
@@ -95,7 +105,9 @@ typedef struct {
     scene.earlyTermination = earlyTermination;                                                   \
     scene.background = background;                                                               \
     scene.shading = shading;                                                                     \
-    scene.lights = lights
+    scene.lights = lights;                                                                       \
+    scene.occupancy = occupancy;                                                                 \
+    scene.blocks = blockCounts
 
 /// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
 inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
@@ -155,6 +167,42 @@ inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, 
 }
 #endif
 
+#if TF_SKIP_EMPTY
+/// The block whose voxels tf_sample_buffer reads at voxel position v: the same clamp and floor,
+/// so a sample's block is exactly the block of the voxels it interpolates.
+inline int3 rc_block_of(const rc_scene *scene, float3 v) {
+    float3 upper = (float3)((float)(scene->dims.x - 1), (float)(scene->dims.y - 1), (float)(scene->dims.z - 1));
+    float3 base = floor(clamp(v, (float3)(0.0f), upper));
+    int3 voxel = (int3)((int)base.x, (int)base.y, (int)base.z);
+    return min(voxel / TF_BLOCK_VOXELS, (int3)(scene->blocks.x - 1, scene->blocks.y - 1, scene->blocks.z - 1));
+}
+
+inline bool rc_block_empty(const rc_scene *scene, int3 block) {
+    return scene->occupancy[((size_t)block.z * (size_t)scene->blocks.y + (size_t)block.y) * (size_t)scene->blocks.x +
+                            (size_t)block.x] == 0;
+}
+
+/// The ray parameter before which every sample computed as rc_march computes it lies in `block`:
+/// the exit through the block's faces moved inwards by a margin in voxels that covers the float
+/// rounding of the sample positions (a few ulps of the largest coordinate involved) and of t.
+/// The first and last blocks of an axis extend to infinity there (coordinates are clamped).
+inline float rc_block_exit(const rc_scene *scene, float3 direction, int3 block) {
+    float3 o = (scene->eye - scene->origin) / scene->spacing;
+    float3 d = direction / scene->spacing;
+    float margin = 1e-3f + 1e-5f * (fabs(o.x) + fabs(o.y) + fabs(o.z) + (float)(scene->dims.x + scene->dims.y + scene->dims.z));
+    float oa[3] = {o.x, o.y, o.z}, da[3] = {d.x, d.y, d.z};
+    int ba[3] = {block.x, block.y, block.z}, na[3] = {scene->blocks.x, scene->blocks.y, scene->blocks.z};
+    float exit = INFINITY;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (da[axis] > 0.0f && ba[axis] < na[axis] - 1)
+            exit = fmin(exit, ((float)((ba[axis] + 1) * TF_BLOCK_VOXELS) - margin - oa[axis]) / da[axis]);
+        if (da[axis] < 0.0f && ba[axis] > 0)
+            exit = fmin(exit, ((float)(ba[axis] * TF_BLOCK_VOXELS) + margin - oa[axis]) / da[axis]);
+    }
+    return exit;
+}
+#endif
+
 /// Takes the samples k = *sample, ... of one ray, at most `maxSamples` of them, compositing into
 /// *rgba; leaves *sample at the next sample to take. Returns true when the ray is finished: its
 /// next sample would lie at or past tFar, or its opacity reached the early-termination threshold.
@@ -171,6 +219,20 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
             break;
         }
         float3 v = (scene->eye + direction * t - scene->origin) / scene->spacing;
+#if TF_SKIP_EMPTY
+        int3 block = rc_block_of(scene, v);
+        if (rc_block_empty(scene, block)) {
+            // Jump to the first sample at or past the block's (safe) exit; the loop's ++k follows.
+            float exit = rc_block_exit(scene, direction, block);
+            if (!(exit < tFar)) {  // the rest of the ray lies in the block
+                finished = true;
+                break;
+            }
+            float next = ceil((exit - tNear) / scene->step - 0.5f);
+            if (next > (float)k + 1.0f) k = (uint)next - 1u;
+            continue;
+        }
+#endif
         float s = rc_sample(volume, scene, v);
         if (isnan(s)) continue;  // missing data is empty space
         float4 classified = tf_lookup_table(scene->table, scene->tableEntries, scene->tableLo, scene->tableScale, s);

@@ -4,6 +4,8 @@
 // devices for the multi-device cases, and the image metrics of host/core/image.h under the names
 // the tests use. Global names, so a test file that includes this keeps no copy of its own.
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -53,6 +55,13 @@ inline double maxAbsDifference(const tierflow::RgbaImage &a, const tierflow::Rgb
 /// Root mean square difference over all four channels of every pixel.
 inline double rmsDifference(const tierflow::RgbaImage &a, const tierflow::RgbaImage &b) {
     return tierflow::imageDifference(a, b).rms;
+}
+/// Largest per-channel difference of every pixel from one colour.
+inline double maxAbsDifferenceFrom(const tierflow::RgbaImage &image, glm::vec4 colour) {
+    double worst = 0.0;
+    for (const glm::vec4 &p : image.pixels)
+        for (int c = 0; c < 4; ++c) worst = std::max(worst, double(std::abs(p[c] - colour[c])));
+    return worst;
 }
 /// Largest |a[i] - b[i]| over `a`'s entries (`b` at least as long), for solver fields and
 /// projections.

@@ -407,11 +407,7 @@ TEST_CASE("raycast: opacity 0 shows the background, opacity 1 saturates in one s
         Raycaster raycaster(testExecutor(), volume, constantTransferFunction(0.0));
         for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
             settings.layout = layout;
-            const RgbaImage image = raycaster.render(settings);
-            double worst = 0.0;
-            for (const glm::vec4 &p : image.pixels)
-                for (int c = 0; c < 4; ++c) worst = std::max(worst, double(std::abs(p[c] - premultipliedBackground[c])));
-            CHECK(worst <= 1e-6);
+            CHECK(maxAbsDifferenceFrom(raycaster.render(settings), premultipliedBackground) <= 1e-6);
         }
     }
     SUBCASE("opacity 1") {

@@ -10,6 +10,8 @@
 //                        Absent or empty: one headlight along the view direction.
 //   "packages"           work package shape: "tiles" | "rays".
 //   "tile_size"          tile edge in pixels, integer in [1, 32].
+//   "empty_space_skipping"  true | false: step over blocks the transfer function makes
+//                        transparent (the same image; off to measure what it saves).
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -65,6 +67,7 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.layout = scene.choice("packages", settings.layout,
                                    {{"tiles", PackageLayout::Tiles}, {"rays", PackageLayout::Rays}});
     settings.tileSize = scene.integer("tile_size", settings.tileSize, 1, 32);
+    settings.emptySpaceSkipping = scene.boolean("empty_space_skipping", settings.emptySpaceSkipping);
 }
 
 }  // namespace tierflow

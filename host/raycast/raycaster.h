@@ -80,6 +80,9 @@ struct RaycastSettings {
     /// Auto: a 3D image with hardware filtering on GPUs that support images, a buffer with
     /// manual trilinear interpolation elsewhere (PoCL samples images seven times slower).
     VolumeSampling sampling = VolumeSampling::Auto;
+    /// Rays step over blocks of voxels the transfer function makes transparent; the image is the
+    /// same (host/raycast/empty_space.h says why exactly). Off only to measure what it saves.
+    bool emptySpaceSkipping = true;
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
 };

@@ -15,11 +15,14 @@ BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferF
     table = bakeTable(this->volume, this->transferFunction, tableRange);
     volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
                                [](float value) { return std::isnan(value); });
+    blocks = blockRanges(this->volume);
+    occupancy = classifyBlocks(blocks, table, tableRange);
 }
 
 void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunction) {
     transferFunction = newTransferFunction;
     table = bakeTable(volume, transferFunction, tableRange);
+    occupancy = classifyBlocks(blocks, table, tableRange);
     ++tableVersion;
 }
 
@@ -50,6 +53,9 @@ void fillSceneArguments(SceneArguments &scene, const Volume &volume, const Trans
         scene.lights.push_back(float4Of(light[1]));
     }
     scene.sampleImage = sampleImage;
+    const glm::ivec3 counts = blockCounts(volume.dims);
+    scene.blockCounts = cl_int4{{counts.x, counts.y, counts.z, kBlockVoxels}};
+    scene.skipEmptySpace = settings.emptySpaceSkipping;
 }
 
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
@@ -57,7 +63,9 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
     options.define("TF_SAMPLE_IMAGE", scene.sampleImage)
         .define("TF_SHADING", settings.shading.enabled)
         .define("TF_LIGHT_COUNT", scene.lights.size() / 2)
-        .define("TF_EARLY_TERMINATION", earlyTermination);
+        .define("TF_EARLY_TERMINATION", earlyTermination)
+        .define("TF_SKIP_EMPTY", scene.skipEmptySpace)
+        .define("TF_BLOCK_VOXELS", kBlockVoxels);
     return options;
 }
 
@@ -75,8 +83,13 @@ void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, con
         table = device.createBuffer("transfer-function table", tableBytes, CL_MEM_READ_ONLY);
         tableVersion = 0;
     }
+    if (!occupancy || occupancy.bytes() != baked.occupancy.size()) {
+        occupancy = device.createBuffer("block occupancy", baked.occupancy.size(), CL_MEM_READ_ONLY);
+        tableVersion = 0;
+    }
     if (tableVersion != baked.tableVersion) {
         device.write(table, tableEntries.data(), tableBytes);
+        device.write(occupancy, baked.occupancy.data(), baked.occupancy.size());
         tableVersion = baked.tableVersion;
     }
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
@@ -98,6 +111,7 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
+    args.add(uploads.occupancy).add(scene.blockCounts);
 }
 
 bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {

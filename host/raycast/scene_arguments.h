@@ -15,6 +15,7 @@
 #include "dispatcher/device_context.h"
 #include "dispatcher/executor.h"
 #include "host/core/cl_vector.h"
+#include "host/raycast/empty_space.h"
 #include "host/raycast/raycaster.h"
 
 namespace tierflow::raycast_detail {
@@ -30,6 +31,10 @@ struct BakedVolume {
     bool volumeHasNaN = false;
     /// Names the table's contents: each device re-uploads it when its copy is older.
     uint64_t tableVersion = 1;
+    /// Empty-space skipping: the blocks' scalar ranges (once per volume) and which blocks the
+    /// table makes visible (re-classified with the table, so it shares tableVersion).
+    BlockRanges blocks;
+    std::vector<uint8_t> occupancy;
 
     BakedVolume(const Volume &volume, const TransferFunction &transferFunction);
     /// Re-bakes the table for a new transfer function; the volume's uploads stay.
@@ -45,14 +50,16 @@ struct SceneArguments {
     cl_float4 background{}, shading{};
     std::vector<cl_float4> lights;  ///< two per light: direction towards it, radiance
     bool sampleImage = false;
+    cl_int4 blockCounts{};          ///< the block grid (empty_space.h), w = kBlockVoxels
+    bool skipEmptySpace = true;
 };
 
 /// Fills `scene` for a frame; `sampleImage` comes from sampleWithImages().
 void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
                         const RaycastSettings &settings, bool sampleImage);
 
-/// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT and
-/// TF_EARLY_TERMINATION. The global illuminator passes earlyTermination false (it never stops a
+/// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT,
+/// TF_EARLY_TERMINATION and TF_SKIP_EMPTY. The global illuminator passes earlyTermination false (it never stops a
 /// ray early, see addSceneArguments).
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination);
 
@@ -62,13 +69,14 @@ struct VolumeUploads {
     Buffer volumeBuffer;
     Image volumeImage;
     Buffer table;
-    uint64_t tableVersion = 0;  ///< the BakedVolume::tableVersion `table` holds
+    uint64_t tableVersion = 0;  ///< the BakedVolume::tableVersion `table` and `occupancy` hold
+    Buffer occupancy;           ///< one byte per block
     Buffer lights;
 
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
 
-/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `lights`, in their order.
+/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `blockCounts`, in their order.
 void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
                        const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
                        const std::array<double, 2> &tableRange, float earlyTermination);
