@@ -10,6 +10,7 @@ tierflow_embed_kernels(tierflow_dispatcher_kernels
   dispatcher_resident.cl)
 tierflow_embed_kernels(tierflow_host_kernels
   common.cl
+  philox.cl
   raycast.cl
   illumination.cl
   dykstra_project.cl

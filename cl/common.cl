@@ -10,6 +10,8 @@
 //   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
 //   TF_SKIP_EMPTY         1: rays step over blocks of TF_BLOCK_VOXELS^3 voxels that the transfer
 //                         function makes transparent (host/raycast/empty_space.h); the same image.
+//   TF_JITTER             1: each ray starts its samples at a per-pixel offset within the first
+//                         step (cl/raycast.cl's rc_start_offset; needs cl/philox.cl).
 //
 // Conventions shared with the host reference (host/raycast/raycast_reference.cpp), which must do the
 // same arithmetic in double precision:
@@ -33,6 +35,9 @@
 #endif
 #ifndef TF_SKIP_EMPTY
 #define TF_SKIP_EMPTY 0
+#endif
+#ifndef TF_JITTER
+#define TF_JITTER 0
 #endif
 #ifndef TF_BLOCK_VOXELS
 #define TF_BLOCK_VOXELS 8

@@ -64,21 +64,8 @@ typedef struct {
 #define TF_PROC_pbvr_flat 0
 #endif
 
-// Philox-4x32-10, as host/pbvr/pbvr_rng.h.
-inline uint4 tf_philox4x32_10(uint4 counter, uint2 key) {
-    for (int round = 0; round < 10; ++round) {
-        if (round > 0) {
-            key.x += 0x9E3779B9u;
-            key.y += 0xBB67AE85u;
-        }
-        const uint hi0 = mul_hi(0xD2511F53u, counter.x), lo0 = 0xD2511F53u * counter.x;
-        const uint hi1 = mul_hi(0xCD9E8D57u, counter.z), lo1 = 0xCD9E8D57u * counter.z;
-        counter = (uint4)(hi1 ^ counter.y ^ key.x, lo1, hi0 ^ counter.w ^ key.y, lo0);
-    }
-    return counter;
-}
-
-inline float tf_pbvr_uniform(uint bits) { return ((float)(bits >> 8) + 0.5f) * (1.0f / 16777216.0f); }
+// tf_philox4x32_10 comes from cl/philox.cl, which the host prepends.
+inline float tf_pbvr_uniform(uint bits) { return tf_uniform24(bits); }
 
 #define TF_PBVR_SCENE_PARAMS                                                                        \
     __global const float4 *points, __global const uint4 *cells, __global const float *scalars,           \

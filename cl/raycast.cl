@@ -8,14 +8,19 @@
 //                  most samplesPerPackage steps and re-emits the rest of its ray into its own
 //                  queue, so every generation runs short, convergent work.
 //
-// Needs cl/common.cl before it (and the dispatcher prepends cl/dispatcher_queue.cl). The host
+// Needs cl/common.cl before it, and cl/philox.cl where TF_JITTER is 1 (the dispatcher prepends
+// cl/dispatcher_queue.cl). The host
 // side is host/raycast/raycaster.cpp; host/raycast/raycast_reference.cpp evaluates the same discrete sum in
 // double precision, so any change to the arithmetic here must be mirrored there.
 //
 // The discrete sum. A ray through pixel centre (x + 0.5, y + 0.5) is clipped to the volume's
-// box [tNear, tFar] (tNear >= 0). Sample k sits at the midpoint t_k = tNear + (k + 0.5) * step
-// and is taken while t_k < tFar, so a box of depth d holds round(d / step) samples and a
-// homogeneous slab whose depth is a multiple of the step is integrated exactly. Each sample:
+// box [tNear, tFar] (tNear >= 0). Sample k sits at t_k = tNear + (k + j) * step and is taken
+// while t_k < tFar. Without jitter j = 0.5, the midpoint: a box of depth d holds round(d / step)
+// samples and a homogeneous slab whose depth is a multiple of the step is integrated exactly.
+// With ray-start jitter (TF_JITTER) j is the pixel's uniform in (0, 1) from the counter-based
+// stream (x, y, 0, RC_JITTER_STREAM) under the scene's seed (rc_start_offset): neighbouring rays
+// sample at uncorrelated depths, which turns the rings of a common sampling depth (wood grain)
+// into fine noise, and the sum stays unbiased. Each sample:
 //   s = trilinear(volume, (p - origin) / spacing)      NaN: empty space, skipped
 //   (c, alphaPerUnit) = table(s);  a = 1 - (1 - alphaPerUnit)^(step / unitDistance)
 //   c = shade(c) when TF_SHADING (see rc_shade)
@@ -62,6 +67,7 @@ typedef struct {
 //   lights                          per light: (direction towards the light), (colour * intensity)
 //   occupancy, blockCounts          per block of TF_BLOCK_VOXELS^3 voxels (x fastest) 1 when some
 //                                   sample in it can be visible; the blocks per axis
+//   jitterSeed                      the scene's seed as a Philox key (TF_JITTER)
 #define RC_SCENE_PARAMS                                                                          \
     __global float4 *output, const uint width, const uint height, const float4 eye,             \
         const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
@@ -70,7 +76,7 @@ typedef struct {
         const uint tableEntries, const float tableLo, const float tableScale, const float step,  \
         const float opacityRatio, const float earlyTermination, const float4 background,         \
         const float4 shading, __global const float4 *lights, __global const uchar *occupancy,       \
-        const int4 blockCounts
+        const int4 blockCounts, const uint2 jitterSeed
 
 // Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
 typedef struct {
@@ -83,6 +89,7 @@ typedef struct {
     __global const float4 *lights;
     __global const uchar *occupancy;
     int4 blocks;
+    uint2 seed;
 } rc_scene;
 
 #define RC_SCENE(scene)                                                                          \
@@ -107,13 +114,26 @@ typedef struct {
     scene.shading = shading;                                                                     \
     scene.lights = lights;                                                                       \
     scene.occupancy = occupancy;                                                                 \
-    scene.blocks = blockCounts
+    scene.blocks = blockCounts;                                                                  \
+    scene.seed = jitterSeed
 
 /// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
 inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
     float3 onPlane = scene->topLeft + scene->pixelDx * ((float)x + 0.5f) + scene->pixelDy * ((float)y + 0.5f);
     float3 d = onPlane - scene->eye;
     return d / sqrt(dot(d, d));
+}
+
+/// The jitter's stream: the fourth counter word, so it never meets another stream of the seed.
+#define RC_JITTER_STREAM 0x4A495454u
+
+/// j of pixel (x, y): where in its first step the ray's samples start (rayStartOffset on the host).
+inline float rc_start_offset(const rc_scene *scene, uint x, uint y) {
+#if TF_JITTER
+    return tf_uniform23(tf_philox4x32_10((uint4)(x, y, 0u, RC_JITTER_STREAM), scene->seed).x);
+#else
+    return 0.5f;
+#endif
 }
 
 #if TF_SHADING
@@ -207,13 +227,13 @@ inline float rc_block_exit(const rc_scene *scene, float3 direction, int3 block) 
 /// *rgba; leaves *sample at the next sample to take. Returns true when the ray is finished: its
 /// next sample would lie at or past tFar, or its opacity reached the early-termination threshold.
 inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direction, float tNear, float tFar,
-                     uint *sample, uint maxSamples, float4 *rgba) {
+                     float offset, uint *sample, uint maxSamples, float4 *rgba) {
     float4 accumulated = *rgba;
     float3 toViewer = -direction;
     uint k = *sample;
     bool finished = false;
     for (uint taken = 0; taken < maxSamples; ++taken, ++k) {
-        float t = tNear + ((float)k + 0.5f) * scene->step;
+        float t = tNear + ((float)k + offset) * scene->step;
         if (!(t < tFar)) {
             finished = true;
             break;
@@ -228,7 +248,7 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
                 finished = true;
                 break;
             }
-            float next = ceil((exit - tNear) / scene->step - 0.5f);
+            float next = ceil((exit - tNear) / scene->step - offset);
             if (next > (float)k + 1.0f) k = (uint)next - 1u;
             continue;
         }
@@ -256,7 +276,7 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
 #endif
     }
     // Out of budget exactly at the end of the ray: finished now rather than re-emitted empty.
-    if (!finished) finished = !(tNear + ((float)k + 0.5f) * scene->step < tFar);
+    if (!finished) finished = !(tNear + ((float)k + offset) * scene->step < tFar);
     *sample = k;
     *rgba = accumulated;
     return finished;
@@ -280,7 +300,7 @@ __kernel void raycast_tiles(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint til
         float4 rgba = (float4)(0.0f);
         if (tf_intersect_box(scene.eye, direction, scene.boxMin, scene.boxMax, &tNear, &tFar)) {
             uint sample = 0;
-            rc_march(volume, &scene, direction, tNear, tFar, &sample, UINT_MAX, &rgba);
+            rc_march(volume, &scene, direction, tNear, tFar, rc_start_offset(&scene, x, y), &sample, UINT_MAX, &rgba);
         }
         output[(size_t)y * width + x] = rc_over_background(&scene, rgba);
     }
@@ -304,8 +324,8 @@ __kernel void raycast_rays(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint samp
                 continue;
             }
         }
-        bool finished = rc_march(volume, &scene, direction, ray.tNear, ray.tFar, &ray.sample, samplesPerPackage,
-                                 &ray.rgba);
+        bool finished = rc_march(volume, &scene, direction, ray.tNear, ray.tFar, rc_start_offset(&scene, x, y),
+                                 &ray.sample, samplesPerPackage, &ray.rgba);
         if (finished) {
             output[ray.pixel] = rc_over_background(&scene, ray.rgba);
             continue;

@@ -28,3 +28,17 @@ inline std::vector<tierflow::DirectionalLight> keyAndFillLights() {
     fill.intensity = 0.5;
     return {key, fill};
 }
+
+/// The shaded scene: an oblique camera at distance 3.9 from the volume's centre, a translucent
+/// background and the two lights.
+inline tierflow::RaycastSettings shadedMarschnerLobbSettings(int width, int height) {
+    tierflow::RaycastSettings settings;
+    settings.camera.eye = glm::dvec3(2.2, 1.6, 2.8);
+    settings.camera.target = glm::dvec3(0.0);
+    settings.camera.fovYDegrees = 40.0;
+    settings.width = width;
+    settings.height = height;
+    settings.background = glm::dvec4(0.1, 0.2, 0.3, 0.8);
+    settings.lights = keyAndFillLights();
+    return settings;
+}

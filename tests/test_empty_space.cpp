@@ -43,14 +43,10 @@ TransferFunction thresholdTransferFunction(double threshold) {
 }
 
 RaycastSettings obliqueSettings(glm::dvec3 centre, double distance, int width, int height) {
-    RaycastSettings settings;
+    RaycastSettings settings = shadedMarschnerLobbSettings(width, height);
     settings.camera.eye = centre + distance * glm::normalize(glm::dvec3(0.9, 0.55, 1.3));
     settings.camera.target = centre;
     settings.camera.fovYDegrees = 35.0;
-    settings.width = width;
-    settings.height = height;
-    settings.background = glm::dvec4(0.1, 0.2, 0.3, 0.8);
-    settings.lights = keyAndFillLights();
     return settings;
 }
 

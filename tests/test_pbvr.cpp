@@ -49,6 +49,7 @@
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
 #include "host/pbvr/pbvr_rng.h"
+#include "tierflow/cl/philox.cl.h"
 #include "tierflow/cl/pbvr.cl.h"
 #include "support.h"
 
@@ -111,7 +112,7 @@ TEST_CASE("the device generator gives the host's streams" * doctest::timeout(20)
     struct Probe {
         cl_uint cell, repetition, particle, index;
     };
-    const std::string probe = std::string(cl_source::pbvr) + R"(
+    const std::string probe = std::string(cl_source::philox) + std::string(cl_source::pbvr) + R"(
 __kernel void pbvr_rng_probe(TF_PROCEDURE_PARAMS, const uint2 seed, __global uint4 *out) {
     TF_CONTEXT(tf);
     TF_FOR_EACH_PACKAGE(tf, i) {

@@ -64,6 +64,7 @@ RaycastSettings unshaded(Camera camera, int width, int height) {
     settings.width = width;
     settings.height = height;
     settings.shading.enabled = false;
+    settings.jitter = false;  // the closed forms count the midpoint rule's samples
     return settings;
 }
 
@@ -79,17 +80,6 @@ double slabAlpha(double alphaPerUnit, int samples, double step, double unitDista
     return 1.0 - std::pow(1.0 - alphaPerUnit, samples * step / unitDistance);
 }
 
-RaycastSettings shadedMarschnerLobbSettings(int width, int height) {
-    RaycastSettings settings;
-    settings.camera.eye = glm::dvec3(2.2, 1.6, 2.8);
-    settings.camera.target = glm::dvec3(0.0);
-    settings.camera.fovYDegrees = 40.0;
-    settings.width = width;
-    settings.height = height;
-    settings.background = glm::dvec4(0.1, 0.2, 0.3, 0.8);
-    settings.lights = keyAndFillLights();
-    return settings;
-}
 
 }  // namespace
 
@@ -380,6 +370,7 @@ TEST_CASE("raycast: NaN voxels are transparent and never reach the image" * doct
     settings.camera = headOn(glm::dvec3(8.0, 8.0, 8.0), 40.0, 30.0);
     settings.width = settings.height = 33;
     settings.earlyTermination = 1.0;
+    settings.jitter = false;  // row 9's sample count is the midpoint rule's
     Raycaster raycaster(testExecutor(), volume, tf);
 
     for (bool shading : {false, true}) {

@@ -21,6 +21,7 @@
 #include "host/io/image_io.h"
 #include "host/pbvr/pbvr_rng.h"
 #include "host/core/cl_vector.h"
+#include "tierflow/cl/philox.cl.h"
 #include "tierflow/cl/pbvr.cl.h"
 #include "tierflow/cl/pbvr_superimpose.cl.h"
 
@@ -222,6 +223,9 @@ std::vector<double> pbvrExpectedCounts(const std::vector<double> &volume, const 
 }
 
 namespace {
+/// cl/pbvr.cl draws from cl/philox.cl, shared with the ray caster.
+std::string pbvrSource() { return std::string(cl_source::philox) + "\n" + std::string(cl_source::pbvr); }
+
 /// floor(p_cell), or the InputError of a cell that would need 2^32 particles or more.
 double wholeCount(size_t cell, double expected) {
     const double whole = std::floor(expected);
@@ -690,18 +694,18 @@ struct PbvrRenderer::Impl {
             if (flat) {
                 // 64 work-items per span: two warps' worth of coalesced record stores, and a
                 // size every device takes (PoCL's CPU device included).
-                Procedure span("pbvr_span", std::string(cl_source::pbvr), "pbvr_span", sizeof(PbvrFlatPackage));
+                Procedure span("pbvr_span", pbvrSource(), "pbvr_span", sizeof(PbvrFlatPackage));
                 span.workGroupPerPackage(64).buildOptions(options).priority(0).bind(
                     [this](DeviceContext &, KernelArgs &args) { args.add(frame.flatChunk); });
                 graph->add(std::move(span));
             }
             if (cellsOnDevice) {
-                Procedure cells("pbvr_cells", std::string(cl_source::pbvr), "pbvr_cells", sizeof(PbvrCellRange));
+                Procedure cells("pbvr_cells", pbvrSource(), "pbvr_cells", sizeof(PbvrCellRange));
                 cells.workItemPerPackage().buildOptions(options).priority(0).bind(
                     [this](DeviceContext &device, KernelArgs &args) { bindCells(device, args); });
                 graph->add(std::move(cells));
             }
-            Procedure procedure(name, std::string(cl_source::pbvr), name, sizeof(PbvrPackage));
+            Procedure procedure(name, pbvrSource(), name, sizeof(PbvrPackage));
             // Flat: a higher priority than pbvr_span makes the graph ordered (tier two), which
             // launches every generation for the count it has read back. The pipelined path
             // launches ahead of its counts and would size the first pbvr_flat launch for a queue

@@ -12,6 +12,8 @@
 //   "tile_size"          tile edge in pixels, integer in [1, 32].
 //   "empty_space_skipping"  true | false: step over blocks the transfer function makes
 //                        transparent (the same image; off to measure what it saves).
+//   "jitter"             true | false: ray-start jitter within the first step.
+//   "seed"               integer in [0, 2^53]: the jitter's stream; same seed, same image.
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -68,6 +70,8 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
                                    {{"tiles", PackageLayout::Tiles}, {"rays", PackageLayout::Rays}});
     settings.tileSize = scene.integer("tile_size", settings.tileSize, 1, 32);
     settings.emptySpaceSkipping = scene.boolean("empty_space_skipping", settings.emptySpaceSkipping);
+    settings.jitter = scene.boolean("jitter", settings.jitter);
+    settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");
 }
 
 }  // namespace tierflow

@@ -62,8 +62,9 @@ RgbaImage renderReference(const Volume &volume, const TransferFunction &transfer
             glm::dvec4 accumulated(0.0);
             double tNear = 0.0, tFar = 0.0;
             if (intersectBox(plane.eye, direction, box[0], box[1], tNear, tFar)) {
+                const double offset = rayStartOffset(settings, x, y);
                 for (size_t k = 0;; ++k) {
-                    const double t = tNear + (double(k) + 0.5) * step;
+                    const double t = tNear + (double(k) + offset) * step;
                     if (!(t < tFar)) break;
                     const glm::dvec3 v = (plane.eye + direction * t - volume.origin) / volume.spacing;
                     const double s = sampleVolume(volume, v);

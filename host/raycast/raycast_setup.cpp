@@ -7,6 +7,7 @@
 #include <string>
 
 #include "host/core/input_error.h"
+#include "host/core/philox.h"
 
 namespace tierflow {
 
@@ -61,6 +62,14 @@ std::vector<std::array<glm::dvec3, 2>> shadingLights(const RaycastSettings &sett
 }
 
 glm::dvec4 premultiplied(glm::dvec4 straight) { return glm::dvec4(glm::dvec3(straight) * straight.a, straight.a); }
+
+/// The fourth counter word of the jitter's stream (RC_JITTER_STREAM in cl/raycast.cl).
+constexpr uint32_t kJitterStream = 0x4A495454u;
+
+double rayStartOffset(const RaycastSettings &settings, int x, int y) {
+    if (!settings.jitter) return 0.5;
+    return uniform23(philox4x32_10({uint32_t(x), uint32_t(y), 0u, kJitterStream}, philoxKey(settings.seed))[0]);
+}
 
 /// Rejects settings the kernels cannot honour, naming the setting.
 void validate(const RaycastSettings &settings) {

@@ -29,6 +29,9 @@ double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 
 /// Per light: unit direction towards the light and radiance; empty means the headlight.
 std::vector<std::array<glm::dvec3, 2>> shadingLights(const RaycastSettings &settings);
 glm::dvec4 premultiplied(glm::dvec4 straight);
+/// j of pixel (x, y): its samples sit at tNear + (k + j) * step; 0.5 without jitter, else the
+/// pixel's uniform of the jitter stream (cl/raycast.cl's rc_start_offset), exact in float.
+double rayStartOffset(const RaycastSettings &settings, int x, int y);
 /// Rejects settings the kernels cannot honour, naming the setting.
 void validate(const RaycastSettings &settings);
 

@@ -19,6 +19,7 @@
 #include "host/raycast/raycast_setup.h"
 #include "host/raycast/scene_arguments.h"
 #include "tierflow/cl/common.cl.h"
+#include "tierflow/cl/philox.cl.h"
 #include "tierflow/cl/raycast.cl.h"
 
 namespace tierflow {
@@ -114,7 +115,8 @@ struct Raycaster::Impl : BakedVolume {
         auto &graph = graphs[key];
         if (!graph) {
             graph = std::make_unique<Graph>();
-            const std::string source = std::string(cl_source::common) + "\n" + std::string(cl_source::raycast);
+            const std::string source = std::string(cl_source::philox) + "\n" + std::string(cl_source::common) + "\n" +
+                                       std::string(cl_source::raycast);
             Procedure procedure = tiles ? Procedure("raycast_tiles", source, "raycast_tiles", sizeof(RaycastTilePackage))
                                         : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
             if (tiles)
@@ -156,7 +158,9 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     f.samplesPerPackage = cl_uint(settings.samplesPerPackage);
 
     Graph *graph = nullptr;
-    const Task task = impl.taskFor(settings, sceneDefines(f, settings, earlyTermination), graph);
+    BuildOptions options = sceneDefines(f, settings, earlyTermination);
+    options.define("TF_JITTER", settings.jitter);
+    const Task task = impl.taskFor(settings, options, graph);
 
     // Bands of rows, one event each, only when someone watches the progress: every event costs a
     // round trip and a binder call.

@@ -83,6 +83,12 @@ struct RaycastSettings {
     /// Rays step over blocks of voxels the transfer function makes transparent; the image is the
     /// same (host/raycast/empty_space.h says why exactly). Off only to measure what it saves.
     bool emptySpaceSkipping = true;
+    /// Ray-start jitter: each ray's samples start at a per-pixel offset within the first step,
+    /// drawn from the counter-based stream under `seed` (same seed, same image), instead of at
+    /// the midpoint; it turns the wood-grain rings of a common sampling depth into fine noise.
+    /// Local ray casting only: the global illuminator's rays share depth planes by design.
+    bool jitter = true;
+    uint64_t seed = 1;
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
 };

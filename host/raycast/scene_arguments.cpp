@@ -5,6 +5,7 @@
 #include <string>
 
 #include "host/core/camera.h"
+#include "host/core/philox.h"
 #include "host/core/input_error.h"
 #include "host/raycast/raycast_setup.h"
 
@@ -56,6 +57,8 @@ void fillSceneArguments(SceneArguments &scene, const Volume &volume, const Trans
     const glm::ivec3 counts = blockCounts(volume.dims);
     scene.blockCounts = cl_int4{{counts.x, counts.y, counts.z, kBlockVoxels}};
     scene.skipEmptySpace = settings.emptySpaceSkipping;
+    const std::array<uint32_t, 2> key = philoxKey(settings.seed);
+    scene.jitterSeed = cl_uint2{{key[0], key[1]}};
 }
 
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
@@ -111,7 +114,7 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
-    args.add(uploads.occupancy).add(scene.blockCounts);
+    args.add(uploads.occupancy).add(scene.blockCounts).add(scene.jitterSeed);
 }
 
 bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {

@@ -52,6 +52,7 @@ struct SceneArguments {
     bool sampleImage = false;
     cl_int4 blockCounts{};          ///< the block grid (empty_space.h), w = kBlockVoxels
     bool skipEmptySpace = true;
+    cl_uint2 jitterSeed{};          ///< RaycastSettings::seed as a Philox key
 };
 
 /// Fills `scene` for a frame; `sampleImage` comes from sampleWithImages().
@@ -76,7 +77,7 @@ struct VolumeUploads {
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
 
-/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `blockCounts`, in their order.
+/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `jitterSeed`, in their order.
 void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
                        const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
                        const std::array<double, 2> &tableRange, float earlyTermination);
