@@ -87,7 +87,8 @@
 //   pixel layer (lit * a, a), composited in k, front to back (eqs 3.4, 3.5)
 //   written W_p[k] = Sin + (1 - Sin.a) * aLight * (c, 1)                 back to front from the light
 // Any other bin (outside the box, missing data, zero opacity) writes W_p[k] = Sin: light crosses
-// empty space unattenuated. The ray is walked in light order (k ascending for d = +1, descending
+// empty space unattenuated. With TF_SKIP_EMPTY a bin in a block the transfer function makes
+// transparent is known empty without sampling it (the same image). The ray is walked in light order (k ascending for d = +1, descending
 // for d = -1, the pixel then composited back to front, the same sum); stored bins receive the
 // mean of the W of the group's in-image rays (see above). The pass's pixel is the composite,
 // plus (1 - A) * background in pass 0. Early ray termination is off: the shadow must propagate
@@ -291,6 +292,11 @@ inline il_sample il_sample_at(RC_VOLUME_PARAM volume, const rc_scene *scene, con
     float3 p = scene->eye + direction * (il_depth(g, k) / cosView);
     if (all(p >= scene->boxMin) && all(p <= scene->boxMax)) {
         float3 v = (p - scene->origin) / scene->spacing;
+#if TF_SKIP_EMPTY
+        // A block the transfer function makes transparent: the sample would be empty (see
+        // host/raycast/empty_space.h), so neither the volume nor the table is read.
+        if (rc_block_empty(scene, rc_block_of(scene, v))) return sample;
+#endif
         float s = rc_sample(volume, scene, v);
         if (!isnan(s)) {
             float4 classified = tf_lookup_table(scene->table, scene->tableEntries, scene->tableLo, scene->tableScale, s);

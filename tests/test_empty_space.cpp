@@ -236,3 +236,33 @@ TEST_CASE("empty space: empty_space_skipping is a scene key" * doctest::timeout(
         CHECK(std::string(error.what()).find("'empty_space_skipping'") != std::string::npos);
     }
 }
+
+TEST_CASE("empty space: the global illuminator's image is the same with skipping, both methods" * doctest::timeout(300)) {
+    const Volume volume = sphereVolume({40, 40, 40}, glm::dvec3(1.0), glm::dvec3(0.0), glm::dvec3(12.0, 26.0, 20.0),
+                                       9.0, 1.0f, 0.0f);
+    const TransferFunction tf = thresholdTransferFunction(0.3);
+    TransferFunction other = thresholdTransferFunction(0.0);
+    other.opacity = {{0.0, 0.0}, {0.2, 0.0}, {0.3, 0.4}, {0.6, 0.0}, {1.0, 0.0}};  // only the sphere's rim
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    RaycastSettings settings = obliqueSettings(glm::dvec3(19.5), 90.0, 32, 28);
+    settings.sampling = VolumeSampling::Buffer;
+    for (IlluminationMethod which : {IlluminationMethod::Packages, IlluminationMethod::Sweep}) {
+        CAPTURE(to_string(which));
+        GlobalIlluminationSettings global;
+        global.method = which;
+        settings.emptySpaceSkipping = true;
+        illuminator.setTransferFunction(tf);
+        const RgbaImage skipping = illuminator.render(settings, global);
+        illuminator.setTransferFunction(other);  // re-classified between frames
+        const RgbaImage otherSkipping = illuminator.render(settings, global);
+        settings.emptySpaceSkipping = false;
+        const RgbaImage otherWithout = illuminator.render(settings, global);
+        illuminator.setTransferFunction(tf);
+        const RgbaImage without = illuminator.render(settings, global);
+        const double difference = std::max(maxAbsDifference(skipping, without), maxAbsDifference(otherSkipping, otherWithout));
+        MESSAGE("global illumination: skipping on vs off, max abs difference " << difference);
+        CHECK(difference <= kSkippingTolerance);
+        CHECK(maxAbsDifference(skipping, otherSkipping) > 1e-2);
+        CHECK(skipping.at(10, 14).a > 0.1f);
+    }
+}

@@ -232,6 +232,7 @@ TEST_CASE("illumination: without an occluder, global equals local" * doctest::ti
     RaycastSettings settings = frontView(glm::dvec3(0.0, -1.0, 0.0));
     settings.stepVoxels = 0.1;
     settings.earlyTermination = 1.0;
+    settings.jitter = false;  // the global illuminator's rays sample common depth planes
     const RgbaImage local = raycaster.render(settings);
     // The faint wall shadows itself by at most 1 - 0.98^0.9 (light from above crossing it).
     const RgbaImage global = illuminator.render(settings, method(IlluminationMethod::Packages));
