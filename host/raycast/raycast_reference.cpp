@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "host/core/camera.h"
+#include "host/core/parallel_for.h"
 #include "host/raycast/raycast_setup.h"
 #include "host/raycast/raycaster.h"
 
@@ -55,32 +56,35 @@ RgbaImage renderReference(const Volume &volume, const TransferFunction &transfer
     const ReferenceScene scene{volume, settings, shadingLights(settings)};
 
     RgbaImage image(settings.width, settings.height);
-    for (int y = 0; y < settings.height; ++y)
-        for (int x = 0; x < settings.width; ++x) {
-            const glm::dvec3 direction = plane.rayDirection(x + 0.5, y + 0.5);
-            const glm::dvec3 toViewer = -direction;
-            glm::dvec4 accumulated(0.0);
-            double tNear = 0.0, tFar = 0.0;
-            if (intersectBox(plane.eye, direction, box[0], box[1], tNear, tFar)) {
-                const double offset = rayStartOffset(settings, x, y);
-                for (size_t k = 0;; ++k) {
-                    const double t = tNear + (double(k) + offset) * step;
-                    if (!(t < tFar)) break;
-                    const glm::dvec3 v = (plane.eye + direction * t - volume.origin) / volume.spacing;
-                    const double s = sampleVolume(volume, v);
-                    if (std::isnan(s)) continue;
-                    const glm::dvec4 classified = lookupTable(table, range[0], scale, s);
-                    const double alpha = correctOpacity(classified.a, step, transferFunction.unitDistance);
-                    if (!(alpha > 0.0)) continue;
-                    glm::dvec3 color(classified);
-                    if (settings.shading.enabled) color = shade(scene, v, color, toViewer);
-                    const double weight = (1.0 - accumulated.a) * alpha;
-                    accumulated += glm::dvec4(weight * color, weight);
-                    if (accumulated.a >= settings.earlyTermination) break;
+    // Rows over the host's cores: a 512^2 reference at a fine step takes minutes on one.
+    parallelFor(size_t(settings.height), [&](size_t firstRow, size_t endRow) {
+        for (int y = int(firstRow); y < int(endRow); ++y)
+            for (int x = 0; x < settings.width; ++x) {
+                const glm::dvec3 direction = plane.rayDirection(x + 0.5, y + 0.5);
+                const glm::dvec3 toViewer = -direction;
+                glm::dvec4 accumulated(0.0);
+                double tNear = 0.0, tFar = 0.0;
+                if (intersectBox(plane.eye, direction, box[0], box[1], tNear, tFar)) {
+                    const double offset = rayStartOffset(settings, x, y);
+                    for (size_t k = 0;; ++k) {
+                        const double t = tNear + (double(k) + offset) * step;
+                        if (!(t < tFar)) break;
+                        const glm::dvec3 v = (plane.eye + direction * t - volume.origin) / volume.spacing;
+                        const double s = sampleVolume(volume, v);
+                        if (std::isnan(s)) continue;
+                        const glm::dvec4 classified = lookupTable(table, range[0], scale, s);
+                        const double alpha = correctOpacity(classified.a, step, transferFunction.unitDistance);
+                        if (!(alpha > 0.0)) continue;
+                        glm::dvec3 color(classified);
+                        if (settings.shading.enabled) color = shade(scene, v, color, toViewer);
+                        const double weight = (1.0 - accumulated.a) * alpha;
+                        accumulated += glm::dvec4(weight * color, weight);
+                        if (accumulated.a >= settings.earlyTermination) break;
+                    }
                 }
+                image.at(x, y) = glm::vec4(accumulated + (1.0 - accumulated.a) * background);
             }
-            image.at(x, y) = glm::vec4(accumulated + (1.0 - accumulated.a) * background);
-        }
+    }, 4);
     return image;
 }
 

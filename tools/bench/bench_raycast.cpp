@@ -73,6 +73,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
     RaycastSettings referenceSettings = raycastSettingsFromScene(scene);
     referenceSettings.width = referenceSettings.height = accuracySize;
     referenceSettings.stepVoxels = referenceStep;
+    referenceSettings.jitter = false;  // the midpoint rule's converged image
     const RgbaImage reference = raycaster.render(referenceSettings);
     Table accuracy{"step_accuracy",
                    "Speed for accuracy over the step, tiles, " + std::to_string(accuracySize) + "x" +
@@ -93,7 +94,36 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
         const double error = rmse(image, reference);
         accuracy.row({step, timing.wallSeconds * 1e3, timing.deviceSeconds * 1e3, error, psnr(error)});
     }
-    result.tables = {std::move(layouts), std::move(accuracy), std::move(frames)};
+
+    // Issue 17: what empty-space skipping saves (the image is the same) and what jitter does to
+    // the error, at the scene's step.
+    Table variants{"skipping_jitter",
+                   "Empty-space skipping and ray-start jitter, tiles, " + std::to_string(accuracySize) + "x" +
+                       std::to_string(accuracySize) + ", step " + std::to_string(scene.raycast.stepVoxels).substr(0, 4) +
+                       ", against step " + std::to_string(referenceStep).substr(0, 6),
+                   {"skipping", "jitter", "ms_per_frame", "device_ms", "rmse", "psnr_db"},
+                   {},
+                   {"reference: a render at the reference step without jitter on the same device; skipping leaves "
+                    "the image as it was (tests/test_empty_space.cpp), jitter moves each ray's first sample "
+                    "within one step; `tierflow bench --suite vtk` has the same against the double-precision "
+                    "reference beside VTK"}};
+    for (bool skipping : {true, false})
+        for (bool jitter : {true, false}) {
+            RaycastSettings settings = referenceSettings;
+            settings.stepVoxels = scene.raycast.stepVoxels;
+            settings.emptySpaceSkipping = skipping;
+            settings.jitter = jitter;
+            RgbaImage image;
+            RepeatedTiming timing = timeRepeated(repeats, [&] {
+                RunReport report;
+                image = raycaster.render(settings, &report);
+                return report;
+            });
+            const double error = rmse(image, reference);
+            variants.row({std::string(skipping ? "on" : "off"), std::string(jitter ? "on" : "off"), timing.wallSeconds * 1e3,
+                          timing.deviceSeconds * 1e3, error, psnr(error)});
+        }
+    result.tables = {std::move(layouts), std::move(accuracy), std::move(variants), std::move(frames)};
     return result;
 }
 

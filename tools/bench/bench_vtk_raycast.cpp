@@ -1,7 +1,9 @@
 // tierflow's local ray caster against VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper)
 // on the same volume, transfer function, camera, light, step and image size: the default scene
-// (the 128 x 128 x 84 MRI head), 512 x 512, step 0.5, shaded. Prints both times and the RMSE
-// between the two images, writes DIR/vtk.json, DIR/vtk.comparison.csv and both images as PNG.
+// (the 128 x 128 x 84 MRI head), 512 x 512, step 0.5, shaded. Prints the times of tierflow with
+// and without empty-space skipping and ray-start jitter and of VTK, each image's RMSE against the
+// double-precision reference at a fine step and against the other renderer; writes DIR/vtk.json,
+// DIR/vtk.comparison.csv and both images (tierflow's with the scene's settings) as PNG.
 //
 //   tierflow_bench_vtk_raycast [--device D] [--data DIR] [--scene FILE] [--out DIR] [--quick] [--size N]
 //                              [--repeats R]
@@ -154,13 +156,30 @@ int main(int argc, char **argv) {
         Raycaster raycaster(executor, volume, transferFunction);
         RaycastSettings settings = raycastSettingsFromScene(scene);
         settings.width = settings.height = options.size;
-        RgbaImage tierflowImage;
-        bench::RepeatedTiming tierflowTiming = bench::timeRepeated(options.repeats, [&] {
-            RunReport report;
-            tierflowImage = raycaster.render(settings, &report);
-            return report;
-        });
-        const RgbaImage tierflowShown = flatten(tierflowImage, scene.raycast.background);
+        // Issue 17's variants: the scene's settings (skipping and jitter on by default) first.
+        struct Variant {
+            std::string name;
+            bool skipping, jitter;
+            bench::RepeatedTiming timing;
+            RgbaImage shown;
+        };
+        std::vector<Variant> variants = {{"skipping, jitter", true, true, {}, {}},
+                                         {"skipping, no jitter", true, false, {}, {}},
+                                         {"no skipping, jitter", false, true, {}, {}},
+                                         {"no skipping, no jitter", false, false, {}, {}}};
+        for (Variant &variant : variants) {
+            RaycastSettings variantSettings = settings;
+            variantSettings.emptySpaceSkipping = variant.skipping;
+            variantSettings.jitter = variant.jitter;
+            RgbaImage frame;
+            variant.timing = bench::timeRepeated(options.repeats, [&] {
+                RunReport report;
+                frame = raycaster.render(variantSettings, &report);
+                return report;
+            });
+            variant.shown = flatten(frame, scene.raycast.background);
+        }
+        const RgbaImage &tierflowShown = variants.front().shown;
 
         // VTK, the same inputs.
         vtkNew<vtkImageData> image = toVtk(volume);
@@ -231,7 +250,14 @@ int main(int argc, char **argv) {
         }
         const RgbaImage vtkImage = readWindow(window, options.size);
 
-        const double error = bench::rmse(tierflowShown, vtkImage);
+        // The double-precision reference at 1/16 of the voxel (1/8 with --quick), without jitter,
+        // after the timings so that its host threads do not disturb them.
+        RaycastSettings referenceSettings = settings;
+        referenceSettings.stepVoxels = options.quick ? 0.125 : 0.0625;
+        referenceSettings.jitter = false;
+        const RgbaImage reference =
+            flatten(renderReference(volume, transferFunction, referenceSettings), scene.raycast.background);
+
         bench::SuiteResult result;
         result.suite = "vtk";
         bench::Table table{
@@ -239,19 +265,31 @@ int main(int argc, char **argv) {
             "Local ray casting on the CPU, " + options.scene.filename().string() + " " + std::to_string(volume.dims[0]) + "x" +
                 std::to_string(volume.dims[1]) + "x" + std::to_string(volume.dims[2]) + ", " + std::to_string(options.size) +
                 "^2, step " + std::to_string(scene.raycast.stepVoxels).substr(0, 4) + ", shaded",
-            {"renderer", "device", "ms_per_frame", "kernel_ms", "rmse_vs_other", "psnr_db"},
+            {"renderer", "variant", "device", "ms_per_frame", "kernel_ms", "rmse_vs_reference", "psnr_db", "rmse_vs_vtk"},
             {},
             {"median of " + std::to_string(options.repeats) + " frames after a warm-up frame",
+             "rmse_vs_reference: RMSE over RGB in [0, 1] as shown over the background against renderReference "
+             "(double precision, no jitter) at step " + std::string(options.quick ? "1/8" : "1/16") +
+                 " of the smallest spacing, the converged integral of tierflow's model; VTK's 8-bit window "
+                 "adds about 0.001 of quantisation to its value",
+             "variants: empty-space skipping (the same image) and ray-start jitter (rays start at a per-pixel "
+             "offset within the first step) on or off; the first row is the scene's settings",
              "tierflow: host wall time of Raycaster::render (readback included), kernel_ms from profiling events; "
              "VTK: wall time of vtkRenderWindow::Render, kernel_ms the mapper's GetTimeToDraw (the cast itself)",
-             "RMSE over RGB in [0, 1] as shown over the background. Expected differences: VTK quantises "
+             "rmse_vs_vtk: RMSE between the two as shown. Expected differences: VTK quantises "
              "scalars to 16 bits and normals to an 8-bit direction table with shading from that table, "
              "composites in 15-bit fixed point, and starts rays at its own bounding-box entry; tierflow "
              "interpolates floats, takes the gradient per sample and shades exactly"}};
-        table.row({"tierflow", device.caps.name, tierflowTiming.wallSeconds * 1e3, tierflowTiming.deviceSeconds * 1e3,
-                   error, bench::psnr(error)});
-        table.row({"vtkFixedPointVolumeRayCastMapper", std::string("CPU, ") + std::to_string(mapper->GetNumberOfThreads()) +
-                       " threads", bench::median(wall) * 1e3, bench::median(castSeconds) * 1e3, error, bench::psnr(error)});
+        for (const Variant &variant : variants) {
+            const double variantError = bench::rmse(variant.shown, reference);
+            table.row({"tierflow", variant.name, device.caps.name, variant.timing.wallSeconds * 1e3,
+                       variant.timing.deviceSeconds * 1e3, variantError, bench::psnr(variantError),
+                       bench::rmse(variant.shown, vtkImage)});
+        }
+        const double vtkError = bench::rmse(vtkImage, reference);
+        table.row({"vtkFixedPointVolumeRayCastMapper", "default",
+                   std::string("CPU, ") + std::to_string(mapper->GetNumberOfThreads()) + " threads",
+                   bench::median(wall) * 1e3, bench::median(castSeconds) * 1e3, vtkError, bench::psnr(vtkError), 0.0});
         result.tables.push_back(table);
         std::printf("%s\n", table.toText().c_str());  // `tierflow bench` prints the suite's status line
         std::fflush(stdout);
