@@ -10,6 +10,8 @@
 //   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
 //   TF_SKIP_EMPTY         1: rays step over blocks of TF_BLOCK_VOXELS^3 voxels that the transfer
 //                         function makes transparent (host/raycast/empty_space.h); the same image.
+//   TF_CACHED_GRADIENT    1: the shading gradient is interpolated from per-voxel central differences
+//                         computed once per volume (host/raycast/gradient_cache.h).
 //   TF_JITTER             1: each ray starts its samples at a per-pixel offset within the first
 //                         step (cl/raycast.cl's rc_start_offset; needs cl/philox.cl).
 //
@@ -35,6 +37,9 @@
 #endif
 #ifndef TF_SKIP_EMPTY
 #define TF_SKIP_EMPTY 0
+#endif
+#ifndef TF_CACHED_GRADIENT
+#define TF_CACHED_GRADIENT 0
 #endif
 #ifndef TF_JITTER
 #define TF_JITTER 0
@@ -83,22 +88,44 @@ inline bool tf_intersect_box(float3 origin, float3 direction, float3 boxMin, flo
     return true;
 }
 
-/// Trilinear interpolation in a float buffer (x fastest) at voxel coordinates `v`, clamped to
-/// the edge. A dimension of one voxel gives that layer's value everywhere along its axis.
-inline float tf_sample_buffer(__global const float *volume, int4 dims, float3 v) {
+/// The cell of trilinear interpolation at voxel coordinates `v`, clamped to the edge: the indices
+/// (x fastest) of its eight voxels, c[1 * dx + 2 * dy + 4 * dz], and the weights f. A dimension
+/// of one voxel gives that layer everywhere along its axis. Shared by the volume's samples and
+/// the cached gradients (cl/raycast.cl), so both read the same voxels.
+typedef struct {
+    size_t c[8];
+    float3 f;
+} tf_cell;
+
+inline tf_cell tf_cell_at(int4 dims, float3 v) {
     float3 upper = (float3)((float)(dims.x - 1), (float)(dims.y - 1), (float)(dims.z - 1));
     v = clamp(v, (float3)(0.0f), upper);
     float3 base = floor(v);
-    float3 f = v - base;
+    tf_cell cell;
+    cell.f = v - base;
     int x0 = (int)base.x, y0 = (int)base.y, z0 = (int)base.z;
     int x1 = min(x0 + 1, dims.x - 1), y1 = min(y0 + 1, dims.y - 1), z1 = min(z0 + 1, dims.z - 1);
     size_t row = (size_t)dims.x, slice = (size_t)dims.x * (size_t)dims.y;
     size_t z0Offset = (size_t)z0 * slice, z1Offset = (size_t)z1 * slice;
     size_t y0Offset = (size_t)y0 * row, y1Offset = (size_t)y1 * row;
-    float c000 = volume[z0Offset + y0Offset + x0], c100 = volume[z0Offset + y0Offset + x1];
-    float c010 = volume[z0Offset + y1Offset + x0], c110 = volume[z0Offset + y1Offset + x1];
-    float c001 = volume[z1Offset + y0Offset + x0], c101 = volume[z1Offset + y0Offset + x1];
-    float c011 = volume[z1Offset + y1Offset + x0], c111 = volume[z1Offset + y1Offset + x1];
+    cell.c[0] = z0Offset + y0Offset + x0;
+    cell.c[1] = z0Offset + y0Offset + x1;
+    cell.c[2] = z0Offset + y1Offset + x0;
+    cell.c[3] = z0Offset + y1Offset + x1;
+    cell.c[4] = z1Offset + y0Offset + x0;
+    cell.c[5] = z1Offset + y0Offset + x1;
+    cell.c[6] = z1Offset + y1Offset + x0;
+    cell.c[7] = z1Offset + y1Offset + x1;
+    return cell;
+}
+
+/// Trilinear interpolation in a float buffer (x fastest) at voxel coordinates `v`, clamped to
+/// the edge (tf_cell_at).
+inline float tf_sample_buffer(__global const float *volume, int4 dims, float3 v) {
+    tf_cell cell = tf_cell_at(dims, v);
+    float3 f = cell.f;
+    float c000 = volume[cell.c[0]], c100 = volume[cell.c[1]], c010 = volume[cell.c[2]], c110 = volume[cell.c[3]];
+    float c001 = volume[cell.c[4]], c101 = volume[cell.c[5]], c011 = volume[cell.c[6]], c111 = volume[cell.c[7]];
     // a + (b - a) * f rather than mix(): mix() may be a native approximation, and the host
     // reference spells out the same expression.
     float c00 = c000 + (c100 - c000) * f.x, c10 = c010 + (c110 - c010) * f.x;

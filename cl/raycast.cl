@@ -68,6 +68,8 @@ typedef struct {
 //   occupancy, blockCounts          per block of TF_BLOCK_VOXELS^3 voxels (x fastest) 1 when some
 //                                   sample in it can be visible; the blocks per axis
 //   jitterSeed                      the scene's seed as a Philox key (TF_JITTER)
+//   gradients, gradientScale        per voxel the central differences in 16 bits (w = 1: none),
+//                                   and the world gradient of 32767 per axis (TF_CACHED_GRADIENT)
 #define RC_SCENE_PARAMS                                                                          \
     __global float4 *output, const uint width, const uint height, const float4 eye,             \
         const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
@@ -76,7 +78,8 @@ typedef struct {
         const uint tableEntries, const float tableLo, const float tableScale, const float step,  \
         const float opacityRatio, const float earlyTermination, const float4 background,         \
         const float4 shading, __global const float4 *lights, __global const uchar *occupancy,       \
-        const int4 blockCounts, const uint2 jitterSeed
+        const int4 blockCounts, const uint2 jitterSeed, __global const short4 *gradients,           \
+        const float4 gradientScale
 
 // Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
 typedef struct {
@@ -90,6 +93,8 @@ typedef struct {
     __global const uchar *occupancy;
     int4 blocks;
     uint2 seed;
+    __global const short4 *gradients;
+    float3 gradientScale;
 } rc_scene;
 
 #define RC_SCENE(scene)                                                                          \
@@ -115,7 +120,9 @@ typedef struct {
     scene.lights = lights;                                                                       \
     scene.occupancy = occupancy;                                                                 \
     scene.blocks = blockCounts;                                                                  \
-    scene.seed = jitterSeed
+    scene.seed = jitterSeed;                                                                     \
+    scene.gradients = gradients;                                                                 \
+    scene.gradientScale = tf_xyz(gradientScale)
 
 /// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
 inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
@@ -146,15 +153,41 @@ inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLigh
     return diffuse * color * radiance + specular * radiance;
 }
 
+#if TF_CACHED_GRADIENT
+/// The cached gradient (host/raycast/gradient_cache.h) at voxel position v: trilinear between the
+/// eight voxels tf_sample_buffer reads (tf_cell_at); false when one of them has none.
+inline bool rc_cached_gradient(const rc_scene *scene, float3 v, float3 *gradient) {
+    tf_cell cell = tf_cell_at(scene->dims, v);
+    float3 f = cell.f;
+    __global const short4 *g = scene->gradients;
+    short4 c000 = g[cell.c[0]], c100 = g[cell.c[1]], c010 = g[cell.c[2]], c110 = g[cell.c[3]];
+    short4 c001 = g[cell.c[4]], c101 = g[cell.c[5]], c011 = g[cell.c[6]], c111 = g[cell.c[7]];
+    if ((c000.w | c100.w | c010.w | c110.w | c001.w | c101.w | c011.w | c111.w) != 0) return false;
+    float3 a000 = convert_float3(c000.xyz), a100 = convert_float3(c100.xyz);
+    float3 a010 = convert_float3(c010.xyz), a110 = convert_float3(c110.xyz);
+    float3 a001 = convert_float3(c001.xyz), a101 = convert_float3(c101.xyz);
+    float3 a011 = convert_float3(c011.xyz), a111 = convert_float3(c111.xyz);
+    float3 a00 = a000 + (a100 - a000) * f.x, a10 = a010 + (a110 - a010) * f.x;
+    float3 a01 = a001 + (a101 - a001) * f.x, a11 = a011 + (a111 - a011) * f.x;
+    float3 a0 = a00 + (a10 - a00) * f.y, a1 = a01 + (a11 - a01) * f.y;
+    *gradient = (a0 + (a1 - a0) * f.z) * scene->gradientScale;
+    return true;
+}
+#endif
+
 /// The shading normal at voxel position v, or false when there is none (see rc_shade); shared
 /// with cl/illumination.cl, which is compiled after this file.
 inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 toViewer,
                               float3 *normal) {
-    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
     float3 gradient;
+#if TF_CACHED_GRADIENT
+    if (!rc_cached_gradient(scene, v, &gradient)) return false;
+#else
+    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
     gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
     gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
     gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
+#endif
     float lengthSquared = dot(gradient, gradient);
     if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return false;
     *normal = -gradient / sqrt(lengthSquared);
@@ -164,7 +197,7 @@ inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, flo
 
 /// The colour of a sample lit by the directional lights (or a headlight along the ray).
 ///
-/// The gradient is a central difference of the interpolated field one voxel either side along
+/// The gradient (per sample; TF_CACHED_GRADIENT interpolates the same from a per-volume cache) is a central difference of the interpolated field one voxel either side along
 /// each axis, divided by the world distance, so anisotropic spacing gives the world gradient.
 /// The normal points against the gradient and is flipped towards the viewer (two-sided
 /// lighting: an iso-surface is lit from whichever side it is seen).

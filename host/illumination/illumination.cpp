@@ -188,7 +188,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                                                 impl.transferFunction.unitDistance, maxBytes, light, global));
 
     FrameArguments &f = impl.frame;
-    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+    fillSceneArguments(f, impl, settings,
                        sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
     f.forward = float4Of(plane.forward, global.scattering);
     f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);

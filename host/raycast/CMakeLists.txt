@@ -3,6 +3,7 @@ target_sources(tierflow_lib PRIVATE
   raycast_parameters.cpp
   raycast_reference.cpp
   empty_space.cpp
+  gradient_cache.cpp
   raycast_setup.cpp
   raycaster.cpp
   scene_arguments.cpp)

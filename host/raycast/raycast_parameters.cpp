@@ -14,6 +14,7 @@
 //                        transparent (the same image; off to measure what it saves).
 //   "jitter"             true | false: ray-start jitter within the first step.
 //   "seed"               integer in [0, 2^53]: the jitter's stream; same seed, same image.
+//   "gradients"          "per_sample" | "cached": the shading gradient per sample or once per volume.
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -72,6 +73,8 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.emptySpaceSkipping = scene.boolean("empty_space_skipping", settings.emptySpaceSkipping);
     settings.jitter = scene.boolean("jitter", settings.jitter);
     settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");
+    settings.gradients = scene.choice("gradients", settings.gradients,
+                                      {{"per_sample", GradientMode::PerSample}, {"cached", GradientMode::Cached}});
 }
 
 }  // namespace tierflow

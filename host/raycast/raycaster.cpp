@@ -150,7 +150,7 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     const bool earlyTermination = settings.earlyTermination < 1.0;
 
     FrameArguments &f = impl.frame;
-    fillSceneArguments(f, impl.volume, impl.transferFunction, settings,
+    fillSceneArguments(f, impl, settings,
                        sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
     f.earlyTermination = float(settings.earlyTermination);
     f.layout = settings.layout;

@@ -66,6 +66,11 @@ std::string to_string(PackageLayout layout);
 
 enum class VolumeSampling { Auto, Buffer, Image };
 
+/// Where the shading gradient comes from: central differences of the interpolated field per
+/// sample (six trilinear samples), or the voxels' central differences computed once per volume
+/// and interpolated (host/raycast/gradient_cache.h: the same gradient up to 16-bit storage).
+enum class GradientMode { PerSample, Cached };
+
 struct RaycastSettings {
     Camera camera;
     int width = 512, height = 512;
@@ -89,6 +94,7 @@ struct RaycastSettings {
     /// Local ray casting only: the global illuminator's rays share depth planes by design.
     bool jitter = true;
     uint64_t seed = 1;
+    GradientMode gradients = GradientMode::PerSample;
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
 };

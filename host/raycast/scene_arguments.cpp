@@ -27,8 +27,9 @@ void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunctio
     ++tableVersion;
 }
 
-void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
-                        const RaycastSettings &settings, bool sampleImage) {
+void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage) {
+    const Volume &volume = baked.volume;
+    const TransferFunction &transferFunction = baked.transferFunction;
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
     const auto box = clippingBox(volume);
     const double step = sampleStep(volume, settings.stepVoxels);
@@ -59,6 +60,9 @@ void fillSceneArguments(SceneArguments &scene, const Volume &volume, const Trans
     scene.skipEmptySpace = settings.emptySpaceSkipping;
     const std::array<uint32_t, 2> key = philoxKey(settings.seed);
     scene.jitterSeed = cl_uint2{{key[0], key[1]}};
+    scene.cachedGradients = settings.gradients == GradientMode::Cached && settings.shading.enabled;
+    if (scene.cachedGradients && !baked.gradients) baked.gradients = computeGradientCache(volume);
+    if (scene.cachedGradients) scene.gradientScale = float4Of(glm::dvec3(baked.gradients->scale));
 }
 
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
@@ -68,6 +72,7 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
         .define("TF_LIGHT_COUNT", scene.lights.size() / 2)
         .define("TF_EARLY_TERMINATION", earlyTermination)
         .define("TF_SKIP_EMPTY", scene.skipEmptySpace)
+        .define("TF_CACHED_GRADIENT", scene.cachedGradients)
         .define("TF_BLOCK_VOXELS", kBlockVoxels);
     return options;
 }
@@ -95,6 +100,11 @@ void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, con
         device.write(occupancy, baked.occupancy.data(), baked.occupancy.size());
         tableVersion = baked.tableVersion;
     }
+    if (scene.cachedGradients && baked.gradients &&
+        (!gradients || gradients.bytes() != baked.gradients->voxels.size() * sizeof(cl_short4)))
+        gradients = device.createBuffer("gradients " + volume.source, baked.gradients->voxels.size() * sizeof(cl_short4),
+                                        CL_MEM_READ_ONLY, baked.gradients->voxels.data());
+    if (!gradients) gradients = device.createBuffer("gradients placeholder", sizeof(cl_short4), CL_MEM_READ_ONLY);
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
     if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
     if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
@@ -115,6 +125,7 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
     args.add(uploads.occupancy).add(scene.blockCounts).add(scene.jitterSeed);
+    args.add(uploads.gradients).add(scene.gradientScale);
 }
 
 bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {

@@ -8,6 +8,7 @@
 #include <glm/glm.hpp>
 
 #include <array>
+#include <optional>
 #include <vector>
 
 #include "dispatcher/build_options.h"
@@ -16,6 +17,7 @@
 #include "dispatcher/executor.h"
 #include "host/core/cl_vector.h"
 #include "host/raycast/empty_space.h"
+#include "host/raycast/gradient_cache.h"
 #include "host/raycast/raycaster.h"
 
 namespace tierflow::raycast_detail {
@@ -35,6 +37,8 @@ struct BakedVolume {
     /// table makes visible (re-classified with the table, so it shares tableVersion).
     BlockRanges blocks;
     std::vector<uint8_t> occupancy;
+    /// Gradients once per volume, computed by the first frame that asks for them.
+    std::optional<GradientCache> gradients;
 
     BakedVolume(const Volume &volume, const TransferFunction &transferFunction);
     /// Re-bakes the table for a new transfer function; the volume's uploads stay.
@@ -53,14 +57,16 @@ struct SceneArguments {
     cl_int4 blockCounts{};          ///< the block grid (empty_space.h), w = kBlockVoxels
     bool skipEmptySpace = true;
     cl_uint2 jitterSeed{};          ///< RaycastSettings::seed as a Philox key
+    bool cachedGradients = false;   ///< RaycastSettings::gradients == Cached
+    cl_float4 gradientScale{};      ///< GradientCache::scale
 };
 
-/// Fills `scene` for a frame; `sampleImage` comes from sampleWithImages().
-void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
-                        const RaycastSettings &settings, bool sampleImage);
+/// Fills `scene` for a frame (computing the volume's gradient cache when the settings first ask
+/// for it); `sampleImage` comes from sampleWithImages().
+void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage);
 
 /// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT,
-/// TF_EARLY_TERMINATION and TF_SKIP_EMPTY. The global illuminator passes earlyTermination false (it never stops a
+/// TF_EARLY_TERMINATION, TF_SKIP_EMPTY and TF_CACHED_GRADIENT. The global illuminator passes earlyTermination false (it never stops a
 /// ray early, see addSceneArguments).
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination);
 
@@ -72,12 +78,13 @@ struct VolumeUploads {
     Buffer table;
     uint64_t tableVersion = 0;  ///< the BakedVolume::tableVersion `table` and `occupancy` hold
     Buffer occupancy;           ///< one byte per block
+    Buffer gradients;           ///< GradientCache::voxels once used, else a placeholder of one entry
     Buffer lights;
 
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
 
-/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `jitterSeed`, in their order.
+/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `gradientScale`, in their order.
 void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
                        const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
                        const std::array<double, 2> &tableRange, float earlyTermination);

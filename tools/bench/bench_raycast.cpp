@@ -82,26 +82,32 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
                    {},
                    {"error over premultiplied RGBA in [0, 1] against a render at the reference step on the same "
                     "device; opacity is corrected for the step, so the error is the quadrature's"}};
-    for (double step : steps) {
-        RaycastSettings settings = referenceSettings;
-        settings.stepVoxels = step;
+    // The median timing of `repeats` frames and the RMSE of the last against the reference.
+    auto timedError = [&](const RaycastSettings &settings, double &error) {
         RgbaImage image;
         RepeatedTiming timing = timeRepeated(repeats, [&] {
             RunReport report;
             image = raycaster.render(settings, &report);
             return report;
         });
-        const double error = rmse(image, reference);
+        error = rmse(image, reference);
+        return timing;
+    };
+    for (double step : steps) {
+        RaycastSettings settings = referenceSettings;
+        settings.stepVoxels = step;
+        double error = 0.0;
+        const RepeatedTiming timing = timedError(settings, error);
         accuracy.row({step, timing.wallSeconds * 1e3, timing.deviceSeconds * 1e3, error, psnr(error)});
     }
 
     // Issue 17: what empty-space skipping saves (the image is the same) and what jitter does to
     // the error, at the scene's step.
     Table variants{"skipping_jitter",
-                   "Empty-space skipping and ray-start jitter, tiles, " + std::to_string(accuracySize) + "x" +
+                   "Empty-space skipping, ray-start jitter and cached gradients, tiles, " + std::to_string(accuracySize) + "x" +
                        std::to_string(accuracySize) + ", step " + std::to_string(scene.raycast.stepVoxels).substr(0, 4) +
                        ", against step " + std::to_string(referenceStep).substr(0, 6),
-                   {"skipping", "jitter", "ms_per_frame", "device_ms", "rmse", "psnr_db"},
+                   {"skipping", "jitter", "gradients", "ms_per_frame", "device_ms", "rmse", "psnr_db"},
                    {},
                    {"reference: a render at the reference step without jitter on the same device; skipping leaves "
                     "the image as it was (tests/test_empty_space.cpp), jitter moves each ray's first sample "
@@ -113,16 +119,21 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
             settings.stepVoxels = scene.raycast.stepVoxels;
             settings.emptySpaceSkipping = skipping;
             settings.jitter = jitter;
-            RgbaImage image;
-            RepeatedTiming timing = timeRepeated(repeats, [&] {
-                RunReport report;
-                image = raycaster.render(settings, &report);
-                return report;
-            });
-            const double error = rmse(image, reference);
-            variants.row({std::string(skipping ? "on" : "off"), std::string(jitter ? "on" : "off"), timing.wallSeconds * 1e3,
-                          timing.deviceSeconds * 1e3, error, psnr(error)});
+            double error = 0.0;
+            const RepeatedTiming timing = timedError(settings, error);
+            variants.row({std::string(skipping ? "on" : "off"), std::string(jitter ? "on" : "off"),
+                          std::string("per sample"), timing.wallSeconds * 1e3, timing.deviceSeconds * 1e3, error,
+                          psnr(error)});
         }
+    {
+        RaycastSettings settings = referenceSettings;
+        settings.stepVoxels = scene.raycast.stepVoxels;
+        settings.gradients = GradientMode::Cached;
+        double error = 0.0;
+        const RepeatedTiming timing = timedError(settings, error);
+        variants.row({std::string("on"), std::string("on"), std::string("cached"), timing.wallSeconds * 1e3,
+                      timing.deviceSeconds * 1e3, error, psnr(error)});
+    }
     result.tables = {std::move(layouts), std::move(accuracy), std::move(variants), std::move(frames)};
     return result;
 }

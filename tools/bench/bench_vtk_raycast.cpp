@@ -160,17 +160,21 @@ int main(int argc, char **argv) {
         struct Variant {
             std::string name;
             bool skipping, jitter;
+            GradientMode gradients;
             bench::RepeatedTiming timing;
             RgbaImage shown;
         };
-        std::vector<Variant> variants = {{"skipping, jitter", true, true, {}, {}},
-                                         {"skipping, no jitter", true, false, {}, {}},
-                                         {"no skipping, jitter", false, true, {}, {}},
-                                         {"no skipping, no jitter", false, false, {}, {}}};
+        const GradientMode perSample = GradientMode::PerSample;
+        std::vector<Variant> variants = {{"skipping, jitter", true, true, perSample, {}, {}},
+                                         {"skipping, jitter, cached gradients", true, true, GradientMode::Cached, {}, {}},
+                                         {"skipping, no jitter", true, false, perSample, {}, {}},
+                                         {"no skipping, jitter", false, true, perSample, {}, {}},
+                                         {"no skipping, no jitter", false, false, perSample, {}, {}}};
         for (Variant &variant : variants) {
             RaycastSettings variantSettings = settings;
             variantSettings.emptySpaceSkipping = variant.skipping;
             variantSettings.jitter = variant.jitter;
+            variantSettings.gradients = variant.gradients;
             RgbaImage frame;
             variant.timing = bench::timeRepeated(options.repeats, [&] {
                 RunReport report;
@@ -273,7 +277,8 @@ int main(int argc, char **argv) {
                  " of the smallest spacing, the converged integral of tierflow's model; VTK's 8-bit window "
                  "adds about 0.001 of quantisation to its value",
              "variants: empty-space skipping (the same image) and ray-start jitter (rays start at a per-pixel "
-             "offset within the first step) on or off; the first row is the scene's settings",
+             "offset within the first step) on or off, gradients per sample or cached once per volume (16 bits "
+             "per axis); the first row is the scene's settings",
              "tierflow: host wall time of Raycaster::render (readback included), kernel_ms from profiling events; "
              "VTK: wall time of vtkRenderWindow::Render, kernel_ms the mapper's GetTimeToDraw (the cast itself)",
              "rmse_vs_vtk: RMSE between the two as shown. Expected differences: VTK quantises "
