@@ -129,6 +129,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
         RaycastSettings settings = referenceSettings;
         settings.stepVoxels = scene.raycast.stepVoxels;
         settings.gradients = GradientMode::Cached;
+        settings.jitter = true;  // referenceSettings has it off
         double error = 0.0;
         const RepeatedTiming timing = timedError(settings, error);
         variants.row({std::string("on"), std::string("on"), std::string("cached"), timing.wallSeconds * 1e3,
