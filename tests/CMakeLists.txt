@@ -26,7 +26,7 @@ set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600 ENVIRONMENT "POC
 foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
                  empty_device_list host_memory failed_side_output output_over_input messages vtk_messages cost_limits
                  project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
-                 tune tune_bad_table bench_quick bench_bad_suite bench_plot executor)
+                 tune tune_bad_table bench_quick bench_bad_suite bench_plot executor view_bad_input)
   add_test(NAME cli.${cli_case} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_cli_tests.sh $<TARGET_FILE:tierflow_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_test ${cli_case})
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()
@@ -47,6 +47,16 @@ tierflow_add_test(test_image_io test_image_io.cpp)
 tierflow_add_test(test_device_image test_device_image.cpp)
 tierflow_add_test(test_scene test_scene.cpp)
 tierflow_add_test(test_scene_renderer test_scene_renderer.cpp)
+tierflow_add_test(test_frame_budget test_frame_budget.cpp)
+# `tierflow view`'s server in-process, driven by httplib's client (tools/view/).
+tierflow_add_test(test_view test_view.cpp)
+target_link_libraries(test_view PRIVATE tierflow_view PkgConfig::CPP_HTTPLIB PkgConfig::TURBOJPEG)
+# The page in headless chromium through the DevTools protocol (skipped, code 77, without chromium
+# or python3-websocket); its screenshot lands in the build folder (docs/view.png is one of these).
+add_test(NAME view.browser COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test.py $<TARGET_FILE:tierflow_cli>
+         ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view.png
+         --data ${PROJECT_SOURCE_DIR}/data)
+set_tests_properties(view.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 tierflow_add_test(test_parameters test_parameters.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)

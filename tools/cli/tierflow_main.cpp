@@ -2,17 +2,20 @@
 //   tierflow devices
 //   tierflow render SCENE.json -o OUT.png|OUT.exr [--device D] [--stats S.json] [--trace T.json]
 //                   [--set key=value]...
+//   tierflow view SCENE.json [--port P] [--listen ADDR] [--budget MS] [--device D]
 // Exit status: 0 on success, 1 on any error (bad input, OpenCL failure), 2 on a usage error.
 // Errors are one line on stderr, "tierflow: error: <message>"; output files appear complete
 // or not at all.
 
 #include <exception>
+#include <new>
 #include <iostream>
 #include <string>
 #include <vector>
 
 #include "host/core/input_error.h"
 #include "host/io/atomic_file.h"
+#include "host/core/host_memory.h"
 #include "tools/cli/cli_common.h"
 
 namespace tierflow::cli {
@@ -23,6 +26,7 @@ Command addTetrahedralizeCommand(CLI::App &app);
 Command addMumfordShahCommand(CLI::App &app);
 Command addTuneCommand(CLI::App &app);
 Command addBenchCommand(CLI::App &app);
+Command addViewCommand(CLI::App &app);
 }  // namespace tierflow::cli
 
 namespace {
@@ -55,6 +59,7 @@ int main(int argc, char **argv) {
         addMumfordShahCommand(app),
         addTuneCommand(app),
         addBenchCommand(app),
+        addViewCommand(app),
     };
 
     try {
@@ -70,6 +75,14 @@ int main(int argc, char **argv) {
     try {
         for (const Command &command : commands)
             if (*command.app) return command.run();
+    } catch (const std::bad_alloc &) {
+        // Inputs and solver sizes are checked against memory before allocating; what still runs
+        // out is an allocation no check foresaw, so say which command and how much there was.
+        for (const Command &command : commands)
+            if (*command.app)
+                printError("'tierflow " + command.app->get_name() + "' ran out of host memory (" +
+                           std::to_string(tierflow::availableHostBytes() >> 20) + " MiB available)");
+        return kExitError;
     } catch (const std::exception &error) {  // InputError, ClError, DeviceMemoryError, selection errors
         printError(error.what());
         return kExitError;
