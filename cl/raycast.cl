@@ -8,20 +8,30 @@
 //                  most samplesPerPackage steps and re-emits the rest of its ray into its own
 //                  queue, so every generation runs short, convergent work.
 //
-// Needs cl/common.cl before it (and the dispatcher prepends cl/dispatcher_queue.cl). The host
+// Needs cl/common.cl before it, and cl/philox.cl where TF_JITTER is 1 (the dispatcher prepends
+// cl/dispatcher_queue.cl). The host
 // side is host/raycast/raycaster.cpp; host/raycast/raycast_reference.cpp evaluates the same discrete sum in
 // double precision, so any change to the arithmetic here must be mirrored there.
 //
 // The discrete sum. A ray through pixel centre (x + 0.5, y + 0.5) is clipped to the volume's
-// box [tNear, tFar] (tNear >= 0). Sample k sits at the midpoint t_k = tNear + (k + 0.5) * step
-// and is taken while t_k < tFar, so a box of depth d holds round(d / step) samples and a
-// homogeneous slab whose depth is a multiple of the step is integrated exactly. Each sample:
+// box [tNear, tFar] (tNear >= 0). Sample k sits at t_k = tNear + (k + j) * step and is taken
+// while t_k < tFar. Without jitter j = 0.5, the midpoint: a box of depth d holds round(d / step)
+// samples and a homogeneous slab whose depth is a multiple of the step is integrated exactly.
+// With ray-start jitter (TF_JITTER) j is the pixel's uniform in (0, 1) from the counter-based
+// stream (x, y, 0, RC_JITTER_STREAM) under the scene's seed (rc_start_offset): neighbouring rays
+// sample at uncorrelated depths, which turns the rings of a common sampling depth (wood grain)
+// into fine noise, and the sum stays unbiased. Each sample:
 //   s = trilinear(volume, (p - origin) / spacing)      NaN: empty space, skipped
 //   (c, alphaPerUnit) = table(s);  a = 1 - (1 - alphaPerUnit)^(step / unitDistance)
 //   c = shade(c) when TF_SHADING (see rc_shade)
 //   C += (1 - A) * a * c;  A += (1 - A) * a             front to back, premultiplied (eqs 3.4/3.5)
 //   stop once A >= earlyTermination (TF_EARLY_TERMINATION)
 // and the pixel is C + (1 - A) * background, background premultiplied.
+//
+// Empty-space skipping (TF_SKIP_EMPTY) changes which samples are evaluated, never the sum: a
+// sample whose block (rc_block_of) the transfer function makes transparent would composite
+// nothing, so the ray jumps to the first lattice sample t_k past the block's exit, less a margin
+// for float rounding (rc_block_exit); samples inside the margin are evaluated as usual.
 
 #if TF_SAMPLE_IMAGE
 #define RC_VOLUME_PARAM __read_only image3d_t
@@ -55,6 +65,11 @@ typedef struct {
 //   background                      premultiplied RGBA
 //   shading                         (ambient, diffuse, specular, shininess)
 //   lights                          per light: (direction towards the light), (colour * intensity)
+//   occupancy, blockCounts          per block of TF_BLOCK_VOXELS^3 voxels (x fastest) 1 when some
+//                                   sample in it can be visible; the blocks per axis
+//   jitterSeed                      the scene's seed as a Philox key (TF_JITTER)
+//   gradients, gradientScale        per voxel the central differences in 16 bits (w = 1: none),
+//                                   and the world gradient of 32767 per axis (TF_CACHED_GRADIENT)
 #define RC_SCENE_PARAMS                                                                          \
     __global float4 *output, const uint width, const uint height, const float4 eye,             \
         const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
@@ -62,7 +77,9 @@ typedef struct {
         const int4 volumeDims, RC_VOLUME_PARAM volume, __global const float4 *transferTable,     \
         const uint tableEntries, const float tableLo, const float tableScale, const float step,  \
         const float opacityRatio, const float earlyTermination, const float4 background,         \
-        const float4 shading, __global const float4 *lights
+        const float4 shading, __global const float4 *lights, __global const uchar *occupancy,       \
+        const int4 blockCounts, const uint2 jitterSeed, __global const short4 *gradients,           \
+        const float4 gradientScale
 
 // Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
 typedef struct {
@@ -73,6 +90,11 @@ typedef struct {
     float tableLo, tableScale, step, opacityRatio, earlyTermination;
     float4 background, shading;
     __global const float4 *lights;
+    __global const uchar *occupancy;
+    int4 blocks;
+    uint2 seed;
+    __global const short4 *gradients;
+    float3 gradientScale;
 } rc_scene;
 
 #define RC_SCENE(scene)                                                                          \
@@ -95,13 +117,30 @@ typedef struct {
     scene.earlyTermination = earlyTermination;                                                   \
     scene.background = background;                                                               \
     scene.shading = shading;                                                                     \
-    scene.lights = lights
+    scene.lights = lights;                                                                       \
+    scene.occupancy = occupancy;                                                                 \
+    scene.blocks = blockCounts;                                                                  \
+    scene.seed = jitterSeed;                                                                     \
+    scene.gradients = gradients;                                                                 \
+    scene.gradientScale = tf_xyz(gradientScale)
 
 /// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
 inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
     float3 onPlane = scene->topLeft + scene->pixelDx * ((float)x + 0.5f) + scene->pixelDy * ((float)y + 0.5f);
     float3 d = onPlane - scene->eye;
     return d / sqrt(dot(d, d));
+}
+
+/// The jitter's stream: the fourth counter word, so it never meets another stream of the seed.
+#define RC_JITTER_STREAM 0x4A495454u
+
+/// j of pixel (x, y): where in its first step the ray's samples start (rayStartOffset on the host).
+inline float rc_start_offset(const rc_scene *scene, uint x, uint y) {
+#if TF_JITTER
+    return tf_uniform23(tf_philox4x32_10((uint4)(x, y, 0u, RC_JITTER_STREAM), scene->seed).x);
+#else
+    return 0.5f;
+#endif
 }
 
 #if TF_SHADING
@@ -114,15 +153,41 @@ inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLigh
     return diffuse * color * radiance + specular * radiance;
 }
 
+#if TF_CACHED_GRADIENT
+/// The cached gradient (host/raycast/gradient_cache.h) at voxel position v: trilinear between the
+/// eight voxels tf_sample_buffer reads (tf_cell_at); false when one of them has none.
+inline bool rc_cached_gradient(const rc_scene *scene, float3 v, float3 *gradient) {
+    tf_cell cell = tf_cell_at(scene->dims, v);
+    float3 f = cell.f;
+    __global const short4 *g = scene->gradients;
+    short4 c000 = g[cell.c[0]], c100 = g[cell.c[1]], c010 = g[cell.c[2]], c110 = g[cell.c[3]];
+    short4 c001 = g[cell.c[4]], c101 = g[cell.c[5]], c011 = g[cell.c[6]], c111 = g[cell.c[7]];
+    if ((c000.w | c100.w | c010.w | c110.w | c001.w | c101.w | c011.w | c111.w) != 0) return false;
+    float3 a000 = convert_float3(c000.xyz), a100 = convert_float3(c100.xyz);
+    float3 a010 = convert_float3(c010.xyz), a110 = convert_float3(c110.xyz);
+    float3 a001 = convert_float3(c001.xyz), a101 = convert_float3(c101.xyz);
+    float3 a011 = convert_float3(c011.xyz), a111 = convert_float3(c111.xyz);
+    float3 a00 = a000 + (a100 - a000) * f.x, a10 = a010 + (a110 - a010) * f.x;
+    float3 a01 = a001 + (a101 - a001) * f.x, a11 = a011 + (a111 - a011) * f.x;
+    float3 a0 = a00 + (a10 - a00) * f.y, a1 = a01 + (a11 - a01) * f.y;
+    *gradient = (a0 + (a1 - a0) * f.z) * scene->gradientScale;
+    return true;
+}
+#endif
+
 /// The shading normal at voxel position v, or false when there is none (see rc_shade); shared
 /// with cl/illumination.cl, which is compiled after this file.
 inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 toViewer,
                               float3 *normal) {
-    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
     float3 gradient;
+#if TF_CACHED_GRADIENT
+    if (!rc_cached_gradient(scene, v, &gradient)) return false;
+#else
+    const float3 dx = (float3)(1.0f, 0.0f, 0.0f), dy = (float3)(0.0f, 1.0f, 0.0f), dz = (float3)(0.0f, 0.0f, 1.0f);
     gradient.x = (rc_sample(volume, scene, v + dx) - rc_sample(volume, scene, v - dx)) / (2.0f * scene->spacing.x);
     gradient.y = (rc_sample(volume, scene, v + dy) - rc_sample(volume, scene, v - dy)) / (2.0f * scene->spacing.y);
     gradient.z = (rc_sample(volume, scene, v + dz) - rc_sample(volume, scene, v - dz)) / (2.0f * scene->spacing.z);
+#endif
     float lengthSquared = dot(gradient, gradient);
     if (!(lengthSquared > 0.0f) || isinf(lengthSquared)) return false;
     *normal = -gradient / sqrt(lengthSquared);
@@ -132,7 +197,7 @@ inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, flo
 
 /// The colour of a sample lit by the directional lights (or a headlight along the ray).
 ///
-/// The gradient is a central difference of the interpolated field one voxel either side along
+/// The gradient (per sample; TF_CACHED_GRADIENT interpolates the same from a per-volume cache) is a central difference of the interpolated field one voxel either side along
 /// each axis, divided by the world distance, so anisotropic spacing gives the world gradient.
 /// The normal points against the gradient and is flipped towards the viewer (two-sided
 /// lighting: an iso-surface is lit from whichever side it is seen).
@@ -155,22 +220,72 @@ inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, 
 }
 #endif
 
+#if TF_SKIP_EMPTY
+/// The block whose voxels tf_sample_buffer reads at voxel position v: the same clamp and floor,
+/// so a sample's block is exactly the block of the voxels it interpolates.
+inline int3 rc_block_of(const rc_scene *scene, float3 v) {
+    float3 upper = (float3)((float)(scene->dims.x - 1), (float)(scene->dims.y - 1), (float)(scene->dims.z - 1));
+    float3 base = floor(clamp(v, (float3)(0.0f), upper));
+    int3 voxel = (int3)((int)base.x, (int)base.y, (int)base.z);
+    return min(voxel / TF_BLOCK_VOXELS, (int3)(scene->blocks.x - 1, scene->blocks.y - 1, scene->blocks.z - 1));
+}
+
+inline bool rc_block_empty(const rc_scene *scene, int3 block) {
+    return scene->occupancy[((size_t)block.z * (size_t)scene->blocks.y + (size_t)block.y) * (size_t)scene->blocks.x +
+                            (size_t)block.x] == 0;
+}
+
+/// The ray parameter before which every sample computed as rc_march computes it lies in `block`:
+/// the exit through the block's faces moved inwards by a margin in voxels that covers the float
+/// rounding of the sample positions (a few ulps of the largest coordinate involved) and of t.
+/// The first and last blocks of an axis extend to infinity there (coordinates are clamped).
+inline float rc_block_exit(const rc_scene *scene, float3 direction, int3 block) {
+    float3 o = (scene->eye - scene->origin) / scene->spacing;
+    float3 d = direction / scene->spacing;
+    float margin = 1e-3f + 1e-5f * (fabs(o.x) + fabs(o.y) + fabs(o.z) + (float)(scene->dims.x + scene->dims.y + scene->dims.z));
+    float oa[3] = {o.x, o.y, o.z}, da[3] = {d.x, d.y, d.z};
+    int ba[3] = {block.x, block.y, block.z}, na[3] = {scene->blocks.x, scene->blocks.y, scene->blocks.z};
+    float exit = INFINITY;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (da[axis] > 0.0f && ba[axis] < na[axis] - 1)
+            exit = fmin(exit, ((float)((ba[axis] + 1) * TF_BLOCK_VOXELS) - margin - oa[axis]) / da[axis]);
+        if (da[axis] < 0.0f && ba[axis] > 0)
+            exit = fmin(exit, ((float)(ba[axis] * TF_BLOCK_VOXELS) + margin - oa[axis]) / da[axis]);
+    }
+    return exit;
+}
+#endif
+
 /// Takes the samples k = *sample, ... of one ray, at most `maxSamples` of them, compositing into
 /// *rgba; leaves *sample at the next sample to take. Returns true when the ray is finished: its
 /// next sample would lie at or past tFar, or its opacity reached the early-termination threshold.
 inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direction, float tNear, float tFar,
-                     uint *sample, uint maxSamples, float4 *rgba) {
+                     float offset, uint *sample, uint maxSamples, float4 *rgba) {
     float4 accumulated = *rgba;
     float3 toViewer = -direction;
     uint k = *sample;
     bool finished = false;
     for (uint taken = 0; taken < maxSamples; ++taken, ++k) {
-        float t = tNear + ((float)k + 0.5f) * scene->step;
+        float t = tNear + ((float)k + offset) * scene->step;
         if (!(t < tFar)) {
             finished = true;
             break;
         }
         float3 v = (scene->eye + direction * t - scene->origin) / scene->spacing;
+#if TF_SKIP_EMPTY
+        int3 block = rc_block_of(scene, v);
+        if (rc_block_empty(scene, block)) {
+            // Jump to the first sample at or past the block's (safe) exit; the loop's ++k follows.
+            float exit = rc_block_exit(scene, direction, block);
+            if (!(exit < tFar)) {  // the rest of the ray lies in the block
+                finished = true;
+                break;
+            }
+            float next = ceil((exit - tNear) / scene->step - offset);
+            if (next > (float)k + 1.0f) k = (uint)next - 1u;
+            continue;
+        }
+#endif
         float s = rc_sample(volume, scene, v);
         if (isnan(s)) continue;  // missing data is empty space
         float4 classified = tf_lookup_table(scene->table, scene->tableEntries, scene->tableLo, scene->tableScale, s);
@@ -194,7 +309,7 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
 #endif
     }
     // Out of budget exactly at the end of the ray: finished now rather than re-emitted empty.
-    if (!finished) finished = !(tNear + ((float)k + 0.5f) * scene->step < tFar);
+    if (!finished) finished = !(tNear + ((float)k + offset) * scene->step < tFar);
     *sample = k;
     *rgba = accumulated;
     return finished;
@@ -218,7 +333,7 @@ __kernel void raycast_tiles(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint til
         float4 rgba = (float4)(0.0f);
         if (tf_intersect_box(scene.eye, direction, scene.boxMin, scene.boxMax, &tNear, &tFar)) {
             uint sample = 0;
-            rc_march(volume, &scene, direction, tNear, tFar, &sample, UINT_MAX, &rgba);
+            rc_march(volume, &scene, direction, tNear, tFar, rc_start_offset(&scene, x, y), &sample, UINT_MAX, &rgba);
         }
         output[(size_t)y * width + x] = rc_over_background(&scene, rgba);
     }
@@ -242,8 +357,8 @@ __kernel void raycast_rays(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint samp
                 continue;
             }
         }
-        bool finished = rc_march(volume, &scene, direction, ray.tNear, ray.tFar, &ray.sample, samplesPerPackage,
-                                 &ray.rgba);
+        bool finished = rc_march(volume, &scene, direction, ray.tNear, ray.tFar, rc_start_offset(&scene, x, y),
+                                 &ray.sample, samplesPerPackage, &ray.rgba);
         if (finished) {
             output[ray.pixel] = rc_over_background(&scene, ray.rgba);
             continue;

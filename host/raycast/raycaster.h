@@ -68,6 +68,11 @@ std::string to_string(PackageLayout layout);
 
 enum class VolumeSampling { Auto, Buffer, Image };
 
+/// Where the shading gradient comes from: central differences of the interpolated field per
+/// sample (six trilinear samples), or the voxels' central differences computed once per volume
+/// and interpolated (host/raycast/gradient_cache.h: the same gradient up to 16-bit storage).
+enum class GradientMode { PerSample, Cached };
+
 struct RaycastSettings {
     Camera camera;
     int width = 512, height = 512;
@@ -82,6 +87,16 @@ struct RaycastSettings {
     /// Auto: a 3D image with hardware filtering on GPUs that support images, a buffer with
     /// manual trilinear interpolation elsewhere (PoCL samples images seven times slower).
     VolumeSampling sampling = VolumeSampling::Auto;
+    /// Rays step over blocks of voxels the transfer function makes transparent; the image is the
+    /// same (host/raycast/empty_space.h says why exactly). Off only to measure what it saves.
+    bool emptySpaceSkipping = true;
+    /// Ray-start jitter: each ray's samples start at a per-pixel offset within the first step,
+    /// drawn from the counter-based stream under `seed` (same seed, same image), instead of at
+    /// the midpoint; it turns the wood-grain rings of a common sampling depth into fine noise.
+    /// Local ray casting only: the global illuminator's rays share depth planes by design.
+    bool jitter = true;
+    uint64_t seed = 1;
+    GradientMode gradients = GradientMode::PerSample;
     /// Called with the finished fraction (0..1) between bands of the image; may be empty.
     std::function<void(double)> progress;
     /// Budgeted frames (host/scene/frame_budget.h), tiles layout: tiles run in square rings about

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "host/core/camera.h"
+#include "host/core/philox.h"
 #include "host/core/input_error.h"
 #include "host/raycast/raycast_setup.h"
 
@@ -15,16 +16,20 @@ BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferF
     table = bakeTable(this->volume, this->transferFunction, tableRange);
     volumeHasNaN = std::any_of(this->volume.values.begin(), this->volume.values.end(),
                                [](float value) { return std::isnan(value); });
+    blocks = blockRanges(this->volume);
+    occupancy = classifyBlocks(blocks, table, tableRange);
 }
 
 void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunction) {
     transferFunction = newTransferFunction;
     table = bakeTable(volume, transferFunction, tableRange);
+    occupancy = classifyBlocks(blocks, table, tableRange);
     ++tableVersion;
 }
 
-void fillSceneArguments(SceneArguments &scene, const Volume &volume, const TransferFunction &transferFunction,
-                        const RaycastSettings &settings, bool sampleImage) {
+void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage) {
+    const Volume &volume = baked.volume;
+    const TransferFunction &transferFunction = baked.transferFunction;
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
     const auto box = clippingBox(volume);
     const double step = sampleStep(volume, settings.stepVoxels);
@@ -50,6 +55,14 @@ void fillSceneArguments(SceneArguments &scene, const Volume &volume, const Trans
         scene.lights.push_back(float4Of(light[1]));
     }
     scene.sampleImage = sampleImage;
+    const glm::ivec3 counts = blockCounts(volume.dims);
+    scene.blockCounts = cl_int4{{counts.x, counts.y, counts.z, kBlockVoxels}};
+    scene.skipEmptySpace = settings.emptySpaceSkipping;
+    const std::array<uint32_t, 2> key = philoxKey(settings.seed);
+    scene.jitterSeed = cl_uint2{{key[0], key[1]}};
+    scene.cachedGradients = settings.gradients == GradientMode::Cached && settings.shading.enabled;
+    if (scene.cachedGradients && !baked.gradients) baked.gradients = computeGradientCache(volume);
+    if (scene.cachedGradients) scene.gradientScale = float4Of(glm::dvec3(baked.gradients->scale));
 }
 
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
@@ -57,7 +70,10 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
     options.define("TF_SAMPLE_IMAGE", scene.sampleImage)
         .define("TF_SHADING", settings.shading.enabled)
         .define("TF_LIGHT_COUNT", scene.lights.size() / 2)
-        .define("TF_EARLY_TERMINATION", earlyTermination);
+        .define("TF_EARLY_TERMINATION", earlyTermination)
+        .define("TF_SKIP_EMPTY", scene.skipEmptySpace)
+        .define("TF_CACHED_GRADIENT", scene.cachedGradients)
+        .define("TF_BLOCK_VOXELS", kBlockVoxels);
     return options;
 }
 
@@ -75,10 +91,20 @@ void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, con
         table = device.createBuffer("transfer-function table", tableBytes, CL_MEM_READ_ONLY);
         tableVersion = 0;
     }
+    if (!occupancy || occupancy.bytes() != baked.occupancy.size()) {
+        occupancy = device.createBuffer("block occupancy", baked.occupancy.size(), CL_MEM_READ_ONLY);
+        tableVersion = 0;
+    }
     if (tableVersion != baked.tableVersion) {
         device.write(table, tableEntries.data(), tableBytes);
+        device.write(occupancy, baked.occupancy.data(), baked.occupancy.size());
         tableVersion = baked.tableVersion;
     }
+    if (scene.cachedGradients && baked.gradients &&
+        (!gradients || gradients.bytes() != baked.gradients->voxels.size() * sizeof(cl_short4)))
+        gradients = device.createBuffer("gradients " + volume.source, baked.gradients->voxels.size() * sizeof(cl_short4),
+                                        CL_MEM_READ_ONLY, baked.gradients->voxels.data());
+    if (!gradients) gradients = device.createBuffer("gradients placeholder", sizeof(cl_short4), CL_MEM_READ_ONLY);
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
     if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
     if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
@@ -98,6 +124,8 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
+    args.add(uploads.occupancy).add(scene.blockCounts).add(scene.jitterSeed);
+    args.add(uploads.gradients).add(scene.gradientScale);
 }
 
 bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {
