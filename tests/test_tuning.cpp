@@ -111,6 +111,7 @@ TEST_CASE("built-in defaults are the settings' defaults, and the shipped default
     ExecutorOptions executor;
     // Settings changed by a table must come back to these values when the table is the default.
     raycast.tileSize = raycast.samplesPerPackage = 1;
+    raycast.gradients = GradientMode::Cached;
     global.pixelsPerPackage = global.groupSize = 1;
     pbvr.chunkParticles = 1;
     dykstra.sweepsPerPackage = 1;
@@ -122,6 +123,7 @@ TEST_CASE("built-in defaults are the settings' defaults, and the shipped default
     applyTuning(tuning, executor);
     CHECK(raycast.tileSize == RaycastSettings{}.tileSize);
     CHECK(raycast.samplesPerPackage == RaycastSettings{}.samplesPerPackage);
+    CHECK(raycast.gradients == RaycastSettings{}.gradients);
     CHECK(global.pixelsPerPackage == GlobalIlluminationSettings{}.pixelsPerPackage);
     CHECK(global.groupSize == GlobalIlluminationSettings{}.groupSize);
     CHECK(pbvr.chunkParticles == PbvrSettings{}.chunkParticles);
@@ -255,7 +257,8 @@ TEST_CASE("the table is found through TIERFLOW_TUNING, else TIERFLOW_DATA, and r
 TEST_CASE("the renderer chooser: scene key, else tuned value, else default, for every tuned key" *
           doctest::timeout(10)) {
     const fs::path file = writeFile("chooser.json", R"({"entries": [{"default": true, "values": {
-        "raycast.tile_size": 4, "raycast.samples_per_package": 99, "illumination.pixels_per_package": 24,
+        "raycast.tile_size": 4, "raycast.samples_per_package": 99, "raycast.cached_gradients": 1,
+        "illumination.pixels_per_package": 24,
         "illumination.group_size": 128, "pbvr.chunk_particles": 100, "dykstra.sweeps_per_package": 7}}]})");
     const DeviceTuning tuning = loadTuningTable(file).lookup(fakeDevice("x", "y", DeviceType::Cpu));
     const std::string volumeScene = R"({"volume": "/v.vti", "transfer_function": "/tf.json")";
@@ -264,15 +267,19 @@ TEST_CASE("the renderer chooser: scene key, else tuned value, else default, for 
     CHECK(tuned.kind == RendererKind::RayCasting);
     CHECK(tuned.raycast.tileSize == 4);
     CHECK(tuned.raycast.samplesPerPackage == 99);
+    CHECK(tuned.raycast.gradients == GradientMode::Cached);
     CHECK(tuned.global.pixelsPerPackage == 24);
     CHECK(tuned.global.groupSize == 128);
 
     const RendererChoice given = chooseRenderer(
-        parseScene(volumeScene + R"(, "illumination": "global", "tile_size": 8, "pixels_per_package": 8})", "/s.json"),
+        parseScene(volumeScene + R"(, "illumination": "global", "tile_size": 8, "pixels_per_package": 8,
+                                     "gradients": "per_sample"})",
+                   "/s.json"),
         tuning);
     CHECK(given.kind == RendererKind::GlobalIllumination);
     CHECK(given.raycast.tileSize == 8);
     CHECK(given.global.pixelsPerPackage == 8);
+    CHECK(given.raycast.gradients == GradientMode::PerSample);
 
     const std::string meshScene = R"({"mesh": {"procedural": "box"}, "transfer_function": "/tf.json")";
     const RendererChoice mesh = chooseRenderer(parseScene(meshScene + "}", "/s.json"), tuning);

@@ -31,6 +31,11 @@ std::vector<TuningKey> allTuningKeys() {
     keys.push_back({kRaycastTileSize, raycast.tileSize, 1, 32, "ray caster, tiles: tile edge in pixels"});
     keys.push_back({kRaycastSamplesPerPackage, raycast.samplesPerPackage, 1, 1 << 20,
                     "ray caster, rays: samples a ray package takes before it re-emits itself"});
+    // Which shading gradient is faster depends on the device (memory bandwidth against
+    // arithmetic); the images agree to 1e-5, so it is a tuned value, not only a scene key.
+    keys.push_back({kRaycastCachedGradients, raycast.gradients == GradientMode::Cached ? 1 : 0, 0, 1,
+                    "ray caster and global illumination: 1 reads a gradient cached once per volume, 0 takes "
+                    "central differences per sample"});
     keys.push_back({kPbvrChunkParticles, int64_t(pbvr.chunkParticles), 1, INT32_MAX,
                     "PBVR, chunks and flat: particles per package / work-item"});
     keys.push_back({kDykstraSweepsPerPackage, dykstra.sweepsPerPackage, 0, 1 << 20,
@@ -89,6 +94,8 @@ DeviceTuning tuningFor(const Device &device) { return deviceTuningTable().lookup
 void applyTuning(const DeviceTuning &tuning, RaycastSettings &settings) {
     settings.tileSize = tuning.getInt(tuning_keys::kRaycastTileSize);
     settings.samplesPerPackage = tuning.getInt(tuning_keys::kRaycastSamplesPerPackage);
+    settings.gradients =
+        tuning.getInt(tuning_keys::kRaycastCachedGradients) != 0 ? GradientMode::Cached : GradientMode::PerSample;
 }
 
 void applyTuning(const DeviceTuning &tuning, GlobalIlluminationSettings &settings) {

@@ -15,6 +15,7 @@ RendererChoice chooseRenderer(const Scene &scene, const DeviceTuning &tuning) {
     choice.raycast = scene.raycast;
     applyTuning(tuning, choice.raycast);
     if (scene.gave("tile_size")) choice.raycast.tileSize = scene.raycast.tileSize;
+    if (scene.gave("gradients")) choice.raycast.gradients = scene.raycast.gradients;
 
     choice.global = scene.global;
     applyTuning(tuning, choice.global);

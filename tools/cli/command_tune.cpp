@@ -173,6 +173,14 @@ int tune(const TuneOptions &options) {
                 settings.tileSize = int(tile);
                 return time(settings);
             }));
+            results.push_back(measure(tuning_keys::kRaycastCachedGradients, workload + ", tiles, shaded", {0, 1},
+                                      [&](int64_t cached) {
+                                          RaycastSettings settings = base;
+                                          settings.layout = PackageLayout::Tiles;
+                                          settings.shading.enabled = true;
+                                          settings.gradients = cached ? GradientMode::Cached : GradientMode::PerSample;
+                                          return time(settings);
+                                      }));
             results.push_back(measure(tuning_keys::kRaycastSamplesPerPackage, workload + ", rays",
                                       options.quick ? std::vector<int64_t>{32, 128} : std::vector<int64_t>{16, 32, 64, 128, 256, 1024},
                                       [&](int64_t samples) {
