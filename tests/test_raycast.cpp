@@ -244,6 +244,25 @@ TEST_CASE("raycast: frames over pthread + basic PoCL devices match one device, f
     }
 }
 
+// Each tile is one work-group of tile_size^2 work-items: every size gives the same pixels, partial
+// tiles at the right and bottom edges included (a procedure mapped one work-item per package by
+// mistake rendered only the first 64 pixels of each tile, which at tile size 8 was all of them).
+TEST_CASE("raycast: tile sizes 1 to 32 give the same image" * doctest::timeout(180)) {
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    Raycaster raycaster(testExecutor(), volume, tf);
+    RaycastSettings settings = shadedMarschnerLobbSettings(70, 52);
+    settings.layout = PackageLayout::Tiles;
+    settings.tileSize = 8;
+    const RgbaImage expected = raycaster.render(settings);
+    for (int tile : {1, 3, 16, 32}) {
+        if (size_t(tile) * size_t(tile) > testExecutor().device(0).caps().maxWorkGroupSize) continue;
+        CAPTURE(tile);
+        settings.tileSize = tile;
+        CHECK(maxAbsDifference(raycaster.render(settings), expected) == 0.0);
+    }
+}
+
 TEST_CASE("raycast: the kernels agree with renderReference" * doctest::timeout(120)) {
     const Volume volume = marschnerLobb(32);
     const TransferFunction tf = marschnerLobbTransferFunction();

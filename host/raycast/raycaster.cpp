@@ -152,9 +152,9 @@ struct Raycaster::Impl : BakedVolume {
                                         : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
             if (tiles)
                 procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
-            if (rings) procedure.priorityFunction("raycast_tile_priority");
             else
                 procedure.workItemPerPackage();
+            if (rings) procedure.priorityFunction("raycast_tile_priority");
             procedure.buildOptions(options.str()).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));

@@ -10,6 +10,8 @@
 
 #include "dispatcher/executor.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/device_tuning.h"
+#include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
 
 namespace tierflow::bench {
@@ -51,7 +53,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
     const std::vector<int> sizes = options.quick ? std::vector<int>{64, 128} : std::vector<int>{128, 256, 512, 1024};
     for (int size : sizes) {
         for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
-            RaycastSettings settings = raycastSettingsFromScene(scene);
+            RaycastSettings settings = chooseRenderer(scene, tuningFor(device)).raycast;
             settings.width = settings.height = size;
             settings.layout = layout;
             RepeatedTiming timing = timeRepeated(repeats, [&] {
@@ -70,7 +72,7 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
     const double referenceStep = options.quick ? 0.125 : 0.0625;
     const std::vector<double> steps =
         options.quick ? std::vector<double>{0.25, 0.5, 1.0, 2.0} : std::vector<double>{0.125, 0.25, 0.5, 1.0, 2.0, 4.0};
-    RaycastSettings referenceSettings = raycastSettingsFromScene(scene);
+    RaycastSettings referenceSettings = chooseRenderer(scene, tuningFor(device)).raycast;
     referenceSettings.width = referenceSettings.height = accuracySize;
     referenceSettings.stepVoxels = referenceStep;
     referenceSettings.jitter = false;  // the midpoint rule's converged image

@@ -38,6 +38,8 @@
 #include "dispatcher/executor.h"
 #include "host/io/image_io.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/device_tuning.h"
+#include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
 #include "tools/bench/bench_raycast.h"
 #include "tools/bench/bench_report.h"
@@ -154,7 +156,7 @@ int main(int argc, char **argv) {
         // tierflow, tiles layout, on the selected device (PoCL in the comparison the issue asks for).
         Executor executor({device});
         Raycaster raycaster(executor, volume, transferFunction);
-        RaycastSettings settings = raycastSettingsFromScene(scene);
+        RaycastSettings settings = chooseRenderer(scene, tuningFor(device)).raycast;
         settings.width = settings.height = options.size;
         // Issue 17's variants: the scene's settings (skipping and jitter on by default) first.
         struct Variant {
