@@ -38,6 +38,13 @@ find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(VTK REQUIRED COMPONENTS CommonCore CommonDataModel IOImage IOXML IOLegacy)
+# MPI ranks as tier one's outer level (host/mpi/, README "Running under MPI"): on by default
+# where CMake's FindMPI finds MPI for C++, off elsewhere, so a machine without MPI builds as before.
+find_package(MPI COMPONENTS CXX QUIET)
+option(TIERFLOW_MPI "Build the MPI rank layer: tierflow render under mpirun" ${MPI_CXX_FOUND})
+if(TIERFLOW_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "TIERFLOW_MPI=ON but no MPI for C++ was found (Debian: libopenmpi-dev openmpi-bin)")
+endif()
 
 add_subdirectory(cl)
 add_subdirectory(dispatcher)

@@ -7,6 +7,10 @@ foreach(wing core io raycast illumination pbvr dykstra mumford_shah scene)
   add_subdirectory(${wing})
 endforeach()
 add_dependencies(tierflow_lib tierflow_host_kernels)
+# The MPI wing is a library of its own on top of the others, so tierflow_lib stays free of MPI.
+if(TIERFLOW_MPI)
+  add_subdirectory(mpi)
+endif()
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 target_include_directories(tierflow_lib

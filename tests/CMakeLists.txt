@@ -81,4 +81,23 @@ tierflow_add_test(test_tuning test_tuning.cpp)
 # plot_bench.py needs matplotlib; without it the case reports itself skipped.
 set_tests_properties(cli.bench_plot PROPERTIES SKIP_RETURN_CODE 77)
 # The README's one-way dependencies (dispatcher, host wings, tools), checked on every #include.
+# The MPI rank layer (host/mpi/), under mpirun with 2 and 3 ranks (3 oversubscribes a 2-core
+# machine): its own main, since MPI is initialised once per process around all cases. OpenMPI
+# is kept local and quiet: shared memory and self only, no binding (each rank's PoCL spreads its
+# threads over the cores), oversubscription allowed, root allowed (CI runs as root).
+if(TIERFLOW_MPI)
+  add_executable(test_mpi test_mpi.cpp support.cpp)
+  target_link_libraries(test_mpi PRIVATE tierflow_mpi doctest::doctest)
+  target_compile_definitions(test_mpi PRIVATE TIERFLOW_TEST_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+  set(TIERFLOW_MPI_ENVIRONMENT
+      "OMPI_MCA_btl=self,vader" "OMPI_MCA_btl_vader_single_copy_mechanism=none"
+      "OMPI_MCA_rmaps_base_oversubscribe=1" "OMPI_MCA_hwloc_base_binding_policy=none"
+      "OMPI_ALLOW_RUN_AS_ROOT=1" "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1" "TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
+  foreach(ranks 2 3)
+    add_test(NAME mpi.ranks_${ranks}
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe $<TARGET_FILE:test_mpi>)
+    set_tests_properties(mpi.ranks_${ranks} PROPERTIES TIMEOUT 300 ENVIRONMENT "${TIERFLOW_MPI_ENVIRONMENT}")
+  endforeach()
+endif()
+
 add_test(NAME layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.cmake)

@@ -3,6 +3,7 @@
 #   dispatcher/ includes nothing of host/ or tools/; host/ nothing of tools/;
 #   inside host/, a wing includes only the wings below it:
 #     core <- io <- {raycast, pbvr, dykstra} <- {illumination (raycast), mumford_shah (dykstra)} <- scene
+#     <- mpi (the MPI rank layer, a library of its own built with TIERFLOW_MPI)
 # A violation prints the file and the rule, and fails the test.
 cmake_minimum_required(VERSION 3.25)
 set(allowed_core core)
@@ -13,7 +14,8 @@ set(allowed_dykstra core io dykstra)
 set(allowed_illumination core io raycast illumination)
 set(allowed_mumford_shah core io dykstra mumford_shah)
 set(allowed_scene core io raycast pbvr dykstra illumination mumford_shah scene)
-set(wings core io raycast pbvr dykstra illumination mumford_shah scene)
+set(allowed_mpi core io raycast pbvr dykstra illumination mumford_shah scene mpi)
+set(wings core io raycast pbvr dykstra illumination mumford_shah scene mpi)
 
 set(violations "")
 file(GLOB_RECURSE sources RELATIVE ${SOURCE_DIR}

@@ -9,6 +9,10 @@ add_executable(tierflow_cli cli/tierflow_main.cpp cli/cli_common.cpp
 set_target_properties(tierflow_cli PROPERTIES OUTPUT_NAME tierflow)
 target_link_libraries(tierflow_cli PRIVATE tierflow_lib tierflow_view CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_include_directories(tierflow_cli PRIVATE ${PROJECT_SOURCE_DIR})
+if(TIERFLOW_MPI)
+  target_sources(tierflow_cli PRIVATE cli/command_render_mpi.cpp)
+  target_link_libraries(tierflow_cli PRIVATE tierflow_mpi)
+endif()
 install(TARGETS tierflow_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 # `tierflow view`: the server, its page and its encoders (tools/view/).
 add_subdirectory(view)

@@ -21,6 +21,7 @@ packages=(
   libglm-dev libopenexr-dev libvtk9-dev doctest-dev nlohmann-json3-dev libcli11-dev
   libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
   libcpp-httplib-dev libturbojpeg0-dev
+  libopenmpi-dev openmpi-bin  # TIERFLOW_MPI: tierflow render under mpirun, and its ctest cases
 )
 # Only for `bench`: StarPU (the dispatcher suite's peer), an X server for VTK's ray caster (the
 # ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/bench/plot_bench.py,

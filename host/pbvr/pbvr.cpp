@@ -423,6 +423,7 @@ struct CountKey {
     uint64_t seed = 0;
     PbvrGeneration generation = PbvrGeneration::Rejection;
     int tableEntries = 0;  // transformed counts use the table's vertex opacities
+    size_t cellBegin = 0, cellEnd = SIZE_MAX;
     bool operator==(const CountKey &) const = default;
 };
 
@@ -496,12 +497,19 @@ struct PbvrRenderer::Impl {
             repetitionWork.clear();
         } else {
             const CountKey key{settings.particleBudget, settings.skipThreshold, settings.seed, settings.generation,
-                               settings.generation == PbvrGeneration::Transformed ? settings.tableEntries : 0};
+                               settings.generation == PbvrGeneration::Transformed ? settings.tableEntries : 0,
+                               settings.cellBegin, settings.cellEnd};
             if (key == countKey && !expected.empty()) return;
             expected = pbvrExpectedCounts(volumes, visible, settings);
             countKey = key;
             repetitionWork.clear();
         }
+        // Cells outside the drawn range (a rank's share under MPI) get no particles; the others
+        // keep their counts, which their own streams decide.
+        const size_t begin = std::min(settings.cellBegin, expected.size());
+        const size_t end = std::clamp(settings.cellEnd, begin, expected.size());
+        std::fill(expected.begin(), expected.begin() + ptrdiff_t(begin), 0.0);
+        std::fill(expected.begin() + ptrdiff_t(end), expected.end(), 0.0);
         cellsSkipped = uint64_t(std::count(expected.begin(), expected.end(), 0.0));
         expectedTotal = 0.0;
         for (double e : expected) expectedTotal += e;

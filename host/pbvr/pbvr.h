@@ -109,6 +109,10 @@ struct PbvrSettings {
     /// ensemble (each drawn from its own streams), so that frames of disjoint ranges can be
     /// averaged into the ensemble of all of them (progressive refinement). Not a scene key.
     int firstRepetition = 0;
+    /// Cells that draw particles: [cellBegin, min(cellEnd, cells)); the others draw none. A
+    /// rank's range under MPI (host/mpi/): streams are keyed by the cell's index, so the z-buffers
+    /// of ranges covering the mesh, merged nearest-wins, are the whole mesh's. Not a scene key.
+    size_t cellBegin = 0, cellEnd = SIZE_MAX;
     uint64_t seed = 1;
     double skipThreshold = 0.0;       ///< cells with p_cell below are skipped
     PbvrGeneration generation = PbvrGeneration::Rejection;

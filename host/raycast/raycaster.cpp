@@ -196,15 +196,18 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     const bool tiles = settings.layout == PackageLayout::Tiles;
     const int tileSize = settings.tileSize;
     const int rowUnit = tiles ? tileSize : 1;  // a band holds whole tile rows
-    const int units = (settings.height + rowUnit - 1) / rowUnit;
-    const int bandCount = settings.progress ? std::min(units, 16) : 1;
+    const int allUnits = (settings.height + rowUnit - 1) / rowUnit;
+    const int unitBegin = settings.packageRows ? std::clamp((*settings.packageRows)[0], 0, allUnits) : 0;
+    const int unitEnd = settings.packageRows ? std::clamp((*settings.packageRows)[1], unitBegin, allUnits) : allUnits;
+    const int units = unitEnd - unitBegin;
+    const int bandCount = settings.progress ? std::max(1, std::min(units, 16)) : 1;
     const int tilesAcross = (settings.width + tileSize - 1) / tileSize;
 
     std::vector<PixelRange> packagePixels;  // per initial package over all bands, for readback
     std::vector<size_t> packageDevice;
     RunReport total;
     for (int band = 0; band < bandCount; ++band) {
-        const int firstUnit = units * band / bandCount, endUnit = units * (band + 1) / bandCount;
+        const int firstUnit = unitBegin + units * band / bandCount, endUnit = unitBegin + units * (band + 1) / bandCount;
         const size_t bandStart = packagePixels.size();
         Event event(*graph, "frame");
         event.splittable();

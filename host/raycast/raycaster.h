@@ -11,6 +11,7 @@
 
 #include <glm/glm.hpp>
 
+#include <array>
 #include <chrono>
 #include <functional>
 #include <optional>
@@ -90,6 +91,9 @@ struct RaycastSettings {
     /// pixels are not written, and unfinishedTiles(report) names them for the caller to fill.
     std::optional<std::chrono::steady_clock::time_point> deadline;
     std::optional<glm::dvec2> focus;
+    /// Package rows rendered: tile rows (tiles layout) or pixel rows (rays) [first, end); the
+    /// other pixels are not written. A rank's share under MPI (host/mpi/). Unset: all rows.
+    std::optional<std::array<int, 2>> packageRows;
 };
 
 /// A tile of a frame cut short by its deadline: pixels [x0, x1) x [y0, y1) were not written.

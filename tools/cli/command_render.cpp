@@ -21,6 +21,10 @@
 #include "host/scene/frame_budget.h"
 #include "host/scene/scene_renderer.h"
 #include "tools/cli/cli_common.h"
+#ifdef TIERFLOW_HAVE_MPI
+#include "host/mpi/mpi_ranks.h"
+#include "tools/cli/command_render_mpi.h"
+#endif
 
 namespace tierflow::cli {
 
@@ -42,7 +46,23 @@ struct RenderOptions {
     std::string budget;  // empty: no budget
 };
 
+#ifdef TIERFLOW_HAVE_MPI
+std::vector<std::string> unsupportedUnderMpi(const RenderOptions &options) {
+    std::vector<std::string> named;
+    if (!options.trace.empty()) named.push_back("--trace");
+    if (!options.shadowMap.empty()) named.push_back("--shadow-map");
+    if (!options.budget.empty()) named.push_back("--budget");
+    return named;
+}
+#endif
+
 int render(const RenderOptions &options) {
+#ifdef TIERFLOW_HAVE_MPI
+    // Under mpirun every rank renders its share and rank 0 writes (tools/cli/command_render_mpi.h).
+    if (launchedUnderMpi())
+        return renderOverRanks({options.scene, options.output, options.stats, options.device, options.sets,
+                                options.noCostLimit, options.executor, unsupportedUnderMpi(options)});
+#endif
     // Check the cheap things before loading data or compiling kernels.
     std::string extension = lowercase(options.output.extension().string());
     if (extension != ".png" && extension != ".exr")

@@ -1,0 +1,177 @@
+#include "host/mpi/mpi_ranks.h"
+
+#include <mpi.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <numeric>
+
+namespace tierflow {
+
+bool launchedUnderMpi() {
+    // OpenMPI's mpirun, MPICH/Hydra (PMI), PMIx launchers and Slurm's srun set these.
+    for (const char *name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "PMI_RANK"})
+        if (std::getenv(name)) return true;
+    return false;
+}
+
+/// Adds the wall time of one MPI call (or a few) to Ranks::mpiSeconds_.
+class Ranks::Timer {
+  public:
+    explicit Timer(Ranks &ranks) : ranks_(ranks), start_(std::chrono::steady_clock::now()) {}
+    ~Timer() { ranks_.mpiSeconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+  private:
+    Ranks &ranks_;
+    std::chrono::steady_clock::time_point start_;
+};
+
+namespace {
+
+void check(int code, const char *call) {
+    if (code == MPI_SUCCESS) return;
+    char text[MPI_MAX_ERROR_STRING];
+    int length = 0;
+    MPI_Error_string(code, text, &length);
+    throw std::runtime_error(std::string("mpi: ") + call + " failed: " + std::string(text, size_t(length)));
+}
+
+// The nearest-wins rule of PBVR's z-buffer (host/pbvr/pbvr.h): the smaller key wins.
+void nearestWins(void *in, void *inout, int *count, MPI_Datatype *) {
+    const auto *a = static_cast<const uint64_t *>(in);
+    auto *b = static_cast<uint64_t *>(inout);
+    for (int i = 0; i < *count; ++i) b[i] = std::min(a[i], b[i]);
+}
+
+}  // namespace
+
+Ranks::Ranks() {
+    int initialised = 0;
+    MPI_Initialized(&initialised);
+    if (initialised) throw std::logic_error("Ranks: MPI is initialised already (one Ranks per process)");
+    check(MPI_Init(nullptr, nullptr), "MPI_Init");
+    // Errors come back as codes (turned into exceptions above) instead of aborting the job.
+    MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+    MPI_Comm_size(MPI_COMM_WORLD, &size_);
+}
+
+Ranks::~Ranks() { MPI_Finalize(); }
+
+void Ranks::phase(const std::string &name, const std::function<void()> &work) {
+    std::string error;
+    try {
+        work();
+    } catch (const RankFailure &) {
+        throw;  // every rank is unwinding already
+    } catch (const std::exception &failure) {
+        error = failure.what();
+        if (error.empty()) error = "unknown error";
+    } catch (...) {
+        error = "unknown error";
+    }
+    Timer timer(*this);
+    const int failedHere = error.empty() ? 0 : 1;
+    int failedAnywhere = 0;
+    check(MPI_Allreduce(&failedHere, &failedAnywhere, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD), "MPI_Allreduce");
+    if (!failedAnywhere) return;
+    // Every rank takes part in the gather of the messages (empty where nothing failed).
+    const std::string line = failedHere ? name + " failed on rank " + std::to_string(rank_) + ": " + error : "";
+    const int length = int(line.size());
+    std::vector<int> lengths(root() ? size_ : 0), offsets(root() ? size_ : 0);
+    check(MPI_Gather(&length, 1, MPI_INT, lengths.data(), 1, MPI_INT, 0, MPI_COMM_WORLD), "MPI_Gather");
+    std::string all;
+    if (root()) {
+        std::exclusive_scan(lengths.begin(), lengths.end(), offsets.begin(), 0);
+        all.resize(size_t(offsets.back() + lengths.back()));
+    }
+    check(MPI_Gatherv(line.data(), length, MPI_CHAR, all.data(), lengths.data(), offsets.data(), MPI_CHAR, 0,
+                      MPI_COMM_WORLD),
+          "MPI_Gatherv");
+    if (!root()) throw RankFailure(name + " failed on another rank (rank 0 reports it)", false);
+    std::string message;
+    for (int r = 0; r < size_; ++r) {
+        if (lengths[r] == 0) continue;
+        if (!message.empty()) message += "; ";
+        message += all.substr(size_t(offsets[r]), size_t(lengths[r]));
+    }
+    throw RankFailure(message, true);
+}
+
+Split Ranks::split(double cost, const DeviceEstimate &mine) {
+    double own[2] = {mine.rate, mine.fixedSeconds};
+    std::vector<double> gathered(2 * static_cast<size_t>(size_));
+    {
+        Timer timer(*this);
+        check(MPI_Allgather(own, 2, MPI_DOUBLE, gathered.data(), 2, MPI_DOUBLE, MPI_COMM_WORLD), "MPI_Allgather");
+    }
+    std::vector<DeviceEstimate> estimates(static_cast<size_t>(size_));
+    for (int r = 0; r < size_; ++r) estimates[r] = {gathered[2 * r], gathered[2 * r + 1], 0.0};
+    return balanceSplit(std::max(cost, 1e-12), estimates);
+}
+
+void Ranks::reduceNearest(std::vector<uint64_t> &keys) {
+    Timer timer(*this);
+    MPI_Op op;
+    check(MPI_Op_create(&nearestWins, 1, &op), "MPI_Op_create");
+    std::vector<uint64_t> result(root() ? keys.size() : 0);
+    // MPI counts are int: reduce in slices of at most 2^28 keys.
+    const size_t slice = size_t(1) << 28;
+    int code = MPI_SUCCESS;
+    for (size_t first = 0; first < keys.size() && code == MPI_SUCCESS; first += slice) {
+        const int count = int(std::min(slice, keys.size() - first));
+        code = MPI_Reduce(keys.data() + first, root() ? result.data() + first : nullptr, count, MPI_UINT64_T, op, 0,
+                          MPI_COMM_WORLD);
+    }
+    MPI_Op_free(&op);
+    check(code, "MPI_Reduce");
+    if (root()) keys = std::move(result);
+}
+
+void Ranks::gatherRows(RgbaImage &image, const std::vector<int> &rowBegin, const std::vector<int> &rowEnd) {
+    Timer timer(*this);
+    // Four floats per pixel; a row range is contiguous in the row-major image.
+    const int floatsPerRow = image.width * 4;
+    std::vector<int> counts(static_cast<size_t>(size_)), offsets(static_cast<size_t>(size_));
+    for (int r = 0; r < size_; ++r) {
+        counts[r] = (rowEnd[r] - rowBegin[r]) * floatsPerRow;
+        offsets[r] = rowBegin[r] * floatsPerRow;
+    }
+    float *pixels = reinterpret_cast<float *>(image.pixels.data());
+    const void *mine = root() ? MPI_IN_PLACE : static_cast<const void *>(pixels + offsets[rank_]);
+    check(MPI_Gatherv(mine, counts[rank_], MPI_FLOAT, pixels, counts.data(), offsets.data(), MPI_FLOAT, 0,
+                      MPI_COMM_WORLD),
+          "MPI_Gatherv");
+}
+
+std::vector<double> Ranks::allGather(double value) {
+    Timer timer(*this);
+    std::vector<double> values(static_cast<size_t>(size_));
+    check(MPI_Allgather(&value, 1, MPI_DOUBLE, values.data(), 1, MPI_DOUBLE, MPI_COMM_WORLD), "MPI_Allgather");
+    return values;
+}
+
+double Ranks::sum(double value) {
+    Timer timer(*this);
+    double total = 0.0;
+    check(MPI_Allreduce(&value, &total, 1, MPI_DOUBLE, MPI_SUM, MPI_COMM_WORLD), "MPI_Allreduce");
+    return total;
+}
+
+std::vector<size_t> cutByShares(const std::vector<double> &costs, const std::vector<double> &shares) {
+    const double total = std::accumulate(costs.begin(), costs.end(), 0.0);
+    std::vector<size_t> bounds(shares.size() + 1, 0);
+    bounds.back() = costs.size();
+    double running = 0.0, target = 0.0;
+    size_t item = 0;
+    for (size_t r = 0; r + 1 < shares.size(); ++r) {
+        target += shares[r] * total;
+        // Items go to part r while the running sum stays below its cumulative target.
+        while (item < costs.size() && running + costs[item] * 0.5 < target) running += costs[item++];
+        bounds[r + 1] = item;
+    }
+    return bounds;
+}
+
+}  // namespace tierflow

@@ -1,0 +1,194 @@
+#include "host/mpi/mpi_render.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include "host/core/input_error.h"
+#include "host/io/image_io.h"
+#include "host/pbvr/pbvr.h"
+#include "host/raycast/raycaster.h"
+
+namespace tierflow {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+}  // namespace
+
+struct RankedRenderer::Impl {
+    Ranks &ranks;
+    Executor &executor;
+    Scene scene;
+    DeviceTuning tuning;
+    RendererChoice choice;
+    TetraMesh mesh;  // PBVR scenes
+    Volume volume;   // ray-cast scenes
+    TransferFunction transferFunction;
+    std::unique_ptr<PbvrRenderer> pbvr;
+    std::unique_ptr<Raycaster> raycaster;
+    // This rank's model for the next split: before any frame, its device count as the rate.
+    DeviceEstimate estimate;
+
+    Impl(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
+        : ranks(ranks), executor(executor), scene(scene), tuning(std::move(tuning)) {
+        estimate.rate = double(executor.deviceCount());
+        ranks.phase("loading the scene", [&] {
+            choice = chooseRenderer(this->scene, this->tuning);
+            if (choice.kind == RendererKind::GlobalIllumination)
+                throw InputError("global illumination is not split over MPI ranks yet; render it in one process");
+            if (this->scene.mesh)
+                mesh = loadSceneMesh(this->scene);
+            else
+                volume = loadSceneVolume(this->scene);
+            transferFunction = loadSceneTransferFunction(this->scene);
+        });
+    }
+
+    /// The split of `costs` (one per item) over the ranks, and this rank's range of items.
+    std::vector<size_t> cut(const std::vector<double> &costs, std::vector<double> &shares) {
+        double total = 0.0;
+        for (double c : costs) total += c;
+        std::vector<double> even(costs.size(), 1.0);
+        const bool nothing = !(total > 0.0);  // no particle anywhere: split the items evenly
+        shares = ranks.split(nothing ? double(costs.size()) : total, estimate).shares;
+        return cutByShares(nothing ? even : costs, shares);
+    }
+
+    /// After a frame: this rank's measured rate (its share's cost per kernel second) and fixed
+    /// cost (its wall time beyond the kernels), the model of the next frame's split.
+    void measure(double cost, double seconds, double kernelSeconds) {
+        if (cost <= 0.0 || kernelSeconds <= 0.0) return;
+        estimate.rate = cost / kernelSeconds;
+        estimate.fixedSeconds = std::max(0.0, seconds - kernelSeconds);
+    }
+
+    void renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame);
+    void renderRaycast(std::optional<PixelEncoding> encoding, RankedFrame &frame);
+};
+
+void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
+    PbvrSettings settings = choice.pbvr;
+    std::vector<double> expected;
+    ranks.phase("counting particles", [&] {
+        validate(settings);
+        const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, transferFunction);
+        expected = settings.density == PbvrDensity::Calibrated
+                       ? pbvrCalibrate(mesh, transferFunction, visible, settings).expected
+                       : pbvrExpectedCounts(mesh, visible, settings);
+        if (!pbvr) pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
+    });
+    std::vector<double> shares;
+    const std::vector<size_t> bounds = cut(expected, shares);
+    settings.cellBegin = bounds[size_t(ranks.rank())];
+    settings.cellEnd = bounds[size_t(ranks.rank()) + 1];
+    double myCost = 0.0;
+    for (size_t c = settings.cellBegin; c < settings.cellEnd; ++c) myCost += expected[c];
+
+    // One repetition at a time: its z-buffer is reduced over the ranks before the next.
+    const PbvrTable table = makePbvrTable(mesh, transferFunction, settings.tableEntries);
+    std::vector<glm::vec4> sum;
+    double seconds = 0.0, kernelSeconds = 0.0;
+    uint64_t particles = 0;
+    const int first = settings.firstRepetition, count = settings.repetitions;
+    std::vector<uint64_t> keys;
+    for (int repetition = first; repetition < first + count; ++repetition) {
+        PbvrSettings one = settings;
+        one.firstRepetition = repetition;
+        one.repetitions = 1;
+        ranks.phase("pbvr repetition " + std::to_string(repetition), [&] {
+            const auto started = Clock::now();
+            RunReport report;
+            if (one.cellEnd > one.cellBegin) {
+                PbvrStatistics statistics;
+                pbvr->render(one, &report, &statistics);
+                particles += statistics.particles;
+                keys = pbvr->lastDepthBuffer();
+            } else {
+                keys.assign(size_t(one.width) * one.height * size_t(one.subpixelLevel) * one.subpixelLevel, UINT64_MAX);
+            }
+            seconds += secondsSince(started);
+            kernelSeconds += report.deviceSeconds;
+        });
+        ranks.reduceNearest(keys);
+        if (ranks.root()) pbvrSuperimpose(keys, table, settings, sum);
+    }
+    measure(myCost, seconds, kernelSeconds);
+    if (ranks.root()) {
+        // The mean over the repetitions as PbvrRenderer::render takes it, in float.
+        const float inverse = 1.0f / float(count);
+        frame.pixels = RgbaImage(settings.width, settings.height);
+        for (size_t i = 0; i < sum.size(); ++i) frame.pixels.pixels[i] = sum[i] * inverse;
+        if (encoding) frame.image = encodeImage(frame.pixels, *encoding);
+    }
+    const std::vector<double> allSeconds = ranks.allGather(seconds);
+    const std::vector<double> allParticles = ranks.allGather(double(particles));  // exact below 2^53
+    for (int r = 0; r < ranks.size(); ++r)
+        frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0,
+                               uint64_t(allParticles[size_t(r)])});
+}
+
+void RankedRenderer::Impl::renderRaycast(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
+    RaycastSettings settings = choice.raycast;
+    settings.progress = nullptr;
+    ranks.phase("preparing the ray caster", [&] {
+        if (!raycaster) raycaster = std::make_unique<Raycaster>(executor, volume, transferFunction);
+    });
+    // Package rows of equal cost: tile rows of the tiles layout, pixel rows of the rays layout.
+    const int rowUnit = settings.layout == PackageLayout::Tiles ? settings.tileSize : 1;
+    const int units = (settings.height + rowUnit - 1) / rowUnit;
+    std::vector<double> shares;
+    const std::vector<size_t> bounds = cut(std::vector<double>(size_t(units), 1.0), shares);
+    const int mine = ranks.rank();
+    settings.packageRows = std::array<int, 2>{int(bounds[size_t(mine)]), int(bounds[size_t(mine) + 1])};
+    RgbaImage image(settings.width, settings.height);
+    double seconds = 0.0, kernelSeconds = 0.0;
+    ranks.phase("ray casting", [&] {
+        const auto started = Clock::now();
+        if ((*settings.packageRows)[1] > (*settings.packageRows)[0]) {
+            RunReport report;
+            image = raycaster->render(settings, &report);
+            kernelSeconds = report.deviceSeconds;
+        }
+        seconds = secondsSince(started);
+    });
+    measure(double((*settings.packageRows)[1] - (*settings.packageRows)[0]), seconds, kernelSeconds);
+    std::vector<int> rowBegin, rowEnd;
+    for (int r = 0; r < ranks.size(); ++r) {
+        rowBegin.push_back(std::min(settings.height, int(bounds[size_t(r)]) * rowUnit));
+        rowEnd.push_back(std::min(settings.height, int(bounds[size_t(r) + 1]) * rowUnit));
+    }
+    ranks.gatherRows(image, rowBegin, rowEnd);
+    if (ranks.root()) {
+        frame.pixels = std::move(image);
+        if (encoding) frame.image = encodeImage(frame.pixels, *encoding);
+    }
+    const std::vector<double> allSeconds = ranks.allGather(seconds);
+    for (int r = 0; r < ranks.size(); ++r)
+        frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0});
+}
+
+RankedRenderer::RankedRenderer(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
+    : impl_(std::make_unique<Impl>(ranks, executor, scene, std::move(tuning))) {}
+
+RankedRenderer::~RankedRenderer() = default;
+
+RankedFrame RankedRenderer::render(std::optional<PixelEncoding> encoding) {
+    Impl &impl = *impl_;
+    const auto started = Clock::now();
+    const double mpiBefore = impl.ranks.mpiSeconds();
+    RankedFrame frame;
+    frame.choice = impl.choice;
+    if (impl.choice.kind == RendererKind::Pbvr)
+        impl.renderPbvr(encoding, frame);
+    else
+        impl.renderRaycast(encoding, frame);
+    const std::vector<double> mpiSeconds = impl.ranks.allGather(impl.ranks.mpiSeconds() - mpiBefore);
+    for (size_t r = 0; r < frame.ranks.size(); ++r) frame.ranks[r].mpiSeconds = mpiSeconds[r];
+    frame.frameSeconds = secondsSince(started);
+    return frame;
+}
+
+}  // namespace tierflow

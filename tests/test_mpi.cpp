@@ -1,0 +1,173 @@
+// The MPI rank layer (host/mpi/): run under mpirun with 2 and 3 ranks (tests/CMakeLists.txt).
+// Every case is collective, so a check that fails on one rank must not skip the collectives
+// that follow: cases use CHECK, never REQUIRE, between MPI calls, and ctest's timeout catches a
+// hang. Images rendered over the ranks are compared with one process's on rank 0, bit for bit.
+#define DOCTEST_CONFIG_IMPLEMENT
+#include <doctest/doctest.h>
+
+#include <cstdlib>
+#include <memory>
+#include <numeric>
+
+#include "host/core/input_error.h"
+#include "host/mpi/mpi_ranks.h"
+#include "host/mpi/mpi_render.h"
+#include "host/scene/scene_renderer.h"
+#include "support.h"
+
+using namespace tierflow;
+
+namespace {
+
+Ranks *theRanks = nullptr;
+Ranks &ranks() { return *theRanks; }
+
+bool samePixels(const RgbaImage &a, const RgbaImage &b) {
+    return a.width == b.width && a.height == b.height &&
+           std::memcmp(a.pixels.data(), b.pixels.data(), a.pixels.size() * sizeof(glm::vec4)) == 0;
+}
+
+Scene smallScene(const char *file, std::vector<std::string> overrides) {
+    overrides.push_back("image.width=64");
+    overrides.push_back("image.height=64");
+    return loadScene(dataFolder() / "scenes" / file, overrides);
+}
+
+/// Renders `scene` twice over the ranks (the second frame split by measured rates) and, on rank
+/// 0, in one process; checks both frames against it. Returns the ranks' cell or row ranges.
+std::vector<RankShare> checkOverRanks(const Scene &scene) {
+    RankedRenderer overRanks(ranks(), testExecutor(), scene, tuningFor(testExecutor().device(0).device()));
+    const RankedFrame first = overRanks.render(std::nullopt);
+    const RankedFrame second = overRanks.render(std::nullopt);
+    if (ranks().root()) {
+        SceneRenderer one(testExecutor(), scene);
+        const SceneFrame oneFrame = one.renderPixels(scene);
+        const RgbaImage &reference = oneFrame.pixels;
+        CHECK(samePixels(first.pixels, reference));
+        if (scene.mesh) {
+            // Each rank drew only its cells' particles: together exactly one process's.
+            uint64_t particles = 0;
+            for (const RankShare &share : first.ranks) {
+                particles += share.particles;
+                if (ranks().size() > 1) CHECK(share.particles < oneFrame.pbvr.particles);
+            }
+            CHECK(particles == oneFrame.pbvr.particles);
+        }
+        CHECK(samePixels(second.pixels, reference));
+        CHECK(maxAbsDifference(first.pixels, RgbaImage(64, 64)) > 0.01);  // something was drawn
+    }
+    CHECK(first.ranks.size() == size_t(ranks().size()));
+    return first.ranks;
+}
+
+}  // namespace
+
+TEST_CASE("mpi: rank and size are mpirun's") {
+    const char *size = std::getenv("OMPI_COMM_WORLD_SIZE");
+    const char *rank = std::getenv("OMPI_COMM_WORLD_RANK");
+    CHECK(launchedUnderMpi());
+    if (size) CHECK(ranks().size() == std::atoi(size));
+    if (rank) CHECK(ranks().rank() == std::atoi(rank));
+    CHECK(ranks().sum(1.0) == double(ranks().size()));
+}
+
+TEST_CASE("mpi: the split over ranks is the dispatcher's balanceSplit of the gathered estimates") {
+    const int n = ranks().size();
+    // Rank r runs r + 1 units a second after a fixed cost of 0.1 r seconds.
+    const DeviceEstimate mine{double(ranks().rank() + 1), 0.1 * ranks().rank(), 0.0};
+    const Split split = ranks().split(20.0, mine);
+    std::vector<DeviceEstimate> all;
+    for (int r = 0; r < n; ++r) all.push_back({double(r + 1), 0.1 * r, 0.0});
+    const Split expected = balanceSplit(20.0, all);
+    CHECK(split.shares == expected.shares);
+    CHECK(split.finishSeconds == expected.finishSeconds);
+    CHECK(std::accumulate(split.shares.begin(), split.shares.end(), 0.0) == doctest::Approx(1.0));
+    if (n > 1) CHECK(split.shares.back() > split.shares.front());  // the fastest rank takes most
+}
+
+TEST_CASE("mpi: cutByShares cuts contiguous ranges at the cumulative shares") {
+    const std::vector<double> costs{1, 1, 1, 1, 4, 0, 0, 2};
+    CHECK(cutByShares(costs, {0.5, 0.5}) == std::vector<size_t>{0, 4, 8});
+    CHECK(cutByShares(costs, {1.0, 0.0}) == std::vector<size_t>{0, 8, 8});
+    CHECK(cutByShares(costs, {0.0, 1.0}) == std::vector<size_t>{0, 0, 8});
+    CHECK(cutByShares(costs, {0.25, 0.25, 0.5}) == std::vector<size_t>{0, 2, 4, 8});
+    CHECK(cutByShares({}, {0.5, 0.5}) == std::vector<size_t>{0, 0, 0});
+}
+
+TEST_CASE("mpi: a phase that fails on one rank stops every rank with one message naming it") {
+    const int last = ranks().size() - 1;
+    bool threw = false;
+    std::string message;
+    bool reportedHere = false;
+    try {
+        ranks().phase("reading the pieces", [&] {
+            if (ranks().rank() == last) throw InputError("piece-7.vtu: file not found");
+        });
+    } catch (const RankFailure &failure) {
+        threw = true;
+        message = failure.what();
+        reportedHere = failure.reportedHere();
+    }
+    CHECK(threw);
+    CHECK(reportedHere == ranks().root());
+    if (ranks().root())
+        CHECK(message == "reading the pieces failed on rank " + std::to_string(last) + ": piece-7.vtu: file not found");
+    // Every rank is still in step: the next phase succeeds everywhere.
+    bool ran = false;
+    ranks().phase("the next phase", [&] { ran = true; });
+    CHECK(ran);
+}
+
+TEST_CASE("mpi: the nearest-wins reduction keeps the smallest key per subpixel on rank 0") {
+    const int n = ranks().size(), rank = ranks().rank();
+    std::vector<uint64_t> keys(1000);
+    for (size_t i = 0; i < keys.size(); ++i)
+        keys[i] = i % size_t(n) == size_t(rank) ? (uint64_t(i) << 32 | uint64_t(rank)) : UINT64_MAX;
+    ranks().reduceNearest(keys);
+    if (ranks().root())
+        for (size_t i = 0; i < keys.size(); ++i) CHECK(keys[i] == (uint64_t(i) << 32 | (i % size_t(n))));
+}
+
+TEST_CASE("mpi: rows gathered to rank 0") {
+    const int n = ranks().size();
+    RgbaImage image(3, 2 * n);
+    std::vector<int> begin, end;
+    for (int r = 0; r < n; ++r) {
+        begin.push_back(2 * r);
+        end.push_back(2 * r + 2);
+    }
+    for (int y = begin[ranks().rank()]; y < end[ranks().rank()]; ++y)
+        for (int x = 0; x < 3; ++x) image.at(x, y) = glm::vec4(float(y), float(x), 0.0f, 1.0f);
+    ranks().gatherRows(image, begin, end);
+    if (ranks().root())
+        for (int y = 0; y < 2 * n; ++y)
+            for (int x = 0; x < 3; ++x) CHECK(image.at(x, y) == glm::vec4(float(y), float(x), 0.0f, 1.0f));
+}
+
+TEST_CASE("mpi: PBVR over ranks is one process's image bit for bit") {
+    for (const char *regrouping : {"chunks", "flat"}) {
+        CAPTURE(regrouping);
+        const Scene scene = smallScene("pbvr-graded.json", {"mesh.cells=6", "pbvr.p_max=100000", "pbvr.repetitions=2",
+                                                            std::string("pbvr.regrouping=") + regrouping});
+        const std::vector<RankShare> shares = checkOverRanks(scene);
+        // Contiguous ranges covering the mesh once.
+        CHECK(shares.front().firstItem == 0);
+        for (size_t r = 1; r < shares.size(); ++r) CHECK(shares[r].firstItem == shares[r - 1].endItem);
+        CHECK(shares.back().endItem == 6u * 6u * 6u * 6u);
+    }
+}
+
+TEST_CASE("mpi: ray casting over ranks is one process's image bit for bit") {
+    const Scene scene = smallScene("marschner-lobb.json", {});
+    const std::vector<RankShare> shares = checkOverRanks(scene);
+    CHECK(shares.back().endItem == 8u);  // 64 rows of 8-pixel tiles
+}
+
+int main(int argc, char **argv) {
+    Ranks world;
+    theRanks = &world;
+    doctest::Context context(argc, argv);
+    // Only rank 0 prints the summary; every rank returns its own result to mpirun.
+    if (!world.root()) context.setOption("minimal", true);
+    return context.run();
+}
