@@ -33,6 +33,11 @@
 #endif
 // 1: pre-classification (host/pbvr/pbvr.h): vertex colours and opacities interpolated, the key holds
 // the colour packed 10:10:10. 0: post (and late, which differs only in the superimposition).
+// TF_PBVR_CELL_BASE: the global index of the mesh's first cell, added to every stream key (a
+// piece of a partitioned mesh rendered by one MPI rank, host/pbvr/pbvr.h cellIdBase).
+#ifndef TF_PBVR_CELL_BASE
+#define TF_PBVR_CELL_BASE 0u
+#endif
 #ifndef TF_PBVR_PRE_CLASSIFICATION
 #define TF_PBVR_PRE_CLASSIFICATION 0
 #endif
@@ -151,7 +156,8 @@ inline void tf_pbvr_particle(const PbvrCell *c, uint cell, uint repetition, uint
                              const float4 rightScaled, const float4 downScaled, const uint subWidth,
                              const uint subHeight, const float level, const uint2 seed,
                              __global ulong *depthColour, __global uint *depthOnly, __global uint *colourOnly) {
-    const uint4 r = tf_philox4x32_10((uint4)(cell, repetition, particle, 0u), seed);
+    // Keyed by the global cell: a piece of a partitioned mesh adds its first cell's index.
+    const uint4 r = tf_philox4x32_10((uint4)(cell + TF_PBVR_CELL_BASE, repetition, particle, 0u), seed);
     float s = tf_pbvr_uniform(r.x) * c->attract.x, t = tf_pbvr_uniform(r.y) * c->attract.y,
           u = tf_pbvr_uniform(r.z) * c->attract.z;
     // Rocchini-Cignoni folding (equation 4.11 and the cube-to-prism fold before it).
@@ -293,7 +299,7 @@ __kernel void pbvr_span(TF_PROCEDURE_PARAMS, const uint chunkParticles) {
 inline uint tf_pbvr_cell_count(__global const uint2 *countRules, const uint2 seed, uint cell, uint repetition) {
     const uint2 rule = countRules[cell];
     if (rule.y == 0u) return rule.x;
-    const uint4 r = tf_philox4x32_10((uint4)(cell, repetition, 0xFFFFFFFFu, 0u), seed);  // kPbvrCountStream
+    const uint4 r = tf_philox4x32_10((uint4)(cell + TF_PBVR_CELL_BASE, repetition, 0xFFFFFFFFu, 0u), seed);  // kPbvrCountStream
     return rule.x + ((r.x >> 8) < rule.y ? 1u : 0u);
 }
 

@@ -6,10 +6,13 @@
 #include <doctest/doctest.h>
 
 #include <cstdlib>
+#include <cstring>
+#include <fstream>
 #include <memory>
 #include <numeric>
 
 #include "host/core/input_error.h"
+#include "host/io/mesh_io.h"
 #include "host/mpi/mpi_ranks.h"
 #include "host/mpi/mpi_render.h"
 #include "host/scene/scene_renderer.h"
@@ -155,6 +158,95 @@ TEST_CASE("mpi: PBVR over ranks is one process's image bit for bit") {
         for (size_t r = 1; r < shares.size(); ++r) CHECK(shares[r].firstItem == shares[r - 1].endItem);
         CHECK(shares.back().endItem == 6u * 6u * 6u * 6u);
     }
+}
+
+namespace {
+
+/// Writes `mesh` as a .pvtu of `count` pieces, contiguous runs of its cells (rank 0 writes; the
+/// phase's agreement is the barrier after which every rank may read). Returns the .pvtu.
+std::filesystem::path writePieces(const TetraMesh &mesh, int count, const std::string &name) {
+    // Named by the rank count: the 2- and 3-rank ctest entries may run at once.
+    const std::string stem = name + "-np" + std::to_string(ranks().size());
+    const std::filesystem::path pvtu = scratchFile("tierflow-mpi", stem + ".pvtu");
+    ranks().phase("writing the pieces", [&] {
+        if (!ranks().root()) return;
+        std::string xml = "<?xml version=\"1.0\"?>\n<VTKFile type=\"PUnstructuredGrid\" version=\"0.1\">\n"
+                          "  <PUnstructuredGrid GhostLevel=\"0\">\n"
+                          "    <PPointData Scalars=\"scalar\"><PDataArray type=\"Float32\" Name=\"scalar\"/></PPointData>\n"
+                          "    <PPoints><PDataArray type=\"Float64\" NumberOfComponents=\"3\"/></PPoints>\n";
+        for (int p = 0; p < count; ++p) {
+            const size_t first = mesh.cellCount() * size_t(p) / size_t(count);
+            const size_t end = mesh.cellCount() * size_t(p + 1) / size_t(count);
+            TetraMesh piece;
+            std::vector<uint32_t> local(mesh.points.size(), UINT32_MAX);
+            for (size_t c = first; c < end; ++c) {
+                std::array<uint32_t, 4> cell{};
+                for (int v = 0; v < 4; ++v) {
+                    uint32_t &id = local[mesh.cells[c][v]];
+                    if (id == UINT32_MAX) {
+                        id = uint32_t(piece.points.size());
+                        piece.points.push_back(mesh.points[mesh.cells[c][v]]);
+                        piece.scalars.push_back(mesh.scalars[mesh.cells[c][v]]);
+                    }
+                    cell[v] = id;
+                }
+                piece.cells.push_back(cell);
+            }
+            const std::string file = stem + "_" + std::to_string(p) + ".vtu";
+            writeTetraMesh(piece, pvtu.parent_path() / file);
+            xml += "    <Piece Source=\"" + file + "\"/>\n";
+        }
+        xml += "  </PUnstructuredGrid>\n</VTKFile>\n";
+        std::ofstream(pvtu) << xml;
+    });
+    return pvtu;
+}
+
+Scene pieceScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
+    const std::string json = R"({"mesh": ")" + pvtu.string() + R"(",
+        "transfer_function": ")" + (dataFolder() / "transfer-functions" / "marschner-lobb.json").string() + R"(",
+        "camera": {"eye": [3.2, 2.4, 2.8], "target": [0, 0, 0], "up": [0, 0, 1], "fov_y": 40},
+        "image": {"width": 64, "height": 64}, "background": [0, 0, 0, 1],
+        "pbvr": {"p_max": 100000, "subpixel_level": 3, "repetitions": 2, "seed": 3}})";
+    return parseScene(json, pvtu, overrides);
+}
+
+}  // namespace
+
+TEST_CASE("mpi: PBVR of a .pvtu, each rank reading its pieces, is one process's image bit for bit") {
+    const TetraMesh whole = loadSceneMesh(smallScene("pbvr-graded.json", {"mesh.cells=6"}));
+    const std::filesystem::path pvtu = writePieces(whole, 5, "graded-pieces");
+    for (const char *regrouping : {"chunks", "flat"}) {
+        CAPTURE(regrouping);
+        const Scene scene = pieceScene(pvtu, {std::string("pbvr.regrouping=") + regrouping});
+        const std::vector<RankShare> shares = checkOverRanks(scene);
+        CHECK(shares.front().firstItem == 0);
+        CHECK(shares.back().endItem == whole.cellCount());
+    }
+}
+
+TEST_CASE("mpi: a piece that cannot be read stops every rank with one message naming it") {
+    const TetraMesh whole = loadSceneMesh(smallScene("pbvr-graded.json", {"mesh.cells=4"}));
+    const std::filesystem::path pvtu = writePieces(whole, 5, "broken-pieces");
+    const std::filesystem::path missing = pvtu.parent_path() / (pvtu.stem().string() + "_4.vtu");
+    ranks().phase("removing a piece", [&] {
+        if (ranks().root()) std::filesystem::remove(missing);
+    });
+    std::string message;
+    bool reportedHere = false;
+    try {
+        RankedRenderer renderer(ranks(), testExecutor(), pieceScene(pvtu, {}), tuningFor(testExecutor().device(0).device()));
+    } catch (const RankFailure &failure) {
+        message = failure.what();
+        reportedHere = failure.reportedHere();
+    }
+    CHECK(reportedHere == ranks().root());
+    // The last piece is the last rank's (equal estimates, pieces split in order).
+    if (ranks().root())
+        CHECK(message == "reading the mesh pieces failed on rank " + std::to_string(ranks().size() - 1) + ": " +
+                             missing.lexically_normal().string() + ": no such file");
+    else
+        CHECK(!message.empty());
 }
 
 TEST_CASE("mpi: ray casting over ranks is one process's image bit for bit") {

@@ -25,6 +25,8 @@
 #include <vtkUnstructuredGridWriter.h>
 #include <vtkXMLUnstructuredGridReader.h>
 #include <vtkXMLUnstructuredGridWriter.h>
+#include <vtkXMLDataElement.h>
+#include <vtkXMLDataParser.h>
 
 #include <algorithm>
 #include <cctype>
@@ -158,10 +160,56 @@ std::string lowerExtension(const fs::path &file) {
 
 }  // namespace
 
+std::vector<fs::path> readPvtuPieces(const fs::path &file) {
+    std::error_code error;
+    if (!fs::is_regular_file(file, error)) fail(file, "no such file");
+    VtkMessages messages(VtkMessages::Warnings::PromoteErrorText);
+    vtkNew<vtkXMLDataParser> parser;
+    parser->SetFileName(file.string().c_str());
+    if (!parser->Parse() || messages.sawError()) fail(file, "not a readable XML file: " + messages.first());
+    vtkXMLDataElement *root = parser->GetRootElement();
+    vtkXMLDataElement *grid = root ? root->FindNestedElementWithName("PUnstructuredGrid") : nullptr;
+    if (!root || std::string(root->GetName()) != "VTKFile" || !grid)
+        fail(file, "not a partitioned unstructured grid (no VTKFile with a PUnstructuredGrid)");
+    std::vector<fs::path> pieces;
+    for (int i = 0; i < grid->GetNumberOfNestedElements(); ++i) {
+        vtkXMLDataElement *piece = grid->GetNestedElement(i);
+        if (std::string(piece->GetName()) != "Piece") continue;
+        const char *source = piece->GetAttribute("Source");
+        if (!source || !*source) fail(file, "Piece " + std::to_string(pieces.size()) + " has no Source");
+        const fs::path path = fs::path(source).is_absolute() ? fs::path(source) : file.parent_path() / source;
+        pieces.push_back(path.lexically_normal());
+    }
+    if (pieces.empty()) fail(file, "names no Piece");
+    return pieces;
+}
+
+TetraMesh concatenateMeshes(const std::vector<TetraMesh> &pieces, std::string source) {
+    TetraMesh mesh;
+    mesh.source = std::move(source);
+    for (const TetraMesh &piece : pieces) {
+        if (mesh.points.size() + piece.points.size() > std::numeric_limits<uint32_t>::max())
+            throw InputError(mesh.source + ": the pieces hold more than 2^32 - 1 points together");
+        const auto offset = uint32_t(mesh.points.size());
+        mesh.points.insert(mesh.points.end(), piece.points.begin(), piece.points.end());
+        mesh.scalars.insert(mesh.scalars.end(), piece.scalars.begin(), piece.scalars.end());
+        for (const auto &cell : piece.cells)
+            mesh.cells.push_back({cell[0] + offset, cell[1] + offset, cell[2] + offset, cell[3] + offset});
+    }
+    return mesh;
+}
+
 TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
     std::error_code error;
     if (!fs::is_regular_file(file, error)) fail(file, "no such file");
     const std::string extension = lowerExtension(file);
+    if (extension == ".pvtu") {
+        // The pieces in the .pvtu's order, so a cell's index is the same whether one process
+        // reads them all or each MPI rank its own (host/mpi/).
+        std::vector<TetraMesh> pieces;
+        for (const fs::path &piece : readPvtuPieces(file)) pieces.push_back(readTetraMesh(piece, scalarName));
+        return concatenateMeshes(pieces, file.string());
+    }
     // The legacy reader reports short or malformed data ("Error reading ascii data") as a
     // warning and returns a partial grid: such warnings count as errors.
     VtkMessages messages(VtkMessages::Warnings::PromoteErrorText);
@@ -195,7 +243,7 @@ TetraMesh readTetraMesh(const fs::path &file, const std::string &scalarName) {
         if (!reader->IsFileUnstructuredGrid()) fail(file, "not a legacy VTK unstructured grid");
         return fromGrid(file, reader->GetOutput(), scalarName);
     }
-    fail(file, "unknown mesh extension '" + extension + "' (expected .vtu or .vtk)");
+    fail(file, "unknown mesh extension '" + extension + "' (expected .vtu, .pvtu or .vtk)");
 }
 
 void writeTetraMesh(const TetraMesh &mesh, const fs::path &file, const std::string &scalarName) {

@@ -11,14 +11,21 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace tierflow {
 
-/// By extension: .vtu (vtkXMLUnstructuredGridReader) or .vtk (vtkUnstructuredGridReader).
+/// By extension: .vtu (vtkXMLUnstructuredGridReader), .vtk (vtkUnstructuredGridReader) or .pvtu.
 /// `scalarName` empty takes the active point scalars, else the first point array with one
 /// component. Tetrahedra, hexahedra, voxels and wedges are accepted; other cell types, missing
 /// scalars, corrupt or truncated files are an InputError naming the file.
+/// A .pvtu (VTK's partitioned grid) is its pieces read in order and concatenated.
 TetraMesh readTetraMesh(const std::filesystem::path &file, const std::string &scalarName = "");
+/// The piece files a .pvtu names (its Piece elements' Source), in order, resolved against the
+/// .pvtu's folder. InputError naming the file for XML that is not a PUnstructuredGrid or no pieces.
+std::vector<std::filesystem::path> readPvtuPieces(const std::filesystem::path &file);
+/// Meshes appended in order (points, scalars; cells with their point indices shifted).
+TetraMesh concatenateMeshes(const std::vector<TetraMesh> &pieces, std::string source);
 /// Writes a tetrahedral .vtu (binary, uncompressed) or legacy .vtk; for tests and data scripts.
 void writeTetraMesh(const TetraMesh &mesh, const std::filesystem::path &file, const std::string &scalarName = "scalar");
 

@@ -145,6 +145,33 @@ void Ranks::gatherRows(RgbaImage &image, const std::vector<int> &rowBegin, const
           "MPI_Gatherv");
 }
 
+uint64_t Ranks::sumBefore(uint64_t value) {
+    Timer timer(*this);
+    uint64_t before = 0;
+    check(MPI_Exscan(&value, &before, 1, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD), "MPI_Exscan");
+    return rank_ == 0 ? 0 : before;
+}
+
+double Ranks::sumInRankOrder(const std::vector<double> &values) {
+    Timer timer(*this);
+    // Not MPI_Exscan: MPI may associate the additions in any order, which changes the bits.
+    double running = 0.0;
+    if (rank_ > 0)
+        check(MPI_Recv(&running, 1, MPI_DOUBLE, rank_ - 1, 0, MPI_COMM_WORLD, MPI_STATUS_IGNORE), "MPI_Recv");
+    for (double value : values) running += value;
+    if (rank_ + 1 < size_) check(MPI_Send(&running, 1, MPI_DOUBLE, rank_ + 1, 0, MPI_COMM_WORLD), "MPI_Send");
+    check(MPI_Bcast(&running, 1, MPI_DOUBLE, size_ - 1, MPI_COMM_WORLD), "MPI_Bcast");
+    return running;
+}
+
+std::array<double, 2> Ranks::range(std::array<double, 2> local) {
+    Timer timer(*this);
+    std::array<double, 2> global{};
+    check(MPI_Allreduce(&local[0], &global[0], 1, MPI_DOUBLE, MPI_MIN, MPI_COMM_WORLD), "MPI_Allreduce");
+    check(MPI_Allreduce(&local[1], &global[1], 1, MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD), "MPI_Allreduce");
+    return global;
+}
+
 std::vector<double> Ranks::allGather(double value) {
     Timer timer(*this);
     std::vector<double> values(static_cast<size_t>(size_));

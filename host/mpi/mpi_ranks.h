@@ -10,6 +10,7 @@
 // on a collective that a failed rank will never reach, so nothing hangs.
 // The dispatcher knows nothing of MPI; this wing is built only with TIERFLOW_MPI=ON.
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <stdexcept>
@@ -74,6 +75,14 @@ class Ranks {
     /// ranks' images width x height; the ranges disjoint). Only rank 0's image is complete.
     void gatherRows(RgbaImage &image, const std::vector<int> &rowBegin, const std::vector<int> &rowEnd);
 
+    /// The sum of `value` over the ranks before this one (MPI_Exscan; 0 on rank 0).
+    uint64_t sumBefore(uint64_t value);
+    /// sum(values) over all ranks' values in rank order, added one after another exactly as one
+    /// process adds the concatenated values (a chain of MPI_Send / MPI_Recv, then MPI_Bcast), so
+    /// the floating-point result is the same bits; on every rank.
+    double sumInRankOrder(const std::vector<double> &values);
+    /// (min lo, max hi) over the ranks, on every rank.
+    std::array<double, 2> range(std::array<double, 2> local);
     /// Every rank's value, on every rank (MPI_Allgather): for --stats.
     std::vector<double> allGather(double value);
     /// Sum over ranks, on every rank.

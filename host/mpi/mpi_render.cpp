@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "host/core/input_error.h"
 #include "host/io/image_io.h"
+#include "host/io/mesh_io.h"
 #include "host/pbvr/pbvr.h"
 #include "host/raycast/raycaster.h"
 
@@ -31,6 +33,16 @@ struct RankedRenderer::Impl {
     std::unique_ptr<Raycaster> raycaster;
     // This rank's model for the next split: before any frame, its device count as the rate.
     DeviceEstimate estimate;
+    // A .pvtu scene: `mesh` holds this rank's pieces only, global cells [cellIdBase, + cells).
+    struct Pieces {
+        std::vector<std::filesystem::path> files;
+        std::vector<double> shares;  // the split of the pieces over the ranks
+        std::vector<size_t> firstCell;  // per rank, and the total at the end
+        uint32_t cellIdBase = 0;
+        double gridVolume = 0.0;
+        std::array<double, 2> scalarRange{};
+    };
+    std::optional<Pieces> pieces;
 
     Impl(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
         : ranks(ranks), executor(executor), scene(scene), tuning(std::move(tuning)) {
@@ -39,12 +51,50 @@ struct RankedRenderer::Impl {
             choice = chooseRenderer(this->scene, this->tuning);
             if (choice.kind == RendererKind::GlobalIllumination)
                 throw InputError("global illumination is not split over MPI ranks yet; render it in one process");
-            if (this->scene.mesh)
+            if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
+                this->scene.mesh->file.extension() == ".pvtu") {
+                pieces.emplace();
+                pieces->files = readPvtuPieces(this->scene.mesh->file);
+            } else if (this->scene.mesh) {
                 mesh = loadSceneMesh(this->scene);
-            else
+            } else {
                 volume = loadSceneVolume(this->scene);
+            }
             transferFunction = loadSceneTransferFunction(this->scene);
         });
+        if (pieces) readPieces();
+    }
+
+    /// Data where it lies: each rank reads only its contiguous run of the .pvtu's pieces (split
+    /// by the ranks' estimates), then learns where its cells lie in the whole mesh, the whole
+    /// grid's volume (summed in cell order, as one process sums it) and scalar range.
+    void readPieces() {
+        Pieces &p = *pieces;
+        p.shares = ranks.split(double(p.files.size()), estimate).shares;
+        const std::vector<size_t> counts = apportion(p.files.size(), p.shares);
+        size_t first = 0;
+        for (int r = 0; r < ranks.rank(); ++r) first += counts[size_t(r)];
+        const size_t end = first + counts[size_t(ranks.rank())];
+        ranks.phase("reading the mesh pieces", [&] {
+            std::vector<TetraMesh> mine;
+            for (size_t i = first; i < end; ++i) mine.push_back(readTetraMesh(p.files[i], scene.mesh->scalar));
+            mesh = concatenateMeshes(mine, scene.mesh->file.string() + " pieces " + std::to_string(first) + ".." +
+                                               std::to_string(end));
+        });
+        const uint64_t before = ranks.sumBefore(mesh.cellCount());
+        const std::vector<double> allFirst = ranks.allGather(double(before));
+        const double totalCells = ranks.sum(double(mesh.cellCount()));
+        ranks.phase("numbering the cells", [&] {
+            if (totalCells >= 4294967296.0)
+                throw InputError(scene.mesh->file.string() + ": the pieces hold 2^32 cells or more together");
+        });
+        for (double f : allFirst) p.firstCell.push_back(size_t(f));
+        p.firstCell.push_back(size_t(totalCells));
+        p.cellIdBase = uint32_t(before);
+        p.gridVolume = ranks.sumInRankOrder(pbvrCellVolumes(mesh));
+        std::array<double, 2> local{std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+        for (float value : mesh.scalars) local = {std::min(local[0], double(value)), std::max(local[1], double(value))};
+        p.scalarRange = ranks.range(local);
     }
 
     /// The split of `costs` (one per item) over the ranks, and this rank's range of items.
@@ -71,6 +121,11 @@ struct RankedRenderer::Impl {
 
 void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
     PbvrSettings settings = choice.pbvr;
+    if (pieces) {
+        settings.cellIdBase = pieces->cellIdBase;
+        settings.gridVolume = pieces->gridVolume;
+        settings.scalarRange = pieces->scalarRange;
+    }
     std::vector<double> expected;
     ranks.phase("counting particles", [&] {
         validate(settings);
@@ -78,17 +133,27 @@ void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, Ran
         expected = settings.density == PbvrDensity::Calibrated
                        ? pbvrCalibrate(mesh, transferFunction, visible, settings).expected
                        : pbvrExpectedCounts(mesh, visible, settings);
-        if (!pbvr) pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
+        if (!pbvr && mesh.cellCount() > 0) pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
     });
+    // Procedural or one file: every rank has the whole mesh and draws its cut of the cells. A
+    // .pvtu: every rank draws all of its own pieces' cells, the split made when they were read.
     std::vector<double> shares;
-    const std::vector<size_t> bounds = cut(expected, shares);
-    settings.cellBegin = bounds[size_t(ranks.rank())];
-    settings.cellEnd = bounds[size_t(ranks.rank()) + 1];
+    std::vector<size_t> bounds;
     double myCost = 0.0;
-    for (size_t c = settings.cellBegin; c < settings.cellEnd; ++c) myCost += expected[c];
+    if (pieces) {
+        shares = pieces->shares;
+        bounds = pieces->firstCell;
+        for (double e : expected) myCost += e;
+    } else {
+        bounds = cut(expected, shares);
+        settings.cellBegin = bounds[size_t(ranks.rank())];
+        settings.cellEnd = bounds[size_t(ranks.rank()) + 1];
+        for (size_t c = settings.cellBegin; c < settings.cellEnd; ++c) myCost += expected[c];
+    }
+    const bool drawsCells = pbvr && std::min(settings.cellEnd, mesh.cellCount()) > settings.cellBegin;
 
     // One repetition at a time: its z-buffer is reduced over the ranks before the next.
-    const PbvrTable table = makePbvrTable(mesh, transferFunction, settings.tableEntries);
+    const PbvrTable table = makePbvrTable(mesh, transferFunction, settings);
     std::vector<glm::vec4> sum;
     double seconds = 0.0, kernelSeconds = 0.0;
     uint64_t particles = 0;
@@ -101,7 +166,7 @@ void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, Ran
         ranks.phase("pbvr repetition " + std::to_string(repetition), [&] {
             const auto started = Clock::now();
             RunReport report;
-            if (one.cellEnd > one.cellBegin) {
+            if (drawsCells) {
                 PbvrStatistics statistics;
                 pbvr->render(one, &report, &statistics);
                 particles += statistics.particles;

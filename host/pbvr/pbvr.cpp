@@ -92,7 +92,7 @@ std::vector<uint32_t> pbvrTransformedCounts(const std::vector<double> &expected,
             throw InputError("pbvr: cell " + std::to_string(c) + " would need " + std::to_string(budget) +
                              " particles, more than 2^32 - 1; lower p_max or refine the mesh");
         const double sigma = std::max(budget - mu, mu) / 3.0;  // equation 4.30
-        const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+        const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c) + settings.cellIdBase, repetition, kPbvrCountStream);
         // Box-Muller from two uniforms of the cell's count stream.
         const double gauss = std::sqrt(-2.0 * std::log(pbvrUniform(r[0]))) * std::cos(6.283185307179586 * pbvrUniform(r[1]));
         const double drawn = std::clamp(mu + sigma * gauss, 0.0, budget);
@@ -163,11 +163,25 @@ void validate(const PbvrSettings &settings) {
     if (!(settings.skipThreshold >= 0.0)) throw InputError("pbvr: skip threshold must not be negative");
     if (settings.density == PbvrDensity::Calibrated && settings.generation == PbvrGeneration::Transformed)
         throw InputError("pbvr: calibrated density needs rejection generation (transformed has no acceptance test)");
+    if (settings.density == PbvrDensity::Calibrated &&
+        (settings.cellIdBase != 0 || settings.gridVolume > 0.0 || settings.scalarRange))
+        throw InputError("pbvr: calibrated density needs the whole mesh (its centre); a piece of a partitioned mesh "
+                         "renders with \"density\": \"budget\"");
 }
 
 PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferFunction, int entries) {
     auto [lo, hi] = std::minmax_element(mesh.scalars.begin(), mesh.scalars.end());
-    double low = mesh.scalars.empty() ? 0.0 : double(*lo), high = mesh.scalars.empty() ? 1.0 : double(*hi);
+    return makePbvrTable({mesh.scalars.empty() ? 0.0 : double(*lo), mesh.scalars.empty() ? 1.0 : double(*hi)},
+                         transferFunction, entries);
+}
+
+PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferFunction, const PbvrSettings &settings) {
+    return settings.scalarRange ? makePbvrTable(*settings.scalarRange, transferFunction, settings.tableEntries)
+                                : makePbvrTable(mesh, transferFunction, settings.tableEntries);
+}
+
+PbvrTable makePbvrTable(std::array<double, 2> range, const TransferFunction &transferFunction, int entries) {
+    double low = range[0], high = range[1];
     if (!(high > low)) high = low + 1.0;
     PbvrTable table;
     table.entries = transferFunction.bake(entries, low, high);
@@ -211,8 +225,9 @@ std::vector<double> pbvrExpectedCounts(const TetraMesh &mesh, const std::vector<
 
 std::vector<double> pbvrExpectedCounts(const std::vector<double> &volume, const std::vector<uint8_t> &visible,
                                        const PbvrSettings &settings) {
-    double total = 0.0;
-    for (double v : volume) total += v;  // in order: the same sum whatever the thread count
+    double total = settings.gridVolume;
+    if (!(total > 0.0))
+        for (double v : volume) total += v;  // in order: the same sum whatever the thread count
     std::vector<double> expected(volume.size(), 0.0);
     parallelFor(expected.size(), [&](size_t begin, size_t end) {
         for (size_t c = begin; c < end; ++c) {
@@ -242,7 +257,7 @@ std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const 
         for (size_t c = begin; c < end; ++c) {
             if (expected[c] <= 0.0) continue;
             const double whole = wholeCount(c, expected[c]);
-            const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c), repetition, kPbvrCountStream);
+            const PhiloxCounter r = pbvrRandom(settings.seed, uint32_t(c) + settings.cellIdBase, repetition, kPbvrCountStream);
             counts[c] = uint32_t(whole) + (pbvrUniform(r[0]) < expected[c] - whole ? 1u : 0u);
         }
     });
@@ -397,6 +412,7 @@ struct DeviceResources {
 
 /// What one pass passes to the kernel besides the per-device buffers.
 struct PassArguments {
+    uint32_t cellIdBase = 0;  // the kernels' TF_PBVR_CELL_BASE: a piece's first global cell
     int pass = 0;  // TF_PBVR_PASS
     size_t subpixels = 0;
     cl_float4 eye{}, forward{}, rightScaled{}, downScaled{};
@@ -424,6 +440,8 @@ struct CountKey {
     PbvrGeneration generation = PbvrGeneration::Rejection;
     int tableEntries = 0;  // transformed counts use the table's vertex opacities
     size_t cellBegin = 0, cellEnd = SIZE_MAX;
+    uint32_t cellIdBase = 0;
+    double gridVolume = 0.0;
     bool operator==(const CountKey &) const = default;
 };
 
@@ -453,6 +471,7 @@ struct PbvrRenderer::Impl {
     std::vector<cl_uint4> cells;
     PbvrTable table;
     int tableEntries = 0;
+    std::optional<std::array<double, 2>> tableRange;
     uint64_t tableVersion = 0, nextVersion = 1;
     std::mutex mutex;  // binders of several devices may run at once
     std::map<DeviceContext *, DeviceResources> resources;
@@ -498,7 +517,7 @@ struct PbvrRenderer::Impl {
         } else {
             const CountKey key{settings.particleBudget, settings.skipThreshold, settings.seed, settings.generation,
                                settings.generation == PbvrGeneration::Transformed ? settings.tableEntries : 0,
-                               settings.cellBegin, settings.cellEnd};
+                               settings.cellBegin, settings.cellEnd, settings.cellIdBase, settings.gridVolume};
             if (key == countKey && !expected.empty()) return;
             expected = pbvrExpectedCounts(volumes, visible, settings);
             countKey = key;
@@ -687,13 +706,14 @@ struct PbvrRenderer::Impl {
         const char *name = flat ? "pbvr_flat" : "pbvr_particles";
         const std::string key = std::to_string(pass) + name + std::to_string(int(cellsOnDevice)) +
                                 std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
-                                std::to_string(int(pre));
+                                std::to_string(int(pre)) + "base" + std::to_string(frame.cellIdBase);
         auto &graph = graphs[key];
         const std::string options = BuildOptions()
                                         .define("TF_PBVR_PASS", pass)
                                         .define("TF_PBVR_TRANSFORMED", transformed)
                                         .define("TF_PBVR_CALIBRATED", calibrated)
                                         .define("TF_PBVR_PRE_CLASSIFICATION", pre)
+                                        .define("TF_PBVR_CELL_BASE", std::to_string(frame.cellIdBase) + "u")
                                         .str();
         if (!graph) {
             graph = std::make_unique<Graph>();
@@ -765,9 +785,10 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     PbvrStatistics stats;
     PhaseClock clock;
     Impl &impl = *impl_;
-    if (impl.tableEntries != settings.tableEntries) {
-        impl.table = makePbvrTable(impl.mesh, impl.transferFunction, settings.tableEntries);
+    if (impl.tableEntries != settings.tableEntries || impl.tableRange != settings.scalarRange) {
+        impl.table = makePbvrTable(impl.mesh, impl.transferFunction, settings);
         impl.tableEntries = settings.tableEntries;
+        impl.tableRange = settings.scalarRange;
         impl.tableVersion = impl.nextVersion++;
     }
     bool atomic64 = true;
@@ -792,6 +813,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     f.chunkParticles = settings.regrouping == PbvrRegrouping::Chunks ? settings.chunkParticles : 0xFFFFFFFFu;
     f.flatChunk = settings.chunkParticles;
     f.flat = settings.regrouping == PbvrRegrouping::Flat;
+    f.cellIdBase = settings.cellIdBase;
 
     const bool calibrated = settings.density == PbvrDensity::Calibrated;
     PbvrCalibration calibration;

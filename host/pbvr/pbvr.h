@@ -39,6 +39,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string_view>
 #include <vector>
 
@@ -113,6 +114,14 @@ struct PbvrSettings {
     /// rank's range under MPI (host/mpi/): streams are keyed by the cell's index, so the z-buffers
     /// of ranges covering the mesh, merged nearest-wins, are the whole mesh's. Not a scene key.
     size_t cellBegin = 0, cellEnd = SIZE_MAX;
+    /// A piece of a partitioned mesh (host/mpi/ reads a .pvtu piece by piece): the global index of
+    /// the mesh's first cell, added to every cell's stream key; the whole grid's volume V_grid
+    /// (summed in cell order over all pieces) when not 0; the whole grid's scalar range for the
+    /// table when set. With them a piece draws exactly the particles its cells draw in the whole
+    /// mesh. Not scene keys; budget density only.
+    uint32_t cellIdBase = 0;
+    double gridVolume = 0.0;
+    std::optional<std::array<double, 2>> scalarRange;
     uint64_t seed = 1;
     double skipThreshold = 0.0;       ///< cells with p_cell below are skipped
     PbvrGeneration generation = PbvrGeneration::Rejection;
@@ -151,6 +160,10 @@ struct PbvrTable {
     float lo = 0.0f, scale = 0.0f;
 };
 PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferFunction, int entries);
+/// The same over `range` (lo, hi) instead of the mesh's own scalar range.
+PbvrTable makePbvrTable(std::array<double, 2> range, const TransferFunction &transferFunction, int entries);
+/// The table of `settings`: over settings.scalarRange when set, else the mesh's.
+PbvrTable makePbvrTable(const TetraMesh &mesh, const TransferFunction &transferFunction, const PbvrSettings &settings);
 
 /// Per cell: 1 if the transfer function has non-zero opacity somewhere in its scalar range.
 std::vector<uint8_t> pbvrVisibleCells(const TetraMesh &mesh, const TransferFunction &transferFunction);

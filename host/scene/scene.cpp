@@ -35,7 +35,7 @@
 //   "illumination"          "local" (the default) | "global" (deep shadow map from the first light, see
 //                           host/illumination/illumination.h; nothing of it is built or allocated for "local").
 //   "mesh"                  instead of "volume": a tetrahedral mesh rendered by PBVR (host/pbvr/pbvr.h). One of:
-//                             "path/to/mesh.vtu"   a .vtu or legacy .vtk unstructured grid, active point scalars
+//                             "path/to/mesh.vtu"   a .vtu, .pvtu (pieces) or legacy .vtk unstructured grid, active point scalars
 //                             {"file": "path", "scalar": "name"}   "scalar" (optional) picks the point array
 //                             {"procedural": "box" | "graded", "cells": n, "volume_ratio": r}
 //                                 n^3 cubes on [-1, 1]^3, 6 tetrahedra each, n an integer in [1, 128], default
@@ -162,8 +162,8 @@ VolumeSource readVolumeSource(const Parameters &scene) {
 
 void checkMeshExtension(const Parameters &object, const std::filesystem::path &file, const std::string &key) {
     const std::string extension = file.extension().string();
-    if (extension != ".vtu" && extension != ".vtk")
-        object.fail("'" + object.dotted(key) + "' must be a .vtu or legacy .vtk unstructured grid, got \"" +
+    if (extension != ".vtu" && extension != ".vtk" && extension != ".pvtu")
+        object.fail("'" + object.dotted(key) + "' must be a .vtu, .pvtu or legacy .vtk unstructured grid, got \"" +
                     file.filename().string() + "\"" + object.overrideNote(key));
 }
 
