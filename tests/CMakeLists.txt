@@ -98,6 +98,15 @@ if(TIERFLOW_MPI)
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe $<TARGET_FILE:test_mpi>)
     set_tests_properties(mpi.ranks_${ranks} PROPERTIES TIMEOUT 300 ENVIRONMENT "${TIERFLOW_MPI_ENVIRONMENT}")
   endforeach()
+  # tierflow render under mpirun against one process (tests/mpi/run_mpi_cli_tests.sh); the
+  # missing piece's timeout is what a hang would run into.
+  foreach(mpi_case pbvr_2 pbvr_3 raycast_2 raycast_3 pvtu_3 missing_piece)
+    add_test(NAME mpi.cli.${mpi_case}
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/run_mpi_cli_tests.sh $<TARGET_FILE:tierflow_cli>
+                     ${MPIEXEC_EXECUTABLE} ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/mpi_cli_test ${mpi_case})
+    set_tests_properties(mpi.cli.${mpi_case} PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77
+                         ENVIRONMENT "${TIERFLOW_MPI_ENVIRONMENT}")
+  endforeach()
 endif()
 
 add_test(NAME layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.cmake)

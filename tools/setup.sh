@@ -32,7 +32,8 @@ bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
 fuzz_packages=(clang-15 libclang-common-15-dev)
 # For `test`: matplotlib, so that the cli.bench_plot case draws its plots instead of skipping;
 # chromium and python3-websocket, so that view.browser drives `tierflow view`'s page headless.
-test_packages=(python3-matplotlib chromium python3-websocket)
+# python3-vtk9, so that the mpi.cli cases write a partitioned .pvtu with data/make-pvtu.py.
+test_packages=(python3-matplotlib chromium python3-websocket python3-vtk9)
 extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# `tierflow render` under mpirun against one process, one case per ctest entry:
+#   run_mpi_cli_tests.sh TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE
+# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 pvtu_3 missing_piece. Images must be the one process's
+# bit for bit (PBVR with the same seed, ray casting); a missing piece must end every rank with one
+# error line naming it and a non-zero exit (ctest's timeout catches a hang). Exit 77: skipped
+# (no VTK Python module to write the .pvtu with).
+set -euo pipefail
+
+if [[ $# -ne 5 ]]; then
+  echo "usage: $0 TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE" >&2
+  exit 2
+fi
+tierflow="$1"
+mpiexec="$2"
+source_dir="$3"
+work="$4/$5"
+case_name="$5"
+scenes="$source_dir/data/scenes"
+small=(--set image.width=64 --set image.height=64)
+graded=(--set mesh.cells=8 --set pbvr.p_max=200000 --set pbvr.repetitions=2)
+
+rm -rf "$work"
+mkdir -p "$work"
+
+fail() {
+  echo "FAIL [$case_name]: $*" >&2
+  for log in "$work"/stdout "$work"/stderr; do
+    if [[ -s $log ]]; then
+      echo "--- ${log##*/}:" >&2
+      cat "$log" >&2
+    fi
+  done
+  exit 1
+}
+
+# ranks N ARGS...: tierflow ARGS under mpirun with N ranks (oversubscribed past the cores);
+# sets $status.
+ranks() {
+  local count="$1"
+  shift
+  status=0
+  "$mpiexec" -np "$count" --oversubscribe "$tierflow" "$@" >"$work/stdout" 2>"$work/stderr" || status=$?
+}
+
+one() {
+  "$tierflow" "$@" >"$work/stdout" 2>"$work/stderr" || fail "one process: tierflow $*"
+}
+
+# same_image RANKS SCENE ARGS...: the image (and --stats) over RANKS equals one process's.
+same_image() {
+  local count="$1" scene="$2"
+  shift 2
+  one render "$scene" -o "$work/one.png" "${small[@]}" "$@"
+  ranks "$count" render "$scene" -o "$work/ranks.png" --stats "$work/stats.json" "${small[@]}" "$@"
+  [[ $status -eq 0 ]] || fail "mpirun -np $count exited $status"
+  grep -q "over $count ranks" "$work/stdout" || fail "rank 0 did not report $count ranks"
+  cmp -s "$work/one.png" "$work/ranks.png" || fail "the image over $count ranks differs from one process's"
+  [[ $(grep -c '"mpi_seconds"' "$work/stats.json") -eq $count ]] || fail "--stats lacks a share per rank"
+}
+
+make_pieces() {
+  /usr/bin/python3 -c "import vtk" 2>/dev/null || { echo "skipped: no VTK Python module (python3-vtk9)"; exit 77; }
+  "$source_dir/data/make-pvtu.py" "$source_dir/data/meshes/ablation-coarse.vtk" 4 "$work/ablation.pvtu" >/dev/null ||
+    fail "data/make-pvtu.py failed"
+}
+pieces=(--set mesh.file="$work/ablation.pvtu" --set pbvr.p_max=300000)
+
+check_pbvr_2() { same_image 2 "$scenes/pbvr-graded.json" "${graded[@]}"; }
+check_pbvr_3() { same_image 3 "$scenes/pbvr-graded.json" "${graded[@]}"; }
+check_raycast_2() { same_image 2 "$scenes/marschner-lobb.json"; }
+check_raycast_3() { same_image 3 "$scenes/marschner-lobb.json"; }
+check_pvtu_3() {
+  make_pieces
+  same_image 3 "$scenes/pbvr-ablation-coarse.json" "${pieces[@]}"
+}
+check_missing_piece() {
+  make_pieces
+  rm "$work/ablation_3.vtu"
+  ranks 2 render "$scenes/pbvr-ablation-coarse.json" -o "$work/ranks.png" "${small[@]}" "${pieces[@]}"
+  [[ $status -ne 0 ]] || fail "a missing piece exited 0"
+  [[ ! -e $work/ranks.png ]] || fail "a failed run wrote its image"
+  local errors
+  errors=$(grep -c "^tierflow: error:" "$work/stderr" || true)
+  [[ $errors -eq 1 ]] || fail "expected one error line, got $errors"
+  grep -q "^tierflow: error: reading the mesh pieces failed on rank 1: .*ablation_3.vtu: no such file$" "$work/stderr" ||
+    fail "the error does not name the rank and the piece"
+}
+
+"check_$case_name"
