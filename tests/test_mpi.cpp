@@ -5,6 +5,7 @@
 #define DOCTEST_CONFIG_IMPLEMENT
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -14,6 +15,7 @@
 #include "host/core/input_error.h"
 #include "host/io/mesh_io.h"
 #include "host/mpi/mpi_ranks.h"
+#include "host/mpi/mpi_mumford_shah.h"
 #include "host/mpi/mpi_render.h"
 #include "host/scene/scene_renderer.h"
 #include "support.h"
@@ -253,6 +255,56 @@ TEST_CASE("mpi: ray casting over ranks is one process's image bit for bit") {
     const Scene scene = smallScene("marschner-lobb.json", {});
     const std::vector<RankShare> shares = checkOverRanks(scene);
     CHECK(shares.back().endItem == 8u);  // 64 rows of 8-pixel tiles
+}
+
+TEST_CASE("mpi: Mumford-Shah in bands with halo exchange equals the single-domain solve") {
+    // Two flat regions and a ramp, 20 x 23 (rows not divisible by 2 or 3: bands of unequal size).
+    ChannelImage f;
+    f.width = 20;
+    f.height = 23;
+    for (int y = 0; y < f.height; ++y)
+        for (int x = 0; x < f.width; ++x)
+            f.values.push_back(x < 8 ? 0.2 : y < 11 ? 0.85 : 0.3 + 0.02 * double(x));
+    MumfordShahParameters parameters;
+    parameters.labels = 8;
+    MumfordShahSettings settings;
+    settings.maxIterations = 80;
+    settings.tolerance = 1e-3;
+    const MumfordShahResult banded = solveMumfordShahOverRanks(ranks(), f, parameters, settings);
+    const MumfordShahResult single = solveMumfordShah(f, parameters, settings);
+    CHECK(banded.iterations == single.iterations);
+    CHECK(banded.residuals.size() == single.residuals.size());
+    if (!banded.residuals.empty()) CHECK(banded.residuals.back().dual == doctest::Approx(single.residuals.back().dual).epsilon(1e-9));
+    CHECK(banded.sweeps == single.sweeps);
+    if (ranks().root()) {
+        CHECK(banded.lifted.size() == single.lifted.size());
+        CHECK(maxAbsDifference(banded.lifted, single.lifted) <= 1e-6);
+        CHECK(maxAbsDifference(banded.u.values, single.u.values) <= 1e-6);
+        CHECK(banded.edges == single.edges);
+        // The device method's old way, bands extended by `overlap` rows, solved apart and cut:
+        // without the exchange the cut rows differ from the single-domain solve.
+        for (int overlap : {2, 8}) {
+            double worst = 0.0;
+            for (int r = 0; r < ranks().size(); ++r) {
+                const int first = f.height * r / ranks().size(), end = f.height * (r + 1) / ranks().size();
+                const int lo = std::max(0, first - overlap), hi = std::min(f.height, end + overlap);
+                ChannelImage part{f.width, hi - lo, std::vector<double>(f.values.begin() + lo * f.width,
+                                                                       f.values.begin() + hi * f.width)};
+                MumfordShahParameters scaled = parameters;
+                scaled.pixelSpacing = 1.0 / double(std::max(f.width, f.height));  // the whole image's h
+                const MumfordShahResult alone = solveMumfordShah(part, scaled, settings);
+                for (int y = first; y < end; ++y)
+                    for (int x = 0; x < f.width; ++x)
+                        worst = std::max(worst, std::abs(alone.u.values[size_t(y - lo) * f.width + x] -
+                                                         single.u.values[size_t(y) * f.width + x]));
+            }
+            MESSAGE("overlapping bands without exchange, overlap " << overlap << " rows: max |u - u_single| = " << worst);
+            if (ranks().size() > 1 && overlap == 2) CHECK(worst > 1e-6);
+        }
+        // The image is not trivial: u has the jump between the regions.
+        CHECK(*std::max_element(single.u.values.begin(), single.u.values.end()) -
+                  *std::min_element(single.u.values.begin(), single.u.values.end()) > 0.5);
+    }
 }
 
 int main(int argc, char **argv) {

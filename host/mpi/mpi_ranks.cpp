@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <limits>
 #include <numeric>
 
 namespace tierflow {
@@ -170,6 +171,53 @@ std::array<double, 2> Ranks::range(std::array<double, 2> local) {
     check(MPI_Allreduce(&local[0], &global[0], 1, MPI_DOUBLE, MPI_MIN, MPI_COMM_WORLD), "MPI_Allreduce");
     check(MPI_Allreduce(&local[1], &global[1], 1, MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD), "MPI_Allreduce");
     return global;
+}
+
+namespace {
+
+int mpiCount(size_t count) {
+    if (count > size_t(std::numeric_limits<int>::max()))
+        throw std::runtime_error("mpi: a message of " + std::to_string(count) + " values exceeds MPI's int count");
+    return int(count);
+}
+
+}  // namespace
+
+void Ranks::exchangeHalos(std::vector<double> &field, size_t rowLength, bool haloAbove, bool haloBelow) {
+    Timer timer(*this);
+    const size_t rows = field.size() / rowLength;
+    const int count = mpiCount(rowLength);
+    const int up = haloAbove ? rank_ - 1 : MPI_PROC_NULL, down = haloBelow ? rank_ + 1 : MPI_PROC_NULL;
+    double *firstOwn = field.data() + (haloAbove ? rowLength : 0);
+    double *lastOwn = field.data() + (rows - 1 - (haloBelow ? 1 : 0)) * rowLength;
+    double *above = field.data(), *below = field.data() + (rows - 1) * rowLength;
+    // Upwards: my first row to the rank above, the rank below's first row into my lower halo.
+    check(MPI_Sendrecv(firstOwn, count, MPI_DOUBLE, up, 1, below, count, MPI_DOUBLE, down, 1, MPI_COMM_WORLD,
+                       MPI_STATUS_IGNORE),
+          "MPI_Sendrecv");
+    check(MPI_Sendrecv(lastOwn, count, MPI_DOUBLE, down, 2, above, count, MPI_DOUBLE, up, 2, MPI_COMM_WORLD,
+                       MPI_STATUS_IGNORE),
+          "MPI_Sendrecv");
+}
+
+std::vector<double> Ranks::gatherInOrder(const std::vector<double> &mine) {
+    Timer timer(*this);
+    const int count = mpiCount(mine.size());
+    std::vector<int> counts(root() ? static_cast<size_t>(size_) : 0), offsets(counts.size());
+    check(MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, MPI_COMM_WORLD), "MPI_Gather");
+    std::vector<double> all;
+    if (root()) {
+        size_t total = 0;
+        for (size_t r = 0; r < counts.size(); ++r) {
+            offsets[r] = mpiCount(total);
+            total += size_t(counts[r]);
+        }
+        all.resize(total);
+    }
+    check(MPI_Gatherv(mine.data(), count, MPI_DOUBLE, all.data(), counts.data(), offsets.data(), MPI_DOUBLE, 0,
+                      MPI_COMM_WORLD),
+          "MPI_Gatherv");
+    return all;
 }
 
 std::vector<double> Ranks::allGather(double value) {

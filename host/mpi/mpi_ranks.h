@@ -83,6 +83,12 @@ class Ranks {
     double sumInRankOrder(const std::vector<double> &values);
     /// (min lo, max hi) over the ranks, on every rank.
     std::array<double, 2> range(std::array<double, 2> local);
+    /// Halo exchange of a field of bands of rows, one band per rank in rank order: `field` holds
+    /// this rank's rows, with one halo row first when `haloAbove` (rank - 1's last row) and one
+    /// last when `haloBelow` (rank + 1's first row), each `rowLength` values. Two MPI_Sendrecv.
+    void exchangeHalos(std::vector<double> &field, size_t rowLength, bool haloAbove, bool haloBelow);
+    /// The ranks' `mine` concatenated in rank order on rank 0 (MPI_Gatherv); empty elsewhere.
+    std::vector<double> gatherInOrder(const std::vector<double> &mine);
     /// Every rank's value, on every rank (MPI_Allgather): for --stats.
     std::vector<double> allGather(double value);
     /// Sum over ranks, on every rank.
