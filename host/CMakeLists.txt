@@ -29,7 +29,8 @@ install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/tuning/ DESTINATION ${CMAKE_INSTALL
 install(TARGETS tierflow_lib EXPORT tierflowTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 # Not the io wing's helpers of its own readers and writers: they include libpng and VTK headers,
-# which the installed package does not provide.
+# which the installed package does not provide; not the MPI wing, whose library stays in the build.
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/host
         FILES_MATCHING PATTERN "*.h"
-        PATTERN "*_support.h" EXCLUDE PATTERN "vtk_messages.h" EXCLUDE)
+        PATTERN "*_support.h" EXCLUDE PATTERN "vtk_messages.h" EXCLUDE
+        PATTERN "mpi" EXCLUDE)  # tierflow_mpi is not installed (yet): the command line links it

@@ -47,16 +47,8 @@ MumfordShahResult solveMumfordShahOverRanks(Ranks &ranks, const ChannelImage &f,
                         f.values.begin() + ptrdiff_t(size_t(band.storedFirst() + local.height) * W));
     const Grid grid = makeGrid(local, L, {});
     // The operator's scale comes from the whole image, not the band.
-    const LiftedParameters lifted = liftedParameters(parameters, f.width, f.height);
-    KSet set;
-    set.labels = L;
-    set.lambda = lifted.lambdaK;
-    set.alpha = lifted.alphaK;
-    set.nu = lifted.nuK;
-    DykstraSettings projection;
-    projection.method = DykstraMethod::Cpu;
-    projection.tolerance = settings.projectionTolerance;
-    projection.maxSweeps = settings.sweepsPerIteration;
+    const KSet set = liftedKSet(parameters, f.width, f.height);
+    const DykstraSettings projection = cpuProjectionSettings(settings);
     DykstraState state;
 
     const size_t vRow = W * L, psiRow = W * L * 3;

@@ -44,16 +44,8 @@ using namespace mumford_shah_detail;
 MumfordShahResult solveCpu(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
                            const MumfordShahSettings &settings) {
     const size_t L = grid.labels, P = grid.pixels;
-    const LiftedParameters lifted = liftedParameters(parameters, grid.width, grid.height);
-    KSet set;
-    set.labels = L;
-    set.lambda = lifted.lambdaK;
-    set.alpha = lifted.alphaK;
-    set.nu = lifted.nuK;
-    DykstraSettings projection;
-    projection.method = DykstraMethod::Cpu;
-    projection.tolerance = settings.projectionTolerance;
-    projection.maxSweeps = settings.sweepsPerIteration;
+    const KSet set = liftedKSet(parameters, grid.width, grid.height);
+    const DykstraSettings projection = cpuProjectionSettings(settings);
     DykstraState state;
 
     MumfordShahResult result;

@@ -10,6 +10,24 @@ size_t labelOf(double value, size_t labels) {
     return size_t(std::clamp(scaled, 0.0, double(labels - 1)));
 }
 
+KSet liftedKSet(const MumfordShahParameters &parameters, int width, int height) {
+    const LiftedParameters lifted = liftedParameters(parameters, width, height);
+    KSet set;
+    set.labels = parameters.labels;
+    set.lambda = lifted.lambdaK;
+    set.alpha = lifted.alphaK;
+    set.nu = lifted.nuK;
+    return set;
+}
+
+DykstraSettings cpuProjectionSettings(const MumfordShahSettings &settings) {
+    DykstraSettings projection;
+    projection.method = DykstraMethod::Cpu;
+    projection.tolerance = settings.projectionTolerance;
+    projection.maxSweeps = settings.sweepsPerIteration;
+    return projection;
+}
+
 Grid makeGrid(const ChannelImage &f, size_t labels, const std::vector<double> &fixedValues) {
     Grid grid;
     grid.width = f.width, grid.height = f.height;

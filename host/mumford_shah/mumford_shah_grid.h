@@ -54,6 +54,11 @@ inline void primalDescent(const Grid &grid, const std::vector<double> &psi, cons
     }
 }
 
+/// The dual set K of a width x height image (lambda_K, alpha_K, nu_K from liftedParameters) and
+/// the cpu projection's settings of a solve: what every host solve of the image projects with.
+KSet liftedKSet(const MumfordShahParameters &parameters, int width, int height);
+DykstraSettings cpuProjectionSettings(const MumfordShahSettings &settings);
+
 /// The stopping rule: both residuals at most `tolerance` (0: never, run every iteration).
 /// Chambolle-Pock's over-relaxation: bar = 2 next - current, elementwise.
 inline void overRelax(std::vector<double> &bar, const std::vector<double> &next, const std::vector<double> &current) {
