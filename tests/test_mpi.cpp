@@ -117,6 +117,16 @@ TEST_CASE("mpi: a phase that fails on one rank stops every rank with one message
     CHECK(reportedHere == ranks().root());
     if (ranks().root())
         CHECK(message == "reading the pieces failed on rank " + std::to_string(last) + ": piece-7.vtu: file not found");
+    // All ranks failing alike: one clause naming them all.
+    message.clear();
+    try {
+        ranks().phase("checking", [] { throw InputError("--method: bad"); });
+    } catch (const RankFailure &failure) {
+        message = failure.what();
+    }
+    std::string all;
+    for (int r = 0; r < ranks().size(); ++r) all += (r ? ", " : "") + std::to_string(r);
+    if (ranks().root()) CHECK(message == "checking failed on ranks " + all + ": --method: bad");
     // Every rank is still in step: the next phase succeeds everywhere.
     bool ran = false;
     ranks().phase("the next phase", [&] { ran = true; });

@@ -77,10 +77,10 @@ void Ranks::phase(const std::string &name, const std::function<void()> &work) {
     int failedAnywhere = 0;
     check(MPI_Allreduce(&failedHere, &failedAnywhere, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD), "MPI_Allreduce");
     if (!failedAnywhere) return;
-    // Every rank takes part in the gather of the messages (empty where nothing failed).
-    const std::string line = failedHere ? name + " failed on rank " + std::to_string(rank_) + ": " + error : "";
+    // Every rank takes part in the gather of the errors (empty where nothing failed).
+    const std::string &line = error;
     const int length = int(line.size());
-    std::vector<int> lengths(root() ? size_ : 0), offsets(root() ? size_ : 0);
+    std::vector<int> lengths(root() ? static_cast<size_t>(size_) : 0), offsets(lengths.size());
     check(MPI_Gather(&length, 1, MPI_INT, lengths.data(), 1, MPI_INT, 0, MPI_COMM_WORLD), "MPI_Gather");
     std::string all;
     if (root()) {
@@ -91,11 +91,23 @@ void Ranks::phase(const std::string &name, const std::function<void()> &work) {
                       MPI_COMM_WORLD),
           "MPI_Gatherv");
     if (!root()) throw RankFailure(name + " failed on another rank (rank 0 reports it)", false);
-    std::string message;
+    // One clause per distinct error, naming the ranks that had it (often all, for a bad option).
+    std::vector<std::pair<std::string, std::vector<int>>> errors;
     for (int r = 0; r < size_; ++r) {
         if (lengths[r] == 0) continue;
+        const std::string text = all.substr(size_t(offsets[r]), size_t(lengths[r]));
+        auto same = std::find_if(errors.begin(), errors.end(), [&](const auto &e) { return e.first == text; });
+        if (same == errors.end())
+            errors.push_back({text, {r}});
+        else
+            same->second.push_back(r);
+    }
+    std::string message;
+    for (const auto &[text, failed] : errors) {
         if (!message.empty()) message += "; ";
-        message += all.substr(size_t(offsets[r]), size_t(lengths[r]));
+        message += name + " failed on rank" + (failed.size() > 1 ? "s " : " ");
+        for (size_t i = 0; i < failed.size(); ++i) message += (i ? ", " : "") + std::to_string(failed[i]);
+        message += ": " + text;
     }
     throw RankFailure(message, true);
 }

@@ -57,7 +57,8 @@ class Ranks {
 
     /// Runs `work`, then agrees over all ranks whether it failed anywhere (MPI_Allreduce of a
     /// flag). If it did, every rank throws RankFailure; rank 0's message is
-    /// "<phase> failed on rank R: <error>" for each failed rank, joined by "; ".
+    /// "<phase> failed on rank R: <error>" per distinct error ("on ranks R1, R2: " where several
+    /// ranks failed alike), joined by "; ".
     void phase(const std::string &name, const std::function<void()> &work);
 
     /// Tier one over ranks: `mine` (this rank's rate in cost units per second over all its

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# `tierflow render` under mpirun against one process, one case per ctest entry:
+# `tierflow render` and `tierflow mumford-shah` under mpirun against one process, one case per
+# ctest entry:
 #   run_mpi_cli_tests.sh TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE
-# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 pvtu_3 missing_piece. Images must be the one process's
-# bit for bit (PBVR with the same seed, ray casting); a missing piece must end every rank with one
-# error line naming it and a non-zero exit (ctest's timeout catches a hang). Exit 77: skipped
-# (no VTK Python module to write the .pvtu with).
+# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 pvtu_3 mumford_shah_3 missing_piece. Images must be the
+# one process's bit for bit (PBVR with the same seed, ray casting, Mumford-Shah's cpu solve); a
+# missing piece must end every rank with one error line naming it and a non-zero exit (ctest's
+# timeout catches a hang). Exit 77: skipped (no VTK Python module to write the .pvtu with).
 set -euo pipefail
 
 if [[ $# -ne 5 ]]; then
@@ -73,6 +74,17 @@ check_raycast_3() { same_image 3 "$scenes/marschner-lobb.json"; }
 check_pvtu_3() {
   make_pieces
   same_image 3 "$scenes/pbvr-ablation-coarse.json" "${pieces[@]}"
+}
+# Mumford-Shah in bands with halo exchange: the same result and edges as one process's cpu solve
+# (the committed 96 x 96 shapes image, 4 labels, 30 iterations).
+check_mumford_shah_3() {
+  local image="$source_dir/data/images/shapes-noisy.png" settings=(--labels 4 --iterations 30 --tolerance 0)
+  one mumford-shah "$image" -o "$work/one.png" --edges "$work/one-edges.png" "${settings[@]}"
+  ranks 3 mumford-shah "$image" -o "$work/ranks.png" --edges "$work/ranks-edges.png" "${settings[@]}"
+  [[ $status -eq 0 ]] || fail "mpirun -np 3 exited $status"
+  grep -q "on host, 3 ranks" "$work/stdout" || fail "rank 0 did not report 3 ranks"
+  cmp -s "$work/one.png" "$work/ranks.png" || fail "u over 3 ranks differs from one process's"
+  cmp -s "$work/one-edges.png" "$work/ranks-edges.png" || fail "the edges over 3 ranks differ from one process's"
 }
 check_missing_piece() {
   make_pieces

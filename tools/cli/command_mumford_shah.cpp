@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <functional>
 #include <iostream>
 #include <memory>
 
@@ -17,6 +18,9 @@
 #include "host/core/input_error.h"
 #include "host/mumford_shah/mumford_shah.h"
 #include "tools/cli/cli_common.h"
+#ifdef TIERFLOW_HAVE_MPI
+#include "host/mpi/mpi_mumford_shah.h"
+#endif
 
 namespace tierflow::cli {
 
@@ -47,7 +51,8 @@ nlohmann::json memoryEstimate(int width, int height, size_t labels) {
             {"thesis_eq_6_1_bytes_float", 4.0 * pixels * (7.0 * L + 4.0 * L * (L - 1.0) / 2.0)}};
 }
 
-int mumfordShah(MumfordShahOptions options) {
+/// The options' checks, before any input is read.
+void checkOptions(MumfordShahOptions &options) {
     requirePng(options.output, "-o");
     if (!options.edges.empty()) requirePng(options.edges, "--edges");
     if (options.labels < 2) throw InputError("--labels: must be in [2, 1024], got " + std::to_string(options.labels));
@@ -59,26 +64,40 @@ int mumfordShah(MumfordShahOptions options) {
 
     refuseOutputsOverInputs({{"-o", options.output}, {"--edges", options.edges}, {"--stats", options.stats}},
                             {{"the input", options.input}});
-    ChannelPng image = readChannelPng(options.input);
-    std::unique_ptr<Executor> executor;
-    if (options.settings.method == MumfordShahMethod::Device)
-        executor = std::make_unique<Executor>(selectDevices(options.device));
+}
 
-    ChannelPng result = image;
-    std::vector<uint8_t> edges(size_t(image.width) * image.height, 0);
+/// Every channel solved by `solve`, and what the outputs need of them.
+struct SolvedChannels {
+    ChannelPng result;
+    std::vector<uint8_t> edges;
     nlohmann::json channels = nlohmann::json::array();
     double seconds = 0.0;
     std::string deviceName = "host";
-    for (int c = 0; c < image.channels; ++c) {
-        ChannelImage f{image.width, image.height, image.planes[c]};
-        MumfordShahResult solved = solveMumfordShah(f, options.parameters, options.settings, executor.get());
-        result.planes[c] = solved.u.values;
-        for (size_t p = 0; p < edges.size(); ++p) edges[p] |= solved.edges[p];
-        channels.push_back(nlohmann::json::parse(solved.toJson()));
-        seconds += solved.seconds;
-        deviceName = solved.device;
-    }
+};
 
+SolvedChannels solveChannels(const ChannelPng &image, const std::function<MumfordShahResult(const ChannelImage &)> &solve) {
+    SolvedChannels solved;
+    solved.result = image;
+    solved.edges.assign(size_t(image.width) * image.height, 0);
+    for (int c = 0; c < image.channels; ++c) {
+        const MumfordShahResult channel = solve(ChannelImage{image.width, image.height, image.planes[c]});
+        solved.result.planes[c] = channel.u.values;
+        // Over MPI ranks only rank 0 holds u and the edges.
+        if (channel.edges.size() == solved.edges.size())
+            for (size_t p = 0; p < solved.edges.size(); ++p) solved.edges[p] |= channel.edges[p];
+        solved.channels.push_back(nlohmann::json::parse(channel.toJson()));
+        solved.seconds += channel.seconds;
+        solved.deviceName = channel.device;
+    }
+    return solved;
+}
+
+int writeOutputs(const MumfordShahOptions &options, const ChannelPng &image, const SolvedChannels &solved) {
+    const ChannelPng &result = solved.result;
+    const std::vector<uint8_t> &edges = solved.edges;
+    const nlohmann::json &channels = solved.channels;
+    const double seconds = solved.seconds;
+    const std::string &deviceName = solved.deviceName;
     // Every output is written to its temporary first and renamed into place at the end, the
     // result last: a run that fails writing any of them leaves none.
     OutputBatch outputs;
@@ -133,6 +152,53 @@ int mumfordShah(MumfordShahOptions options) {
                   converged ? "" : " (tolerance not reached)");
     std::cout << "wrote " << options.output.string() << line << '\n';
     return 0;
+}
+
+#ifdef TIERFLOW_HAVE_MPI
+/// Under mpirun (README "Running under MPI"): every rank reads the image and solves its band of
+/// each channel with halos exchanged (host/mpi/mpi_mumford_shah.h, the cpu method); rank 0 writes.
+/// A failure anywhere is one line from rank 0 and a quiet non-zero exit elsewhere.
+int mumfordShahOverRanks(MumfordShahOptions &options) {
+    Ranks ranks;
+    try {
+        ChannelPng image;
+        ranks.phase("reading the input", [&] {
+            checkOptions(options);
+            if (options.settings.method != MumfordShahMethod::Cpu)
+                throw InputError("--method: only cpu is split over MPI ranks (bands with halo exchange)");
+            image = readChannelPng(options.input);
+        });
+        SolvedChannels solved;
+        ranks.phase("solving", [&] {
+            solved = solveChannels(image, [&](const ChannelImage &f) {
+                return solveMumfordShahOverRanks(ranks, f, options.parameters, options.settings);
+            });
+        });
+        int status = 0;
+        ranks.phase("writing the outputs", [&] {
+            if (ranks.root()) status = writeOutputs(options, image, solved);
+        });
+        return status;
+    } catch (const RankFailure &failure) {
+        if (failure.reportedHere()) throw std::runtime_error(failure.what());
+        return kExitError;
+    }
+}
+#endif
+
+int mumfordShah(MumfordShahOptions options) {
+#ifdef TIERFLOW_HAVE_MPI
+    if (launchedUnderMpi()) return mumfordShahOverRanks(options);
+#endif
+    checkOptions(options);
+    const ChannelPng image = readChannelPng(options.input);
+    std::unique_ptr<Executor> executor;
+    if (options.settings.method == MumfordShahMethod::Device)
+        executor = std::make_unique<Executor>(selectDevices(options.device));
+    const SolvedChannels solved = solveChannels(image, [&](const ChannelImage &f) {
+        return solveMumfordShah(f, options.parameters, options.settings, executor.get());
+    });
+    return writeOutputs(options, image, solved);
 }
 
 }  // namespace
