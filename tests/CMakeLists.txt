@@ -38,6 +38,9 @@ tierflow_add_test(test_per_device test_per_device.cpp)
 tierflow_add_test(test_load_balance test_load_balance.cpp)
 tierflow_add_test(test_runtime test_runtime.cpp)
 tierflow_add_test(test_raycast test_raycast.cpp)
+tierflow_add_test(test_empty_space test_empty_space.cpp)
+tierflow_add_test(test_jitter test_jitter.cpp)
+tierflow_add_test(test_gradient_cache test_gradient_cache.cpp)
 tierflow_add_test(test_transfer_function test_transfer_function.cpp)
 tierflow_add_test(test_camera test_camera.cpp)
 tierflow_add_test(test_image_io test_image_io.cpp)
@@ -54,6 +57,11 @@ add_test(NAME view.browser COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test
          ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view.png
          --data ${PROJECT_SOURCE_DIR}/data)
 set_tests_properties(view.browser PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+# The same with a frame budget: interactive frames from the budget's levels, then refinement.
+add_test(NAME view.browser_budget COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/view/browser_test.py $<TARGET_FILE:tierflow_cli>
+         ${CMAKE_CURRENT_SOURCE_DIR}/view/view-test.json ${CMAKE_CURRENT_BINARY_DIR}/view_browser/view-budget.png
+         --data ${PROJECT_SOURCE_DIR}/data --budget 30)
+set_tests_properties(view.browser_budget PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 tierflow_add_test(test_parameters test_parameters.cpp)
 tierflow_add_test(test_volume_io test_volume_io.cpp)
 tierflow_add_test(test_dykstra test_dykstra.cpp)
