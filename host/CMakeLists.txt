@@ -7,6 +7,10 @@ foreach(wing core io raycast illumination pbvr dykstra mumford_shah scene)
   add_subdirectory(${wing})
 endforeach()
 add_dependencies(tierflow_lib tierflow_host_kernels)
+# The MPI wing is a library of its own on top of the others, so tierflow_lib stays free of MPI.
+if(TIERFLOW_MPI)
+  add_subdirectory(mpi)
+endif()
 set_target_properties(tierflow_lib PROPERTIES EXPORT_NAME tierflow OUTPUT_NAME tierflow
                       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 target_include_directories(tierflow_lib
@@ -25,7 +29,8 @@ install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/tuning/ DESTINATION ${CMAKE_INSTALL
 install(TARGETS tierflow_lib EXPORT tierflowTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 # Not the io wing's helpers of its own readers and writers: they include libpng and VTK headers,
-# which the installed package does not provide.
+# which the installed package does not provide; not the MPI wing, whose library stays in the build.
 install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/tierflow/host
         FILES_MATCHING PATTERN "*.h"
-        PATTERN "*_support.h" EXCLUDE PATTERN "vtk_messages.h" EXCLUDE)
+        PATTERN "*_support.h" EXCLUDE PATTERN "vtk_messages.h" EXCLUDE
+        PATTERN "mpi" EXCLUDE)  # tierflow_mpi is not installed (yet): the command line links it

@@ -21,6 +21,7 @@ packages=(
   libglm-dev libopenexr-dev libvtk9-dev doctest-dev nlohmann-json3-dev libcli11-dev
   libpng-dev libfmt-dev libvolpack1-dev zlib1g-dev
   libcpp-httplib-dev libturbojpeg0-dev
+  libopenmpi-dev openmpi-bin  # TIERFLOW_MPI: tierflow render under mpirun, and its ctest cases
 )
 # Only for `bench`: StarPU (the dispatcher suite's peer), an X server for VTK's ray caster (the
 # ray-casting peer; Debian's VTK renders only through X), matplotlib for tools/bench/plot_bench.py,
@@ -31,7 +32,8 @@ bench_packages=(libstarpu-dev xvfb xauth python3-matplotlib gmsh python3)
 fuzz_packages=(clang-15 libclang-common-15-dev)
 # For `test`: matplotlib, so that the cli.bench_plot case draws its plots instead of skipping;
 # chromium and python3-websocket, so that view.browser drives `tierflow view`'s page headless.
-test_packages=(python3-matplotlib chromium python3-websocket)
+# python3-vtk9, so that the mpi.cli cases write a partitioned .pvtu with data/make-pvtu.py.
+test_packages=(python3-matplotlib chromium python3-websocket python3-vtk9)
 extra_packages=()
 
 jobs="$(nproc 2>/dev/null || echo 2)"
