@@ -144,12 +144,21 @@ inline float rc_start_offset(const rc_scene *scene, uint x, uint y) {
 }
 
 #if TF_SHADING
+/// x^s for x >= 0, the specular exponent. pow() is correctly rounded in PoCL's library through an
+/// extended-precision log and exp, which took a fifth of a shaded frame on the CPU (perf, default
+/// scene); exp2(s log2 x) is within a few ulp of it, far inside the renderers' tolerance against
+/// the double-precision reference, and is the GPUs' fast path too. x = 0 is explicit: log2(0) is
+/// -inf, and 0 * -inf would be NaN where pow(0, 0) is 1.
+inline float rc_specular_power(float x, float s) {
+    return x > 0.0f ? exp2(s * log2(x)) : (s == 0.0f ? 1.0f : 0.0f);
+}
+
 /// One Blinn-Phong term for a light of `radiance` (colour * intensity) arriving from `toLight`.
 inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLight, float3 toViewer,
                              float3 color, float3 radiance) {
     float3 halfway = tf_safe_normalize(toLight + toViewer);  // zero when the light faces the viewer
     float diffuse = scene->shading.y * fmax(dot(normal, toLight), 0.0f);
-    float specular = scene->shading.z * pow(fmax(dot(normal, halfway), 0.0f), scene->shading.w);
+    float specular = scene->shading.z * rc_specular_power(fmax(dot(normal, halfway), 0.0f), scene->shading.w);
     return diffuse * color * radiance + specular * radiance;
 }
 
