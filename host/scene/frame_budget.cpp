@@ -242,18 +242,20 @@ BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) 
     frame.predictedRmse = curve_[chosen].rmse;
     lastView_ = view;
     haveView_ = true;
-    ensembleSum_.clear();
-    ensembleRepetitions_ = 0;
-    if (view.mesh && fullParticles(frame.level)) {
-        // The frame is the mean of repetitions 0 .. r - 1 of the scene's own ensemble: keep its sum.
-        ensembleRepetitions_ = repetitionsOf(view, frame.level);
-        ensembleSum_.resize(frame.pixels.pixels.size());
-        for (size_t i = 0; i < ensembleSum_.size(); ++i)
-            ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
-        frame.repetitionsAccumulated = ensembleRepetitions_;
-    }
+    startEnsemble(frame);
     remember(frame, chosen, predicted(chosen) / timeScale_);
     return frame;
+}
+
+void BudgetedRenderer::startEnsemble(BudgetedFrame &frame) {
+    ensembleSum_.clear();
+    ensembleRepetitions_ = 0;
+    if (!lastView_.mesh || !fullParticles(frame.level)) return;
+    // The frame is the mean of repetitions 0 .. r - 1 of the scene's own ensemble: keep its sum.
+    ensembleRepetitions_ = repetitionsOf(lastView_, frame.level);
+    ensembleSum_.resize(frame.pixels.pixels.size());
+    for (size_t i = 0; i < ensembleSum_.size(); ++i) ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
+    frame.repetitionsAccumulated = ensembleRepetitions_;
 }
 
 BudgetedFrame BudgetedRenderer::accumulateRepetitions() {
@@ -298,13 +300,7 @@ BudgetedFrame BudgetedRenderer::refine() {
     BudgetedFrame frame = renderLevel(lastView_, curve_[next].level);
     frame.predictedSeconds = curve_[next].seconds * timeScale_;
     frame.predictedRmse = curve_[next].rmse;
-    if (lastView_.mesh && fullParticles(frame.level)) {
-        ensembleRepetitions_ = repetitionsOf(lastView_, frame.level);
-        ensembleSum_.resize(frame.pixels.pixels.size());
-        for (size_t i = 0; i < ensembleSum_.size(); ++i)
-            ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
-        frame.repetitionsAccumulated = ensembleRepetitions_;
-    }
+    startEnsemble(frame);
     remember(frame, next, curve_[next].seconds);
     return frame;
 }

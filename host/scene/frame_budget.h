@@ -96,6 +96,9 @@ class BudgetedRenderer {
     BudgetedFrame renderLevel(const Scene &view, const QualityLevel &level);
     BudgetedFrame renderAgainstDeadline(const Scene &view, size_t curveIndex, Clock::time_point deadline);
     BudgetedFrame accumulateRepetitions();
+    /// After a frame of lastView_ at `frame.level`: a PBVR frame at the scene's own particles
+    /// starts the ensemble that refinement accumulates into; any other frame ends it.
+    void startEnsemble(BudgetedFrame &frame);
     void remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds);
 
     SceneRenderer &renderer_;
