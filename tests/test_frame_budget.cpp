@@ -11,6 +11,7 @@
 //   ray casting against a deadline                 far: the plain image, nothing dropped; past: every
 //                                                  tile dropped; between: the dropped tiles are exactly
 //                                                  the rings from some ring outwards (centre first)
+//   PBVR against a deadline                        past: one repetition, its image; far: all R
 
 #include <doctest/doctest.h>
 
@@ -232,4 +233,21 @@ TEST_CASE("budget: a ray-cast frame against a deadline runs its tiles in rings f
     MESSAGE(cuts << " of 4 deadlines within the frame cut it");
     CHECK(tileRing(scene.raycast, across / 2, down / 2) == 0);
     CHECK(tileRing(scene.raycast, 0, 0) == 3);
+}
+
+TEST_CASE("budget: a PBVR frame against a deadline averages the repetitions it ran" * doctest::timeout(300)) {
+    const Scene scene = sceneOf(meshScene);
+    SceneRenderer renderer(testExecutor(), scene);
+    Scene past = scene;
+    past.pbvr.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+    const SceneFrame late = renderer.renderPixels(past);
+    CHECK(late.pbvr.repetitions == 1);  // the first repetition always runs
+    Scene one = scene;
+    one.pbvr.repetitions = 1;
+    CHECK(maxAbsDifference(late.pixels, renderer.renderPixels(one).pixels) == 0.0);
+    Scene far = scene;
+    far.pbvr.deadline = std::chrono::steady_clock::now() + std::chrono::hours(1);
+    const SceneFrame unhurried = renderer.renderPixels(far);
+    CHECK(unhurried.pbvr.repetitions == scene.pbvr.repetitions);
+    CHECK(maxAbsDifference(unhurried.pixels, renderer.renderPixels(scene).pixels) == 0.0);
 }

@@ -980,9 +980,13 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
         else
             pbvrSuperimpose(depth, impl.table, settings, sum);
         clock.lap(stats.phases.superimpose);
+        ++stats.repetitions;
+        // A budgeted frame: the repetitions run by the deadline are a complete ensemble of fewer
+        // members, a noisier image but a whole one.
+        if (settings.deadline && std::chrono::steady_clock::now() >= *settings.deadline) break;
     }
     if (cellsOnDevice) stats.particles = impl.deviceParticleTotal();
-    const float inverse = 1.0f / float(settings.repetitions);
+    const float inverse = 1.0f / float(stats.repetitions);
     RgbaImage image;
     if (superimposeOnDevice && impl.encoded.wanted) {
         // The mean over the repetitions and the conversion on the device; only the file's

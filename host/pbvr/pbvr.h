@@ -37,6 +37,7 @@
 // device the merged buffer for the second.
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -110,6 +111,9 @@ struct PbvrSettings {
     /// ensemble (each drawn from its own streams), so that frames of disjoint ranges can be
     /// averaged into the ensemble of all of them (progressive refinement). Not a scene key.
     int firstRepetition = 0;
+    /// Budgeted frames (host/scene/frame_budget.h): no repetition starts after this time, and the
+    /// image is the mean of those that ran (PbvrStatistics::repetitions). Not a scene key.
+    std::optional<std::chrono::steady_clock::time_point> deadline;
     /// Cells that draw particles: [cellBegin, min(cellEnd, cells)); the others draw none. A
     /// rank's range under MPI (host/mpi/): streams are keyed by the cell's index, so the z-buffers
     /// of ranges covering the mesh, merged nearest-wins, are the whole mesh's. Not a scene key.
@@ -259,6 +263,7 @@ struct PbvrHostPhases {
 
 struct PbvrStatistics {
     uint64_t cells = 0;            ///< the mesh's
+    int repetitions = 0;           ///< run: R, or fewer where a deadline stopped the frame
     uint64_t particles = 0;        ///< generated (before rejection), all repetitions
     uint64_t cellsSkipped = 0;     ///< per repetition
     bool atomic64 = false;         ///< which depth test ran

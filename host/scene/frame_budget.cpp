@@ -235,8 +235,11 @@ BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) 
     // in flight, the readback and the upsampling.
     const auto deadline = started + std::chrono::duration_cast<Clock::duration>(
                                         std::chrono::duration<double>(0.8 * budgetSeconds));
+    // PBVR ends on time by running fewer repetitions: those done by the deadline are averaged.
+    Scene budgetedView = view;
+    if (view.mesh) budgetedView.pbvr.deadline = deadline;
     BudgetedFrame frame = cut && chosen > 0 ? renderAgainstDeadline(view, chosen, deadline)
-                                                 : renderLevel(view, curve_[chosen].level);
+                                                 : renderLevel(budgetedView, curve_[chosen].level);
     frame.budgetSeconds = budgetSeconds;
     frame.predictedSeconds = predicted(chosen);
     frame.predictedRmse = curve_[chosen].rmse;
@@ -252,7 +255,8 @@ void BudgetedRenderer::startEnsemble(BudgetedFrame &frame) {
     ensembleRepetitions_ = 0;
     if (!lastView_.mesh || !fullParticles(frame.level)) return;
     // The frame is the mean of repetitions 0 .. r - 1 of the scene's own ensemble: keep its sum.
-    ensembleRepetitions_ = repetitionsOf(lastView_, frame.level);
+    ensembleRepetitions_ = frame.frame.pbvr.repetitions > 0 ? frame.frame.pbvr.repetitions
+                                                              : repetitionsOf(lastView_, frame.level);
     ensembleSum_.resize(frame.pixels.pixels.size());
     for (size_t i = 0; i < ensembleSum_.size(); ++i) ensembleSum_[i] = frame.pixels.pixels[i] * float(ensembleRepetitions_);
     frame.repetitionsAccumulated = ensembleRepetitions_;

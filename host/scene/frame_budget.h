@@ -82,7 +82,8 @@ class BudgetedRenderer {
     /// fit, else the fastest. Ends any refinement in progress. A ray-cast frame runs the coarsest
     /// level first and then the chosen one against a deadline within the budget, its tiles in
     /// rings from the image centre out: where the deadline cuts, the coarse pixels stay, so a
-    /// frame cut short is a complete coarser image.
+    /// frame cut short is a complete coarser image. A PBVR frame starts no repetition after that
+    /// deadline and averages those that ran.
     BudgetedFrame render(const Scene &view, double budgetSeconds);
 
     /// The next frame of refinement of the view of the last render(): a level of less error than
