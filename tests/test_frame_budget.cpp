@@ -12,6 +12,7 @@
 //                                                  tile dropped; between: the dropped tiles are exactly
 //                                                  the rings from some ring outwards (centre first)
 //   PBVR against a deadline                        past: one repetition, its image; far: all R
+//   local, turned, then global illumination        one curve for the first two, a new one (with shadow knobs) for the last
 
 #include <doctest/doctest.h>
 
@@ -250,4 +251,24 @@ TEST_CASE("budget: a PBVR frame against a deadline averages the repetitions it r
     const SceneFrame unhurried = renderer.renderPixels(far);
     CHECK(unhurried.pbvr.repetitions == scene.pbvr.repetitions);
     CHECK(maxAbsDifference(unhurried.pixels, renderer.renderPixels(scene).pixels) == 0.0);
+}
+
+TEST_CASE("budget: another renderer or image size is measured anew, a camera change is not" * doctest::timeout(300)) {
+    const Scene local = sceneOf(volumeScene, {"image.width=64", "image.height=64"});
+    SceneRenderer renderer(testExecutor(), local);
+    BudgetedRenderer budgeted(renderer);
+    (void)budgeted.render(local, 10.0);
+    const std::vector<CurvePoint> localCurve = budgeted.curve();
+    for (const CurvePoint &point : localCurve) CHECK(point.level.samplesPerBin == 0);
+    // The camera turned: the same curve (the same points, not measured again).
+    (void)budgeted.render(orbited(local, 30.0), 10.0);
+    REQUIRE(budgeted.curve().size() == localCurve.size());
+    for (size_t i = 0; i < localCurve.size(); ++i) CHECK(budgeted.curve()[i].seconds == localCurve[i].seconds);
+    // Global illumination: its own ladder, with the shadow knobs.
+    const Scene global = sceneOf(volumeScene, {"image.width=64", "image.height=64", "illumination=global"});
+    const BudgetedFrame frame = budgeted.render(global, 10.0);
+    CHECK(frame.level == QualityLevel{});  // ten seconds: the scene's own
+    bool shadowKnobs = false;
+    for (const CurvePoint &point : budgeted.curve()) shadowKnobs = shadowKnobs || point.level.samplesPerBin > 0;
+    CHECK(shadowKnobs);
 }

@@ -25,6 +25,15 @@ std::pair<int, int> viewSize(const Scene &view) {
 /// PBVR levels at the scene's own particles and subpixels: their repetitions can be accumulated.
 bool fullParticles(const QualityLevel &level) { return level.particleFraction == 1.0 && level.subpixelLevel == 0; }
 
+/// What a curve was measured for: another renderer or image size has other levels and times
+/// (the viewer switching to global illumination), so it is measured anew. Camera and transfer
+/// function changes keep the curve; the recent frames' time scale follows them.
+std::string curveKey(const Scene &view) {
+    const auto [width, height] = viewSize(view);
+    const char *kind = view.mesh ? "pbvr" : view.globalIllumination ? "global" : "local";
+    return std::string(kind) + " " + std::to_string(width) + "x" + std::to_string(height);
+}
+
 /// Ray casting in tiles: a frame that a deadline can cut between rings of tiles.
 bool cuttable(const Scene &view) {
     return !view.mesh && !view.globalIllumination && view.raycast.layout == PackageLayout::Tiles;
@@ -181,6 +190,7 @@ void BudgetedRenderer::measure(const Scene &view) {
         curve_.push_back(*own);
     }
     timeScale_ = 1.0;
+    curveKey_ = curveKey(view);
 }
 
 void BudgetedRenderer::remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds) {
@@ -221,7 +231,7 @@ BudgetedFrame BudgetedRenderer::renderAgainstDeadline(const Scene &view, size_t 
 
 BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) {
     if (!(budgetSeconds > 0.0)) throw std::invalid_argument("BudgetedRenderer: the budget must be positive");
-    if (curve_.empty()) measure(view);
+    if (curve_.empty() || curveKey(view) != curveKey_) measure(view);
     const auto started = Clock::now();
     // A frame that can be cut at a deadline also pays for the coarse level.
     const bool cut = cuttable(view);

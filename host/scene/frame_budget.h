@@ -79,7 +79,8 @@ class BudgetedRenderer {
     const std::vector<CurvePoint> &curve() const { return curve_; }
 
     /// The best frame of `view` that fits `budgetSeconds`: the level of least error predicted to
-    /// fit, else the fastest. Ends any refinement in progress. A ray-cast frame runs the coarsest
+    /// fit, else the fastest. The curve is measured first where none exists for this renderer
+    /// and image size. Ends any refinement in progress. A ray-cast frame runs the coarsest
     /// level first and then the chosen one against a deadline within the budget, its tiles in
     /// rings from the image centre out: where the deadline cuts, the coarse pixels stay, so a
     /// frame cut short is a complete coarser image. A PBVR frame starts no repetition after that
@@ -104,6 +105,7 @@ class BudgetedRenderer {
 
     SceneRenderer &renderer_;
     std::vector<CurvePoint> curve_;  // by time, ascending; error descending
+    std::string curveKey_;           // the renderer and image size it was measured for
     Scene lastView_;
     bool haveView_ = false;
     size_t lastIndex_ = 0;            // the curve point of the last frame
