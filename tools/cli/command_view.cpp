@@ -46,6 +46,9 @@ int view(const ViewOptions &options) {
     serverOptions.listen = options.listen;
     serverOptions.port = options.port;
     serverOptions.budgetMilliseconds = options.budget;
+    if (options.budget > 0.0)
+        std::cerr << "tierflow view: measuring the budget's time against error on " << devices.front().caps.name
+                  << " (every quality level, twice)" << std::endl;
     view::ViewServer server(executor, serverOptions);
     // The URL is the one line a script waits for (tests/view/browser_test.py), so it is flushed.
     std::cout << "tierflow view: serving " << options.scene.string() << " at " << server.url() << std::endl;

@@ -93,7 +93,13 @@ struct ViewServer::Impl {
           context(makeViewContext(options.scene, options.transferFunctionFolder)),
           loaded(loadScene(options.scene)), renderer(executor, loaded) {
         if (options.token.empty()) options.token = randomToken();
-        if (options.budgetMilliseconds > 0.0) budgeted.emplace(renderer);
+        if (options.budgetMilliseconds > 0.0) {
+            // The curve of the scene's own view, measured before the first request rather than
+            // on the first drag (seconds on a CPU); other renderers or sizes are measured when
+            // a request asks for them.
+            budgeted.emplace(renderer);
+            budgeted->measure(loaded);
+        }
         routes();
         port = options.port == 0 ? http.bind_to_any_port(options.listen)
                                  : (http.bind_to_port(options.listen, options.port) ? options.port : -1);
