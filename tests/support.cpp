@@ -13,6 +13,10 @@ tierflow::Executor &testExecutor() {
     return executor;
 }
 
+tierflow::Scene sceneInDataFolder(const std::string &json, const std::vector<std::string> &overrides) {
+    return tierflow::parseScene(json, dataFolder() / "scenes" / "test-scene.json", overrides);
+}
+
 std::filesystem::path dataFolder() {
     if (const char *fromEnvironment = std::getenv("TIERFLOW_DATA"); fromEnvironment && *fromEnvironment)
         return fromEnvironment;

@@ -13,6 +13,7 @@
 #include "dispatcher/device.h"
 #include "dispatcher/executor.h"
 #include "host/core/image.h"
+#include "host/scene/scene.h"
 
 /// One executor on the device TIERFLOW_DEVICE selects (PoCL's CPU device under ctest), made on
 /// first use and kept for the executable's life, so that each kernel variant builds once.
@@ -20,6 +21,10 @@ tierflow::Executor &testExecutor();
 
 /// data/: TIERFLOW_DATA (ctest sets it for every case), else the source tree's.
 std::filesystem::path dataFolder();
+
+/// A scene file's text parsed as if the file were in data/scenes, so that the shipped transfer
+/// functions resolve as "../transfer-functions/NAME.json".
+tierflow::Scene sceneInDataFolder(const std::string &json, const std::vector<std::string> &overrides = {});
 
 /// brainsmall.den (VolPack's 128x128x84 MRI head): in the data folder (data/fetch-volumes.sh),
 /// else where libvolpack1-dev installs it; empty when neither has it, and the case skips.

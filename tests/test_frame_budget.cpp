@@ -28,10 +28,6 @@ using namespace tierflow;
 
 namespace {
 
-Scene sceneOf(const std::string &json, const std::vector<std::string> &overrides = {}) {
-    return parseScene(json, dataFolder() / "scenes" / "frame-budget-test.json", overrides);
-}
-
 const char *volumeScene = R"({
     "volume": {"procedural": "marschner-lobb", "size": 48},
     "transfer_function": "../transfer-functions/marschner-lobb.json",
@@ -96,7 +92,7 @@ TEST_CASE("budget: times are read as milliseconds or seconds" * doctest::timeout
 
 TEST_CASE("budget: ladders run from coarse to the scene's own, and levels change only their knobs" *
           doctest::timeout(10)) {
-    const Scene volume = sceneOf(volumeScene);
+    const Scene volume = sceneInDataFolder(volumeScene);
     const std::vector<QualityLevel> ladder = qualityLadder(volume);
     REQUIRE(ladder.size() >= 3);
     CHECK(ladder.back() == QualityLevel{});
@@ -107,16 +103,16 @@ TEST_CASE("budget: ladders run from coarse to the scene's own, and levels change
     CHECK(coarse.raycast.stepVoxels == doctest::Approx(volume.raycast.stepVoxels * ladder.front().stepFactor));
     CHECK(coarse.raycast.camera.eye == volume.raycast.camera.eye);
     // A small image leaves out divisors that would leave fewer than 16 pixels.
-    for (const QualityLevel &level : qualityLadder(sceneOf(volumeScene, {"image.width=40", "image.height=40"})))
+    for (const QualityLevel &level : qualityLadder(sceneInDataFolder(volumeScene, {"image.width=40", "image.height=40"})))
         CHECK(level.imageDivisor <= 2);
     // Step factors stay within the step's range.
-    CHECK(sceneAtLevel(sceneOf(volumeScene, {"step=90"}), ladder.front()).raycast.stepVoxels <= kMaxStepVoxels);
+    CHECK(sceneAtLevel(sceneInDataFolder(volumeScene, {"step=90"}), ladder.front()).raycast.stepVoxels <= kMaxStepVoxels);
     // Global illumination coarsens its shadow map too.
-    const std::vector<QualityLevel> global = qualityLadder(sceneOf(volumeScene, {"illumination=global"}));
+    const std::vector<QualityLevel> global = qualityLadder(sceneInDataFolder(volumeScene, {"illumination=global"}));
     CHECK(global.front().samplesPerBin == 4);
-    CHECK(sceneAtLevel(sceneOf(volumeScene, {"illumination=global"}), global.front()).global.samplesPerBin == 4);
+    CHECK(sceneAtLevel(sceneInDataFolder(volumeScene, {"illumination=global"}), global.front()).global.samplesPerBin == 4);
 
-    const Scene mesh = sceneOf(meshScene);
+    const Scene mesh = sceneInDataFolder(meshScene);
     const std::vector<QualityLevel> particles = qualityLadder(mesh);
     CHECK(particles.back() == QualityLevel{});
     CHECK(particles.front().particleFraction == doctest::Approx(0.25));
@@ -147,7 +143,7 @@ TEST_CASE("budget: bilinear upsampling keeps constants and linear ramps" * docte
 
 TEST_CASE("budget: a scripted orbit of global illumination holds its budget, then refines to the scene's image" *
           doctest::timeout(600)) {
-    const Scene scene = sceneOf(volumeScene, {"illumination=global"});
+    const Scene scene = sceneInDataFolder(volumeScene, {"illumination=global"});
     SceneRenderer renderer(testExecutor(), scene);
     BudgetedRenderer budgeted(renderer);
     budgeted.measure(scene);
@@ -175,7 +171,7 @@ TEST_CASE("budget: a scripted orbit of global illumination holds its budget, the
 }
 
 TEST_CASE("budget: PBVR refinement accumulates repetitions into the scene's ensemble" * doctest::timeout(600)) {
-    const Scene scene = sceneOf(meshScene);
+    const Scene scene = sceneInDataFolder(meshScene);
     SceneRenderer renderer(testExecutor(), scene);
     BudgetedRenderer budgeted(renderer);
     budgeted.measure(scene);
@@ -192,7 +188,7 @@ TEST_CASE("budget: PBVR refinement accumulates repetitions into the scene's ense
 
 TEST_CASE("budget: a ray-cast frame against a deadline runs its tiles in rings from the centre out" *
           doctest::timeout(300)) {
-    const Scene scene = sceneOf(volumeScene, {"image.width=160", "image.height=128", "tile_size=8"});
+    const Scene scene = sceneInDataFolder(volumeScene, {"image.width=160", "image.height=128", "tile_size=8"});
     SceneRenderer renderer(testExecutor(), scene);
     const SceneFrame plain = renderer.renderPixels(scene);
     const int across = 160 / 8, down = 128 / 8;
@@ -237,7 +233,7 @@ TEST_CASE("budget: a ray-cast frame against a deadline runs its tiles in rings f
 }
 
 TEST_CASE("budget: a PBVR frame against a deadline averages the repetitions it ran" * doctest::timeout(300)) {
-    const Scene scene = sceneOf(meshScene);
+    const Scene scene = sceneInDataFolder(meshScene);
     SceneRenderer renderer(testExecutor(), scene);
     Scene past = scene;
     past.pbvr.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
@@ -254,7 +250,7 @@ TEST_CASE("budget: a PBVR frame against a deadline averages the repetitions it r
 }
 
 TEST_CASE("budget: another renderer or image size is measured anew, a camera change is not" * doctest::timeout(300)) {
-    const Scene local = sceneOf(volumeScene, {"image.width=64", "image.height=64"});
+    const Scene local = sceneInDataFolder(volumeScene, {"image.width=64", "image.height=64"});
     SceneRenderer renderer(testExecutor(), local);
     BudgetedRenderer budgeted(renderer);
     (void)budgeted.render(local, 10.0);
@@ -265,7 +261,7 @@ TEST_CASE("budget: another renderer or image size is measured anew, a camera cha
     REQUIRE(budgeted.curve().size() == localCurve.size());
     for (size_t i = 0; i < localCurve.size(); ++i) CHECK(budgeted.curve()[i].seconds == localCurve[i].seconds);
     // Global illumination: its own ladder, with the shadow knobs.
-    const Scene global = sceneOf(volumeScene, {"image.width=64", "image.height=64", "illumination=global"});
+    const Scene global = sceneInDataFolder(volumeScene, {"image.width=64", "image.height=64", "illumination=global"});
     const BudgetedFrame frame = budgeted.render(global, 10.0);
     CHECK(frame.level == QualityLevel{});  // ten seconds: the scene's own
     bool shadowKnobs = false;

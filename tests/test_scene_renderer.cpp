@@ -19,11 +19,6 @@ using namespace tierflow;
 
 namespace {
 
-/// Scenes parsed as if they were in data/scenes, so that their transfer functions resolve.
-Scene sceneOf(const std::string &json, const std::vector<std::string> &overrides = {}) {
-    return parseScene(json, dataFolder() / "scenes" / "scene-renderer-test.json", overrides);
-}
-
 /// An override naming data/transfer-functions/grey-ramp.json (overrides resolve against the
 /// working folder, as on the command line).
 std::string greyRamp() {
@@ -59,23 +54,23 @@ EncodedImage freshFrame(const Scene &view, SceneFrame *frameOut = nullptr) {
 
 TEST_CASE("scene renderer: ray casting keeps its volume across camera and transfer-function changes" *
           doctest::timeout(300)) {
-    const Scene first = sceneOf(volumeScene);
+    const Scene first = sceneInDataFolder(volumeScene);
     SceneRenderer renderer(testExecutor(), first);
     const EncodedImage initial = renderer.render(first, PixelEncoding::Rgba8).image;
     CHECK(initial.bytes == freshFrame(first).bytes);
 
-    const Scene moved = sceneOf(volumeScene, {"camera.eye=[-1.5,2.5,1.0]"});
+    const Scene moved = sceneInDataFolder(volumeScene, {"camera.eye=[-1.5,2.5,1.0]"});
     const EncodedImage movedImage = renderer.render(moved, PixelEncoding::Rgba8).image;
     CHECK(movedImage.bytes == freshFrame(moved).bytes);
     CHECK(movedImage.bytes != initial.bytes);
 
     // Another table (a different file, then the same file with another opacity unit distance).
-    const Scene grey = sceneOf(volumeScene, {"camera.eye=[-1.5,2.5,1.0]",
+    const Scene grey = sceneInDataFolder(volumeScene, {"camera.eye=[-1.5,2.5,1.0]",
                                              greyRamp()});
     const EncodedImage greyImage = renderer.render(grey, PixelEncoding::Rgba8).image;
     CHECK(greyImage.bytes == freshFrame(grey).bytes);
     CHECK(greyImage.bytes != movedImage.bytes);
-    const Scene thinner = sceneOf(volumeScene, {"camera.eye=[-1.5,2.5,1.0]",
+    const Scene thinner = sceneInDataFolder(volumeScene, {"camera.eye=[-1.5,2.5,1.0]",
                                                 greyRamp(),
                                                 "opacity_unit_distance=4.0"});
     const EncodedImage thinnerImage = renderer.render(thinner, PixelEncoding::Rgba8).image;
@@ -88,8 +83,8 @@ TEST_CASE("scene renderer: ray casting keeps its volume across camera and transf
 }
 
 TEST_CASE("scene renderer: switching to global illumination and back" * doctest::timeout(300)) {
-    const Scene local = sceneOf(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]"});
-    const Scene global = sceneOf(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]", "illumination=global"});
+    const Scene local = sceneInDataFolder(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]"});
+    const Scene global = sceneInDataFolder(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]", "illumination=global"});
     SceneRenderer renderer(testExecutor(), local);
     const SceneFrame localFrame = renderer.render(local, PixelEncoding::Rgba8);
     CHECK(localFrame.choice.kind == RendererKind::RayCasting);
@@ -98,9 +93,9 @@ TEST_CASE("scene renderer: switching to global illumination and back" * doctest:
     CHECK(globalFrame.image.bytes == freshFrame(global).bytes);
     CHECK(globalFrame.image.bytes != localFrame.image.bytes);
     // A transfer-function change while global illumination is on reaches the local renderer too.
-    const Scene greyLocal = sceneOf(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]",
+    const Scene greyLocal = sceneInDataFolder(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]",
                                                   greyRamp()});
-    const Scene greyGlobal = sceneOf(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]", "illumination=global",
+    const Scene greyGlobal = sceneInDataFolder(volumeScene, {"lights=[{\"direction\": [0.3, -0.4, -1.0]}]", "illumination=global",
                                                    greyRamp()});
     CHECK(renderer.render(greyGlobal, PixelEncoding::Rgba8).image.bytes == freshFrame(greyGlobal).bytes);
     CHECK(renderer.render(greyLocal, PixelEncoding::Rgba8).image.bytes == freshFrame(greyLocal).bytes);
@@ -110,10 +105,10 @@ TEST_CASE("scene renderer: switching to global illumination and back" * doctest:
 
 TEST_CASE("scene renderer: PBVR takes a transfer function that changes which cells are visible" *
           doctest::timeout(300)) {
-    const Scene heat = sceneOf(meshScene);
+    const Scene heat = sceneInDataFolder(meshScene);
     // pbvr-heat makes scalars under 0.15 transparent, the grey ramp only 0: another set of cells
     // draws particles.
-    const Scene fire = sceneOf(meshScene, {greyRamp()});
+    const Scene fire = sceneInDataFolder(meshScene, {greyRamp()});
     SceneRenderer renderer(testExecutor(), heat);
     const SceneFrame heatFrame = renderer.render(heat, PixelEncoding::Rgba8);
     const SceneFrame fireFrame = renderer.render(fire, PixelEncoding::Rgba8);
@@ -127,12 +122,12 @@ TEST_CASE("scene renderer: PBVR takes a transfer function that changes which cel
 }
 
 TEST_CASE("scene renderer: a view of other data is refused" * doctest::timeout(120)) {
-    const Scene scene = sceneOf(volumeScene);
+    const Scene scene = sceneInDataFolder(volumeScene);
     SceneRenderer renderer(testExecutor(), scene);
-    const Scene other = sceneOf(volumeScene, {"volume={\"procedural\": \"sphere\", \"size\": 24}"});
+    const Scene other = sceneInDataFolder(volumeScene, {"volume={\"procedural\": \"sphere\", \"size\": 24}"});
     CHECK_FALSE(sameSceneData(scene, other));
-    CHECK(sameSceneData(scene, sceneOf(volumeScene, {"step=0.25"})));
+    CHECK(sameSceneData(scene, sceneInDataFolder(volumeScene, {"step=0.25"})));
     CHECK_THROWS_AS(renderer.render(other, PixelEncoding::Rgba8), std::invalid_argument);
     CHECK(renderer.render(scene, PixelEncoding::Rgba8).image.bytes == freshFrame(scene).bytes);
-    CHECK_FALSE(sameSceneData(scene, sceneOf(meshScene)));
+    CHECK_FALSE(sameSceneData(scene, sceneInDataFolder(meshScene)));
 }

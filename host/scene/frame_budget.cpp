@@ -168,14 +168,18 @@ void BudgetedRenderer::measure(const Scene &view) {
     // variant, more generations): measure them so, with a deadline that never comes.
     Scene measured = view;
     if (cuttable(view)) measured.raycast.deadline = Clock::now() + std::chrono::hours(24 * 365);
-    // The scene's own image first (warm), the reference of every level's error.
-    (void)renderLevel(view, QualityLevel{});
-    const RgbaImage reference = renderLevel(view, QualityLevel{}).pixels;
-    std::vector<CurvePoint> points;
+    // Each level twice: a warm-up (buffers of this size, kernels of this variant), then the
+    // measured frame. The scene's own level first: its frame is the reference of every error.
+    const auto measuredFrame = [&](const QualityLevel &level) {
+        (void)renderLevel(measured, level);
+        return renderLevel(measured, level);
+    };
+    const BudgetedFrame own = measuredFrame(QualityLevel{});
+    std::vector<CurvePoint> points{{QualityLevel{}, own.seconds, 0.0}};
     for (const QualityLevel &level : ladder) {
-        (void)renderLevel(measured, level);  // warm-up: buffers of this size, kernels of this variant
-        const BudgetedFrame frame = renderLevel(measured, level);
-        points.push_back({level, frame.seconds, level == QualityLevel{} ? 0.0 : imageDifference(frame.pixels, reference).rms});
+        if (level == QualityLevel{}) continue;
+        const BudgetedFrame frame = measuredFrame(level);
+        points.push_back({level, frame.seconds, imageDifference(frame.pixels, own.pixels).rms});
     }
     // By time; a point no better than a faster one is never the best choice, so it goes.
     std::stable_sort(points.begin(), points.end(),
@@ -195,8 +199,8 @@ void BudgetedRenderer::measure(const Scene &view) {
 
 void BudgetedRenderer::remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds) {
     lastIndex_ = curveIndex;
-    lastFrame_ = frame;
     done_ = curveIndex + 1 == curve_.size();
+    if (done_) lastFrame_ = frame;  // what refine() returns from now on
     // How the frame compared with the curve: predictions follow the view (a zoom costs more
     // pixels) and the machine's load, smoothed so one slow frame does not swing the choice.
     if (curveSeconds > 0.0) timeScale_ = 0.7 * timeScale_ + 0.3 * (frame.seconds / curveSeconds);
@@ -299,9 +303,9 @@ BudgetedFrame BudgetedRenderer::accumulateRepetitions() {
            fullParticles(curve_[index + 1].level))
         ++index;
     frame.predictedRmse = curve_[index].rmse;
-    lastFrame_ = frame;
     lastIndex_ = index;
     done_ = ensembleRepetitions_ == total;
+    if (done_) lastFrame_ = frame;
     return frame;
 }
 

@@ -110,7 +110,7 @@ class BudgetedRenderer {
     bool haveView_ = false;
     size_t lastIndex_ = 0;            // the curve point of the last frame
     bool done_ = false;
-    BudgetedFrame lastFrame_;
+    BudgetedFrame lastFrame_;  // the scene's own frame, once refinement reached it
     double timeScale_ = 1.0;          // measured over predicted, smoothed over the recent frames
     // PBVR refinement: the ensemble sum so far and its repetition count.
     std::vector<glm::vec4> ensembleSum_;

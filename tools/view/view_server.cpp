@@ -83,7 +83,7 @@ struct ViewServer::Impl {
     // With --budget: interactive frames under it, refinement after (host/scene/frame_budget.h).
     // Its curve is measured on the first interactive frame.
     std::optional<BudgetedRenderer> budgeted;
-    std::string budgetedBody;  // the request of the view being refined
+    std::string budgetedViewKey;  // the overrides of the view being refined
     std::mutex renderMutex;  // httplib serves on a thread pool; the renderer takes one frame at a time
     httplib::Server http;
     int port = 0;
@@ -166,7 +166,7 @@ struct ViewServer::Impl {
         double seconds = 0.0;
     };
 
-    RenderedFrame renderRequest(const Scene &view, const ViewState &state, const std::string &body, bool refine) {
+    RenderedFrame renderRequest(const Scene &view, const ViewState &state, const std::string &viewKey, bool refine) {
         const std::lock_guard<std::mutex> lock(renderMutex);
         RenderedFrame result;
         if (!budgeted || (!state.interacting && !refine)) {
@@ -177,9 +177,9 @@ struct ViewServer::Impl {
             return result;
         }
         // A refinement continues the last budgeted view; another view starts with a budgeted frame.
-        const BudgetedFrame frame = refine && body == budgetedBody ? budgeted->refine()
+        const BudgetedFrame frame = refine && viewKey == budgetedViewKey ? budgeted->refine()
                                                                    : budgeted->render(view, options.budgetMilliseconds * 1e-3);
-        budgetedBody = body;
+        budgetedViewKey = viewKey;
         result.frame = frame.frame;
         result.image = encodeImage(frame.pixels, PixelEncoding::Rgba8);
         result.refined = budgeted->refined();
@@ -198,12 +198,11 @@ struct ViewServer::Impl {
         if (refineParameter != "0" && refineParameter != "1")
             throw ViewRequestError("view request: 'refine' must be 0 or 1, got \"" + refineParameter + "\"");
         const ViewState state = parseViewState(request.body, context);
-        // The body less its "interacting" flag names the view: a refinement of another view
-        // starts that view with a budgeted frame.
-        json viewKey = json::parse(request.body);
-        viewKey.erase("interacting");
-        const std::string viewBody = viewKey.dump();
-        const RenderedFrame rendered = renderRequest(sceneOfView(state, context), state, viewBody, refineParameter == "1");
+        // The request's scene overrides name the view (not its "interacting" flag, spelling or
+        // key order): a refinement of another view starts that view with a budgeted frame.
+        std::string viewKey;
+        for (const std::string &override : state.overrides()) viewKey += override + "\n";
+        const RenderedFrame rendered = renderRequest(sceneOfView(state, context), state, viewKey, refineParameter == "1");
         const auto encodeStart = std::chrono::steady_clock::now();
         const std::vector<uint8_t> bytes = format == "png" ? encodePng(rendered.image) : encodeJpeg(rendered.image);
         const double encodeSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - encodeStart).count();
