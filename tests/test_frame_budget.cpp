@@ -11,6 +11,9 @@
 //   ray casting against a deadline                 far: the plain image, nothing dropped; past: every
 //                                                  tile dropped; between: the dropped tiles are exactly
 //                                                  the rings from some ring outwards (centre first)
+//   global illumination against a deadline         far: the plain image; past: every pixel unreached (NaN);
+//     (packages and sweep, one and two lights)     between: each pixel the plain one or unreached; a
+//                                                  budgeted frame far below its level has no NaN left
 //   PBVR against a deadline                        past: one repetition, its image; far: all R
 //   local, turned, then global illumination        one curve for the first two, a new one (with shadow knobs) for the last
 
@@ -230,6 +233,63 @@ TEST_CASE("budget: a ray-cast frame against a deadline runs its tiles in rings f
     MESSAGE(cuts << " of 4 deadlines within the frame cut it");
     CHECK(tileRing(scene.raycast, across / 2, down / 2) == 0);
     CHECK(tileRing(scene.raycast, 0, 0) == 3);
+}
+
+TEST_CASE("budget: a global-illumination frame against a deadline leaves the pixels its sweep had not reached" *
+          doctest::timeout(300)) {
+    const auto unreached = [](const RgbaImage &image) {
+        size_t count = 0;
+        for (const glm::vec4 &p : image.pixels) count += std::isnan(p.r) && std::isnan(p.g) && std::isnan(p.b) && std::isnan(p.a);
+        return count;
+    };
+    for (const char *method : {"packages", "sweep"}) {
+        for (const char *lights : {"[{\"direction\": [0.3, -0.4, -1.0]}]",
+                                   "[{\"direction\": [0.3, -0.4, -1.0]}, {\"direction\": [-1, 0.2, 0.1]}]"}) {
+            const std::string methodName = method, lightList = lights;
+            CAPTURE(methodName);
+            CAPTURE(lightList);
+            const Scene scene = sceneInDataFolder(volumeScene, {"illumination=global", "image.width=96", "image.height=80",
+                                                                std::string("method=") + method,
+                                                                std::string("lights=") + lights});
+            SceneRenderer renderer(testExecutor(), scene);
+            const SceneFrame plain = renderer.renderPixels(scene);
+            const size_t pixels = plain.pixels.pixels.size();
+            REQUIRE(unreached(plain.pixels) == 0);
+
+            Scene far = scene;
+            far.raycast.deadline = std::chrono::steady_clock::now() + std::chrono::hours(1);
+            CHECK(maxAbsDifference(renderer.renderPixels(far).pixels, plain.pixels) == 0.0);
+
+            Scene past = scene;
+            past.raycast.deadline = std::chrono::steady_clock::now() - std::chrono::seconds(1);
+            CHECK(unreached(renderer.renderPixels(past).pixels) == pixels);
+
+            // Within the frame: every pixel is the plain frame's or unreached, never a stale one.
+            int cuts = 0;
+            for (const double fraction : {0.3, 0.6}) {
+                Scene hurried = scene;
+                hurried.raycast.deadline = std::chrono::steady_clock::now() +
+                                           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                               std::chrono::duration<double>(fraction * plain.frameSeconds));
+                const SceneFrame cut = renderer.renderPixels(hurried);
+                const size_t missing = unreached(cut.pixels);
+                cuts += missing > 0 && missing < pixels;
+                for (size_t i = 0; i < pixels; ++i) {
+                    const glm::vec4 p = cut.pixels.pixels[i];
+                    if (!std::isnan(p.a)) REQUIRE(p == plain.pixels.pixels[i]);
+                }
+            }
+            MESSAGE(cuts << " of 2 deadlines within the frame cut it part way");
+        }
+    }
+    // Through the budget: a budget far below the scene's own level still gives a whole image.
+    const Scene scene = sceneInDataFolder(volumeScene, {"illumination=global", "image.width=128", "image.height=128"});
+    SceneRenderer renderer(testExecutor(), scene);
+    BudgetedRenderer budgeted(renderer);
+    budgeted.measure(scene);
+    const BudgetedFrame frame = budgeted.render(scene, 1e-4);
+    CHECK(unreached(frame.pixels) == 0);
+    CHECK(frame.pixels.width == 128);
 }
 
 TEST_CASE("budget: a PBVR frame against a deadline averages the repetitions it ran" * doctest::timeout(300)) {

@@ -5,6 +5,7 @@
 //   case                                              expected
 //   ray casting: camera, then transfer function        bytes equal a fresh renderer's
 //   ray casting to global illumination and back       bytes equal fresh renderers'
+//   lights moved, added, removed (local and global)   bytes equal fresh renderers', and differ
 //   PBVR: transfer function with other visible cells  bytes and particle count equal a fresh one's
 //   a view of another volume                          std::invalid_argument, the renderer still works
 
@@ -101,6 +102,29 @@ TEST_CASE("scene renderer: switching to global illumination and back" * doctest:
     CHECK(renderer.render(greyLocal, PixelEncoding::Rgba8).image.bytes == freshFrame(greyLocal).bytes);
     CHECK(localFrame.frameSeconds > 0.0);
     CHECK(!localFrame.report.executorMode.empty());
+}
+
+TEST_CASE("scene renderer: a light moved or added between frames reaches the kernels" * doctest::timeout(300)) {
+    // The lights go up to the devices only when they change (VolumeUploads::prepare): a moved,
+    // an added and a removed light must each show, for both illuminations.
+    for (const char *illumination : {"illumination=local", "illumination=global"}) {
+        CAPTURE(std::string(illumination));
+        const std::vector<std::string> lightSets = {
+            "lights=[{\"direction\": [0.3, -0.4, -1.0]}]", "lights=[{\"direction\": [-1.0, 0.2, 0.3]}]",
+            "lights=[{\"direction\": [-1.0, 0.2, 0.3]}, {\"direction\": [0.2, 1.0, -0.2], \"intensity\": 0.5}]",
+            "lights=[{\"direction\": [0.3, -0.4, -1.0]}]"};
+        const Scene first = sceneInDataFolder(volumeScene, {illumination, lightSets[0]});
+        SceneRenderer renderer(testExecutor(), first);
+        std::vector<std::vector<uint8_t>> images;
+        for (const std::string &lights : lightSets) {
+            const Scene view = sceneInDataFolder(volumeScene, {illumination, lights});
+            images.push_back(renderer.render(view, PixelEncoding::Rgba8).image.bytes);
+            CHECK(images.back() == freshFrame(view).bytes);
+        }
+        CHECK(images[1] != images[0]);
+        CHECK(images[2] != images[1]);
+        CHECK(images[3] == images[0]);
+    }
 }
 
 TEST_CASE("scene renderer: PBVR takes a transfer function that changes which cells are visible" *

@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <stdexcept>
@@ -53,6 +55,7 @@ constexpr size_t kMaxShadowBytes = size_t(2) << 30;
 /// Per light (sweep pass): its shadow arrays and scan-line tables.
 struct PassResources {
     Buffer shadow, offsets, rate;
+    uint64_t tablesFrame = 0;  // the frame whose scan-line tables offsets and rate hold
 };
 
 struct DeviceResources : VolumeUploads {
@@ -74,7 +77,33 @@ struct FrameArguments : SceneArguments {
     cl_uint pixelsPerPackage = 1;
     std::vector<PassArguments> passes;
     size_t currentPass = 0;  ///< the pass the running event binds
+    uint64_t frameNumber = 0;  ///< counts render() calls: the scan-line tables go up once a frame
 };
+
+/// A frame cut by its deadline: every pixel the sweep had not reached becomes NaN in all four
+/// channels. Each dropped package names its groups (one for packages, a chunk of them for the
+/// sweep) and the step it would have taken next; those groups' pixels from that step on were
+/// never written.
+void markUnreached(RgbaImage &image, const ShadowGeometry &g, const RunReport &run, IlluminationMethod method) {
+    const bool packages = method == IlluminationMethod::Packages;
+    const char *name = packages ? "illumination_packages" : "illumination_sweep";
+    const glm::vec4 unreached(std::numeric_limits<float>::quiet_NaN());
+    for (const ProcedureStatistics &procedure : run.procedures) {
+        if (procedure.name != name) continue;
+        constexpr size_t recordBytes = sizeof(IlluminationPackage);  // both records are 16 bytes
+        for (size_t offset = 0; offset + recordBytes <= procedure.droppedRecords.size(); offset += recordBytes) {
+            cl_uint words[2];
+            std::memcpy(words, procedure.droppedRecords.data() + offset, sizeof(words));
+            const int firstGroup = packages ? int(words[0]) : int(words[0]) * kSweepChunk;
+            const int groupEnd = std::min(g.groupCount, firstGroup + (packages ? 1 : kSweepChunk));
+            for (int group = firstGroup; group < groupEnd; ++group)
+                for (int fragment = group * g.fragmentsPerArray;
+                     fragment < std::min(g.fragmentCount, (group + 1) * g.fragmentsPerArray); ++fragment)
+                    for (int step = int(words[1]), x = 0, y = 0; step < g.majorSize; ++step)
+                        if (g.pixel(fragment, step, x, y)) image.at(x, y) = unreached;
+        }
+    }
+}
 
 }  // namespace
 
@@ -108,8 +137,12 @@ struct GlobalIlluminator::Impl : BakedVolume {
                2 * size_t(a.pass.s[3]) * size_t(a.fragments.s[3]) * sizeof(cl_float4), CL_MEM_READ_WRITE);
         ensure(device, p.offsets, "scan-line offsets", a.offsets.size() * sizeof(cl_int), CL_MEM_READ_ONLY);
         ensure(device, p.rate, "scan-line lateral rate", a.rate.size() * sizeof(cl_float), CL_MEM_READ_ONLY);
-        device.write(p.offsets, a.offsets.data(), a.offsets.size() * sizeof(cl_int));
-        device.write(p.rate, a.rate.data(), a.rate.size() * sizeof(cl_float));
+        // bind() runs every generation; the tables change only with the frame's geometry.
+        if (p.tablesFrame != f.frameNumber) {
+            device.write(p.offsets, a.offsets.data(), a.offsets.size() * sizeof(cl_int));
+            device.write(p.rate, a.rate.data(), a.rate.size() * sizeof(cl_float));
+            p.tablesFrame = f.frameNumber;
+        }
         return r;
     }
 
@@ -193,6 +226,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     f.forward = float4Of(plane.forward, global.scattering);
     f.pixelsPerPackage = cl_uint(global.pixelsPerPackage);
     f.passes.assign(passCount, PassArguments{});
+    ++f.frameNumber;
     for (size_t light = 0; light < passCount; ++light) {
         const ShadowGeometry &g = geometries[light];
         PassArguments &a = f.passes[light];
@@ -248,8 +282,10 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         }
         const size_t packageCount = packageFirstGroup.size();
         event.cost(double(settings.width) * settings.height * g.bins);
+        if (settings.deadline) event.deadline(*settings.deadline).keepDropped();
         RunReport run = impl.executor.run(event);
-        if (run.outcome != RunOutcome::Drained)
+        const bool cutByDeadline = settings.deadline && run.outcome == RunOutcome::DeadlineExceeded;
+        if (run.outcome != RunOutcome::Drained && !cutByDeadline)
             throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" +
                                      run.describeOutcome() + ")");
         if (packageCount > 0 && run.placement.empty())
@@ -266,7 +302,9 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                     groupDevice[size_t(group)] = placed.device;
         }
         RgbaImage &target = light == 0 ? image : passImage;
-        const bool encodeHere = impl.encoded.wanted && passCount == 1 && devicesUsed.size() == 1;
+        // A frame with a deadline comes back as floats: its unreached pixels are marked on the host.
+        const bool encodeHere =
+            impl.encoded.wanted && passCount == 1 && devicesUsed.size() == 1 && !settings.deadline;
         if (light == 0 && !encodeHere) image = RgbaImage(settings.width, settings.height);
         if (encodeHere) {
             // Converted where it lies; renderEncoded takes impl.encoded, the float image stays empty.
@@ -297,6 +335,8 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         if (light > 0)
             for (size_t i = 0; i < image.pixels.size(); ++i)
                 image.pixels[i] += glm::vec4(glm::vec3(passImage.pixels[i]), 0.0f);
+        // A pixel some light's sweep did not reach is unfinished whatever the others gave it.
+        if (cutByDeadline) markUnreached(image, g, run, global.method);
         if (shadowMap && light == 0) {
             // Each group's final array is the one its last in-image step wrote, on its device.
             shadowMap->fragments = g.groupCount;

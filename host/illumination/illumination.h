@@ -65,7 +65,10 @@ struct ShadowMapImage {
 /// shadow must be propagated behind opaque samples too. Tier one may split a sweep's fragments
 /// over the executor's devices (contiguous ranges, each device with shadow arrays and an image of
 /// its own, merged here by fragment); the same image as on one device. The report sums the
-/// sweeps' counts and times; `shadowMap` receives the first light's map.
+/// sweeps' counts and times; `shadowMap` receives the first light's map. With
+/// `settings.deadline` (a budgeted frame, host/scene/frame_budget.h) the sweeps stop where the
+/// deadline finds them (Event::deadline): the pixels they had not reached are NaN in all four
+/// channels, for the caller to fill.
 /// Not thread-safe.
 class GlobalIlluminator {
   public:

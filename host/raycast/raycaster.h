@@ -104,6 +104,7 @@ struct RaycastSettings {
     /// `focus` (pixel coordinates; the image centre when unset), the innermost first (tier-two
     /// priorities), and the rings not started by `deadline` are dropped (Event::deadline): their
     /// pixels are not written, and unfinishedTiles(report) names them for the caller to fill.
+    /// The global illuminator stops its sweeps at the deadline too (GlobalIlluminator::render).
     std::optional<std::chrono::steady_clock::time_point> deadline;
     std::optional<glm::dvec2> focus;
     /// Package rows rendered: tile rows (tiles layout) or pixel rows (rays) [first, end); the

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "host/core/camera.h"
@@ -106,8 +107,18 @@ void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, con
                                         CL_MEM_READ_ONLY, baked.gradients->voxels.data());
     if (!gradients) gradients = device.createBuffer("gradients placeholder", sizeof(cl_short4), CL_MEM_READ_ONLY);
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
-    if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
-    if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
+    if (!lights || lights.bytes() < lightBytes) {
+        lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
+        lightsHeld.clear();
+    }
+    // Called for every generation's launch: the lights go up only when they changed, so that a
+    // frame's generations do not each wait for a host-to-device copy.
+    const auto same = [](const cl_float4 &a, const cl_float4 &b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+    if (!scene.lights.empty() && !std::equal(scene.lights.begin(), scene.lights.end(), lightsHeld.begin(),
+                                             lightsHeld.end(), same)) {
+        device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
+        lightsHeld = scene.lights;
+    }
 }
 
 void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,

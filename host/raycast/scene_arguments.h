@@ -71,7 +71,7 @@ void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const Raycast
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination);
 
 /// One device's copies of the volume (buffer or image), the transfer-function table and the
-/// lights; the volume and table are uploaded once, the lights every frame.
+/// lights; the volume and table are uploaded once, the lights when they change.
 struct VolumeUploads {
     Buffer volumeBuffer;
     Image volumeImage;
@@ -80,6 +80,7 @@ struct VolumeUploads {
     Buffer occupancy;           ///< one byte per block
     Buffer gradients;           ///< GradientCache::voxels once used, else a placeholder of one entry
     Buffer lights;
+    std::vector<cl_float4> lightsHeld;  ///< what `lights` holds: prepare() runs every generation
 
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };

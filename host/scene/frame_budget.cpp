@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <stdexcept>
 
 #include "host/core/input_error.h"
@@ -34,9 +35,10 @@ std::string curveKey(const Scene &view) {
     return std::string(kind) + " " + std::to_string(width) + "x" + std::to_string(height);
 }
 
-/// Ray casting in tiles: a frame that a deadline can cut between rings of tiles.
+/// A frame that a deadline can cut into a finished part and a part left to the coarse level:
+/// ray casting in tiles (between rings of tiles) and global illumination (along the sweep).
 bool cuttable(const Scene &view) {
-    return !view.mesh && !view.globalIllumination && view.raycast.layout == PackageLayout::Tiles;
+    return !view.mesh && (view.globalIllumination || view.raycast.layout == PackageLayout::Tiles);
 }
 
 int repetitionsOf(const Scene &view, const QualityLevel &level) {
@@ -218,14 +220,24 @@ BudgetedFrame BudgetedRenderer::renderAgainstDeadline(const Scene &view, size_t 
     result.level = level;
     result.frame = renderer_.renderPixels(fine);
     RgbaImage &pixels = result.frame.pixels;
-    const std::vector<UnfinishedTile> unfinished = unfinishedTiles(result.frame.report, result.frame.choice.raycast);
-    if (!unfinished.empty()) {
-        const RgbaImage filler = upsampleBilinear(coarse.pixels, pixels.width, pixels.height);
+    std::optional<RgbaImage> filler;
+    const auto fill = [&](int x, int y) {
+        if (!filler) filler = upsampleBilinear(coarse.pixels, pixels.width, pixels.height);
+        pixels.at(x, y) = filler->at(x, y);
+    };
+    if (view.globalIllumination) {
+        // The sweep marks the pixels it had not reached as NaN (GlobalIlluminator::render).
+        for (int y = 0; y < pixels.height; ++y)
+            for (int x = 0; x < pixels.width; ++x)
+                if (std::isnan(pixels.at(x, y).a)) fill(x, y), ++result.unfinishedPixels;
+    } else {
+        const std::vector<UnfinishedTile> unfinished =
+            unfinishedTiles(result.frame.report, result.frame.choice.raycast);
         for (const UnfinishedTile &tile : unfinished)
             for (int y = tile.y0; y < tile.y1; ++y)
-                for (int x = tile.x0; x < tile.x1; ++x) pixels.at(x, y) = filler.at(x, y);
+                for (int x = tile.x0; x < tile.x1; ++x) fill(x, y), ++result.unfinishedPixels;
+        result.unfinishedTiles = int(unfinished.size());
     }
-    result.unfinishedTiles = int(unfinished.size());
     const auto [width, height] = viewSize(view);
     result.pixels = upsampleBilinear(pixels, width, height);
     result.frame.pixels = RgbaImage();

@@ -64,6 +64,9 @@ struct BudgetedFrame {
     int repetitionsAccumulated = 0; ///< PBVR refinement: repetitions in the ensemble so far
     /// Ray casting: tiles of the chosen level that the deadline cut, filled from the coarsest level.
     int unfinishedTiles = 0;
+    /// Ray casting and global illumination: pixels (of the chosen level's size) that the
+    /// deadline left to the coarsest level.
+    int unfinishedPixels = 0;
 };
 
 /// Not thread-safe, like the SceneRenderer it renders through (which must outlive it).
@@ -82,7 +85,8 @@ class BudgetedRenderer {
     /// fit, else the fastest. The curve is measured first where none exists for this renderer
     /// and image size. Ends any refinement in progress. A ray-cast frame runs the coarsest
     /// level first and then the chosen one against a deadline within the budget, its tiles in
-    /// rings from the image centre out: where the deadline cuts, the coarse pixels stay, so a
+    /// rings from the image centre out; a global-illumination frame does the same, its sweep
+    /// cut where the deadline finds it. Where the deadline cuts, the coarse pixels stay, so a
     /// frame cut short is a complete coarser image. A PBVR frame starts no repetition after that
     /// deadline and averages those that ran.
     BudgetedFrame render(const Scene &view, double budgetSeconds);

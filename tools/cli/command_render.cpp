@@ -196,6 +196,7 @@ int render(const RenderOptions &options) {
                 {"predicted_rmse", budgeted->predictedRmse},
                 {"knobs", budgeted->level.describe()},
                 {"unfinished_tiles", budgeted->unfinishedTiles},
+                {"unfinished_pixels", budgeted->unfinishedPixels},
                 {"curve", curve},
             };
         }
