@@ -26,7 +26,7 @@ set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600 ENVIRONMENT "POC
 foreach(cli_case render_png_exr unknown_scene_key unknown_option missing_scene malformed_set bad_extension devices help
                  empty_device_list host_memory failed_side_output output_over_input messages vtk_messages cost_limits
                  project_k project_k_bad_input mumford_shah mumford_shah_bad_input shadow_map pbvr_render tetrahedralize pbvr_mesh_convert multi_device
-                 tune tune_bad_table bench_quick bench_bad_suite bench_plot executor view_bad_input)
+                 tune tune_bad_table budget_curve bench_quick bench_bad_suite bench_plot executor view_bad_input)
   add_test(NAME cli.${cli_case} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/run_cli_tests.sh $<TARGET_FILE:tierflow_cli> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_test ${cli_case})
   set_tests_properties(cli.${cli_case} PROPERTIES TIMEOUT 600)
 endforeach()
@@ -48,6 +48,7 @@ tierflow_add_test(test_device_image test_device_image.cpp)
 tierflow_add_test(test_scene test_scene.cpp)
 tierflow_add_test(test_scene_renderer test_scene_renderer.cpp)
 tierflow_add_test(test_frame_budget test_frame_budget.cpp)
+tierflow_add_test(test_budget_curves test_budget_curves.cpp)
 # `tierflow view`'s server in-process, driven by httplib's client (tools/view/).
 tierflow_add_test(test_view test_view.cpp)
 target_link_libraries(test_view PRIVATE tierflow_view PkgConfig::CPP_HTTPLIB PkgConfig::TURBOJPEG)

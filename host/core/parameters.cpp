@@ -369,6 +369,13 @@ std::vector<Parameters> Parameters::objects(const std::string &key, const std::s
     return entries;
 }
 
+std::string Parameters::canonicalText(const std::set<std::string> &leftOut) const {
+    json copy = document_->root;  // nlohmann::json keeps object keys sorted
+    if (copy.is_object())
+        for (const std::string &key : leftOut) copy.erase(key);
+    return copy.dump();
+}
+
 std::set<std::string> Parameters::givenKeys() const {
     std::set<std::string> keys;
     const auto collect = [&keys](const auto &self, const json &value, const std::string &path) -> void {

@@ -98,6 +98,9 @@ class Parameters {
 
     /// Every key the file or an override gave, as dotted paths into objects ("pbvr.chunk_size").
     std::set<std::string> givenKeys() const;
+    /// The document with its overrides applied, as compact JSON with sorted keys, without the
+    /// top-level keys in `leftOut`: equal texts describe the same document.
+    std::string canonicalText(const std::set<std::string> &leftOut) const;
 
     /// Every key of the document that no reader asked for is an InputError "unknown key 'a.b'
     /// (known: ...)"; call once, after every wing has read its keys.

@@ -5,4 +5,5 @@ target_sources(tierflow_lib PRIVATE
   scene.cpp
   scene_cost.cpp
   scene_renderer.cpp
-  frame_budget.cpp)
+  frame_budget.cpp
+  budget_curves.cpp)

@@ -9,6 +9,7 @@
 
 #include "host/core/input_error.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/budget_curves.h"
 
 namespace tierflow {
 
@@ -25,15 +26,6 @@ std::pair<int, int> viewSize(const Scene &view) {
 
 /// PBVR levels at the scene's own particles and subpixels: their repetitions can be accumulated.
 bool fullParticles(const QualityLevel &level) { return level.particleFraction == 1.0 && level.subpixelLevel == 0; }
-
-/// What a curve was measured for: another renderer or image size has other levels and times
-/// (the viewer switching to global illumination), so it is measured anew. Camera and transfer
-/// function changes keep the curve; the recent frames' time scale follows them.
-std::string curveKey(const Scene &view) {
-    const auto [width, height] = viewSize(view);
-    const char *kind = view.mesh ? "pbvr" : view.globalIllumination ? "global" : "local";
-    return std::string(kind) + " " + std::to_string(width) + "x" + std::to_string(height);
-}
 
 /// A frame that a deadline can cut into a finished part and a part left to the coarse level:
 /// ray casting in tiles (between rings of tiles) and global illumination (along the sweep).
@@ -150,7 +142,8 @@ RgbaImage upsampleBilinear(const RgbaImage &image, int width, int height) {
     return result;
 }
 
-BudgetedRenderer::BudgetedRenderer(SceneRenderer &renderer) : renderer_(renderer) {}
+BudgetedRenderer::BudgetedRenderer(SceneRenderer &renderer, const BudgetCurveTable *stored)
+    : renderer_(renderer), stored_(stored) {}
 
 BudgetedFrame BudgetedRenderer::renderLevel(const Scene &view, const QualityLevel &level) {
     const auto started = Clock::now();
@@ -196,7 +189,25 @@ void BudgetedRenderer::measure(const Scene &view) {
         curve_.push_back(*own);
     }
     timeScale_ = 1.0;
-    curveKey_ = curveKey(view);
+    curveKey_ = budgetCurveKey(view);
+    curveSource_ = "measured";
+}
+
+void BudgetedRenderer::prepare(const Scene &view) {
+    const std::string key = budgetCurveKey(view);
+    if (!curve_.empty() && key == curveKey_) return;
+    const BudgetCurveTable::Stored *kept = stored_ ? stored_->find(renderer_.tuning().device, key) : nullptr;
+    if (!kept) {
+        measure(view);
+        return;
+    }
+    curve_ = kept->points;
+    curveKey_ = key;
+    curveSource_ = kept->file.string();
+    timeScale_ = 1.0;
+    // One frame of the coarsest level, which every cut frame runs first: its buffers and kernels
+    // are made here rather than in the first budgeted frame.
+    (void)renderLevel(view, curve_.front().level);
 }
 
 void BudgetedRenderer::remember(const BudgetedFrame &frame, size_t curveIndex, double curveSeconds) {
@@ -247,7 +258,7 @@ BudgetedFrame BudgetedRenderer::renderAgainstDeadline(const Scene &view, size_t 
 
 BudgetedFrame BudgetedRenderer::render(const Scene &view, double budgetSeconds) {
     if (!(budgetSeconds > 0.0)) throw std::invalid_argument("BudgetedRenderer: the budget must be positive");
-    if (curve_.empty() || curveKey(view) != curveKey_) measure(view);
+    prepare(view);
     const auto started = Clock::now();
     // A frame that can be cut at a deadline also pays for the coarse level.
     const bool cut = cuttable(view);

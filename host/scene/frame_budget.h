@@ -70,20 +70,32 @@ struct BudgetedFrame {
 };
 
 /// Not thread-safe, like the SceneRenderer it renders through (which must outlive it).
+class BudgetCurveTable;
+
 class BudgetedRenderer {
   public:
     using Clock = std::chrono::steady_clock;
-    explicit BudgetedRenderer(SceneRenderer &renderer);
+    /// `stored`: curves kept from earlier runs (host/scene/budget_curves.h); a view whose curve
+    /// it holds for this renderer's device is not measured. Null: every curve is measured.
+    explicit BudgetedRenderer(SceneRenderer &renderer, const BudgetCurveTable *stored = nullptr);
 
     /// Renders every level of `view`'s ladder twice (a warm-up, then the measured frame) and
     /// keeps the curve, levels of more time and no less error dropped. Called by the first
     /// budgeted frame when no curve exists.
     void measure(const Scene &view);
     const std::vector<CurvePoint> &curve() const { return curve_; }
+    /// Makes sure a curve for `view` exists: the stored one (then one warm-up frame of its
+    /// coarsest level) or else measure(view). render() calls it; callers call it to keep the
+    /// measuring out of their first frame's time.
+    void prepare(const Scene &view);
+    /// Where the curve came from: "measured", or the budget-curve file it was read from.
+    const std::string &curveSource() const { return curveSource_; }
+    /// What the curve is for (budgetCurveKey of the view).
+    const std::string &curveKey() const { return curveKey_; }
 
     /// The best frame of `view` that fits `budgetSeconds`: the level of least error predicted to
-    /// fit, else the fastest. The curve is measured first where none exists for this renderer
-    /// and image size. Ends any refinement in progress. A ray-cast frame runs the coarsest
+    /// fit, else the fastest. Where no curve exists for this view's key (renderer, image size,
+    /// scene content), it is taken from the stored curves or else measured first. Ends any refinement in progress. A ray-cast frame runs the coarsest
     /// level first and then the chosen one against a deadline within the budget, its tiles in
     /// rings from the image centre out; a global-illumination frame does the same, its sweep
     /// cut where the deadline finds it. Where the deadline cuts, the coarse pixels stay, so a
@@ -109,7 +121,9 @@ class BudgetedRenderer {
 
     SceneRenderer &renderer_;
     std::vector<CurvePoint> curve_;  // by time, ascending; error descending
-    std::string curveKey_;           // the renderer and image size it was measured for
+    std::string curveKey_;           // budgetCurveKey of the view it was measured for
+    std::string curveSource_;
+    const BudgetCurveTable *stored_ = nullptr;
     Scene lastView_;
     bool haveView_ = false;
     size_t lastIndex_ = 0;            // the curve point of the last frame

@@ -269,6 +269,11 @@ Scene parseScene(const std::string &text, const std::filesystem::path &origin,
     const Parameters document = Parameters::parse(text, origin, overrides);
     Scene scene = readScene(document, limits);
     scene.givenKeys = document.givenKeys();
+    std::error_code error;
+    const std::filesystem::path folder = std::filesystem::absolute(origin, error).parent_path();
+    scene.contentKey = folder.lexically_normal().string() + "\n" +
+                       document.canonicalText({"camera", "lights", "image", "background", "transfer_function",
+                                               "opacity_unit_distance", "illumination"});
     return scene;
 }
 

@@ -41,6 +41,10 @@ struct Scene {
     /// per-device tuned values (host/scene/device_tuning.h) apply only where the user gave none.
     std::set<std::string> givenKeys;
     bool gave(const std::string &key) const { return givenKeys.count(key) > 0; }
+    /// The scene's folder and its document (overrides applied) without the keys a view changes
+    /// (camera, lights, image, background, transfer function, opacity, illumination): scenes
+    /// with equal content keys share their budget curves (host/scene/budget_curves.h).
+    std::string contentKey;
 };
 
 /// Whether a scene is held to host/scene/scene_cost.h's limits (lights, particles, repetitions,

@@ -563,6 +563,32 @@ JSON
   [[ -s $work/second.json ]] || fail "the second tune wrote nothing"
 }
 
+# tierflow tune --budget-scene keeps a scene's budget curve beside the tuning table; a budgeted
+# render then chooses from it instead of measuring (--stats names the file); without it the curve
+# is measured; a malformed curve file is a one-line error naming it, and no image is written.
+check_budget_curve() {
+  mkdir -p "$work/tuning"
+  cp "$source_dir/data/tuning/default.json" "$work/tuning/"
+  sed -e 's|"../transfer-functions/|"'"$source_dir"'/data/transfer-functions/|' \
+      -e 's|"width": 512, "height": 512|"width": 64, "height": 64|' "$scene" >"$work/small.json"
+  TIERFLOW_TUNING="$work/tuning" expect_success tune --budget-scene "$work/small.json"
+  local curves
+  curves=$(ls "$work"/tuning/budget-curves/*.json)
+  [[ -s $curves ]] || fail "tune --budget-scene wrote no curve file"
+  grep -qF '"key": "local 64x64 ' "$curves" || fail "the curve file lacks the scene's key"
+  grep -qF '"level": {}' "$curves" || fail "the curve lacks the scene's own level"
+  TIERFLOW_TUNING="$work/tuning" expect_success render "$work/small.json" -o "$work/kept.png" --budget 2s --stats "$work/kept.json"
+  grep -qF "\"curve_source\": \"$curves\"" "$work/kept.json" || fail "the budgeted render did not use the kept curve"
+  # Another image size is another curve: measured.
+  TIERFLOW_TUNING="$work/tuning" expect_success render "$work/small.json" -o "$work/other.png" --budget 2s \
+    --set image.width=48 --stats "$work/other.json"
+  grep -qF '"curve_source": "measured"' "$work/other.json" || fail "a curve of another size was not measured"
+  printf '{"device": "x", "curves": [' >"$work/tuning/budget-curves/broken.json"
+  TIERFLOW_TUNING="$work/tuning" expect_failure render "$work/small.json" -o "$work/broken.png" --budget 2s
+  expect_one_line_error_naming broken.json
+  [[ ! -e $work/broken.png ]] || fail "an image was written despite the broken curve file"
+}
+
 check_tune_bad_table() {
   printf '{"entries": [{"default": true, "values": {"raycast.tile_size": 8}' >"$work/truncated.json"
   TIERFLOW_TUNING="$work/truncated.json" expect_failure tune --quick --scene "$scene" -o "$work/out.json"

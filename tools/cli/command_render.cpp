@@ -18,6 +18,7 @@
 #include "host/raycast/raycaster.h"
 #include "host/scene/renderer_choice.h"
 #include "host/scene/scene.h"
+#include "host/scene/budget_curves.h"
 #include "host/scene/frame_budget.h"
 #include "host/scene/scene_renderer.h"
 #include "tools/cli/cli_common.h"
@@ -122,8 +123,9 @@ int render(const RenderOptions &options) {
     std::optional<BudgetedFrame> budgeted;
     std::optional<BudgetedRenderer> budgetedRenderer;
     if (budgetSeconds) {
-        budgetedRenderer.emplace(renderer);
-        budgetedRenderer->measure(scene);
+        // Curves kept by `tierflow tune --budget-scene` spare the measuring (host/scene/budget_curves.h).
+        budgetedRenderer.emplace(renderer, &budgetCurveTable());
+        budgetedRenderer->prepare(scene);
         start = Clock::now();
         budgeted = budgetedRenderer->render(scene, *budgetSeconds);
         frame = budgeted->frame;
@@ -197,6 +199,8 @@ int render(const RenderOptions &options) {
                 {"knobs", budgeted->level.describe()},
                 {"unfinished_tiles", budgeted->unfinishedTiles},
                 {"unfinished_pixels", budgeted->unfinishedPixels},
+                {"curve_source", budgetedRenderer->curveSource()},
+                {"curve_key", budgetedRenderer->curveKey()},
                 {"curve", curve},
             };
         }

@@ -1,9 +1,10 @@
-// `tierflow tune [--device D] [--quick] [-o FILE] [--data DIR] [--scene FILE]`
+// `tierflow tune [--device D] [--quick] [-o FILE] [--data DIR] [--scene FILE] [--budget-scene FILE]...`
 // Measures the candidates of every tuning key (host/scene/device_tuning.h) on one device with short
 // runs of the real kernels through the library, one key at a time with the others at their
 // current values, and writes the fastest of each into the device's entry of the tuning table
 // (FILE, default: the table folder's <device-name>.json). Timings are medians of repeated runs
-// after a warm-up run.
+// after a warm-up run. With --budget-scene it measures those scenes' budget curves instead
+// (host/scene/budget_curves.h) and writes them beside the table, for budgeted frames to choose from.
 
 #include <cctype>
 #include <cstdio>
@@ -21,7 +22,10 @@
 #include "host/core/input_error.h"
 #include "host/pbvr/pbvr.h"
 #include "host/raycast/raycaster.h"
+#include "host/scene/budget_curves.h"
+#include "host/scene/frame_budget.h"
 #include "host/scene/scene.h"
+#include "host/scene/scene_renderer.h"
 #include "tools/bench/bench_dispatcher.h"
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
@@ -38,6 +42,7 @@ struct TuneOptions {
     fs::path output;
     fs::path data;
     fs::path scene;
+    std::vector<fs::path> budgetScenes;
 };
 
 /// "NVIDIA H100 80GB HBM3" -> "nvidia-h100-80gb-hbm3"
@@ -104,7 +109,42 @@ KeyResult measure(const std::string &key, const std::string &workload, const std
     return result;
 }
 
+/// `--budget-scene`: the budget curves of the scenes (host/scene/budget_curves.h), each measured
+/// as a first budgeted frame would measure it, written beside the tuning table.
+int tuneBudgetCurves(const TuneOptions &options) {
+    const fs::path data = resolveDataFolder(options.data);
+    const std::vector<Device> devices = selectDevices(options.device);
+    ExecutorOptions executorOptions;
+    applyTuning(tuningFor(devices.front()), executorOptions);
+    Executor executor(devices, executorOptions);
+    const std::string &name = devices.front().caps.name;
+    std::optional<fs::path> location = tuningTableLocation();
+    const fs::path output = !options.output.empty()
+                                ? options.output
+                                : BudgetCurveTable::folderFor(location ? *location : data / "tuning") /
+                                      BudgetCurveTable::fileNameFor(name);
+    if (lowercase(output.extension().string()) != ".json")
+        throw InputError(output.string() + ": budget curves are written as .json");
+    for (const fs::path &file : options.budgetScenes) {
+        const Scene scene = loadScene(file);
+        SceneRenderer renderer(executor, scene);
+        BudgetedRenderer budgeted(renderer);
+        std::printf("budget curve of %s on %s (%s):\n", file.string().c_str(), name.c_str(),
+                    budgetCurveKey(scene).c_str());
+        std::fflush(stdout);
+        budgeted.measure(scene);
+        for (const CurvePoint &point : budgeted.curve())
+            std::printf("  %-58s %9.2f ms  RMSE %.3g\n", point.level.describe().c_str(), point.seconds * 1e3, point.rmse);
+        createParentFolder(output);
+        BudgetCurveTable::write(output, name, budgeted.curveKey(), budgeted.curve());
+        std::printf("wrote %s: curve \"%s\" (%zu points)\n", output.string().c_str(), budgeted.curveKey().c_str(),
+                    budgeted.curve().size());
+    }
+    return 0;
+}
+
 int tune(const TuneOptions &options) {
+    if (!options.budgetScenes.empty()) return tuneBudgetCurves(options);
     const fs::path data = resolveDataFolder(options.data);
     const fs::path volumeScene = options.scene.empty() ? data / "scenes" / "default.json" : options.scene;
     const fs::path meshScene = data / "scenes" / "pbvr-graded.json";
@@ -309,6 +349,10 @@ Command addTuneCommand(CLI::App &app) {
                             "Tuning table to write or update (.json; default: <table folder>/<device-name>.json)");
             sub.add_option("--data", options.data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");
             sub.add_option("--scene", options.scene, "Volume scene for the ray-casting keys (default: scenes/default.json)");
+            sub.add_option("--budget-scene", options.budgetScenes,
+                           "Measure this scene's budget curve instead of the tuning keys and keep it beside the table "
+                           "(<table folder>/budget-curves/<device-name>.json, or -o); repeatable")
+                ->check(CLI::ExistingFile);
             addDeviceOption(sub, options.device);
         },
         cli::tune);

@@ -47,9 +47,10 @@ int view(const ViewOptions &options) {
     serverOptions.port = options.port;
     serverOptions.budgetMilliseconds = options.budget;
     if (options.budget > 0.0)
-        std::cerr << "tierflow view: measuring the budget's time against error on " << devices.front().caps.name
-                  << " (every quality level, twice)" << std::endl;
+        std::cerr << "tierflow view: preparing the budget's time-against-error curve on " << devices.front().caps.name
+                  << " (kept by `tierflow tune --budget-scene`, else every quality level measured twice)" << std::endl;
     view::ViewServer server(executor, serverOptions);
+    if (options.budget > 0.0) std::cerr << "tierflow view: budget curve " << server.budgetCurveSource() << std::endl;
     // The URL is the one line a script waits for (tests/view/browser_test.py), so it is flushed.
     std::cout << "tierflow view: serving " << options.scene.string() << " at " << server.url() << std::endl;
     if (options.listen != "127.0.0.1" && options.listen != "localhost" && options.listen != "::1")

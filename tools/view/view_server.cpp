@@ -13,6 +13,7 @@
 
 #include "host/core/input_error.h"
 #include "host/io/image_io.h"
+#include "host/scene/budget_curves.h"
 #include "host/scene/frame_budget.h"
 #include "host/scene/scene_renderer.h"
 #include "tierflow/view/page.html.h"
@@ -97,8 +98,8 @@ struct ViewServer::Impl {
             // The curve of the scene's own view, measured before the first request rather than
             // on the first drag (seconds on a CPU); other renderers or sizes are measured when
             // a request asks for them.
-            budgeted.emplace(renderer);
-            budgeted->measure(loaded);
+            budgeted.emplace(renderer, &budgetCurveTable());
+            budgeted->prepare(loaded);
         }
         routes();
         port = options.port == 0 ? http.bind_to_any_port(options.listen)
@@ -243,6 +244,10 @@ ViewServer::~ViewServer() { stop(); }
 
 int ViewServer::port() const { return impl_->port; }
 const std::string &ViewServer::token() const { return impl_->options.token; }
+std::string ViewServer::budgetCurveSource() const {
+    return impl_->budgeted ? impl_->budgeted->curveSource() : std::string("none (no budget)");
+}
+
 std::string ViewServer::url() const {
     const std::string &host = impl_->options.listen;
     const bool ipv6 = host.find(':') != std::string::npos;

@@ -49,6 +49,8 @@ class ViewServer {
     const std::string &token() const;
     /// http://ADDRESS:PORT/?token=TOKEN
     std::string url() const;
+    /// With a budget: "measured", or the budget-curve file the scene's curve came from.
+    std::string budgetCurveSource() const;
     /// Serves until stop(); returns false when the server failed.
     bool serve();
     /// From any thread: ends serve().
