@@ -2,7 +2,8 @@
 // the host's (host/io/image_io.h's encodeImage, what writePng and writeExr apply): the same bytes
 // for every value class (NaN, infinities, signed zeros, subnormals, alpha outside [0, 1],
 // colour above alpha) and at every rounding boundary of the 8-bit channels, and the renderers'
-// renderEncoded giving the bytes of their float image converted on the host. All exact.
+// renderEncoded giving the bytes of their float image converted on the host; deferred
+// conversions (copies left running, collected in order) giving the same bytes. All exact.
 
 #include <doctest/doctest.h>
 
@@ -83,6 +84,46 @@ TEST_CASE("the device's 8-bit and half conversions give the host's bytes" * doct
     // A smaller image after a larger one reuses the buffers and reads only its own pixels.
     CHECK(encoder.encode(device, pixels, 5, 2, PixelEncoding::Rgba8).bytes.size() == 40);
     CHECK_THROWS_AS(encoder.encode(device, pixels, image.width + 1, 1, PixelEncoding::Rgba8), std::invalid_argument);
+}
+
+TEST_CASE("deferred conversions are collected in order with the bytes of immediate ones" * doctest::timeout(30)) {
+    DeviceContext &device = testExecutor().device(0);
+    const RgbaImage image = awkwardImage();
+    RgbaImage other = image;
+    for (glm::vec4 &pixel : other.pixels) pixel = glm::vec4(pixel.a, pixel.b, pixel.g, pixel.r);
+    const Buffer first = device.createBuffer("first", image.pixels.size() * sizeof(glm::vec4), CL_MEM_READ_WRITE,
+                                             image.pixels.data());
+    const Buffer second = device.createBuffer("second", other.pixels.size() * sizeof(glm::vec4), CL_MEM_READ_WRITE,
+                                              other.pixels.data());
+    DeviceImageEncoder encoder;
+    encoder.setDeferred(true);
+    EncodedImage a = encoder.encode(device, first, image.width, image.height, PixelEncoding::Rgba8);
+    // The pixels change after the conversion was enqueued (the next frame's kernels): the
+    // deferred copy holds what was converted, since the device's queue is in order.
+    device.write(first, other.pixels.data(), other.pixels.size() * sizeof(glm::vec4));
+    EncodedImage b = encoder.encode(device, second, image.width, image.height, PixelEncoding::Half);
+    CHECK(a.bytes.empty());
+    CHECK(b.bytes.empty());
+    CHECK(encoder.outstanding() == 2);
+    // A third before the first is collected has no slot.
+    CHECK_THROWS_AS(encoder.encode(device, second, image.width, image.height, PixelEncoding::Rgba8), std::logic_error);
+    CHECK_THROWS_AS(encoder.collect(b), std::logic_error);  // not the oldest
+    encoder.collect(a);
+    CHECK(sameBits(a, encodeImage(image, PixelEncoding::Rgba8)));
+    EncodedImage c = encoder.encode(device, first, image.width, image.height, PixelEncoding::Rgba8);
+    encoder.collect(b);
+    encoder.collect(c);
+    CHECK(sameBits(b, encodeImage(other, PixelEncoding::Half)));
+    CHECK(sameBits(c, encodeImage(other, PixelEncoding::Rgba8)));
+    CHECK(encoder.outstanding() == 0);
+    EncodedImage never;  // no bytes and nothing outstanding
+    never.width = image.width;
+    never.height = image.height;
+    CHECK_THROWS_AS(encoder.collect(never), std::logic_error);
+    // Back to immediate: bytes at once.
+    encoder.setDeferred(false);
+    CHECK(sameBits(encoder.encode(device, first, image.width, image.height, PixelEncoding::Rgba8),
+                   encodeImage(other, PixelEncoding::Rgba8)));
 }
 
 TEST_CASE("renderEncoded gives the bytes of the float image converted on the host" * doctest::timeout(120)) {

@@ -6,6 +6,7 @@
 //   ray casting: camera, then transfer function        bytes equal a fresh renderer's
 //   ray casting to global illumination and back       bytes equal fresh renderers'
 //   lights moved, added, removed (local and global)   bytes equal fresh renderers', and differ
+//   frames submitted, two outstanding, collected       bytes equal render()'s, every renderer kind
 //   PBVR: transfer function with other visible cells  bytes and particle count equal a fresh one's
 //   a view of another volume                          std::invalid_argument, the renderer still works
 
@@ -143,6 +144,39 @@ TEST_CASE("scene renderer: PBVR takes a transfer function that changes which cel
     CHECK(fireFrame.image.bytes != heatFrame.image.bytes);
     CHECK(heatFrame.pbvr.cells == 4u * 4u * 4u * 6u);
     CHECK(renderer.render(heat, PixelEncoding::Rgba8).image.bytes == heatFrame.image.bytes);
+}
+
+TEST_CASE("scene renderer: frames submitted one after another equal rendered ones" * doctest::timeout(300)) {
+    // Two outstanding at a time, collected in order, for every renderer kind: the overlap of a
+    // frame's copy with the next frame's kernels changes no byte.
+    const std::vector<std::vector<std::string>> kinds = {{}, {"illumination=global"}};
+    for (const bool mesh : {false, true}) {
+        for (const std::vector<std::string> &kind : mesh ? std::vector<std::vector<std::string>>{{}} : kinds) {
+            const char *text = mesh ? meshScene : volumeScene;
+            std::vector<Scene> views;
+            for (const char *eye : {"camera.eye=[2.5,1.5,2.0]", "camera.eye=[-1.5,2.5,1.0]", "camera.eye=[0.5,-2.5,1.5]"}) {
+                std::vector<std::string> overrides = kind;
+                overrides.push_back(eye);
+                views.push_back(sceneInDataFolder(text, overrides));
+            }
+            SceneRenderer renderer(testExecutor(), views[0]);
+            std::vector<SceneFrame> frames;
+            frames.push_back(renderer.submit(views[0], PixelEncoding::Rgba8));
+            frames.push_back(renderer.submit(views[1], PixelEncoding::Half));
+            CHECK(frames[0].image.width == views[0].raycast.width);
+            renderer.collect(frames[0]);
+            frames.push_back(renderer.submit(views[2], PixelEncoding::Rgba8));
+            renderer.collect(frames[1]);
+            renderer.collect(frames[2]);
+            const PixelEncoding encodings[3] = {PixelEncoding::Rgba8, PixelEncoding::Half, PixelEncoding::Rgba8};
+            for (size_t i = 0; i < 3; ++i) {
+                CAPTURE(i);
+                CAPTURE(mesh);
+                CHECK(frames[i].image.bytes == renderer.render(views[i], encodings[i]).image.bytes);
+            }
+            CHECK(frames[0].image.bytes != frames[2].image.bytes);
+        }
+    }
 }
 
 TEST_CASE("scene renderer: a view of other data is refused" * doctest::timeout(120)) {

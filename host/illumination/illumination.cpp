@@ -370,4 +370,6 @@ EncodedImage GlobalIlluminator::renderEncoded(const RaycastSettings &settings, c
                               [&](const RgbaImage &image) { return encodeImage(image, encoding); });
 }
 
+DeviceImageEncoder &GlobalIlluminator::readbackEncoder() { return impl_->encoded.encoder; }
+
 }  // namespace tierflow

@@ -25,6 +25,8 @@
 
 namespace tierflow {
 
+class DeviceImageEncoder;
+
 /// How "illumination": "global" runs (host/illumination/illumination.h): work packages per scan-line
 /// fragment, or one launch per scan-line advance (the baseline).
 enum class IlluminationMethod { Packages, Sweep };
@@ -83,6 +85,9 @@ class GlobalIlluminator {
     /// the frame's one sweep (host/core/device_image.h), else on the host; the same bits.
     EncodedImage renderEncoded(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                                PixelEncoding encoding, RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
+    /// The encoder renderEncoded converts with: SceneRenderer::submit defers its copies
+    /// (host/core/device_image.h) and collects them.
+    DeviceImageEncoder &readbackEncoder();
 
   private:
     struct Impl;

@@ -1018,4 +1018,6 @@ EncodedImage PbvrRenderer::renderEncoded(const PbvrSettings &settings, PixelEnco
                               [&](const RgbaImage &image) { return encodeImage(image, encoding); });
 }
 
+DeviceImageEncoder &PbvrRenderer::readbackEncoder() { return impl_->encoded.encoder; }
+
 }  // namespace tierflow

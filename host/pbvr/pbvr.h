@@ -53,6 +53,8 @@
 
 namespace tierflow {
 
+class DeviceImageEncoder;
+
 enum class PbvrRegrouping { Off, Chunks, Flat };
 std::string_view to_string(PbvrRegrouping regrouping);
 
@@ -288,6 +290,9 @@ class PbvrRenderer {
     /// by R and converts (host/core/device_image.h), else the host converts; the same bits.
     EncodedImage renderEncoded(const PbvrSettings &settings, PixelEncoding encoding, RunReport *report = nullptr,
                                PbvrStatistics *statistics = nullptr);
+    /// The encoder renderEncoded converts with: SceneRenderer::submit defers its copies
+    /// (host/core/device_image.h) and collects them.
+    DeviceImageEncoder &readbackEncoder();
     /// The resolved z-buffer of the last repetition rendered: (depth bits << 32 | colour index)
     /// per subpixel, row-major, UINT64_MAX where empty. For tests; after a frame superimposed
     /// on the device, the first call reads it from there.

@@ -324,4 +324,6 @@ std::vector<UnfinishedTile> unfinishedTiles(const RunReport &report, const Rayca
     return tiles;
 }
 
+DeviceImageEncoder &Raycaster::readbackEncoder() { return impl_->encoded.encoder; }
+
 }  // namespace tierflow

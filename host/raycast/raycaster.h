@@ -27,6 +27,8 @@
 
 namespace tierflow {
 
+class DeviceImageEncoder;
+
 class Parameters;
 
 /// The sampling distance's range in units of the smallest spacing: what the scene key accepts
@@ -141,6 +143,9 @@ class Raycaster {
     /// The same frame in a file's pixel format, converted on the device where one device wrote
     /// the whole image (host/core/device_image.h), else on the host; the same bits either way.
     EncodedImage renderEncoded(const RaycastSettings &settings, PixelEncoding encoding, RunReport *report = nullptr);
+    /// The encoder renderEncoded converts with: SceneRenderer::submit defers its copies
+    /// (host/core/device_image.h) and collects them.
+    DeviceImageEncoder &readbackEncoder();
 
   private:
     struct Impl;

@@ -6,6 +6,7 @@
 
 #include "host/illumination/illumination.h"
 #include "host/pbvr/pbvr.h"
+#include "host/core/device_image.h"
 #include "host/raycast/raycaster.h"
 
 namespace tierflow {
@@ -73,16 +74,29 @@ struct SceneRenderer::Impl {
 
     /// One frame, encoded on the device where it can be when `encoding` is given, else as floats.
     SceneFrame frame(const Scene &view, std::optional<PixelEncoding> encoding, ShadowMapImage *shadowMap,
-                     std::function<void(double)> progress) {
+                     std::function<void(double)> progress, bool deferred = false) {
         if (!sameSceneData(view, scene))
             throw std::invalid_argument("SceneRenderer: the view names another volume or mesh than the loaded scene");
         const auto started = std::chrono::steady_clock::now();
         followTransferFunction(view);
         SceneFrame frame;
         frame.choice = chooseRenderer(view, tuning);
+        // Deferred for this frame only, whatever ends it.
+        struct Deferral {
+            DeviceImageEncoder *encoder = nullptr;
+            ~Deferral() {
+                if (encoder) encoder->setDeferred(false);
+            }
+        } deferral;
+        const auto defer = [&](DeviceImageEncoder &encoder) {
+            if (!deferred) return;
+            encoder.setDeferred(true);
+            deferral.encoder = &encoder;
+        };
         switch (frame.choice.kind) {
             case RendererKind::Pbvr:
                 if (!pbvr) pbvr = std::make_unique<PbvrRenderer>(executor, mesh, transferFunction);
+                defer(pbvr->readbackEncoder());
                 if (encoding)
                     frame.image = pbvr->renderEncoded(frame.choice.pbvr, *encoding, &frame.report, &frame.pbvr);
                 else
@@ -90,6 +104,7 @@ struct SceneRenderer::Impl {
                 break;
             case RendererKind::GlobalIllumination:
                 if (!illuminator) illuminator = std::make_unique<GlobalIlluminator>(executor, volume, transferFunction);
+                defer(illuminator->readbackEncoder());
                 if (encoding)
                     frame.image = illuminator->renderEncoded(frame.choice.raycast, frame.choice.global, *encoding,
                                                              &frame.report, shadowMap);
@@ -98,6 +113,7 @@ struct SceneRenderer::Impl {
                 break;
             case RendererKind::RayCasting:
                 if (!raycaster) raycaster = std::make_unique<Raycaster>(executor, volume, transferFunction);
+                defer(raycaster->readbackEncoder());
                 frame.choice.raycast.progress = std::move(progress);
                 if (encoding)
                     frame.image = raycaster->renderEncoded(frame.choice.raycast, *encoding, &frame.report);
@@ -129,5 +145,19 @@ SceneFrame SceneRenderer::render(const Scene &view, PixelEncoding encoding, Shad
 }
 
 SceneFrame SceneRenderer::renderPixels(const Scene &view) { return impl_->frame(view, std::nullopt, nullptr, {}); }
+
+SceneFrame SceneRenderer::submit(const Scene &view, PixelEncoding encoding) {
+    return impl_->frame(view, encoding, nullptr, {}, true);
+}
+
+void SceneRenderer::collect(SceneFrame &frame) {
+    Impl &impl = *impl_;
+    if (!frame.image.bytes.empty()) return;
+    switch (frame.choice.kind) {
+        case RendererKind::Pbvr: impl.pbvr->readbackEncoder().collect(frame.image); break;
+        case RendererKind::GlobalIllumination: impl.illuminator->readbackEncoder().collect(frame.image); break;
+        case RendererKind::RayCasting: impl.raycaster->readbackEncoder().collect(frame.image); break;
+    }
+}
 
 }  // namespace tierflow

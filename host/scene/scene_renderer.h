@@ -58,6 +58,16 @@ class SceneRenderer {
     /// compose or compare images before encoding them (host/scene/frame_budget.h).
     SceneFrame renderPixels(const Scene &view);
 
+    /// Frames that follow each other: render() without waiting for the pixels. Where the frame
+    /// is converted on the device, the copy of the file's pixels into pinned host memory is left
+    /// running on a copy queue beside the device's queue (host/core/device_image.h), so that the
+    /// next frame's kernels overlap it; the frame's image has its size but no bytes until
+    /// collect(). Collect in submission order; at most two frames may be outstanding.
+    /// frameSeconds counts to the submission.
+    SceneFrame submit(const Scene &view, PixelEncoding encoding);
+    /// Waits for `frame`'s copy and fills its image's bytes; a frame that has them is unchanged.
+    void collect(SceneFrame &frame);
+
   private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
