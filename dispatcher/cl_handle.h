@@ -39,6 +39,10 @@ class ClHandle {
     Handle get() const { return handle_; }
     explicit operator bool() const { return handle_ != nullptr; }
 
+    /// Gives up ownership without releasing: for a handle the driver left in a state where its
+    /// release would not return (see ProgramCache::get).
+    Handle abandon() { return std::exchange(handle_, nullptr); }
+
     void reset() {
         if (!handle_) return;
         cl_int status = Release(handle_);

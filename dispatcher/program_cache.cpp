@@ -37,7 +37,16 @@ cl_program ProgramCache::get(std::string_view source, const std::string &options
     Program program(clCreateProgramWithSource(context_, 1, &text, &length, &status));
     checkCl(status, "clCreateProgramWithSource");
     std::string allOptions = "-cl-std=CL1.2 " + canonical;
-    status = clBuildProgram(program.get(), 1, &device_, allOptions.c_str(), nullptr, nullptr);
+    try {
+        status = clBuildProgram(program.get(), 1, &device_, allOptions.c_str(), nullptr, nullptr);
+    } catch (...) {
+        // PoCL 3.1 lets the compiler's std::bad_alloc (a build under a memory limit) escape
+        // clBuildProgram with the program's lock still held, and clReleaseProgram then waits on
+        // that lock for ever: the program is abandoned (leaked) so that the error reaches the
+        // user instead of a hang.
+        (void)program.abandon();
+        throw;
+    }
     if (status != CL_SUCCESS)
         throw ClError(status, "clBuildProgram", "options '" + options + "', build log:\n" +
                                                     buildLog(program.get(), device_));

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <system_error>
 
+#include "dispatcher/program_cache.h"
 #include "host/core/input_error.h"
 #include "host/scene/device_tuning.h"
 
@@ -23,17 +24,6 @@ namespace fs = std::filesystem;
 using json = nlohmann::json;
 
 namespace {
-
-/// FNV-1a, 64 bits. Written out because the key must stay the same across compilers and runs
-/// (the files outlive the binary), which std::hash does not promise.
-uint64_t fnv1a(const std::string &text) {
-    uint64_t hash = 14695981039346656037ull;
-    for (unsigned char c : text) {
-        hash ^= c;
-        hash *= 1099511628211ull;
-    }
-    return hash;
-}
 
 [[noreturn]] void failIn(const fs::path &file, const std::string &what) {
     throw InputError(file.string() + ": " + what);
@@ -139,7 +129,7 @@ std::string budgetCurveKey(const Scene &view) {
     const int width = mesh ? view.pbvr.width : view.raycast.width, height = mesh ? view.pbvr.height : view.raycast.height;
     const char *kind = mesh ? "pbvr" : view.globalIllumination ? "global" : "local";
     char hash[17];
-    std::snprintf(hash, sizeof hash, "%016" PRIx64, fnv1a(view.contentKey));
+    std::snprintf(hash, sizeof hash, "%016" PRIx64, hashSource(view.contentKey));
     return std::string(kind) + " " + std::to_string(width) + "x" + std::to_string(height) + " " + hash;
 }
 

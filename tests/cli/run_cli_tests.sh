@@ -176,6 +176,17 @@ check_host_memory() {
   expect_one_line_error_naming "'volume.size' 1024 (1024^3 samples) needs 4096 MiB of host memory"
   [[ ! -e $work/big.png ]] || fail "an image was written"
   expect_no_leftovers "$work"
+  # A kernel build that runs out of memory (PoCL 3.1 lets the compiler's bad_alloc escape
+  # clBuildProgram with the program locked) ends with one line, not a hang in clReleaseProgram:
+  # an empty kernel cache forces the build. Where the build fits after all, the render succeeds.
+  local status=0
+  (ulimit -v 500000; POCL_CACHE_DIR="$work/empty-pocl-cache" timeout 300 "$tierflow" render "$scene" "${small[@]}" \
+     -o "$work/limited.png" >"$work/stdout" 2>"$work/stderr") || status=$?
+  [[ $status -ne 124 ]] || fail "the run under a 500 MB limit hung"
+  if [[ $status -ne 0 ]]; then
+    expect_one_line_error_naming "host memory"
+    [[ ! -e $work/limited.png ]] || fail "an image was written by the failed run"
+  fi
 }
 
 # Issue 14, finding 9: a side output that cannot be written (a folder in its place, or a file where
