@@ -12,6 +12,8 @@
 //                         function makes transparent (host/raycast/empty_space.h); the same image.
 //   TF_CACHED_GRADIENT    1: the shading gradient is interpolated from per-voxel central differences
 //                         computed once per volume (host/raycast/gradient_cache.h).
+//   TF_OPACITY_TABLE      1: the table's opacities are already corrected for the step
+//                         (OpacityCorrection::Table, local ray casting); 0: per sample.
 //   TF_JITTER             1: each ray starts its samples at a per-pixel offset within the first
 //                         step (cl/raycast.cl's rc_start_offset; needs cl/philox.cl).
 //
@@ -43,6 +45,9 @@
 #endif
 #ifndef TF_JITTER
 #define TF_JITTER 0
+#endif
+#ifndef TF_OPACITY_TABLE
+#define TF_OPACITY_TABLE 0
 #endif
 #ifndef TF_BLOCK_VOXELS
 #define TF_BLOCK_VOXELS 8
@@ -100,10 +105,11 @@ typedef struct {
 inline tf_cell tf_cell_at(int4 dims, float3 v) {
     float3 upper = (float3)((float)(dims.x - 1), (float)(dims.y - 1), (float)(dims.z - 1));
     v = clamp(v, (float3)(0.0f), upper);
-    float3 base = floor(v);
+    // Truncation is floor here (v >= 0 after the clamp), and PoCL's floor() is a bit-twiddling
+    // library routine where a conversion is one instruction (perf of the default scene).
+    int x0 = (int)v.x, y0 = (int)v.y, z0 = (int)v.z;
     tf_cell cell;
-    cell.f = v - base;
-    int x0 = (int)base.x, y0 = (int)base.y, z0 = (int)base.z;
+    cell.f = v - (float3)((float)x0, (float)y0, (float)z0);
     int x1 = min(x0 + 1, dims.x - 1), y1 = min(y0 + 1, dims.y - 1), z1 = min(z0 + 1, dims.z - 1);
     size_t row = (size_t)dims.x, slice = (size_t)dims.x * (size_t)dims.y;
     size_t z0Offset = (size_t)z0 * slice, z1Offset = (size_t)z1 * slice;
@@ -147,10 +153,9 @@ inline float tf_sample_image(__read_only image3d_t volume, float3 v) {
 /// outside the range take the end entries, like TransferFunction::evaluate.
 inline float4 tf_lookup_table(__global const float4 *table, uint entries, float lo, float scale, float s) {
     float u = clamp((s - lo) * scale, 0.0f, (float)(entries - 1));
-    float base = floor(u);
-    uint i0 = (uint)base;
+    uint i0 = (uint)u;  // floor: u >= 0 (see tf_cell_at)
     uint i1 = min(i0 + 1, entries - 1);
-    float f = u - base;
+    float f = u - (float)i0;
     float4 a = table[i0], b = table[i1];
     return a + (b - a) * f;
 }

@@ -147,19 +147,52 @@ inline float rc_start_offset(const rc_scene *scene, uint x, uint y) {
 /// x^s for x >= 0, the specular exponent. pow() is correctly rounded in PoCL's library through an
 /// extended-precision log and exp, which took a fifth of a shaded frame on the CPU (perf, default
 /// scene); exp2(s log2 x) is within a few ulp of it, far inside the renderers' tolerance against
-/// the double-precision reference, and is the GPUs' fast path too. x = 0 is explicit: log2(0) is
-/// -inf, and 0 * -inf would be NaN where pow(0, 0) is 1.
+/// the double-precision reference, and is the GPUs' fast path too. An integral exponent up to
+/// 1024 (the usual shininess; 32 in the default scene) is squared and multiplied instead, at most
+/// 10 squarings within about 20 ulp, cheaper still than exp2 and log2 on the CPU. x = 0 is
+/// explicit: log2(0) is -inf, and 0 * -inf would be NaN where pow(0, 0) is 1.
 inline float rc_specular_power(float x, float s) {
+    uint n = (uint)s;
+    if ((float)n == s && n <= 1024u) {
+        float power = 1.0f, square = x;
+        while (n != 0u) {  // no square past the highest bit: it would only underflow
+            if (n & 1u) power *= square;
+            n >>= 1;
+            if (n != 0u) square *= square;
+        }
+        return power;  // x^0 = 1, also for x = 0, as pow
+    }
     return x > 0.0f ? exp2(s * log2(x)) : (s == 0.0f ? 1.0f : 0.0f);
 }
 
-/// One Blinn-Phong term for a light of `radiance` (colour * intensity) arriving from `toLight`.
-inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLight, float3 toViewer,
-                             float3 color, float3 radiance) {
-    float3 halfway = tf_safe_normalize(toLight + toViewer);  // zero when the light faces the viewer
+/// The Blinn-Phong halfway vector; zero when the light faces the viewer.
+inline float3 rc_halfway(float3 toLight, float3 toViewer) { return tf_safe_normalize(toLight + toViewer); }
+
+/// One Blinn-Phong term for a light of `radiance` (colour * intensity) arriving from `toLight`,
+/// with the halfway vector rc_halfway(toLight, toViewer).
+inline float3 rc_blinn_phong_halfway(const rc_scene *scene, float3 normal, float3 toLight, float3 halfway,
+                                     float3 color, float3 radiance) {
     float diffuse = scene->shading.y * fmax(dot(normal, toLight), 0.0f);
     float specular = scene->shading.z * rc_specular_power(fmax(dot(normal, halfway), 0.0f), scene->shading.w);
     return diffuse * color * radiance + specular * radiance;
+}
+
+inline float3 rc_blinn_phong(const rc_scene *scene, float3 normal, float3 toLight, float3 toViewer,
+                             float3 color, float3 radiance) {
+    return rc_blinn_phong_halfway(scene, normal, toLight, rc_halfway(toLight, toViewer), color, radiance);
+}
+
+/// The lights' halfway vectors of a ray: the lights are directional and the ray's direction is
+/// fixed, so rc_march computes them once per ray rather than once per sample (a normalisation
+/// per light and sample, in perf of the default scene).
+#define RC_HALFWAYS (TF_LIGHT_COUNT > 0 ? TF_LIGHT_COUNT : 1)
+inline void rc_ray_halfways(const rc_scene *scene, float3 toViewer, float3 *halfways) {
+#if TF_LIGHT_COUNT == 0
+    halfways[0] = rc_halfway(toViewer, toViewer);
+#else
+    for (int light = 0; light < TF_LIGHT_COUNT; ++light)
+        halfways[light] = rc_halfway(tf_xyz(scene->lights[2 * light]), toViewer);
+#endif
 }
 
 #if TF_CACHED_GRADIENT
@@ -213,17 +246,19 @@ inline bool rc_surface_normal(RC_VOLUME_PARAM volume, const rc_scene *scene, flo
 /// No usable normal (a zero gradient in a homogeneous region, or a NaN or infinite one next to
 /// missing data) leaves the colour unshaded: such a sample has no surface to light, and
 /// darkening it to the ambient term would make homogeneous material look black.
-inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 color, float3 toViewer) {
+/// `halfways` come from rc_ray_halfways.
+inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, float3 color, float3 toViewer,
+                       const float3 *halfways) {
     float3 normal;
     if (!rc_surface_normal(volume, scene, v, toViewer, &normal)) return color;
 
     float3 lit = scene->shading.x * color;
 #if TF_LIGHT_COUNT == 0
-    lit += rc_blinn_phong(scene, normal, toViewer, toViewer, color, (float3)(1.0f));
+    lit += rc_blinn_phong_halfway(scene, normal, toViewer, halfways[0], color, (float3)(1.0f));
 #else
     for (int light = 0; light < TF_LIGHT_COUNT; ++light)
-        lit += rc_blinn_phong(scene, normal, tf_xyz(scene->lights[2 * light]), toViewer, color,
-                              tf_xyz(scene->lights[2 * light + 1]));
+        lit += rc_blinn_phong_halfway(scene, normal, tf_xyz(scene->lights[2 * light]), halfways[light], color,
+                                      tf_xyz(scene->lights[2 * light + 1]));
 #endif
     return lit;
 }
@@ -234,8 +269,8 @@ inline float3 rc_shade(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 v, 
 /// so a sample's block is exactly the block of the voxels it interpolates.
 inline int3 rc_block_of(const rc_scene *scene, float3 v) {
     float3 upper = (float3)((float)(scene->dims.x - 1), (float)(scene->dims.y - 1), (float)(scene->dims.z - 1));
-    float3 base = floor(clamp(v, (float3)(0.0f), upper));
-    int3 voxel = (int3)((int)base.x, (int)base.y, (int)base.z);
+    float3 clamped = clamp(v, (float3)(0.0f), upper);
+    int3 voxel = (int3)((int)clamped.x, (int)clamped.y, (int)clamped.z);  // floor, as in tf_cell_at
     return min(voxel / TF_BLOCK_VOXELS, (int3)(scene->blocks.x - 1, scene->blocks.y - 1, scene->blocks.z - 1));
 }
 
@@ -272,6 +307,14 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
                      float offset, uint *sample, uint maxSamples, float4 *rgba) {
     float4 accumulated = *rgba;
     float3 toViewer = -direction;
+    // The sample's voxel position is eyeVoxel + directionVoxel * t: three multiply-adds instead of
+    // three divisions per sample, the form rc_block_exit's margin already assumes.
+    float3 eyeVoxel = (scene->eye - scene->origin) / scene->spacing;
+    float3 directionVoxel = direction / scene->spacing;
+#if TF_SHADING
+    float3 halfways[RC_HALFWAYS];
+    rc_ray_halfways(scene, toViewer, halfways);
+#endif
     uint k = *sample;
     bool finished = false;
     for (uint taken = 0; taken < maxSamples; ++taken, ++k) {
@@ -280,7 +323,7 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
             finished = true;
             break;
         }
-        float3 v = (scene->eye + direction * t - scene->origin) / scene->spacing;
+        float3 v = eyeVoxel + directionVoxel * t;
 #if TF_SKIP_EMPTY
         int3 block = rc_block_of(scene, v);
         if (rc_block_empty(scene, block)) {
@@ -298,11 +341,15 @@ inline bool rc_march(RC_VOLUME_PARAM volume, const rc_scene *scene, float3 direc
         float s = rc_sample(volume, scene, v);
         if (isnan(s)) continue;  // missing data is empty space
         float4 classified = tf_lookup_table(scene->table, scene->tableEntries, scene->tableLo, scene->tableScale, s);
+#if TF_OPACITY_TABLE
+        float alpha = classified.w;  // the table's opacities are corrected for the step
+#else
         float alpha = tf_correct_opacity(classified.w, scene->opacityRatio);
+#endif
         if (!(alpha > 0.0f)) continue;  // contributes nothing: skip the gradient
         float3 color = tf_xyz(classified);
 #if TF_SHADING
-        color = rc_shade(volume, scene, v, color, toViewer);
+        color = rc_shade(volume, scene, v, color, toViewer, halfways);
 #endif
         float weight = (1.0f - accumulated.w) * alpha;
         accumulated.x += weight * color.x;

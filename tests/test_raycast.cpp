@@ -24,6 +24,7 @@
 
 #include "dispatcher/executor.h"
 #include "host/core/camera.h"
+#include "host/core/input_error.h"
 #include "host/raycast/raycaster.h"
 #include "host/scene/scene.h"
 #include "support.h"
@@ -292,6 +293,51 @@ TEST_CASE("raycast: the kernels agree with renderReference" * doctest::timeout(1
         const double difference = maxAbsDifference(raycaster.render(settings), reference);
         MESSAGE("image sampling vs reference: max abs difference " << difference);
         CHECK(difference <= imageTolerance);
+    }
+}
+
+TEST_CASE("raycast: opacity corrected in the table stays within 1e-4 of the per-sample correction" * doctest::timeout(180)) {
+    // OpacityCorrection::Table interpolates corrected opacities instead of correcting the
+    // interpolated one; at 1024 entries the two differ by the table's curvature over one entry.
+    // Measured on PoCL: max abs 6e-7 against per sample at step 0.5 and 2 (1e-5 and 2e-5 against
+    // the reference, whose tolerance is the kernels' 2e-3). A table left at the step of an earlier
+    // frame would be off by the whole correction.
+    const Volume volume = marschnerLobb(32);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    Raycaster raycaster(testExecutor(), volume, tf);
+    RaycastSettings settings = shadedMarschnerLobbSettings(40, 32);
+    settings.sampling = VolumeSampling::Buffer;
+    const double tolerance = 1e-4, referenceTolerance = 2e-3;
+    for (double step : {0.5, 2.0}) {
+        settings.stepVoxels = step;
+        const RgbaImage reference = renderReference(volume, tf, settings);
+        settings.opacityCorrection = OpacityCorrection::PerSample;
+        const RgbaImage perSample = raycaster.render(settings);
+        settings.opacityCorrection = OpacityCorrection::Table;
+        for (PackageLayout layout : {PackageLayout::Tiles, PackageLayout::Rays}) {
+            settings.layout = layout;
+            const RgbaImage table = raycaster.render(settings);
+            const double difference = maxAbsDifference(table, perSample);
+            MESSAGE("step " << step << ", " << to_string(layout) << ": table vs per sample " << difference
+                            << ", vs reference " << maxAbsDifference(table, reference));
+            CHECK(difference <= tolerance);
+            CHECK(maxAbsDifference(table, reference) <= referenceTolerance);
+        }
+    }
+}
+
+TEST_CASE("raycast: opacity_correction is a scene key" * doctest::timeout(30)) {
+    const std::string scene = R"({"volume": "v.vti", "transfer_function": "tf.json"})";
+    CHECK(raycastSettingsFromScene(parseScene(scene, "/s/scene.json")).opacityCorrection == RaycastSettings{}.opacityCorrection);
+    CHECK(raycastSettingsFromScene(parseScene(scene, "/s/scene.json", {"opacity_correction=table"})).opacityCorrection ==
+          OpacityCorrection::Table);
+    CHECK(raycastSettingsFromScene(parseScene(scene, "/s/scene.json", {"opacity_correction=per_sample"}))
+              .opacityCorrection == OpacityCorrection::PerSample);
+    try {
+        parseScene(scene, "/s/scene.json", {"opacity_correction=linear"});
+        FAIL("accepted opacity_correction=linear");
+    } catch (const InputError &error) {
+        CHECK(std::string(error.what()).find("'opacity_correction'") != std::string::npos);
     }
 }
 

@@ -15,6 +15,8 @@
 //   "jitter"             true | false: ray-start jitter within the first step.
 //   "seed"               integer in [0, 2^53]: the jitter's stream; same seed, same image.
 //   "gradients"          "per_sample" | "cached": the shading gradient per sample or once per volume.
+//   "opacity_correction" "per_sample" | "table": the step's opacity correction per sample or baked
+//                        into the transfer-function table once per frame.
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -75,6 +77,9 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");
     settings.gradients = scene.choice("gradients", settings.gradients,
                                       {{"per_sample", GradientMode::PerSample}, {"cached", GradientMode::Cached}});
+    settings.opacityCorrection =
+        scene.choice("opacity_correction", settings.opacityCorrection,
+                     {{"per_sample", OpacityCorrection::PerSample}, {"table", OpacityCorrection::Table}});
 }
 
 }  // namespace tierflow

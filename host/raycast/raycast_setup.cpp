@@ -40,6 +40,12 @@ std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &t
     return transferFunction.bake(kTableEntries, range[0], range[1]);
 }
 
+std::vector<glm::vec4> correctTableOpacity(const std::vector<glm::vec4> &table, double ratio) {
+    std::vector<glm::vec4> corrected = table;
+    for (glm::vec4 &entry : corrected) entry.a = float(correctOpacity(entry.a, ratio, 1.0));
+    return corrected;
+}
+
 /// Entries per scalar unit for the linear lookup; 0 for an empty range (a constant volume),
 /// which maps every scalar to entry 0 = evaluate(lo).
 double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range) {

@@ -24,6 +24,9 @@ double sampleStep(const Volume &volume, double stepVoxels);
 /// The baked table and the scalar range [lo, hi] its entries span (inclusive ends).
 std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &transferFunction,
                                  std::array<double, 2> &range);
+/// The table with each entry's opacity corrected for a step of `ratio` unit distances
+/// (OpacityCorrection::Table), in double precision; colours unchanged.
+std::vector<glm::vec4> correctTableOpacity(const std::vector<glm::vec4> &table, double ratio);
 /// Entries per scalar unit for the linear lookup; 0 for an empty range.
 double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range);
 /// Per light: unit direction towards the light and radiance; empty means the headlight.

@@ -184,6 +184,7 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     FrameArguments &f = impl.frame;
     fillSceneArguments(f, impl, settings,
                        sampleWithImages(impl.executor, impl.volume, impl.volumeHasNaN, settings.sampling));
+    f.opacityTable = settings.opacityCorrection == OpacityCorrection::Table;
     f.earlyTermination = float(settings.earlyTermination);
     f.layout = settings.layout;
     f.tileSize = cl_uint(settings.tileSize);

@@ -73,6 +73,7 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
         .define("TF_EARLY_TERMINATION", earlyTermination)
         .define("TF_SKIP_EMPTY", scene.skipEmptySpace)
         .define("TF_CACHED_GRADIENT", scene.cachedGradients)
+        .define("TF_OPACITY_TABLE", scene.opacityTable)
         .define("TF_BLOCK_VOXELS", kBlockVoxels);
     return options;
 }
@@ -105,6 +106,14 @@ void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, con
         gradients = device.createBuffer("gradients " + volume.source, baked.gradients->voxels.size() * sizeof(cl_short4),
                                         CL_MEM_READ_ONLY, baked.gradients->voxels.data());
     if (!gradients) gradients = device.createBuffer("gradients placeholder", sizeof(cl_short4), CL_MEM_READ_ONLY);
+    if (scene.opacityTable && (!correctedTable || correctedTable.bytes() != tableBytes || correctedVersion != baked.tableVersion ||
+                               correctedRatio != scene.opacityRatio)) {
+        if (!correctedTable || correctedTable.bytes() != tableBytes) correctedTable = device.createBuffer("corrected transfer-function table", tableBytes, CL_MEM_READ_ONLY);
+        const std::vector<glm::vec4> corrected = correctTableOpacity(tableEntries, scene.opacityRatio);
+        device.write(correctedTable, corrected.data(), tableBytes);
+        correctedVersion = baked.tableVersion;
+        correctedRatio = scene.opacityRatio;
+    }
     const size_t lightBytes = std::max<size_t>(scene.lights.size(), 2) * sizeof(cl_float4);
     if (!lights || lights.bytes() < lightBytes) lights = device.createBuffer("lights", lightBytes, CL_MEM_READ_ONLY);
     if (!scene.lights.empty()) device.write(lights, scene.lights.data(), scene.lights.size() * sizeof(cl_float4));
@@ -121,7 +130,7 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     else
         args.add(uploads.volumeBuffer);
     const float tableLo = float(tableRange[0]), scale = float(tableScale(tableEntries, tableRange));
-    args.add(uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
+    args.add(scene.opacityTable ? uploads.correctedTable : uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
     args.add(uploads.occupancy).add(scene.blockCounts).add(scene.jitterSeed);

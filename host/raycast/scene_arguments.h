@@ -59,6 +59,9 @@ struct SceneArguments {
     cl_uint2 jitterSeed{};          ///< RaycastSettings::seed as a Philox key
     bool cachedGradients = false;   ///< RaycastSettings::gradients == Cached
     cl_float4 gradientScale{};      ///< GradientCache::scale
+    /// OpacityCorrection::Table: the kernels read a copy of the table whose opacities are
+    /// corrected for opacityRatio (VolumeUploads::correctedTable). The local ray caster only.
+    bool opacityTable = false;
 };
 
 /// Fills `scene` for a frame (computing the volume's gradient cache when the settings first ask
@@ -80,6 +83,11 @@ struct VolumeUploads {
     Buffer occupancy;           ///< one byte per block
     Buffer gradients;           ///< GradientCache::voxels once used, else a placeholder of one entry
     Buffer lights;
+    /// SceneArguments::opacityTable: the table with corrected opacities, for the ratio and table
+    /// version it was baked for.
+    Buffer correctedTable;
+    float correctedRatio = -1.0f;
+    uint64_t correctedVersion = 0;
 
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
