@@ -14,6 +14,8 @@
 //                         computed once per volume (host/raycast/gradient_cache.h).
 //   TF_OPACITY_TABLE      1: the table's opacities are already corrected for the step
 //                         (OpacityCorrection::Table, local ray casting); 0: per sample.
+//   TF_PACKET             rays one work-item marches together as vectors in the tiles layout
+//                         (cl/raycast.cl's raycast_packets; 1: raycast_tiles, one ray each).
 //   TF_JITTER             1: each ray starts its samples at a per-pixel offset within the first
 //                         step (cl/raycast.cl's rc_start_offset; needs cl/philox.cl).
 //
@@ -48,6 +50,9 @@
 #endif
 #ifndef TF_OPACITY_TABLE
 #define TF_OPACITY_TABLE 0
+#endif
+#ifndef TF_PACKET
+#define TF_PACKET 1
 #endif
 #ifndef TF_BLOCK_VOXELS
 #define TF_BLOCK_VOXELS 8

@@ -375,6 +375,348 @@ inline float4 rc_over_background(const rc_scene *scene, float4 rgba) {
     return rgba + (1.0f - rgba.w) * scene->background;
 }
 
+#if TF_PACKET > 1 && !TF_SAMPLE_IMAGE
+// Ray packets (TF_PACKET rays per work-item, tiles layout, buffer sampling). PoCL runs a
+// work-group as a loop over its work-items and vectorises that loop only where the kernel body
+// has no loop of its own; the ray march is one, so every sample ran in scalar code (perf of the
+// default scene: rc_march, rc_surface_normal and rc_blinn_phong as calls, no ymm register). Here
+// one work-item marches TF_PACKET rays of its tile (consecutive pixels in the tile's row order)
+// in lockstep as OpenCL vectors, which the CPU compiler maps onto AVX: the arithmetic of a
+// sample is shared by the packet, the voxel, table and gradient reads stay one load per lane
+// (rc_gather). Each lane takes exactly the samples of the scalar march (the same t_k, block
+// jumps, early termination); the float operations are the same but for dot products and the
+// opacity correction's exp2/log2, whose vector forms may round differently (test: the image
+// within 1e-5 of raycast_tiles).
+#define RC_CAT(a, b) a##b
+#define RC_XCAT(a, b) RC_CAT(a, b)
+#define floatP RC_XCAT(float, TF_PACKET)
+#define intP RC_XCAT(int, TF_PACKET)
+#define uintP RC_XCAT(uint, TF_PACKET)
+#define convert_floatP RC_XCAT(convert_float, TF_PACKET)
+#define convert_intP RC_XCAT(convert_int, TF_PACKET)
+#define convert_uintP RC_XCAT(convert_uint, TF_PACKET)
+#define vloadP RC_XCAT(vload, TF_PACKET)
+#define vstoreP RC_XCAT(vstore, TF_PACKET)
+#define as_uintP RC_XCAT(as_uint, TF_PACKET)
+
+/// data[index] per lane. OpenCL C has no gather; a loop of scalar loads through private arrays,
+/// which the compiler unrolls into loads and inserts.
+inline floatP rc_gather(__global const float *data, uintP index) {
+    uint indices[TF_PACKET];
+    float values[TF_PACKET];
+    vstoreP(index, 0, indices);
+    for (int lane = 0; lane < TF_PACKET; ++lane) values[lane] = data[indices[lane]];
+    return vloadP(0, values);
+}
+
+/// A packet of points in voxel coordinates.
+typedef struct {
+    floatP x, y, z;
+} rc_points;
+
+/// tf_cell_at per lane: the eight voxels' indices (x fastest, c[1 * dx + 2 * dy + 4 * dz]) and
+/// the weights, in the same operations. Indices are 32-bit: the host takes packets only for
+/// volumes of fewer than 2^32 voxels.
+typedef struct {
+    uintP c[8];
+    floatP fx, fy, fz;
+} rc_cells;
+
+inline rc_cells rc_cells_at(int4 dims, rc_points p) {
+    floatP x = clamp(p.x, 0.0f, (float)(dims.x - 1));
+    floatP y = clamp(p.y, 0.0f, (float)(dims.y - 1));
+    floatP z = clamp(p.z, 0.0f, (float)(dims.z - 1));
+    intP x0 = convert_intP(x), y0 = convert_intP(y), z0 = convert_intP(z);  // floor: x >= 0
+    rc_cells cells;
+    cells.fx = x - convert_floatP(x0);
+    cells.fy = y - convert_floatP(y0);
+    cells.fz = z - convert_floatP(z0);
+    intP x1 = min(x0 + 1, dims.x - 1), y1 = min(y0 + 1, dims.y - 1), z1 = min(z0 + 1, dims.z - 1);
+    uint row = (uint)dims.x, slice = (uint)dims.x * (uint)dims.y;
+    uintP z0Offset = convert_uintP(z0) * slice, z1Offset = convert_uintP(z1) * slice;
+    uintP y0Offset = convert_uintP(y0) * row, y1Offset = convert_uintP(y1) * row;
+    uintP ux0 = convert_uintP(x0), ux1 = convert_uintP(x1);
+    cells.c[0] = z0Offset + y0Offset + ux0;
+    cells.c[1] = z0Offset + y0Offset + ux1;
+    cells.c[2] = z0Offset + y1Offset + ux0;
+    cells.c[3] = z0Offset + y1Offset + ux1;
+    cells.c[4] = z1Offset + y0Offset + ux0;
+    cells.c[5] = z1Offset + y0Offset + ux1;
+    cells.c[6] = z1Offset + y1Offset + ux0;
+    cells.c[7] = z1Offset + y1Offset + ux1;
+    return cells;
+}
+
+/// Trilinear interpolation of eight corner values, tf_sample_buffer's order of operations.
+inline floatP rc_trilinear(const floatP *c, const rc_cells *cells) {
+    floatP c00 = c[0] + (c[1] - c[0]) * cells->fx, c10 = c[2] + (c[3] - c[2]) * cells->fx;
+    floatP c01 = c[4] + (c[5] - c[4]) * cells->fx, c11 = c[6] + (c[7] - c[6]) * cells->fx;
+    floatP c0 = c00 + (c10 - c00) * cells->fy, c1 = c01 + (c11 - c01) * cells->fy;
+    return c0 + (c1 - c0) * cells->fz;
+}
+
+inline floatP rc_sample_packet(__global const float *volume, int4 dims, rc_points p) {
+    rc_cells cells = rc_cells_at(dims, p);
+    floatP c[8];
+    for (int corner = 0; corner < 8; ++corner) c[corner] = rc_gather(volume, cells.c[corner]);
+    return rc_trilinear(c, &cells);
+}
+
+#if TF_SHADING
+/// The shading gradient per lane, rc_surface_normal's; `valid` clears lanes without one.
+inline rc_points rc_gradient_packet(__global const float *volume, const rc_scene *scene, rc_points p, intP *valid) {
+    rc_points g;
+#if TF_CACHED_GRADIENT
+    rc_cells cells = rc_cells_at(scene->dims, p);
+    floatP cx[8], cy[8], cz[8];
+    intP missing = (intP)(0);
+    __global const short *words = (__global const short *)scene->gradients;
+    for (int corner = 0; corner < 8; ++corner) {
+        uint indices[TF_PACKET];
+        float x[TF_PACKET], y[TF_PACKET], z[TF_PACKET];
+        int w[TF_PACKET];
+        vstoreP(cells.c[corner], 0, indices);
+        for (int lane = 0; lane < TF_PACKET; ++lane) {
+            short4 voxel = vload4(indices[lane], words);
+            x[lane] = (float)voxel.x;
+            y[lane] = (float)voxel.y;
+            z[lane] = (float)voxel.z;
+            w[lane] = voxel.w;
+        }
+        cx[corner] = vloadP(0, x);
+        cy[corner] = vloadP(0, y);
+        cz[corner] = vloadP(0, z);
+        missing |= vloadP(0, w);
+    }
+    g.x = rc_trilinear(cx, &cells) * scene->gradientScale.x;
+    g.y = rc_trilinear(cy, &cells) * scene->gradientScale.y;
+    g.z = rc_trilinear(cz, &cells) * scene->gradientScale.z;
+    *valid &= missing == 0;
+#else
+    rc_points a = p, b = p;
+    a.x = p.x + 1.0f;
+    b.x = p.x - 1.0f;
+    g.x = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.x);
+    a = p, b = p;
+    a.y = p.y + 1.0f;
+    b.y = p.y - 1.0f;
+    g.y = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.y);
+    a = p, b = p;
+    a.z = p.z + 1.0f;
+    b.z = p.z - 1.0f;
+    g.z = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.z);
+#endif
+    return g;
+}
+
+/// rc_specular_power per lane for one exponent.
+inline floatP rc_specular_power_packet(floatP x, float s) {
+    uint n = (uint)s;
+    if ((float)n == s && n <= 1024u) {
+        floatP power = (floatP)(1.0f), square = x;
+        while (n != 0u) {
+            if (n & 1u) power *= square;
+            n >>= 1;
+            if (n != 0u) square *= square;
+        }
+        return power;
+    }
+    return select(select((floatP)(0.0f), (floatP)(1.0f), (intP)(s == 0.0f ? -1 : 0)), exp2(s * log2(x)), x > 0.0f);
+}
+
+/// rc_blinn_phong_halfway per lane: lit += diffuse * color * radiance + specular * radiance.
+inline void rc_blinn_phong_packet(const rc_scene *scene, rc_points n, rc_points toLight, rc_points halfway,
+                                  const rc_points *color, float3 radiance, rc_points *lit) {
+    floatP diffuse = scene->shading.y * fmax(n.x * toLight.x + n.y * toLight.y + n.z * toLight.z, 0.0f);
+    floatP specular = scene->shading.z *
+        rc_specular_power_packet(fmax(n.x * halfway.x + n.y * halfway.y + n.z * halfway.z, 0.0f), scene->shading.w);
+    lit->x += diffuse * color->x * radiance.x + specular * radiance.x;
+    lit->y += diffuse * color->y * radiance.y + specular * radiance.y;
+    lit->z += diffuse * color->z * radiance.z + specular * radiance.z;
+}
+#endif
+
+__kernel void raycast_packets(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint tileSize) {
+    TF_CONTEXT(tf);
+    RC_SCENE(scene);
+    const float3 eyeVoxel = (scene.eye - scene.origin) / scene.spacing;
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        RaycastTilePackage tile = *(__global const RaycastTilePackage *)tf_package(&tf, i);
+        // The packet's rays: set up per lane with raycast_tiles' functions.
+        float dx[TF_PACKET], dy[TF_PACKET], dz[TF_PACKET], nearArray[TF_PACKET], farArray[TF_PACKET];
+        float offsetArray[TF_PACKET];
+        int liveArray[TF_PACKET];
+        uint pixelArray[TF_PACKET];
+#if TF_SHADING
+        float vx[TF_PACKET], vy[TF_PACKET], vz[TF_PACKET];
+        float hx[RC_HALFWAYS][TF_PACKET], hy[RC_HALFWAYS][TF_PACKET], hz[RC_HALFWAYS][TF_PACKET];
+#endif
+        for (int lane = 0; lane < TF_PACKET; ++lane) {
+            uint inTile = (uint)get_local_id(0) * TF_PACKET + (uint)lane;
+            uint x = tile.tileX * tileSize + inTile % tileSize;
+            uint y = tile.tileY * tileSize + inTile / tileSize;
+            bool pixel = inTile < tileSize * tileSize && x < width && y < height;
+            float3 direction = pixel ? rc_ray_direction(&scene, x, y) : (float3)(0.0f, 0.0f, 1.0f);
+            float tNear = 0.0f, tFar = 0.0f;
+            bool hit = pixel && tf_intersect_box(scene.eye, direction, scene.boxMin, scene.boxMax, &tNear, &tFar);
+            float3 directionVoxel = direction / scene.spacing;
+            dx[lane] = directionVoxel.x;
+            dy[lane] = directionVoxel.y;
+            dz[lane] = directionVoxel.z;
+            nearArray[lane] = tNear;
+            farArray[lane] = tFar;
+            offsetArray[lane] = pixel ? rc_start_offset(&scene, x, y) : 0.5f;
+            liveArray[lane] = hit ? -1 : 0;
+            pixelArray[lane] = pixel ? y * width + x : UINT_MAX;
+#if TF_SHADING
+            float3 laneHalfways[RC_HALFWAYS];
+            rc_ray_halfways(&scene, -direction, laneHalfways);
+            for (int h = 0; h < RC_HALFWAYS; ++h) {
+                hx[h][lane] = laneHalfways[h].x;
+                hy[h][lane] = laneHalfways[h].y;
+                hz[h][lane] = laneHalfways[h].z;
+            }
+            vx[lane] = -direction.x;  // toViewer in world units, as the scalar march has it
+            vy[lane] = -direction.y;
+            vz[lane] = -direction.z;
+#endif
+        }
+        rc_points dir = {vloadP(0, dx), vloadP(0, dy), vloadP(0, dz)};
+        const floatP tNear = vloadP(0, nearArray), tFar = vloadP(0, farArray), offset = vloadP(0, offsetArray);
+        intP active = vloadP(0, liveArray);
+#if TF_SHADING
+        const rc_points toViewer = {vloadP(0, vx), vloadP(0, vy), vloadP(0, vz)};
+#endif
+        floatP r = (floatP)(0.0f), g = (floatP)(0.0f), b = (floatP)(0.0f), a = (floatP)(0.0f);
+        uintP k = (uintP)(0u);
+        while (any(active)) {
+            floatP t = tNear + (convert_floatP(k) + offset) * scene.step;
+            active &= t < tFar;
+            rc_points v = {eyeVoxel.x + dir.x * t, eyeVoxel.y + dir.y * t, eyeVoxel.z + dir.z * t};
+            intP sampled = active;
+            uintP next = k + 1u;
+#if TF_SKIP_EMPTY
+            {
+                // rc_block_of, rc_block_empty and rc_block_exit per lane.
+                intP bx = min(convert_intP(clamp(v.x, 0.0f, (float)(scene.dims.x - 1))) / TF_BLOCK_VOXELS, scene.blocks.x - 1);
+                intP by = min(convert_intP(clamp(v.y, 0.0f, (float)(scene.dims.y - 1))) / TF_BLOCK_VOXELS, scene.blocks.y - 1);
+                intP bz = min(convert_intP(clamp(v.z, 0.0f, (float)(scene.dims.z - 1))) / TF_BLOCK_VOXELS, scene.blocks.z - 1);
+                uint blockIndex[TF_PACKET];
+                int occupied[TF_PACKET];
+                vstoreP(convert_uintP((bz * scene.blocks.y + by) * scene.blocks.x + bx), 0, blockIndex);
+                for (int lane = 0; lane < TF_PACKET; ++lane) occupied[lane] = scene.occupancy[blockIndex[lane]] != 0 ? -1 : 0;
+                intP empty = active & ~vloadP(0, occupied);
+                if (any(empty)) {
+                    float margin = 1e-3f + 1e-5f * (fabs(eyeVoxel.x) + fabs(eyeVoxel.y) + fabs(eyeVoxel.z) +
+                                                    (float)(scene.dims.x + scene.dims.y + scene.dims.z));
+                    floatP exit = (floatP)(INFINITY);
+                    exit = select(exit, fmin(exit, (convert_floatP((bx + 1) * TF_BLOCK_VOXELS) - margin - eyeVoxel.x) / dir.x),
+                                  dir.x > 0.0f & bx < scene.blocks.x - 1);
+                    exit = select(exit, fmin(exit, (convert_floatP(bx * TF_BLOCK_VOXELS) + margin - eyeVoxel.x) / dir.x),
+                                  dir.x < 0.0f & bx > 0);
+                    exit = select(exit, fmin(exit, (convert_floatP((by + 1) * TF_BLOCK_VOXELS) - margin - eyeVoxel.y) / dir.y),
+                                  dir.y > 0.0f & by < scene.blocks.y - 1);
+                    exit = select(exit, fmin(exit, (convert_floatP(by * TF_BLOCK_VOXELS) + margin - eyeVoxel.y) / dir.y),
+                                  dir.y < 0.0f & by > 0);
+                    exit = select(exit, fmin(exit, (convert_floatP((bz + 1) * TF_BLOCK_VOXELS) - margin - eyeVoxel.z) / dir.z),
+                                  dir.z > 0.0f & bz < scene.blocks.z - 1);
+                    exit = select(exit, fmin(exit, (convert_floatP(bz * TF_BLOCK_VOXELS) + margin - eyeVoxel.z) / dir.z),
+                                  dir.z < 0.0f & bz > 0);
+                    active &= ~(empty & !(exit < tFar));  // the rest of the ray lies in the block
+                    floatP jump = ceil((exit - tNear) / scene.step - offset);
+                    next = select(next, convert_uintP(jump), empty & jump > convert_floatP(k) + 1.0f);
+                    sampled &= ~empty;
+                }
+            }
+#endif
+            if (any(sampled)) {
+                floatP s = rc_sample_packet(volume, scene.dims, v);
+                sampled &= !isnan(s);
+                s = select((floatP)(scene.tableLo), s, sampled);  // no lookup of a NaN
+                // tf_lookup_table per lane.
+                floatP u = clamp((s - scene.tableLo) * scene.tableScale, 0.0f, (float)(scene.tableEntries - 1));
+                uintP i0 = convert_uintP(u);
+                uintP i1 = min(i0 + 1u, scene.tableEntries - 1u);
+                floatP f = u - convert_floatP(i0);
+                uint lower[TF_PACKET], upper[TF_PACKET];
+                float weights[TF_PACKET];
+                vstoreP(f, 0, weights);
+                float cr[TF_PACKET], cg[TF_PACKET], cb[TF_PACKET], ca[TF_PACKET];
+                vstoreP(i0, 0, lower);
+                vstoreP(i1, 0, upper);
+                for (int lane = 0; lane < TF_PACKET; ++lane) {
+                    float4 lo = scene.table[lower[lane]], hi = scene.table[upper[lane]];
+                    float4 entry = lo + (hi - lo) * weights[lane];
+                    cr[lane] = entry.x;
+                    cg[lane] = entry.y;
+                    cb[lane] = entry.z;
+                    ca[lane] = entry.w;
+                }
+                rc_points color = {vloadP(0, cr), vloadP(0, cg), vloadP(0, cb)};
+                floatP alphaPerUnit = vloadP(0, ca);
+#if TF_OPACITY_TABLE
+                floatP alpha = alphaPerUnit;
+#else
+                floatP alpha = select(select(1.0f - exp2(scene.opacityRatio * log2(1.0f - alphaPerUnit)), (floatP)(1.0f),
+                                             alphaPerUnit >= 1.0f),
+                                      (floatP)(0.0f), !(alphaPerUnit > 0.0f));
+#endif
+                intP contributes = sampled & alpha > 0.0f;
+                if (any(contributes)) {
+#if TF_SHADING
+                    intP valid = contributes;
+                    rc_points gradient = rc_gradient_packet(volume, &scene, v, &valid);
+                    floatP lengthSquared = gradient.x * gradient.x + gradient.y * gradient.y + gradient.z * gradient.z;
+                    valid &= lengthSquared > 0.0f & !isinf(lengthSquared);
+                    if (any(valid)) {
+                        floatP length = sqrt(lengthSquared);
+                        rc_points n = {-gradient.x / length, -gradient.y / length, -gradient.z / length};
+                        intP away = n.x * toViewer.x + n.y * toViewer.y + n.z * toViewer.z < 0.0f;
+                        n.x = select(n.x, -n.x, away);
+                        n.y = select(n.y, -n.y, away);
+                        n.z = select(n.z, -n.z, away);
+                        rc_points lit = {scene.shading.x * color.x, scene.shading.x * color.y, scene.shading.x * color.z};
+#if TF_LIGHT_COUNT == 0
+                        rc_points halfway = {vloadP(0, hx[0]), vloadP(0, hy[0]), vloadP(0, hz[0])};
+                        rc_blinn_phong_packet(&scene, n, toViewer, halfway, &color, (float3)(1.0f), &lit);
+#else
+                        for (int light = 0; light < TF_LIGHT_COUNT; ++light) {
+                            float3 toLight = tf_xyz(scene.lights[2 * light]);
+                            rc_points towards = {(floatP)(toLight.x), (floatP)(toLight.y), (floatP)(toLight.z)};
+                            rc_points halfway = {vloadP(0, hx[light]), vloadP(0, hy[light]), vloadP(0, hz[light])};
+                            rc_blinn_phong_packet(&scene, n, towards, halfway, &color, tf_xyz(scene.lights[2 * light + 1]), &lit);
+                        }
+#endif
+                        color.x = select(color.x, lit.x, valid);
+                        color.y = select(color.y, lit.y, valid);
+                        color.z = select(color.z, lit.z, valid);
+                    }
+#endif
+                    floatP weight = (1.0f - a) * alpha;
+                    r = select(r, r + weight * color.x, contributes);
+                    g = select(g, g + weight * color.y, contributes);
+                    b = select(b, b + weight * color.z, contributes);
+                    a = select(a, a + weight, contributes);
+#if TF_EARLY_TERMINATION
+                    active &= ~(contributes & a >= scene.earlyTermination);
+#endif
+                }
+            }
+            k = next;
+        }
+        float outR[TF_PACKET], outG[TF_PACKET], outB[TF_PACKET], outA[TF_PACKET];
+        vstoreP(r, 0, outR);
+        vstoreP(g, 0, outG);
+        vstoreP(b, 0, outB);
+        vstoreP(a, 0, outA);
+        for (int lane = 0; lane < TF_PACKET; ++lane)
+            if (pixelArray[lane] != UINT_MAX)
+                output[pixelArray[lane]] =
+                    rc_over_background(&scene, (float4)(outR[lane], outG[lane], outB[lane], outA[lane]));
+    }
+}
+#endif
+
 __kernel void raycast_tiles(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint tileSize) {
     TF_CONTEXT(tf);
     RC_SCENE(scene);

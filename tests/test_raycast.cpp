@@ -296,6 +296,82 @@ TEST_CASE("raycast: the kernels agree with renderReference" * doctest::timeout(1
     }
 }
 
+TEST_CASE("raycast: ray packets give raycast_tiles' image within 1e-5" * doctest::timeout(600)) {
+    // raycast_packets takes each ray's samples as raycast_tiles does; only dot products and
+    // exp2/log2 may round differently in vector form (measured on PoCL: bit for bit with
+    // integral shininess and the opacity table, at most 2.4e-7 otherwise).
+    // 45x38 leaves partial tiles, tile size 3 packets that straddle rows and tiles.
+    Volume volume = marschnerLobb(32);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    RaycastSettings settings = shadedMarschnerLobbSettings(45, 38);
+    settings.sampling = VolumeSampling::Buffer;
+    settings.layout = PackageLayout::Tiles;
+    const double tolerance = 1e-5;
+    auto compare = [&](Raycaster &raycaster, const std::string &what) {
+        RaycastSettings scalar = settings;
+        scalar.packetWidth = 1;
+        const RgbaImage expected = raycaster.render(scalar);
+        double largest = 0.0;
+        for (int packet : {4, 8, 16})
+            for (int tileSize : {3, 8, 16}) {
+                RaycastSettings packets = settings;
+                packets.packetWidth = packet;
+                packets.tileSize = tileSize;
+                const double difference = maxAbsDifference(raycaster.render(packets), expected);
+                INFO(what << ", packet " << packet << ", tile " << tileSize << ": max abs difference " << difference);
+                CHECK(difference <= tolerance);
+                largest = std::max(largest, difference);
+            }
+        MESSAGE(what << ": packets vs raycast_tiles, max abs difference " << largest);
+    };
+    {
+        Raycaster raycaster(testExecutor(), volume, tf);
+        for (GradientMode gradients : {GradientMode::PerSample, GradientMode::Cached}) {
+            settings.gradients = gradients;
+            compare(raycaster, gradients == GradientMode::Cached ? "two lights, cached gradients" : "two lights");
+        }
+        settings.gradients = GradientMode::PerSample;
+        settings.lights.clear();
+        settings.shading.shininess = 7.5;  // not integral: exp2(s log2 x)
+        compare(raycaster, "headlight");
+        settings.opacityCorrection = OpacityCorrection::PerSample;
+        settings.jitter = false;
+        settings.earlyTermination = 1.0;
+        compare(raycaster, "per-sample opacity, no jitter, no early termination");
+        settings.shading.enabled = false;
+        settings.emptySpaceSkipping = false;
+        compare(raycaster, "unshaded, no skipping");
+
+        // Skipping changes which samples are taken, never the sum: the same image.
+        settings = shadedMarschnerLobbSettings(45, 38);
+        settings.sampling = VolumeSampling::Buffer;
+        settings.packetWidth = 8;
+        const RgbaImage skipping = raycaster.render(settings);
+        settings.emptySpaceSkipping = false;
+        CHECK(maxAbsDifference(raycaster.render(settings), skipping) <= 1e-6);
+    }
+    // NaN voxels: empty space, and gradients next to them leave samples unshaded.
+    for (size_t i = 0; i < volume.values.size(); i += 7) volume.values[i] = std::numeric_limits<float>::quiet_NaN();
+    Raycaster withNaN(testExecutor(), volume, tf);
+    settings = shadedMarschnerLobbSettings(45, 38);
+    settings.sampling = VolumeSampling::Buffer;
+    compare(withNaN, "NaN voxels");
+}
+
+TEST_CASE("raycast: packet_width is a scene key" * doctest::timeout(30)) {
+    const std::string scene = R"({"volume": "v.vti", "transfer_function": "tf.json"})";
+    CHECK(raycastSettingsFromScene(parseScene(scene, "/s/scene.json", {"packet_width=16"})).packetWidth == 16);
+    CHECK(raycastSettingsFromScene(parseScene(scene, "/s/scene.json", {"packet_width=1"})).packetWidth == 1);
+    for (const char *bad : {"packet_width=2", "packet_width=32", "packet_width=\"8\""}) {
+        try {
+            parseScene(scene, "/s/scene.json", {bad});
+            FAIL("accepted " << bad);
+        } catch (const InputError &error) {
+            CHECK(std::string(error.what()).find("'packet_width'") != std::string::npos);
+        }
+    }
+}
+
 TEST_CASE("raycast: opacity corrected in the table stays within 1e-4 of the per-sample correction" * doctest::timeout(180)) {
     // OpacityCorrection::Table interpolates corrected opacities instead of correcting the
     // interpolated one; at 1024 entries the two differ by the table's curvature over one entry.

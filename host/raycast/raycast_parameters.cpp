@@ -10,6 +10,7 @@
 //                        Absent or empty: one headlight along the view direction.
 //   "packages"           work package shape: "tiles" | "rays".
 //   "tile_size"          tile edge in pixels, integer in [1, 32].
+//   "packet_width"       rays a work-item marches together as vectors (tiles layout): 1, 4, 8, 16.
 //   "empty_space_skipping"  true | false: step over blocks the transfer function makes
 //                        transparent (the same image; off to measure what it saves).
 //   "jitter"             true | false: ray-start jitter within the first step.
@@ -72,6 +73,9 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.layout = scene.choice("packages", settings.layout,
                                    {{"tiles", PackageLayout::Tiles}, {"rays", PackageLayout::Rays}});
     settings.tileSize = scene.integer("tile_size", settings.tileSize, 1, 32);
+    settings.packetWidth = scene.integer("packet_width", settings.packetWidth, 1, 16);
+    if (settings.packetWidth != 1 && settings.packetWidth != 4 && settings.packetWidth != 8 && settings.packetWidth != 16)
+        scene.failValue("packet_width", "1, 4, 8 or 16");
     settings.emptySpaceSkipping = scene.boolean("empty_space_skipping", settings.emptySpaceSkipping);
     settings.jitter = scene.boolean("jitter", settings.jitter);
     settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");

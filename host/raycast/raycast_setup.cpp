@@ -83,6 +83,8 @@ void validate(const RaycastSettings &settings) {
         throw InputError("step: " + std::to_string(settings.stepVoxels) + " is not in [0.001, 100]");
     if (std::isnan(settings.earlyTermination))
         throw InputError("early_termination must be a number");
+    if (settings.packetWidth != 1 && settings.packetWidth != 4 && settings.packetWidth != 8 && settings.packetWidth != 16)
+        throw InputError("packet_width: " + std::to_string(settings.packetWidth) + " is not 1, 4, 8 or 16");
     if (settings.tileSize < 1 || settings.tileSize > 64)
         throw InputError("tile_size: " + std::to_string(settings.tileSize) + " is not in [1, 64]");
     if (settings.samplesPerPackage < 1)

@@ -138,7 +138,14 @@ struct Raycaster::Impl : BakedVolume {
         args.add(f.layout == PackageLayout::Tiles ? f.tileSize : f.samplesPerPackage);
     }
 
-    Task taskFor(const RaycastSettings &settings, const BuildOptions &options, Graph *&graphOut) {
+    /// The rays a work-item of raycast_packets marches, or 1 for raycast_tiles and raycast_rays:
+    /// packets need the tiles layout, buffer sampling and 32-bit voxel indices.
+    int packetWidth(const RaycastSettings &settings, const FrameArguments &f) const {
+        const bool fits = volume.voxelCount() < (size_t(1) << 32);
+        return settings.layout == PackageLayout::Tiles && !f.sampleImage && fits ? settings.packetWidth : 1;
+    }
+
+    Task taskFor(const RaycastSettings &settings, const BuildOptions &options, int packet, Graph *&graphOut) {
         const bool tiles = settings.layout == PackageLayout::Tiles;
         const bool rings = tiles && settings.deadline.has_value();
         const std::string key = to_string(settings.layout) + "|" + std::to_string(settings.tileSize) + "|" +
@@ -148,10 +155,12 @@ struct Raycaster::Impl : BakedVolume {
             graph = std::make_unique<Graph>();
             const std::string source = std::string(cl_source::philox) + "\n" + std::string(cl_source::common) + "\n" +
                                        std::string(cl_source::raycast) + (rings ? kTilePrioritySource : "");
-            Procedure procedure = tiles ? Procedure("raycast_tiles", source, "raycast_tiles", sizeof(RaycastTilePackage))
+            const char *tileKernel = packet > 1 ? "raycast_packets" : "raycast_tiles";
+            Procedure procedure = tiles ? Procedure("raycast_tiles", source, tileKernel, sizeof(RaycastTilePackage))
                                         : Procedure("raycast_rays", source, "raycast_rays", sizeof(RaycastRayPackage));
+            const size_t tilePixels = size_t(settings.tileSize) * size_t(settings.tileSize);
             if (tiles)
-                procedure.workGroupPerPackage(size_t(settings.tileSize) * size_t(settings.tileSize));
+                procedure.workGroupPerPackage((tilePixels + size_t(packet) - 1) / size_t(packet));
             else
                 procedure.workItemPerPackage();
             if (rings) procedure.priorityFunction("raycast_tile_priority");
@@ -193,7 +202,9 @@ RgbaImage Raycaster::render(const RaycastSettings &settings, RunReport *report) 
     Graph *graph = nullptr;
     BuildOptions options = sceneDefines(f, settings, earlyTermination);
     options.define("TF_JITTER", settings.jitter);
-    const Task task = impl.taskFor(settings, options, graph);
+    const int packet = impl.packetWidth(settings, f);
+    options.define("TF_PACKET", packet);
+    const Task task = impl.taskFor(settings, options, packet, graph);
 
     // Bands of rows, one event each, only when someone watches the progress: every event costs a
     // round trip and a binder call.

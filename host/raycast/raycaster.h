@@ -90,6 +90,11 @@ struct RaycastSettings {
     std::vector<DirectionalLight> lights;  ///< empty: a headlight
     PackageLayout layout = PackageLayout::Tiles;
     int tileSize = 8;
+    /// Tiles layout with buffer sampling: rays one work-item marches together as OpenCL vectors
+    /// (1, 4, 8 or 16; 1 is one ray per work-item). PoCL does not vectorise the march across
+    /// work-items, so packets are the CPU's SIMD; a tuned value per device (raycast.packet_width):
+    /// 8 by measurement on the 2-core PoCL machine (default scene: 4/8/16 = 1.45/1.75/1.5x of 1).
+    int packetWidth = 8;
     int samplesPerPackage = 64;        ///< rays layout: steps before a package re-emits itself
     /// Auto: a 3D image with hardware filtering on GPUs that support images, a buffer with
     /// manual trilinear interpolation elsewhere (PoCL samples images seven times slower).

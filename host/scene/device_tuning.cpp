@@ -36,6 +36,10 @@ std::vector<TuningKey> allTuningKeys() {
     keys.push_back({kRaycastCachedGradients, raycast.gradients == GradientMode::Cached ? 1 : 0, 0, 1,
                     "ray caster and global illumination: 1 reads a gradient cached once per volume, 0 takes "
                     "central differences per sample"});
+    // Packets are the CPU's SIMD (PoCL does not vectorise the march across work-items); GPUs run
+    // one ray per work-item, so the best width is the device's.
+    keys.push_back({kRaycastPacketWidth, raycast.packetWidth, 1, 16,
+                    "ray caster, tiles, buffer sampling: rays a work-item marches together as vectors (1, 4, 8, 16)"});
     keys.push_back({kPbvrChunkParticles, int64_t(pbvr.chunkParticles), 1, INT32_MAX,
                     "PBVR, chunks and flat: particles per package / work-item"});
     keys.push_back({kDykstraSweepsPerPackage, dykstra.sweepsPerPackage, 0, 1 << 20,
@@ -96,6 +100,7 @@ void applyTuning(const DeviceTuning &tuning, RaycastSettings &settings) {
     settings.samplesPerPackage = tuning.getInt(tuning_keys::kRaycastSamplesPerPackage);
     settings.gradients =
         tuning.getInt(tuning_keys::kRaycastCachedGradients) != 0 ? GradientMode::Cached : GradientMode::PerSample;
+    settings.packetWidth = int(tuning.getInt(tuning_keys::kRaycastPacketWidth));
 }
 
 void applyTuning(const DeviceTuning &tuning, GlobalIlluminationSettings &settings) {

@@ -26,6 +26,7 @@ inline constexpr const char *kIlluminationGroupSize = "illumination.group_size";
 inline constexpr const char *kRaycastTileSize = "raycast.tile_size";
 inline constexpr const char *kRaycastSamplesPerPackage = "raycast.samples_per_package";
 inline constexpr const char *kRaycastCachedGradients = "raycast.cached_gradients";
+inline constexpr const char *kRaycastPacketWidth = "raycast.packet_width";
 inline constexpr const char *kPbvrChunkParticles = "pbvr.chunk_particles";
 inline constexpr const char *kDykstraSweepsPerPackage = "dykstra.sweeps_per_package";
 }  // namespace tuning_keys

@@ -540,7 +540,8 @@ check_mumford_shah_bad_input() {
 # tierflow tune: a quick tune writes this device's entry with every key, keeping the table's other
 # entries; the table it wrote is read back by the next run; bad tables are one-line errors.
 tuning_keys=(dispatcher.pipeline_depth illumination.pixels_per_package illumination.group_size raycast.tile_size
-             raycast.samples_per_package raycast.cached_gradients pbvr.chunk_particles dykstra.sweeps_per_package)
+             raycast.samples_per_package raycast.cached_gradients raycast.packet_width pbvr.chunk_particles
+             dykstra.sweeps_per_package)
 check_tune() {
   cat >"$work/table.json" <<'JSON'
 {"entries": [{"default": true, "values": {"raycast.tile_size": 4}},
@@ -548,7 +549,7 @@ check_tune() {
 JSON
   TIERFLOW_TUNING="$work/table.json" expect_success tune --quick --scene "$scene" -o "$work/table.json"
   local device
-  device=$(sed -n 's/^wrote .*: entry "\(.*\)" (8 keys)$/\1/p' "$work/stdout")
+  device=$(sed -n 's/^wrote .*: entry "\(.*\)" (9 keys)$/\1/p' "$work/stdout")
   [[ -n $device ]] || fail "tune did not report the entry it wrote"
   grep -qF "\"device\": \"$device\"" "$work/table.json" || fail "no entry for '$device'"
   grep -qF '"some other device"' "$work/table.json" || fail "the other device's entry was lost"

@@ -1,7 +1,8 @@
 // tierflow's local ray caster against VTK's CPU ray caster (vtkFixedPointVolumeRayCastMapper)
 // on the same volume, transfer function, camera, light, step and image size: the default scene
 // (the 128 x 128 x 84 MRI head), 512 x 512, step 0.5, shaded. Prints the times of tierflow with
-// and without empty-space skipping and ray-start jitter and of VTK, each image's RMSE against the
+// the scene's settings and with one of issue 17's knobs changed (gradients, ray packets, opacity
+// correction, jitter, skipping) and of VTK, each image's RMSE against the
 // double-precision reference at a fine step and against the other renderer; writes DIR/vtk.json,
 // DIR/vtk.comparison.csv and both images (tierflow's with the scene's settings) as PNG.
 //
@@ -33,6 +34,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <string>
 
 #include "dispatcher/executor.h"
@@ -159,24 +161,33 @@ int main(int argc, char **argv) {
         RaycastSettings settings = chooseRenderer(scene, tuningFor(device)).raycast;
         settings.width = settings.height = options.size;
         // Issue 17's variants: the scene's settings (skipping and jitter on by default) first.
+        // Each variant changes the scene's settings in one way (issue 17's knobs).
         struct Variant {
             std::string name;
-            bool skipping, jitter;
-            GradientMode gradients;
+            std::function<void(RaycastSettings &)> change;
             bench::RepeatedTiming timing;
             RgbaImage shown;
         };
-        const GradientMode perSample = GradientMode::PerSample;
-        std::vector<Variant> variants = {{"skipping, jitter", true, true, perSample, {}, {}},
-                                         {"skipping, jitter, cached gradients", true, true, GradientMode::Cached, {}, {}},
-                                         {"skipping, no jitter", true, false, perSample, {}, {}},
-                                         {"no skipping, jitter", false, true, perSample, {}, {}},
-                                         {"no skipping, no jitter", false, false, perSample, {}, {}}};
+        const std::string packets = "packets of " + std::to_string(settings.packetWidth);
+        std::vector<Variant> variants = {
+            {"scene settings (skipping, jitter, " + packets + ", opacity table)", [](RaycastSettings &) {}, {}, {}},
+            {"cached gradients", [](RaycastSettings &s) { s.gradients = GradientMode::Cached; }, {}, {}},
+            {"per-sample gradients", [](RaycastSettings &s) { s.gradients = GradientMode::PerSample; }, {}, {}},
+            {"one ray per work-item", [](RaycastSettings &s) { s.packetWidth = 1; }, {}, {}},
+            {"opacity corrected per sample", [](RaycastSettings &s) { s.opacityCorrection = OpacityCorrection::PerSample; }, {}, {}},
+            {"no jitter", [](RaycastSettings &s) { s.jitter = false; }, {}, {}},
+            {"no skipping", [](RaycastSettings &s) { s.emptySpaceSkipping = false; }, {}, {}},
+            {"one ray per work-item, opacity per sample, no skipping",
+             [](RaycastSettings &s) {
+                 s.packetWidth = 1;
+                 s.opacityCorrection = OpacityCorrection::PerSample;
+                 s.emptySpaceSkipping = false;
+             },
+             {},
+             {}}};
         for (Variant &variant : variants) {
             RaycastSettings variantSettings = settings;
-            variantSettings.emptySpaceSkipping = variant.skipping;
-            variantSettings.jitter = variant.jitter;
-            variantSettings.gradients = variant.gradients;
+            variant.change(variantSettings);
             RgbaImage frame;
             variant.timing = bench::timeRepeated(options.repeats, [&] {
                 RunReport report;
@@ -278,9 +289,10 @@ int main(int argc, char **argv) {
              "(double precision, no jitter) at step " + std::string(options.quick ? "1/8" : "1/16") +
                  " of the smallest spacing, the converged integral of tierflow's model; VTK's 8-bit window "
                  "adds about 0.001 of quantisation to its value",
-             "variants: empty-space skipping (the same image) and ray-start jitter (rays start at a per-pixel "
-             "offset within the first step) on or off, gradients per sample or cached once per volume (16 bits "
-             "per axis); the first row is the scene's settings",
+             "variants: the first row is the scene's settings with the device's tuned values; each other row "
+             "changes one of them: gradients per sample or cached once per volume (16 bits per axis), one ray per "
+             "work-item instead of ray packets (the same image within 1e-5), the step's opacity correction per "
+             "sample instead of baked into the table, no ray-start jitter, no empty-space skipping (the same image)",
              "tierflow: host wall time of Raycaster::render (readback included), kernel_ms from profiling events; "
              "VTK: wall time of vtkRenderWindow::Render, kernel_ms the mapper's GetTimeToDraw (the cast itself)",
              "rmse_vs_vtk: RMSE between the two as shown. Expected differences: VTK quantises "

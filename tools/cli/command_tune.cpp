@@ -181,6 +181,15 @@ int tune(const TuneOptions &options) {
                                           settings.gradients = cached ? GradientMode::Cached : GradientMode::PerSample;
                                           return time(settings);
                                       }));
+            results.push_back(measure(tuning_keys::kRaycastPacketWidth, workload + ", tiles, buffer sampling",
+                                      options.quick ? std::vector<int64_t>{1, 8} : std::vector<int64_t>{1, 4, 8, 16},
+                                      [&](int64_t packet) {
+                                          RaycastSettings settings = base;
+                                          settings.layout = PackageLayout::Tiles;
+                                          settings.sampling = VolumeSampling::Buffer;
+                                          settings.packetWidth = int(packet);
+                                          return time(settings);
+                                      }));
             results.push_back(measure(tuning_keys::kRaycastSamplesPerPackage, workload + ", rays",
                                       options.quick ? std::vector<int64_t>{32, 128} : std::vector<int64_t>{16, 32, 64, 128, 256, 1024},
                                       [&](int64_t samples) {
