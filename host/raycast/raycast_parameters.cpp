@@ -10,11 +10,14 @@
 //                        Absent or empty: one headlight along the view direction.
 //   "packages"           work package shape: "tiles" | "rays".
 //   "tile_size"          tile edge in pixels, integer in [1, 32].
+//   "packet_width"       rays a work-item marches together as vectors (tiles layout): 1, 4, 8, 16.
 //   "empty_space_skipping"  true | false: step over blocks the transfer function makes
 //                        transparent (the same image; off to measure what it saves).
 //   "jitter"             true | false: ray-start jitter within the first step.
 //   "seed"               integer in [0, 2^53]: the jitter's stream; same seed, same image.
 //   "gradients"          "per_sample" | "cached": the shading gradient per sample or once per volume.
+//   "opacity_correction" "per_sample" | "table": the step's opacity correction per sample or baked
+//                        into the transfer-function table once per frame.
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -70,11 +73,17 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.layout = scene.choice("packages", settings.layout,
                                    {{"tiles", PackageLayout::Tiles}, {"rays", PackageLayout::Rays}});
     settings.tileSize = scene.integer("tile_size", settings.tileSize, 1, 32);
+    settings.packetWidth = scene.integer("packet_width", settings.packetWidth, 1, 16);
+    if (settings.packetWidth != 1 && settings.packetWidth != 4 && settings.packetWidth != 8 && settings.packetWidth != 16)
+        scene.failValue("packet_width", "1, 4, 8 or 16");
     settings.emptySpaceSkipping = scene.boolean("empty_space_skipping", settings.emptySpaceSkipping);
     settings.jitter = scene.boolean("jitter", settings.jitter);
     settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");
     settings.gradients = scene.choice("gradients", settings.gradients,
                                       {{"per_sample", GradientMode::PerSample}, {"cached", GradientMode::Cached}});
+    settings.opacityCorrection =
+        scene.choice("opacity_correction", settings.opacityCorrection,
+                     {{"per_sample", OpacityCorrection::PerSample}, {"table", OpacityCorrection::Table}});
 }
 
 }  // namespace tierflow

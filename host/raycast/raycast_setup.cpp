@@ -40,6 +40,12 @@ std::vector<glm::vec4> bakeTable(const Volume &volume, const TransferFunction &t
     return transferFunction.bake(kTableEntries, range[0], range[1]);
 }
 
+std::vector<glm::vec4> correctTableOpacity(const std::vector<glm::vec4> &table, double ratio) {
+    std::vector<glm::vec4> corrected = table;
+    for (glm::vec4 &entry : corrected) entry.a = float(correctOpacity(entry.a, ratio, 1.0));
+    return corrected;
+}
+
 /// Entries per scalar unit for the linear lookup; 0 for an empty range (a constant volume),
 /// which maps every scalar to entry 0 = evaluate(lo).
 double tableScale(const std::vector<glm::vec4> &table, const std::array<double, 2> &range) {
@@ -77,6 +83,8 @@ void validate(const RaycastSettings &settings) {
         throw InputError("step: " + std::to_string(settings.stepVoxels) + " is not in [0.001, 100]");
     if (std::isnan(settings.earlyTermination))
         throw InputError("early_termination must be a number");
+    if (settings.packetWidth != 1 && settings.packetWidth != 4 && settings.packetWidth != 8 && settings.packetWidth != 16)
+        throw InputError("packet_width: " + std::to_string(settings.packetWidth) + " is not 1, 4, 8 or 16");
     if (settings.tileSize < 1 || settings.tileSize > 64)
         throw InputError("tile_size: " + std::to_string(settings.tileSize) + " is not in [1, 64]");
     if (settings.samplesPerPackage < 1)
