@@ -191,6 +191,13 @@ std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const 
 /// The same InputError as pbvrCellCounts for a cell that would need 2^32 particles.
 std::vector<std::array<uint32_t, 2>> pbvrCountRules(const std::vector<double> &expected);
 
+class DeviceContext;
+/// The flat preparation on `device` (host/pbvr/pbvr_count_scan.h): the counts of `rules` drawn
+/// there and their exclusive 64-bit prefix sum (cells + 1 entries), read back; for tests, which
+/// compare it with pbvrCountPrefix(pbvrCellCounts(...)).
+std::vector<uint64_t> pbvrDeviceCountPrefix(DeviceContext &device, const std::vector<std::array<uint32_t, 2>> &rules,
+                                            uint64_t seed, uint32_t cellIdBase, uint32_t repetition);
+
 /// Calibrated density per cell: the expected count rho_max V (0 for cells behind the eye or
 /// without opacity) and the kernel's (-ln(1 - alpha_max), z_ref). z_ref is at least 1e-3 of the
 /// eye's distance to the mesh centre, so a cell through the eye plane stays finite.
@@ -267,6 +274,11 @@ struct PbvrStatistics {
     uint64_t particles = 0;        ///< generated (before rejection), all repetitions
     uint64_t cellsSkipped = 0;     ///< per repetition
     bool atomic64 = false;         ///< which depth test ran
+    /// Where the counts and first packages were made ("device": pbvr_cells, or the count scan
+    /// and pbvr_flat_spans of flat; "host": packages or prefix sum uploaded) and where the
+    /// z-buffers were merged and superimposed ("device", or "host" for depth weighting and late
+    /// classification, whose merged z-buffer the host reads).
+    std::string_view preparation = "host", superimposition = "host";
     double seconds = 0.0;
     PbvrHostPhases phases;
 };
