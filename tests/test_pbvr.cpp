@@ -14,7 +14,11 @@
 //                                                       subpixel borders and table boundaries)
 //                        mean |pixel difference|        <= 5e-3
 //   off vs chunks vs flat, 64-bit vs two-pass           identical z-buffers
-//   superimposition on the device vs on the host        identical images
+//   superimposition on the device vs on the host        identical images (both depth tests, pre
+//                                                       and post, one and two devices)
+//   flat counts and prefix sums scanned on the device   exact (graded meshes, one cell, empty
+//                                                       cells, sizes off the block, sums > 2^40)
+//   flat prepared on the device vs on the host          identical z-buffers, images and counts
 //   opacity 0 / opacity 1                               exact (background; alpha 1 inside)
 //   homogeneous box coverage vs 1 - exp(-lambda)        0.02 absolute (standard error ~0.006)
 //   classification, parity field                        pre: red exactly 0; post: hit colour within
@@ -83,6 +87,19 @@ PbvrSettings smallSettings() {
     settings.chunkParticles = 16;
     settings.background = {0.1, 0.1, 0.1, 1.0};
     return settings;
+}
+
+/// Runs `body` for post and pre classification, each with both depth tests, set in `settings`.
+template <typename Body>
+void forClassificationsAndDepthTests(PbvrSettings &settings, Body body) {
+    for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre})
+        for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            CAPTURE(to_string(classification));
+            CAPTURE(int(depthTest));
+            settings.classification = classification;
+            settings.depthTest = depthTest;
+            body();
+        }
 }
 
 /// Mean opacity of the 32 x 32 image's pixels whose centres lie within 10 of its centre
@@ -487,12 +504,7 @@ TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit
     settings.regrouping = PbvrRegrouping::Flat;
     settings.chunkParticles = 9;
     settings.spanParticles = 90;  // about 220 spans: four runs of 64 per repetition
-    for (PbvrDepthTest test : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32})
-        for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre}) {
-            CAPTURE(int(test));
-            CAPTURE(to_string(classification));
-            settings.depthTest = test;
-            settings.classification = classification;
+    forClassificationsAndDepthTests(settings, [&] {
             settings.preparation = PbvrPreparation::Host;
             PbvrStatistics hostStats, deviceStats;
             RunReport deviceReport;
@@ -516,7 +528,7 @@ TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit
             // The spans that start before each repetition's total, cut into pieces of 9.
             CHECK(deviceReport.procedures[1].packages >= passes * 3 * (hostStats.particles / 3 / 90));
             CHECK(deviceReport.procedures[1].packages <= passes * (hostStats.particles / 90 + 3));
-        }
+        });
     SUBCASE("no particle anywhere") {
         settings.particleBudget = 0.0;
         settings.preparation = PbvrPreparation::Device;
@@ -532,9 +544,10 @@ TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit
 }
 
 TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(30)) {
-    // One device with 64-bit atomics superimposes on the device; the two-pass test and the CPU
-    // function pbvrSuperimpose superimpose on the host. l = 3 makes the weight 1/9 inexact, so
-    // a different order or a fused multiply-add would show.
+    // Both depth tests superimpose on the device (the two-pass buffers combined there first);
+    // the CPU function pbvrSuperimpose of the same z-buffer is the reference. l = 3 makes the
+    // weight 1/9 inexact, so a different order or a fused multiply-add would show. Depth
+    // weighting and late classification superimpose on the host.
     const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 100.0,
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.4 * p.z; });
     const TransferFunction tf = rampTransferFunction(0.2, 0.7);
@@ -544,24 +557,26 @@ TEST_CASE("superimposition on the device gives the host's image bit for bit" * d
     settings.subpixelLevel = 3;
     settings.particleBudget = 8000;  // partial coverage: both background and particles count
     settings.background = {0.3, 0.2, 0.7, 0.6};
-    for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre}) {
-        CAPTURE(to_string(classification));
-        settings.classification = classification;
-        settings.repetitions = 1;
-        settings.depthTest = PbvrDepthTest::Auto;
-        PbvrStatistics stats;
-        const RgbaImage image = renderer.render(settings, nullptr, &stats);
-        std::vector<glm::vec4> sum;
-        pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
-        REQUIRE(sum.size() == image.pixels.size());
-        CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
-        settings.repetitions = 3;
-        const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
-        settings.depthTest = PbvrDepthTest::TwoPass32;
-        const RgbaImage twoPass = renderer.render(settings);
-        CHECK(repeated.pixels == twoPass.pixels);
-        if (!stats.atomic64) MESSAGE("no 64-bit atomics: both images were superimposed on the host");
-    }
+    forClassificationsAndDepthTests(settings, [&] {
+            const PbvrDepthTest depthTest = settings.depthTest;
+            settings.repetitions = 1;
+            PbvrStatistics stats;
+            const RgbaImage image = renderer.render(settings, nullptr, &stats);
+            CHECK(stats.superimposition == "device");
+            std::vector<glm::vec4> sum;
+            pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
+            REQUIRE(sum.size() == image.pixels.size());
+            CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+            settings.repetitions = 3;
+            const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
+            settings.depthTest = depthTest == PbvrDepthTest::Auto ? PbvrDepthTest::TwoPass32 : PbvrDepthTest::Auto;
+            CHECK(renderer.render(settings).pixels == repeated.pixels);
+            settings.depthTest = depthTest;
+        });
+    settings.depthWeighting = true;
+    PbvrStatistics stats;
+    renderer.render(settings, nullptr, &stats);
+    CHECK(stats.superimposition == "host");
 }
 
 TEST_CASE("opacity 0 renders the background and opacity 1 a solid silhouette" * doctest::timeout(30)) {
@@ -1044,16 +1059,39 @@ TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit f
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
     const TransferFunction tf = rampTransferFunction(0.1, 0.9);
     PbvrRenderer alone(single, mesh, tf), split(pair, mesh, tf);
+    const PbvrTable table = makePbvrTable(mesh, tf, PbvrSettings{}.tableEntries);
     PbvrSettings settings = smallSettings();
     settings.particleBudget = 60000;
-    settings.repetitions = 2;
     settings.spanParticles = 2000;  // flat: about 30 spans, so that tier one can split them
+    settings.preparation = PbvrPreparation::Device;
+    // The other devices' z-buffers are merged into the first device's on it, which superimposes
+    // (post, pre) or hands the merged buffer to the host (late). Against the one device's image,
+    // and, for one repetition, against pbvrSuperimpose of the one device's z-buffer.
+    for (PbvrClassification classification :
+         {PbvrClassification::Post, PbvrClassification::Pre, PbvrClassification::Late})
     for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
         for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            if (classification != PbvrClassification::Post && regrouping != PbvrRegrouping::Flat) continue;
+            CAPTURE(to_string(classification));
             CAPTURE(to_string(regrouping));
             CAPTURE(int(depthTest));
+            settings.classification = classification;
             settings.regrouping = regrouping;
             settings.depthTest = depthTest;
+            settings.repetitions = 1;
+            {
+                PbvrStatistics stats;
+                const RgbaImage image = split.render(settings, nullptr, &stats);
+                alone.render(settings);
+                std::vector<glm::vec4> sum;
+                pbvrSuperimpose(alone.lastDepthBuffer(), table, settings, sum);
+                CHECK(split.lastDepthBuffer() == alone.lastDepthBuffer());
+                REQUIRE(sum.size() == image.pixels.size());
+                CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+                CHECK(stats.superimposition == (classification == PbvrClassification::Late ? "host" : "device"));
+                CHECK(stats.preparation == "device");
+            }
+            settings.repetitions = 2;
             const RgbaImage expected = alone.render(settings);
             const std::vector<uint64_t> expectedDepth = alone.lastDepthBuffer();
             // Tier one learns the devices' rates from the first frames; every split must agree.

@@ -923,8 +923,8 @@ const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const {
 }
 
 // Over 150 lines, kept whole on purpose: a frame is one sequence of phases (table, expected counts,
-// per pass and repetition the packages, the event, the readback or device superimposition, the
-// merge) timed one after another into PbvrStatistics by one PhaseClock; the phases share the
+// per pass and repetition the first packages, the event, the merge on the first device, the
+// superimposition there or on the host) timed one after another into PbvrStatistics by one PhaseClock; the phases share the
 // frame's arguments and caches, so pieces cut out would each take most of them as parameters.
 RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, PbvrStatistics *statistics) {
     validate(settings);
