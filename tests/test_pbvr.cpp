@@ -503,7 +503,7 @@ TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit
     settings.repetitions = 3;
     settings.regrouping = PbvrRegrouping::Flat;
     settings.chunkParticles = 9;
-    settings.spanParticles = 90;  // about 220 spans: four runs of 64 per repetition
+    settings.spanParticles = 90;  // about 220 spans: runs of 13 per repetition
     forClassificationsAndDepthTests(settings, [&] {
             settings.preparation = PbvrPreparation::Host;
             PbvrStatistics hostStats, deviceStats;

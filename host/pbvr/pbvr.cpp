@@ -394,7 +394,7 @@ struct PbvrSpanRun {
     cl_uint firstSpan, spanCount, repetition, unused = 0;
 };
 static_assert(sizeof(PbvrSpanRun) == 16);
-/// Spans per pbvr_flat_spans package: one per work-item of its 64-item group.
+/// Spans per pbvr_flat_spans package at most: one per work-item of its 64-item group.
 constexpr uint64_t kSpansPerRun = 64;
 /// Cells per pbvr_cells package: 4,600 packages at 1.2M cells, long enough loops that the range
 /// records cost nothing, short enough that a GPU still gets thousands of work-items.
@@ -1025,10 +1025,15 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                 ranges.push_back({cl_uint(first), cl_uint(std::min<size_t>(kCellsPerRange, impl.expected.size() - first)),
                                   cl_uint(repetition)});
         std::vector<PbvrSpanRun> spanRuns;
-        if (spansOnDevice)
-            for (uint64_t first = 0; first < spanUpperBound; first += kSpansPerRun)
-                spanRuns.push_back({cl_uint(first), cl_uint(std::min(kSpansPerRun, spanUpperBound - first)),
+        if (spansOnDevice) {
+            // Shorter runs where there are few spans, so that tier one has at least 16 packages
+            // per device to split.
+            const uint64_t perRun = std::clamp<uint64_t>(spanUpperBound / (16 * impl.executor.deviceCount()), 1,
+                                                         kSpansPerRun);
+            for (uint64_t first = 0; first < spanUpperBound; first += perRun)
+                spanRuns.push_back({cl_uint(first), cl_uint(std::min(perRun, spanUpperBound - first)),
                                     cl_uint(repetition)});
+        }
         // On the device the count is known after the frame; any expected particle may be drawn.
         const uint64_t particles =
             cellsOnDevice ? (ranges.empty() ? 0 : 1) : spansOnDevice ? (spanRuns.empty() ? 0 : 1) : work.particles;
