@@ -565,6 +565,7 @@ struct PbvrRenderer::Impl {
         expectedTotal = 0.0;
         for (double e : expected) expectedTotal += e;
         countRules.clear();
+        maxParticles = 0;
     }
 
     /// pbvr_cells' arguments: the count rules (uploaded when they changed) and the particle total.
@@ -1012,7 +1013,7 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     const uint64_t spanUpperBound = (impl.maxParticles + spanStep - 1) / spanStep;
     if (spansOnDevice && spanUpperBound >= (uint64_t(1) << 32))
         throw InputError("pbvr: flat would need " + std::to_string(spanUpperBound) +
-                         " spans, more than 2^32 - 1; raise span_particles");
+                         " spans, more than 2^32 - 1; raise the span size (spanParticles)");
     ++impl.frameNumber;
     for (int repetition = settings.firstRepetition; repetition < settings.firstRepetition + settings.repetitions;
          ++repetition) {
