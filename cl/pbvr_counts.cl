@@ -2,13 +2,17 @@
 // regrouping numbers its particles by (host/pbvr/pbvr_count_scan.h). cl/philox.cl is prepended;
 // cl/pbvr.cl's procedures are built with this file in front of them too, for tf_pbvr_cell_count.
 //
-// The scan is written by hand: no OpenCL library in Debian gives one (clFFT, clBLAS and
-// CLBlast have none; Boost.Compute's scan is header-only C++ that builds its own kernels at run
-// time and is not in the project's dependencies). It is the work-efficient (Blelloch) scan in
-// local memory, reduce-then-scan over blocks of TF_PBVR_SCAN_BLOCK cells: pbvr_count_blocks sums
-// each block, pbvr_scan_block_sums scans the block sums in one work-group (a few thousand at
-// 1.2M cells), pbvr_scan_cells scans each block again and adds its offset. Sums are 64-bit:
-// a repetition may draw more than 2^32 particles, a single cell may not.
+// The scan is written by hand. Debian does have one in Boost.Compute (libboost1.74-dev,
+// boost::compute::exclusive_scan), which the project does not depend on: it would wrap the
+// dispatcher's context, queue and buffers in its own types and build its kernels through its own
+// program cache, beside ProgramCache and the project's build options, for what is here about 60
+// lines. This is the work-efficient (Blelloch) scan in local memory, reduce-then-scan over blocks
+// of TF_PBVR_SCAN_BLOCK cells: pbvr_draw_counts draws each cell's count once, pbvr_count_blocks
+// sums each block, pbvr_scan_block_sums scans the block sums in one work-group (a few thousand
+// at 1.2M cells), pbvr_scan_cells scans each block again and adds its offset. Sums are 64-bit:
+// a repetition may draw more than 2^32 particles, a single cell may not. The draw is a kernel of
+// its own so that each count is drawn once (both scan passes read it): on PoCL's CPU device the
+// Philox draw of 1.17M cells takes about 4x as long as one scan pass.
 
 #ifndef TF_PBVR_CELL_BASE
 #define TF_PBVR_CELL_BASE 0u
@@ -55,12 +59,18 @@ inline ulong tf_pbvr_scan_block(__local ulong *data) {
     return total;
 }
 
+/// One work-item per cell: its count in `repetition`.
+__kernel void pbvr_draw_counts(__global const uint2 *countRules, const uint2 seed, const uint cellCount,
+                               const uint repetition, __global uint *counts) {
+    const uint cell = get_global_id(0);
+    if (cell < cellCount) counts[cell] = tf_pbvr_cell_count(countRules, seed, cell, repetition);
+}
+
 /// One work-group per block of cells: the block's particle total into blockSums.
-__kernel void pbvr_count_blocks(__global const uint2 *countRules, const uint2 seed, const uint cellCount,
-                                const uint repetition, __global ulong *blockSums) {
+__kernel void pbvr_count_blocks(__global const uint *counts, const uint cellCount, __global ulong *blockSums) {
     __local ulong data[TF_PBVR_SCAN_BLOCK];
     const uint cell = get_global_id(0);
-    data[get_local_id(0)] = cell < cellCount ? tf_pbvr_cell_count(countRules, seed, cell, repetition) : 0u;
+    data[get_local_id(0)] = cell < cellCount ? counts[cell] : 0u;
     const ulong total = tf_pbvr_scan_block(data);
     if (get_local_id(0) == 0u) blockSums[get_group_id(0)] = total;
 }
@@ -83,11 +93,11 @@ __kernel void pbvr_scan_block_sums(__global ulong *blockSums, const uint blocks,
 }
 
 /// One work-group per block: prefix[cell] = the block's offset plus the counts before the cell.
-__kernel void pbvr_scan_cells(__global const uint2 *countRules, const uint2 seed, const uint cellCount,
-                              const uint repetition, __global const ulong *blockOffsets, __global ulong *prefix) {
+__kernel void pbvr_scan_cells(__global const uint *counts, const uint cellCount, __global const ulong *blockOffsets,
+                              __global ulong *prefix) {
     __local ulong data[TF_PBVR_SCAN_BLOCK];
     const uint cell = get_global_id(0);
-    data[get_local_id(0)] = cell < cellCount ? tf_pbvr_cell_count(countRules, seed, cell, repetition) : 0u;
+    data[get_local_id(0)] = cell < cellCount ? counts[cell] : 0u;
     tf_pbvr_scan_block(data);
     if (cell < cellCount) prefix[cell] = blockOffsets[get_group_id(0)] + data[get_local_id(0)];
 }

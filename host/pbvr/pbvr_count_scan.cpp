@@ -31,6 +31,7 @@ void PbvrCountScan::build(DeviceContext &device, uint32_t cellIdBase) {
                                     .define("TF_PBVR_CELL_BASE", std::to_string(cellIdBase) + "u")
                                     .define("TF_PBVR_SCAN_BLOCK", std::to_string(block_) + "u")
                                     .str();
+    drawCounts_ = device.programs().createKernel(countSource(), options, "pbvr_draw_counts");
     countBlocks_ = device.programs().createKernel(countSource(), options, "pbvr_count_blocks");
     scanBlockSums_ = device.programs().createKernel(countSource(), options, "pbvr_scan_block_sums");
     scanCells_ = device.programs().createKernel(countSource(), options, "pbvr_scan_cells");
@@ -50,12 +51,16 @@ void PbvrCountScan::enqueue(DeviceContext &device, const Buffer &countRules, siz
     }
     if (!blockSums_ || blockSums_.bytes() < blocks * sizeof(cl_ulong))
         blockSums_ = device.createBuffer("pbvr count block sums", blocks * sizeof(cl_ulong));
-    const auto cellCount = cl_uint(cells), rep = cl_uint(repetition);
-    KernelArgs(countBlocks_.get()).add(countRules).add(seed).add(cellCount).add(rep).add(blockSums_);
+    if (!counts_ || counts_.bytes() < cells * sizeof(cl_uint))
+        counts_ = device.createBuffer("pbvr cell counts", cells * sizeof(cl_uint));
+    const auto cellCount = cl_uint(cells);
+    KernelArgs(drawCounts_.get()).add(countRules).add(seed).add(cellCount).add(cl_uint(repetition)).add(counts_);
+    launch(device, drawCounts_, blocks * block_, block_);
+    KernelArgs(countBlocks_.get()).add(counts_).add(cellCount).add(blockSums_);
     launch(device, countBlocks_, blocks * block_, block_);
     KernelArgs(scanBlockSums_.get()).add(blockSums_).add(cl_uint(blocks)).add(prefix).add(cellCount);
     launch(device, scanBlockSums_, block_, block_);
-    KernelArgs(scanCells_.get()).add(countRules).add(seed).add(cellCount).add(rep).add(blockSums_).add(prefix);
+    KernelArgs(scanCells_.get()).add(counts_).add(cellCount).add(blockSums_).add(prefix);
     launch(device, scanCells_, blocks * block_, block_);
 }
 

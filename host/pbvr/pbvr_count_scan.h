@@ -27,10 +27,10 @@ class PbvrCountScan {
 
   private:
     void build(DeviceContext &device, uint32_t cellIdBase);
-    Kernel countBlocks_, scanBlockSums_, scanCells_;
+    Kernel drawCounts_, countBlocks_, scanBlockSums_, scanCells_;
     uint32_t cellIdBase_ = 0;
     size_t block_ = 0;  // work-items per group, cells per block (a power of two)
-    Buffer blockSums_;
+    Buffer counts_, blockSums_;
 };
 
 }  // namespace tierflow
