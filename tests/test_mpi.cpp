@@ -267,6 +267,56 @@ TEST_CASE("mpi: ray casting over ranks is one process's image bit for bit") {
     CHECK(shares.back().endItem == 8u);  // 64 rows of 8-pixel tiles
 }
 
+TEST_CASE("mpi: global illumination over ranks is one process's image within 1e-6") {
+    // The tolerance is 1e-6 max abs; each rank renders whole fragments with the kernels
+    // of one process and rank 0 sums the passes as one process does, so in fact the same bits.
+    // Lights: along the view axis (eye -> target), grazing (in the image plane, almost), the
+    // scene's oblique one (diagonal Bresenham steps), and two lights (two sweeps, two cuts).
+    const std::string along = "[-2.5, 3.0, -2.0]", grazing = "[3.0, 2.5, -0.1]", oblique = "[-0.5, 0.6, -0.6]";
+    const std::vector<std::string> lights{"[{\"direction\": " + along + "}]", "[{\"direction\": " + grazing + "}]",
+                                          "[{\"direction\": " + oblique + "}]",
+                                          "[{\"direction\": " + oblique + "}, {\"direction\": " + grazing + ", \"intensity\": 0.5}]"};
+    for (const char *method : {"packages", "sweep"})
+        for (const std::string &light : lights) {
+            CAPTURE(method);
+            CAPTURE(light);
+            // 61 x 47: fragments and parts of unequal length.
+            const Scene scene = loadScene(dataFolder() / "scenes" / "marschner-lobb.json",
+                                          {"image.width=61", "image.height=47", "illumination=global", "scattering=0.2",
+                                           std::string("method=") + method, "lights=" + light});
+            RankedRenderer overRanks(ranks(), testExecutor(), scene, tuningFor(testExecutor().device(0).device()));
+            const RankedFrame first = overRanks.render(std::nullopt);
+            const RankedFrame second = overRanks.render(std::nullopt);  // split by measured rates
+            CHECK(first.ranks.size() == size_t(ranks().size()));
+            // The ranks' units are contiguous and cover the first light's sweep once.
+            CHECK(first.ranks.front().firstItem == 0u);
+            for (size_t r = 1; r < first.ranks.size(); ++r) CHECK(first.ranks[r].firstItem == first.ranks[r - 1].endItem);
+            if (ranks().size() > 1 && std::string(method) == "packages")
+                for (const RankShare &share : first.ranks) CHECK(share.endItem > share.firstItem);  // every rank works
+            if (ranks().root()) {
+                SceneRenderer one(testExecutor(), scene);
+                const RgbaImage reference = one.renderPixels(scene).pixels;
+                CHECK(maxAbsDifference(first.pixels, reference) <= 1e-6);
+                CHECK(maxAbsDifference(second.pixels, reference) <= 1e-6);
+                CHECK(maxAbsDifference(first.pixels, RgbaImage(61, 47)) > 0.01);  // something was drawn
+            }
+        }
+}
+
+TEST_CASE("mpi: pixels gathered to rank 0 by their part") {
+    const int n = ranks().size();
+    RgbaImage image(5, 7);
+    std::vector<uint16_t> pixelPart(image.pixels.size());
+    for (size_t i = 0; i < pixelPart.size(); ++i) pixelPart[i] = uint16_t((i * 7 + i / 3) % size_t(n));
+    for (size_t i = 0; i < pixelPart.size(); ++i)
+        image.pixels[i] = pixelPart[i] == ranks().rank() ? glm::vec4(float(i), float(ranks().rank()), 0.5f, 1.0f)
+                                                         : glm::vec4(-1.0f);
+    ranks().gatherPixels(image, pixelPart);
+    if (ranks().root())
+        for (size_t i = 0; i < pixelPart.size(); ++i)
+            CHECK(image.pixels[i] == glm::vec4(float(i), float(pixelPart[i]), 0.5f, 1.0f));
+}
+
 TEST_CASE("mpi: Mumford-Shah in bands with halo exchange equals the single-domain solve") {
     // Two flat regions and a ramp, 20 x 23 (rows not divisible by 2 or 3: bands of unequal size).
     ChannelImage f;

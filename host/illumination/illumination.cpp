@@ -76,6 +76,44 @@ struct FrameArguments : SceneArguments {
     size_t currentPass = 0;  ///< the pass the running event binds
 };
 
+/// Calls visit(x, y) for every in-image pixel of groups [firstGroup, endGroup).
+template <typename Visit>
+void forEachPixel(const ShadowGeometry &g, int firstGroup, int endGroup, Visit &&visit) {
+    const int endFragment = std::min(g.fragmentCount, endGroup * g.fragmentsPerArray);
+    for (int fragment = firstGroup * g.fragmentsPerArray; fragment < endFragment; ++fragment) {
+        int x = 0, y = 0;
+        for (int step = 0; step < g.majorSize; ++step)
+            if (g.pixel(fragment, step, x, y)) visit(x, y);
+    }
+}
+
+/// A part of one light's sweep (IlluminationPart): the units' pixel counts cut by part.cut, the
+/// initial packages (and their first groups) outside this part's units dropped, and every pixel
+/// marked with its part. `packageFirstGroup[i]` is unit i's first group, `groupsPerPackage` its size.
+template <typename Package>
+void keepPart(const ShadowGeometry &g, const IlluminationPart &part, int width, int groupsPerPackage,
+              std::vector<Package> &packages, std::vector<int> &packageFirstGroup, std::vector<uint16_t> &pixelPart,
+              std::vector<size_t> &bounds) {
+    const size_t units = packageFirstGroup.size();
+    std::vector<double> unitPixels(units, 0.0);
+    for (size_t u = 0; u < units; ++u)
+        forEachPixel(g, packageFirstGroup[u], packageFirstGroup[u] + groupsPerPackage,
+                     [&](int, int) { unitPixels[u] += 1.0; });
+    bounds = part.cut(unitPixels);
+    if (bounds.size() < 2 || size_t(part.part) + 1 >= bounds.size() || bounds.back() != units)
+        throw std::logic_error("global illumination: the parts' cut does not cover the sweep's units");
+    if (bounds.size() - 1 > size_t(UINT16_MAX) + 1)  // parts are numbered in 16 bits
+        throw std::logic_error("global illumination: more than 65535 parts");
+    for (size_t p = 0; p + 1 < bounds.size(); ++p)
+        for (size_t u = bounds[p]; u < bounds[p + 1]; ++u)
+            forEachPixel(g, packageFirstGroup[u], packageFirstGroup[u] + groupsPerPackage,
+                         [&](int x, int y) { pixelPart[size_t(y) * size_t(width) + size_t(x)] = uint16_t(p); });
+    const size_t first = bounds[size_t(part.part)], end = bounds[size_t(part.part) + 1];
+    packages = std::vector<Package>(packages.begin() + std::ptrdiff_t(first), packages.begin() + std::ptrdiff_t(end));
+    packageFirstGroup =
+        std::vector<int>(packageFirstGroup.begin() + std::ptrdiff_t(first), packageFirstGroup.begin() + std::ptrdiff_t(end));
+}
+
 }  // namespace
 
 struct GlobalIlluminator::Impl : BakedVolume {
@@ -85,6 +123,9 @@ struct GlobalIlluminator::Impl : BakedVolume {
     std::map<std::string, std::unique_ptr<Graph>> graphs;
     FrameArguments frame;
     EncodedReadback encoded;  // renderEncoded's conversion on the device
+    // Set by renderPart for the one render() it runs: the part to render and where its passes go.
+    const IlluminationPart *part = nullptr;
+    PartialIllumination *partial = nullptr;
 
     Impl(Executor &executor, const Volume &volume, const TransferFunction &transferFunction)
         : BakedVolume(volume, transferFunction), executor(executor) {}
@@ -226,6 +267,9 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
         event.splittable(true);
         std::vector<int> packageFirstGroup;  // per initial package: its first group
         int groupsPerPackage = 1;
+        // A part (renderPart) keeps its own units of the sweep and marks every pixel's part.
+        std::vector<uint16_t> pixelPart(impl.part ? size_t(settings.width) * settings.height : 0);
+        std::vector<size_t> bounds;
         if (global.method == IlluminationMethod::Packages) {
             std::vector<IlluminationPackage> packages;
             for (int group = 0; group < g.groupCount; ++group) {
@@ -235,6 +279,8 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                     packageFirstGroup.push_back(group);
                 }
             }
+            if (impl.part)
+                keepPart(g, *impl.part, settings.width, groupsPerPackage, packages, packageFirstGroup, pixelPart, bounds);
             event.add(task, packages);
         } else {
             std::vector<IlluminationLinePackage> packages;
@@ -244,12 +290,15 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                 packageFirstGroup.push_back(chunk * kSweepChunk);
             }
             groupsPerPackage = kSweepChunk;
+            if (impl.part)
+                keepPart(g, *impl.part, settings.width, groupsPerPackage, packages, packageFirstGroup, pixelPart, bounds);
             event.add(task, packages);
         }
         const size_t packageCount = packageFirstGroup.size();
         event.cost(double(settings.width) * settings.height * g.bins);
-        RunReport run = impl.executor.run(event);
-        if (run.outcome != RunOutcome::Drained)
+        // A part without units runs nothing: its pass image stays clear.
+        RunReport run = packageCount > 0 || !impl.part ? impl.executor.run(event) : RunReport();
+        if ((packageCount > 0 || !impl.part) && run.outcome != RunOutcome::Drained)
             throw std::runtime_error("global illumination: the dispatcher stopped the frame early (" +
                                      run.describeOutcome() + ")");
         if (packageCount > 0 && run.placement.empty())
@@ -266,7 +315,7 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                     groupDevice[size_t(group)] = placed.device;
         }
         RgbaImage &target = light == 0 ? image : passImage;
-        const bool encodeHere = impl.encoded.wanted && passCount == 1 && devicesUsed.size() == 1;
+        const bool encodeHere = impl.encoded.wanted && !impl.part && passCount == 1 && devicesUsed.size() == 1;
         if (light == 0 && !encodeHere) image = RgbaImage(settings.width, settings.height);
         if (encodeHere) {
             // Converted where it lies; renderEncoded takes impl.encoded, the float image stays empty.
@@ -292,11 +341,14 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
                     if (g.pixel(fragment, step, x, y)) target.at(x, y) = part.at(x, y);
             }
         }
-        // Later passes add their colour; the opacity is pass 0's (every pass composites the
-        // same opacities, and only pass 0 adds the background).
-        if (light > 0)
-            for (size_t i = 0; i < image.pixels.size(); ++i)
-                image.pixels[i] += glm::vec4(glm::vec3(passImage.pixels[i]), 0.0f);
+        if (impl.partial) {
+            // The caller gathers every part's pixels of each pass before they are summed.
+            impl.partial->passes.push_back(target);
+            impl.partial->pixelPart.push_back(std::move(pixelPart));
+            if (light == 0) impl.partial->unitBounds = bounds;
+        } else if (light > 0) {
+            addIlluminationPass(image, passImage);
+        }
         if (shadowMap && light == 0) {
             // Each group's final array is the one its last in-image step wrote, on its device.
             shadowMap->fragments = g.groupCount;
@@ -322,6 +374,24 @@ RgbaImage GlobalIlluminator::render(const RaycastSettings &settings, const Globa
     }
     if (report) *report = std::move(combined);
     return image;
+}
+
+PartialIllumination GlobalIlluminator::renderPart(const RaycastSettings &settings,
+                                                 const GlobalIlluminationSettings &global, const IlluminationPart &part,
+                                                 RunReport *report) {
+    PartialIllumination partial;
+    impl_->part = &part;
+    impl_->partial = &partial;
+    struct Reset {
+        Impl &impl;
+        ~Reset() { impl.part = nullptr, impl.partial = nullptr; }
+    } reset{*impl_};
+    render(settings, global, report, nullptr);
+    return partial;
+}
+
+void addIlluminationPass(RgbaImage &image, const RgbaImage &pass) {
+    for (size_t i = 0; i < image.pixels.size(); ++i) image.pixels[i] += glm::vec4(glm::vec3(pass.pixels[i]), 0.0f);
 }
 
 EncodedImage GlobalIlluminator::renderEncoded(const RaycastSettings &settings, const GlobalIlluminationSettings &global,

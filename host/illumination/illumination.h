@@ -15,6 +15,8 @@
 //  - sweep: the baseline, one generation (launch) per scan-line advance, one work-item per
 //    pixel of the scan line marching its whole ray.
 
+#include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,6 +61,29 @@ struct ShadowMapImage {
     std::vector<glm::vec4> entries;  ///< fragments * bins, fragment-major
 };
 
+/// A frame split over processes (MPI ranks, host/mpi/mpi_render.cpp), each rendering one part.
+/// Fragments never exchange light (cl/illumination.cl), so each light's sweep is cut along its
+/// fragments: its units (a package's shadow-array group, or a sweep chunk of groups), in order,
+/// are cut into contiguous parts by `cut`, which receives each unit's pixel count in the image and
+/// returns the parts' bounds (one more than the parts); this process renders part `part` only.
+struct IlluminationPart {
+    std::function<std::vector<size_t>(const std::vector<double> &unitPixels)> cut;
+    int part = 0;
+};
+
+/// One part's frame: its lights' pass images with this part's pixels written (the others
+/// unspecified), and per pass each pixel's part (y * width + x), for the caller to gather the
+/// passes before summing them (addIlluminationPass).
+struct PartialIllumination {
+    std::vector<RgbaImage> passes;
+    std::vector<std::vector<uint16_t>> pixelPart;
+    std::vector<size_t> unitBounds;  ///< the first light's cut: part p's units [bounds[p], bounds[p + 1])
+};
+
+/// Adds a further light's pass to the frame as render() does: its colour, not its opacity (every
+/// pass composites the same opacities, and only pass 0 adds the background).
+void addIlluminationPass(RgbaImage &image, const RgbaImage &pass);
+
 /// Renders one volume with one transfer function with a deep shadow map per directional light
 /// (the headlight when there is none): one sweep per light, summed (cl/illumination.cl, "Lights").
 /// Settings are those of the local ray caster, except that early ray termination is ignored: the
@@ -80,6 +105,11 @@ class GlobalIlluminator {
     /// the frame's one sweep (host/core/device_image.h), else on the host; the same bits.
     EncodedImage renderEncoded(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
                                PixelEncoding encoding, RunReport *report = nullptr, ShadowMapImage *shadowMap = nullptr);
+    /// One part of the frame (IlluminationPart): the same pixels as render()'s for this part's
+    /// fragments; the whole frame is pass 0 with addIlluminationPass of the others, once every
+    /// pass holds every part's pixels.
+    PartialIllumination renderPart(const RaycastSettings &settings, const GlobalIlluminationSettings &global,
+                                   const IlluminationPart &part, RunReport *report = nullptr);
 
   private:
     struct Impl;

@@ -158,6 +158,30 @@ void Ranks::gatherRows(RgbaImage &image, const std::vector<int> &rowBegin, const
           "MPI_Gatherv");
 }
 
+void Ranks::gatherPixels(RgbaImage &image, const std::vector<uint16_t> &pixelPart) {
+    if (pixelPart.size() != image.pixels.size())
+        throw std::logic_error("Ranks::gatherPixels: one part per pixel expected");
+    Timer timer(*this);
+    std::vector<int> counts(static_cast<size_t>(size_), 0), offsets(static_cast<size_t>(size_), 0);
+    for (uint16_t part : pixelPart)
+        if (part < size_) counts[part] += 4;  // four floats per pixel
+    std::exclusive_scan(counts.begin(), counts.end(), offsets.begin(), 0);
+    std::vector<glm::vec4> mine;
+    mine.reserve(size_t(counts[rank_] / 4));
+    for (size_t i = 0; i < pixelPart.size(); ++i)
+        if (pixelPart[i] == rank_) mine.push_back(image.pixels[i]);
+    std::vector<glm::vec4> all(root() ? pixelPart.size() : 0);
+    check(MPI_Gatherv(mine.data(), counts[rank_], MPI_FLOAT, all.data(), counts.data(), offsets.data(), MPI_FLOAT, 0,
+                      MPI_COMM_WORLD),
+          "MPI_Gatherv");
+    if (!root()) return;
+    // Each rank's pixels arrive in index order, one run per rank.
+    std::vector<size_t> next(static_cast<size_t>(size_));
+    for (int r = 0; r < size_; ++r) next[r] = size_t(offsets[r] / 4);
+    for (size_t i = 0; i < pixelPart.size(); ++i)
+        if (pixelPart[i] < size_) image.pixels[i] = all[next[pixelPart[i]]++];
+}
+
 uint64_t Ranks::sumBefore(uint64_t value) {
     Timer timer(*this);
     uint64_t before = 0;

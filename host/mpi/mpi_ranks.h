@@ -76,6 +76,10 @@ class Ranks {
     /// ranks' images width x height; the ranges disjoint). Only rank 0's image is complete.
     void gatherRows(RgbaImage &image, const std::vector<int> &rowBegin, const std::vector<int> &rowEnd);
 
+    /// Gathers the pixels of rank r's `image` whose `pixelPart` is r into rank 0's `image` (all
+    /// ranks' images and `pixelPart` the same size; pixelPart the same on every rank): each rank
+    /// sends only its own pixels, in index order (one MPI_Gatherv). Only rank 0's image is complete.
+    void gatherPixels(RgbaImage &image, const std::vector<uint16_t> &pixelPart);
     /// The sum of `value` over the ranks before this one (MPI_Exscan; 0 on rank 0).
     uint64_t sumBefore(uint64_t value);
     /// sum(values) over all ranks' values in rank order, added one after another exactly as one

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "host/core/input_error.h"
+#include "host/illumination/illumination.h"
 #include "host/io/image_io.h"
 #include "host/io/mesh_io.h"
 #include "host/pbvr/pbvr.h"
@@ -31,6 +32,7 @@ struct RankedRenderer::Impl {
     TransferFunction transferFunction;
     std::unique_ptr<PbvrRenderer> pbvr;
     std::unique_ptr<Raycaster> raycaster;
+    std::unique_ptr<GlobalIlluminator> illuminator;
     // This rank's model for the next split: before any frame, its device count as the rate.
     DeviceEstimate estimate;
     // A .pvtu scene: `mesh` holds this rank's pieces only, global cells [cellIdBase, + cells).
@@ -49,8 +51,6 @@ struct RankedRenderer::Impl {
         estimate.rate = double(executor.deviceCount());
         ranks.phase("loading the scene", [&] {
             choice = chooseRenderer(this->scene, this->tuning);
-            if (choice.kind == RendererKind::GlobalIllumination)
-                throw InputError("global illumination is not split over MPI ranks yet; render it in one process");
             if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
                 this->scene.mesh->file.extension() == ".pvtu") {
                 pieces.emplace();
@@ -117,6 +117,7 @@ struct RankedRenderer::Impl {
 
     void renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame);
     void renderRaycast(std::optional<PixelEncoding> encoding, RankedFrame &frame);
+    void renderGlobal(std::optional<PixelEncoding> encoding, RankedFrame &frame);
 };
 
 void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
@@ -235,6 +236,51 @@ void RankedRenderer::Impl::renderRaycast(std::optional<PixelEncoding> encoding, 
         frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0});
 }
 
+// Global illumination: the volume replicated, each light's sweep cut along its fragments
+// (GlobalIlluminator::renderPart), rank r rendering the fragments of its share of the pixels.
+// Fragments never exchange light (cl/illumination.cl), so the cut needs no exchange while the
+// sweep runs, and afterwards each rank sends only its own pixels to rank 0 (Ranks::gatherPixels):
+// the image crosses MPI once per light, the least any split can send. A split across the sweep
+// (bands of scan lines) would instead hand every fragment's shadow array (its depth bins, float4
+// each) to the next rank once per band and serialise the ranks along the sweep.
+void RankedRenderer::Impl::renderGlobal(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
+    RaycastSettings settings = choice.raycast;
+    settings.progress = nullptr;
+    ranks.phase("preparing the global illuminator", [&] {
+        if (!illuminator) illuminator = std::make_unique<GlobalIlluminator>(executor, volume, transferFunction);
+    });
+    // Shares of the pixels, cut per light over its sweep's units by their pixel counts.
+    const std::vector<double> shares = ranks.split(double(settings.width) * settings.height, estimate).shares;
+    const IlluminationPart part{[&](const std::vector<double> &unitPixels) { return cutByShares(unitPixels, shares); },
+                                ranks.rank()};
+    PartialIllumination partial;
+    double seconds = 0.0, kernelSeconds = 0.0;
+    ranks.phase("global illumination", [&] {
+        const auto started = Clock::now();
+        RunReport report;
+        partial = illuminator->renderPart(settings, choice.global, part, &report);
+        kernelSeconds = report.deviceSeconds;
+        seconds = secondsSince(started);
+    });
+    double myPixels = 0.0;
+    for (const std::vector<uint16_t> &pixelPart : partial.pixelPart)
+        myPixels += double(std::count(pixelPart.begin(), pixelPart.end(), uint16_t(ranks.rank())));
+    measure(myPixels / double(partial.passes.size()), seconds, kernelSeconds);
+    for (size_t light = 0; light < partial.passes.size(); ++light)
+        ranks.gatherPixels(partial.passes[light], partial.pixelPart[light]);
+    if (ranks.root()) {
+        // Summed as one process sums the lights' passes, so the same bits.
+        frame.pixels = std::move(partial.passes.front());
+        for (size_t light = 1; light < partial.passes.size(); ++light)
+            addIlluminationPass(frame.pixels, partial.passes[light]);
+        if (encoding) frame.image = encodeImage(frame.pixels, *encoding);
+    }
+    const std::vector<double> allSeconds = ranks.allGather(seconds);
+    const std::vector<size_t> &bounds = partial.unitBounds;
+    for (int r = 0; r < ranks.size(); ++r)
+        frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0});
+}
+
 RankedRenderer::RankedRenderer(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
     : impl_(std::make_unique<Impl>(ranks, executor, scene, std::move(tuning))) {}
 
@@ -248,6 +294,8 @@ RankedFrame RankedRenderer::render(std::optional<PixelEncoding> encoding) {
     frame.choice = impl.choice;
     if (impl.choice.kind == RendererKind::Pbvr)
         impl.renderPbvr(encoding, frame);
+    else if (impl.choice.kind == RendererKind::GlobalIllumination)
+        impl.renderGlobal(encoding, frame);
     else
         impl.renderRaycast(encoding, frame);
     const std::vector<double> mpiSeconds = impl.ranks.allGather(impl.ranks.mpiSeconds() - mpiBefore);

@@ -9,7 +9,9 @@
 //   - Ray casting: the volume replicated on every rank, the package rows (tile rows) split by the
 //     cost split, rank r rendering its rows only (RaycastSettings::packageRows); rows gathered to
 //     rank 0. Tiles are independent, so the image is one process's bit for bit.
-// Global illumination's sweep is not split over ranks yet (InputError under mpirun).
+//   - Global illumination: the volume replicated, each light's sweep cut along its fragments
+//     (which never exchange light) by the ranks' shares of the pixels; each rank sends rank 0
+//     only its own pixels of each light's pass, which rank 0 sums as one process does.
 
 #include <optional>
 #include <vector>
@@ -26,7 +28,8 @@ namespace tierflow {
 /// One rank's part of a frame, as every rank sees it (gathered).
 struct RankShare {
     double share = 0.0;         ///< of the frame's cost, from the split
-    uint64_t firstItem = 0;     ///< cells (PBVR) or package rows (ray casting): [firstItem, endItem)
+    uint64_t firstItem = 0;     ///< cells (PBVR), package rows (ray casting) or the first light's sweep units
+                                ///< (global illumination): [firstItem, endItem)
     uint64_t endItem = 0;
     double seconds = 0.0;       ///< this rank's own rendering (its executor's runs)
     double mpiSeconds = 0.0;    ///< inside MPI calls (waiting on the others included)

@@ -2,8 +2,8 @@
 # `tierflow render` and `tierflow mumford-shah` under mpirun against one process, one case per
 # ctest entry:
 #   run_mpi_cli_tests.sh TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE
-# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 pvtu_3 mumford_shah_3 missing_piece. Images must be the
-# one process's bit for bit (PBVR with the same seed, ray casting, Mumford-Shah's cpu solve); a
+# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 missing_piece. Images must be the
+# one process's bit for bit (PBVR with the same seed, ray casting, global illumination's PNG, Mumford-Shah's cpu solve); a
 # missing piece must end every rank with one error line naming it and a non-zero exit (ctest's
 # timeout catches a hang). Exit 77: skipped (no VTK Python module to write the .pvtu with).
 set -euo pipefail
@@ -71,6 +71,12 @@ check_pbvr_2() { same_image 2 "$scenes/pbvr-graded.json" "${graded[@]}"; }
 check_pbvr_3() { same_image 3 "$scenes/pbvr-graded.json" "${graded[@]}"; }
 check_raycast_2() { same_image 2 "$scenes/marschner-lobb.json"; }
 check_raycast_3() { same_image 3 "$scenes/marschner-lobb.json"; }
+# Global illumination, each rank sweeping its fragments: the same PNG bytes (test_mpi checks the
+# float image within 1e-6), a grazing light and the scene's oblique one (two sweeps).
+global=(--set illumination=global --set scattering=0.2
+        --set 'lights=[{"direction": [-0.5, 0.6, -0.6]}, {"direction": [3.0, 2.5, -0.1], "intensity": 0.5}]')
+check_global_2() { same_image 2 "$scenes/marschner-lobb.json" "${global[@]}"; }
+check_global_3() { same_image 3 "$scenes/marschner-lobb.json" "${global[@]}"; }
 check_pvtu_3() {
   make_pieces
   same_image 3 "$scenes/pbvr-ablation-coarse.json" "${pieces[@]}"
