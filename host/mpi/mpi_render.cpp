@@ -35,6 +35,7 @@ struct RankedRenderer::Impl {
     std::unique_ptr<GlobalIlluminator> illuminator;
     // This rank's model for the next split: before any frame, its device count as the rate.
     DeviceEstimate estimate;
+    double lastKernelSeconds = 0.0;  // this rank's kernel time in the last frame (measure)
     // A .pvtu scene: `mesh` holds this rank's pieces only, global cells [cellIdBase, + cells).
     struct Pieces {
         std::vector<std::filesystem::path> files;
@@ -110,6 +111,7 @@ struct RankedRenderer::Impl {
     /// After a frame: this rank's measured rate (its share's cost per kernel second) and fixed
     /// cost (its wall time beyond the kernels), the model of the next frame's split.
     void measure(double cost, double seconds, double kernelSeconds) {
+        lastKernelSeconds = kernelSeconds;
         if (cost <= 0.0 || kernelSeconds <= 0.0) return;
         estimate.rate = cost / kernelSeconds;
         estimate.fixedSeconds = std::max(0.0, seconds - kernelSeconds);
@@ -298,8 +300,12 @@ RankedFrame RankedRenderer::render(std::optional<PixelEncoding> encoding) {
         impl.renderGlobal(encoding, frame);
     else
         impl.renderRaycast(encoding, frame);
+    const std::vector<double> kernelSeconds = impl.ranks.allGather(impl.lastKernelSeconds);
     const std::vector<double> mpiSeconds = impl.ranks.allGather(impl.ranks.mpiSeconds() - mpiBefore);
-    for (size_t r = 0; r < frame.ranks.size(); ++r) frame.ranks[r].mpiSeconds = mpiSeconds[r];
+    for (size_t r = 0; r < frame.ranks.size(); ++r) {
+        frame.ranks[r].mpiSeconds = mpiSeconds[r];
+        frame.ranks[r].kernelSeconds = kernelSeconds[r];
+    }
     frame.frameSeconds = secondsSince(started);
     return frame;
 }

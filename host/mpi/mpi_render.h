@@ -34,6 +34,7 @@ struct RankShare {
     double seconds = 0.0;       ///< this rank's own rendering (its executor's runs)
     double mpiSeconds = 0.0;    ///< inside MPI calls (waiting on the others included)
     uint64_t particles = 0;     ///< PBVR: particles this rank generated, all repetitions
+    double kernelSeconds = 0.0; ///< this rank's kernels (profiling events, summed over its devices)
 };
 
 struct RankedFrame {

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# `tierflow render` and `tierflow mumford-shah` under mpirun against one process, one case per
+# `tierflow render`, `tierflow mumford-shah` and `tierflow bench` under mpirun against one process, one case per
 # ctest entry:
 #   run_mpi_cli_tests.sh TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE
-# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 missing_piece. Images must be the
+# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 bench_2 missing_piece. Images must be the
 # one process's bit for bit (PBVR with the same seed, ray casting, global illumination's PNG, Mumford-Shah's cpu solve); a
 # missing piece must end every rank with one error line naming it and a non-zero exit (ctest's
 # timeout catches a hang). Exit 77: skipped (no VTK Python module to write the .pvtu with).
@@ -91,6 +91,31 @@ check_mumford_shah_3() {
   grep -q "on host, 3 ranks" "$work/stdout" || fail "rank 0 did not report 3 ranks"
   cmp -s "$work/one.png" "$work/ranks.png" || fail "u over 3 ranks differs from one process's"
   cmp -s "$work/one-edges.png" "$work/ranks-edges.png" || fail "the edges over 3 ranks differ from one process's"
+}
+# tierflow bench --suite multidevice over 2 ranks at a tiny size: rank 0 alone writes the report,
+# which has every rank's share, time and MPI time; any other suite is refused by one error line.
+check_bench_2() {
+  ranks 2 bench --suite multidevice --quick --scene "$scenes/marschner-lobb.json" --out "$work/bench"
+  [[ $status -eq 0 ]] || fail "mpirun -np 2 tierflow bench exited $status"
+  [[ $(grep -c "^tierflow bench --quick over 2 ranks" "$work/stdout") -eq 1 ]] || fail "rank 0 did not report once"
+  /usr/bin/python3 - "$work/bench/multidevice.json" <<'PY' || fail "multidevice.json lacks the ranks' shares"
+import json, sys
+report = json.load(open(sys.argv[1]))
+tables = {table["id"]: table for table in report["tables"]}
+rows = tables["ranks"]["rows"]
+assert [row["rank"] for row in rows] == [0, 1], rows
+assert abs(sum(row["share"] for row in rows) - 1.0) < 1e-9, rows
+for row in rows:
+    assert row["devices"] >= 1 and row["seconds"] >= 0 and row["mpi_seconds"] > 0, row
+frames = tables["frames"]["rows"]
+assert len(frames) == 1 and frames[0]["value"] == 2 and frames[0]["frame_ms"] > 0, frames
+PY
+  [[ -s $work/bench/bench.json && -s $work/bench/multidevice.ranks.csv ]] || fail "bench.json or the CSV is missing"
+  ranks 2 bench --suite raycast --quick --out "$work/refused"
+  [[ $status -ne 0 ]] || fail "--suite raycast under mpirun exited 0"
+  [[ $(grep -c "^tierflow: error:" "$work/stderr") -eq 1 ]] || fail "expected one error line for --suite raycast"
+  grep -q "only multidevice runs under mpirun" "$work/stderr" || fail "the refusal does not name the suite"
+  [[ ! -e $work/refused/bench.json ]] || fail "a refused run wrote its report"
 }
 check_missing_piece() {
   make_pieces

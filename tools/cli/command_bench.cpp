@@ -7,6 +7,7 @@
 // are in DIR/bench.frames.csv and bench.json's "frames", and the largest of each curve is printed
 // at the end. A suite whose peer is missing says "not built" or "skipped"
 // and the others still run; a suite that fails is reported and makes the exit status 1.
+// Under mpirun only --suite multidevice runs, over the ranks (tools/cli/command_bench_mpi.h).
 
 #include <unistd.h>
 
@@ -29,6 +30,10 @@
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 
+#ifdef TIERFLOW_HAVE_MPI
+#include "host/mpi/mpi_ranks.h"
+#include "tools/cli/command_bench_mpi.h"
+#endif
 #ifdef TIERFLOW_HAVE_STARPU
 #include "tools/bench/bench_starpu.h"
 #endif
@@ -48,7 +53,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::vector<std::string> kSuites = {"dispatcher", "illumination", "pbvr", "dykstra", "raycast", "budget", "starpu", "vtk"};
+const std::vector<std::string> kSuites = {"dispatcher", "illumination", "pbvr", "dykstra", "raycast", "budget", "starpu", "vtk",
+                                         "multidevice"};
 
 struct BenchOptions {
     std::string suites = "dispatcher,illumination,pbvr,dykstra,raycast,starpu,vtk";
@@ -193,6 +199,11 @@ bench::Table warmFrameSummary(const nlohmann::json &frames) {
 }
 
 int bench(const BenchOptions &given) {
+#ifdef TIERFLOW_HAVE_MPI
+    // Under mpirun the multidevice suite runs over the ranks and rank 0 writes the report.
+    if (launchedUnderMpi())
+        return benchOverRanks({given.suites, given.quick, given.out, given.data, given.scene, given.device});
+#endif
     BenchOptions options = given;
     const std::vector<std::string> suites = parseSuites(options.suites);
     options.data = resolveDataFolder(options.data);
@@ -234,6 +245,9 @@ int bench(const BenchOptions &given) {
                 result.status = "not built (StarPU: pkg-config starpu-1.3 not found at configure time; "
                                 "tools/setup.sh bench installs libstarpu-dev)";
 #endif
+            } else if (suite == "multidevice") {
+                result.status = "skipped: the multidevice suite runs over MPI ranks (mpirun -np N tierflow bench "
+                                "--suite multidevice); one process's device sets: tierflow_bench_multidevice";
             } else if (suite == "vtk") {
                 result = runVtkSuite(options, deviceIndex);
                 writtenBySuite = true;
@@ -292,7 +306,8 @@ Command addBenchCommand(CLI::App &app) {
                                                 "JSON per suite in --out",
         [](CLI::App &sub, BenchOptions &options) {
             sub.add_option("--suite", options.suites,
-                            "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, budget, starpu, vtk (default: all)");
+                            "Comma-separated suites: dispatcher, illumination, pbvr, dykstra, raycast, budget, starpu, vtk, "
+                           "multidevice (under mpirun only) (default: all but budget and multidevice)");
             sub.add_flag("--quick", options.quick, "CI-sized runs (seconds on two cores)");
             sub.add_option("-o,--out", options.out, "Folder for the result files (default out/bench)");
             sub.add_option("--data", options.data, "tierflow data folder (default TIERFLOW_DATA, else the source tree's)");

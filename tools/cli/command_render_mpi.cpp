@@ -62,7 +62,9 @@ int renderOverRanks(const RankedRenderOptions &options) {
             OutputBatch outputs;
             if (!options.stats.empty()) {
                 nlohmann::json perRank = nlohmann::json::array();
-                const char *items = frame.choice.kind == RendererKind::Pbvr ? "cells" : "package_rows";
+                const char *items = frame.choice.kind == RendererKind::Pbvr                  ? "cells"
+                                    : frame.choice.kind == RendererKind::GlobalIllumination ? "sweep_units"
+                                                                                            : "package_rows";
                 for (size_t r = 0; r < frame.ranks.size(); ++r) {
                     const RankShare &share = frame.ranks[r];
                     perRank.push_back({{"rank", r},
