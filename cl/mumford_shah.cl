@@ -115,7 +115,8 @@ __kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void
 __kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void ms_primal(
     __global float *v, __global float *vbar, __global const float *x, __global const int *fixedLabel,
     __global float *scratch, __global float *partials, const uint width, const uint height, const uint pixels,
-    const uint labels, const float tau, const uint measure) {
+    const uint labels, const float tau, const uint measure, const uint ownBegin, const uint ownEnd) {
+    // [ownBegin, ownEnd): the pixels the residual sums count (a band's own rows, not its halos).
     __local float sums[TF_MUMFORD_SHAH_GROUP];
     const uint p = get_global_id(0);
     float squares = 0.0f;
@@ -140,7 +141,7 @@ __kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void
             }
             if (measure) {
                 const float change = (old - next) / tau;
-                squares += change * change;
+                if (p >= ownBegin && p < ownEnd) squares += change * change;
                 scratch[MS_NODE(p, k)] = next - vbar[MS_NODE(p, k)];
             }
             vbar[MS_NODE(p, k)] = 2.0f * next - old;
@@ -153,11 +154,11 @@ __kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void
 __kernel __attribute__((reqd_work_group_size(TF_MUMFORD_SHAH_GROUP, 1, 1))) void ms_dual_residual(
     __global const float *x, __global const float *psiPrevious, __global const float *scratch,
     __global float *partials, const uint width, const uint height, const uint pixels, const uint labels,
-    const float sigma) {
+    const float sigma, const uint ownBegin, const uint ownEnd) {
     __local float sums[TF_MUMFORD_SHAH_GROUP];
     const uint p = get_global_id(0);
     float squares = 0.0f;
-    if (p < pixels) {
+    if (p < pixels && p >= ownBegin && p < ownEnd) {
         const uint column = p % width, row = p / width;
         for (uint k = 0; k < labels; ++k) {
             const float here = scratch[MS_NODE(p, k)];

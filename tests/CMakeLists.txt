@@ -108,7 +108,7 @@ if(TIERFLOW_MPI)
   endforeach()
   # tierflow render under mpirun against one process (tests/mpi/run_mpi_cli_tests.sh); the
   # missing piece's timeout is what a hang would run into.
-  foreach(mpi_case pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 bench_2 missing_piece)
+  foreach(mpi_case pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 mumford_shah_device_2 bench_2 missing_piece)
     add_test(NAME mpi.cli.${mpi_case}
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/run_mpi_cli_tests.sh $<TARGET_FILE:tierflow_cli>
                      ${MPIEXEC_EXECUTABLE} ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/mpi_cli_test ${mpi_case})

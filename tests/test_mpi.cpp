@@ -367,6 +367,43 @@ TEST_CASE("mpi: Mumford-Shah in bands with halo exchange equals the single-domai
     }
 }
 
+TEST_CASE("mpi: Mumford-Shah's device method in bands with halo exchange equals the single-domain device solve") {
+    // The image of the cpu case; the device solve in float, pixel-major, a fixed number of
+    // iterations (tolerance 0: the residuals' sums are grouped by band, which could move the stop).
+    ChannelImage f;
+    f.width = 20;
+    f.height = 23;
+    for (int y = 0; y < f.height; ++y)
+        for (int x = 0; x < f.width; ++x)
+            f.values.push_back(x < 8 ? 0.2 : y < 11 ? 0.85 : 0.3 + 0.02 * double(x));
+    MumfordShahParameters parameters;
+    parameters.labels = 8;
+    MumfordShahSettings settings;
+    settings.method = MumfordShahMethod::Device;
+    settings.layout = DykstraLayout::PixelMajor;
+    settings.maxIterations = 60;
+    settings.tolerance = 0.0;
+    const MumfordShahResult banded = solveMumfordShahOverRanks(ranks(), f, parameters, settings, &testExecutor());
+    CHECK(banded.iterations == 60);
+    if (ranks().root()) {
+        const MumfordShahResult single = solveMumfordShah(f, parameters, settings, &testExecutor());
+        CHECK(banded.residuals.size() == single.residuals.size());
+        CHECK(banded.sweeps == single.sweeps);
+        CHECK(banded.lifted.size() == single.lifted.size());
+        const double lifted = maxAbsDifference(banded.lifted, single.lifted);
+        const double u = maxAbsDifference(banded.u.values, single.u.values);
+        MESSAGE("device bands with halos over " << ranks().size() << " ranks: max |v - v_single| = " << lifted
+                                                << ", max |u - u_single| = " << u);
+        CHECK(lifted <= 1e-6);
+        CHECK(u <= 1e-6);
+        CHECK(banded.edges == single.edges);
+        if (!banded.residuals.empty())
+            CHECK(banded.residuals.back().primal == doctest::Approx(single.residuals.back().primal).epsilon(1e-4));
+        CHECK(*std::max_element(single.u.values.begin(), single.u.values.end()) -
+                  *std::min_element(single.u.values.begin(), single.u.values.end()) > 0.5);
+    }
+}
+
 int main(int argc, char **argv) {
     Ranks world;
     theRanks = &world;

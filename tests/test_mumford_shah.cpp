@@ -509,29 +509,54 @@ TEST_CASE("mumford-shah: an image over the device budget is solved in overlappin
                          InputError);
 }
 
-TEST_CASE("mumford-shah: the image split over two devices" * doctest::timeout(120)) {
+TEST_CASE("mumford-shah: the image split over two devices, bands with halo exchange" * doctest::timeout(120)) {
     // Runs as its own ctest entry with POCL_DEVICES="pthread pthread" (tests/CMakeLists.txt);
-    // skipped with one device. Two bands, one per device, each extended by the overlap: the jump
-    // set of the whole image's solve and u within a label step.
+    // skipped with one device. Two bands, one per device, each with one halo row of the other
+    // exchanged every iteration: the single-domain device solve's v within 1e-6 (fixed iterations:
+    // the residuals' float sums are grouped by band, which could move a tolerance's stop), and the
+    // same jump set. The old way, bands extended by an overlap and solved apart, differs from it.
     const std::vector<Device> devices = cpuDevicePair();
     TF_SKIP_UNLESS_TWO_DEVICES(devices);
     Executor pair(devices);
+    const int W = 24, H = 40;
     const ChannelImage f =
-        noisyImage(24, 40, 17, 0.05, [](int x, int y) { return std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2; });
+        noisyImage(W, H, 17, 0.05, [](int x, int y) { return std::hypot(x - 12.0, y - 21.0) < 9.0 ? 0.7 : 0.2; });
     const MumfordShahParameters parameters = segmentationParameters(8);
-    MumfordShahSettings settings = converging(2000, 1e-4);
+    MumfordShahSettings settings = converging(300, 0.0);
     settings.method = MumfordShahMethod::Device;
-    settings.tileOverlap = 8;
+    settings.tileOverlap = -1;  // not needed: the halos are exchanged
     const MumfordShahResult split = solveMumfordShah(f, parameters, settings, &pair);
     settings.splitAcrossDevices = false;
     const MumfordShahResult whole = solveMumfordShah(f, parameters, settings, &pair);
+    const double difference = maxAbsDifference(split.lifted, whole.lifted);
     MESSAGE("devices " << split.devices << " (" << split.device << "), bands " << split.tiles
-                       << ", max |u_split - u_whole| " << maxAbsDifference(split.u.values, whole.u.values));
+                       << ", max |v_split - v_whole| " << difference << ", max |u_split - u_whole| "
+                       << maxAbsDifference(split.u.values, whole.u.values));
     CHECK(split.devices == 2);
     CHECK(split.tiles == 2);
     CHECK(whole.tiles == 0);
-    CHECK(maxAbsDifference(split.u.values, whole.u.values) <= 1.0 / 8);
+    CHECK(split.iterations == whole.iterations);
+    CHECK(split.sweeps == whole.sweeps);
+    CHECK(difference <= 1e-6);
+    CHECK(maxAbsDifference(split.u.values, whole.u.values) <= 1e-6);
     CHECK(split.edges == whole.edges);
+    // The old overlap without exchange: each half extended by `overlap` rows, solved apart, cut.
+    for (int overlap : {2, 8}) {
+        double worst = 0.0;
+        for (int half = 0; half < 2; ++half) {
+            const int first = H * half / 2, end = H * (half + 1) / 2;
+            const int low = std::max(0, first - overlap), high = std::min(H, end + overlap);
+            const ChannelImage part{W, high - low, std::vector<double>(f.values.begin() + low * W, f.values.begin() + high * W)};
+            MumfordShahParameters scaled = parameters;
+            scaled.pixelSpacing = 1.0 / double(std::max(W, H));  // the whole image's h
+            const MumfordShahResult alone = solveMumfordShah(part, scaled, settings, &pair);
+            for (int y = first; y < end; ++y)
+                for (int x = 0; x < W; ++x)
+                    worst = std::max(worst, std::abs(alone.u.values[size_t(y - low) * W + x] - whole.u.values[size_t(y) * W + x]));
+        }
+        MESSAGE("overlapping bands without exchange, overlap " << overlap << " rows: max |u - u_whole| = " << worst);
+        if (overlap == 2) CHECK(worst > 1e-6);
+    }
 }
 
 // Issue 14, finding 6: an image the host cannot hold is refused before anything is allocated,

@@ -25,11 +25,13 @@ struct Band {
 // The iteration mirrors solveCpu (host/mumford_shah/mumford_shah.cpp) step for step, with the
 // halo exchanges between its steps, so that the two read side by side.
 MumfordShahResult solveMumfordShahOverRanks(Ranks &ranks, const ChannelImage &f, const MumfordShahParameters &parameters,
-                                            const MumfordShahSettings &settings) {
+                                            const MumfordShahSettings &settings, Executor *executor) {
     const auto started = std::chrono::steady_clock::now();
     parameters.validate();
-    if (settings.method != MumfordShahMethod::Cpu)
-        throw InputError("mumford-shah over MPI ranks: only --method cpu is split into bands with halos");
+    if (settings.method != MumfordShahMethod::Cpu && settings.method != MumfordShahMethod::Device)
+        throw InputError("mumford-shah over MPI ranks: only --method cpu and device are split into bands with halos");
+    if (settings.method == MumfordShahMethod::Device && !executor)
+        throw InputError("mumford-shah over MPI ranks: --method device needs a device");
     if (f.height < ranks.size())
         throw InputError("mumford-shah over MPI ranks: " + std::to_string(f.height) + " rows for " +
                          std::to_string(ranks.size()) + " ranks (each rank needs a row at least)");
@@ -45,6 +47,26 @@ MumfordShahResult solveMumfordShahOverRanks(Ranks &ranks, const ChannelImage &f,
     local.height = band.storedRows();
     local.values.assign(f.values.begin() + ptrdiff_t(size_t(band.storedFirst()) * W),
                         f.values.begin() + ptrdiff_t(size_t(band.storedFirst() + local.height) * W));
+    if (settings.method == MumfordShahMethod::Device) {
+        // The device solve with the same three exchanges per iteration between its launches.
+        MumfordShahBandExchange exchange;
+        exchange.above = band.above;
+        exchange.below = band.below;
+        exchange.imageWidth = f.width;
+        exchange.imageHeight = f.height;
+        exchange.exchange = [&](std::vector<double> &edges, size_t rowLength) {
+            ranks.exchangeHalos(edges, rowLength, band.above, band.below);
+        };
+        exchange.sum = [&](double value) { return ranks.sum(value); };
+        MumfordShahResult result = solveMumfordShahDeviceBand(local, parameters, settings, *executor, exchange);
+        result.sweeps = uint64_t(ranks.sum(double(result.sweeps)));
+        result.kernelSeconds = ranks.sum(result.kernelSeconds);
+        std::vector<double> whole = ranks.gatherInOrder(result.lifted);
+        result.device += ", " + std::to_string(ranks.size()) + " ranks";
+        if (ranks.root()) finishSolve(makeGrid(f, L, {}), whole, parameters, settings.recovery, result);
+        result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+        return result;
+    }
     const Grid grid = makeGrid(local, L, {});
     // The operator's scale comes from the whole image, not the band.
     const KSet set = liftedKSet(parameters, f.width, f.height);

@@ -7,7 +7,9 @@
 // above), and on residual iterations the primal change. So every pixel sees exactly the values of
 // the single-domain solve, unlike the device method's overlapping bands (solved independently and
 // cut, an approximation near the cuts); the residuals are summed over the ranks (MPI_Allreduce).
-// The cpu method (double on the host) in each band; rank 0 recovers u and the edges.
+// The cpu method (double on the host) or the device method (float, pixel-major, on the rank's
+// first device, the halo rows read back and written between its launches) in each band; rank 0
+// recovers u and the edges.
 
 #include "host/mpi/mpi_ranks.h"
 #include "host/mumford_shah/mumford_shah.h"
@@ -16,8 +18,9 @@ namespace tierflow {
 
 /// Collective. `f` the whole image on every rank (each rank uses its band and halos); the result
 /// (u, edges, lifted v) is complete on rank 0 only; iterations, residuals and sweeps on every
-/// rank. InputError for a method other than cpu or fewer rows than ranks.
+/// rank. InputError for the lagrange method, fewer rows than ranks, or the device method without
+/// `executor`.
 MumfordShahResult solveMumfordShahOverRanks(Ranks &ranks, const ChannelImage &f, const MumfordShahParameters &parameters,
-                                            const MumfordShahSettings &settings);
+                                            const MumfordShahSettings &settings, Executor *executor = nullptr);
 
 }  // namespace tierflow

@@ -3,12 +3,14 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <barrier>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <exception>
 #include <limits>
+#include <optional>
 #include <thread>
 
 #include "dispatcher/build_options.h"
@@ -208,15 +210,49 @@ size_t rowsThatFit(const DeviceCapabilities &caps, size_t width, size_t labels, 
                      " MiB budget even in bands; use fewer --labels or a smaller image");
 }
 
+/// A band's halo rows on the device (MumfordShahBandExchange): its first and last own rows of a
+/// field of `rowLength` floats per image row are read back, exchanged, and the neighbours' rows
+/// written into the halo rows. Rows are contiguous: the band solve runs pixel-major.
+void exchangeHaloRows(DeviceContext &device, const Buffer &field, size_t rowLength, size_t rows,
+                      const MumfordShahBandExchange &band) {
+    const size_t rowBytes = rowLength * sizeof(float);
+    const size_t firstOwn = band.above ? 1 : 0, lastOwn = rows - 1 - (band.below ? 1 : 0);
+    std::vector<float> row(rowLength);
+    // [halo above] first own [last own] [halo below], as Ranks::exchangeHalos takes a band.
+    std::vector<double> edges(band.above ? rowLength : 0);
+    for (size_t own : {firstOwn, lastOwn}) {
+        if (own == lastOwn && lastOwn == firstOwn && edges.size() > (band.above ? rowLength : 0)) break;  // one own row
+        device.read(field, row.data(), rowBytes, own * rowBytes);
+        edges.insert(edges.end(), row.begin(), row.end());
+    }
+    if (band.below) edges.resize(edges.size() + rowLength);
+    band.exchange(edges, rowLength);
+    if (band.above) {
+        std::copy(edges.begin(), edges.begin() + std::ptrdiff_t(rowLength), row.begin());
+        device.write(field, row.data(), rowBytes, 0);
+    }
+    if (band.below) {
+        std::copy(edges.end() - std::ptrdiff_t(rowLength), edges.end(), row.begin());
+        device.write(field, row.data(), rowBytes, (rows - 1) * rowBytes);
+    }
+}
+
+// About 130 lines: one solve's buffers, kernel arguments and iteration, which share them all;
+// a band with halo exchange (`band`) adds its exchanges between the iteration's launches.
 MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const MumfordShahParameters &parameters,
-                              const MumfordShahSettings &settings, Executor &executor, size_t deviceIndex = 0) {
+                              const MumfordShahSettings &settings, Executor &executor, size_t deviceIndex = 0,
+                              const MumfordShahBandExchange *band = nullptr) {
     DeviceContext &device = executor.device(deviceIndex);
     const size_t limit = effectiveDeviceLimit(device.caps(), settings);
     if (rowsThatFit(device.caps(), size_t(grid.width), grid.labels, limit) < size_t(grid.height))
         refuseSize(device.caps(), grid, limit);
-    const size_t L = grid.labels, P = grid.pixels;
-    const LiftedParameters lifted = liftedParameters(parameters, grid.width, grid.height);
-    DeviceSolver solver(device, grid, settings.layout);
+    const size_t L = grid.labels, P = grid.pixels, W = size_t(grid.width);
+    // A band takes the operator's scale and the residuals' normalisation from the whole image.
+    const int imageWidth = band ? band->imageWidth : grid.width, imageHeight = band ? band->imageHeight : grid.height;
+    const size_t imagePixels = size_t(imageWidth) * size_t(imageHeight);
+    const LiftedParameters lifted = liftedParameters(parameters, imageWidth, imageHeight);
+    const cl_uint ownBegin = cl_uint(band && band->above ? W : 0), ownEnd = cl_uint(P - (band && band->below ? W : 0));
+    DeviceSolver solver(device, grid, band ? DykstraLayout::PixelMajor : settings.layout);
     const size_t before = device.allocatedBytes();
 
     std::vector<double> start = liftedStart(grid, f);
@@ -263,10 +299,11 @@ MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const Mum
         .add(cl_uint(settings.sweepsPerIteration)).add(tolerance2).add(cl_uint(settings.warmStart ? 1 : 0));
     KernelArgs(solver.primal.get())
         .add(solver.v).add(solver.vbar).add(solver.psi).add(solver.fixedLabel).add(solver.scratch)
-        .add(solver.partials).add(width).add(height).add(pixels).add(labels).add(step);
+        .add(solver.partials).add(width).add(height).add(pixels).add(labels).add(step).add(cl_uint(0))
+        .add(ownBegin).add(ownEnd);
     KernelArgs(solver.dualResidual.get())
         .add(solver.psi).add(solver.psiPrevious).add(solver.scratch).add(solver.partials)
-        .add(width).add(height).add(pixels).add(labels).add(step);
+        .add(width).add(height).add(pixels).add(labels).add(step).add(ownBegin).add(ownEnd);
     const cl_uint dualSaveIndex = 19, primalMeasureIndex = 11;
 
     MumfordShahResult result;
@@ -275,18 +312,25 @@ MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const Mum
     for (int iteration = 1; iteration <= settings.maxIterations; ++iteration) {
         const bool measure = iteration % settings.residualInterval == 0 || iteration == settings.maxIterations;
         const cl_uint flag = measure ? 1 : 0;
+        // A band's halos where the stencils cross its edges, as the cpu bands exchange them
+        // (host/mpi/mpi_mumford_shah.h): vbar before the dual step, psi after it, w before the
+        // dual residual.
+        if (band) exchangeHaloRows(device, solver.vbar, W * L, size_t(grid.height), *band);
         KernelArgs(solver.dual.get(), dualSaveIndex).add(flag);
         solver.launch(solver.dual);
+        if (band) exchangeHaloRows(device, solver.psi, W * L * 3, size_t(grid.height), *band);
         KernelArgs(solver.primal.get(), primalMeasureIndex).add(flag);
         solver.launch(solver.primal);
         result.iterations = iteration;
         if (!measure) continue;
         // The only readbacks: a float per work-group, twice per measured iteration.
-        const double primalSquares = solver.sumPartials();
+        double primalSquares = solver.sumPartials();
+        if (band) exchangeHaloRows(device, solver.scratch, W * L, size_t(grid.height), *band);
         solver.launch(solver.dualResidual);
-        const double dualSquares = solver.sumPartials();
+        double dualSquares = solver.sumPartials();
+        if (band) primalSquares = band->sum(primalSquares), dualSquares = band->sum(dualSquares);
         solver.collectKernelTimes();
-        result.residuals.push_back({iteration, rms(primalSquares, P * L), rms(dualSquares, P * L * 3)});
+        result.residuals.push_back({iteration, rms(primalSquares, imagePixels * L), rms(dualSquares, imagePixels * L * 3)});
         if (residualsReached(result.residuals.back(), settings.tolerance)) {
             result.converged = true;
             break;
@@ -295,9 +339,16 @@ MumfordShahResult solveDevice(const ChannelImage &f, const Grid &grid, const Mum
     device.read(solver.v, vHost.data(), vHost.size() * sizeof(float));
     std::vector<cl_uint> sweeps(P);
     device.read(solver.sweeps, sweeps.data(), P * sizeof(cl_uint));
-    for (cl_uint s : sweeps) result.sweeps += s;
+    for (size_t p = ownBegin; p < ownEnd; ++p) result.sweeps += sweeps[p];
     solver.collectKernelTimes();
     result.kernelSeconds = solver.kernelSeconds;
+    if (band) {
+        // The band's own rows; the caller joins the bands and recovers u from the whole.
+        result.lifted.resize((ownEnd - ownBegin) * L);
+        for (size_t p = ownBegin; p < ownEnd; ++p)
+            for (size_t k = 0; k < L; ++k) result.lifted[(p - ownBegin) * L + k] = vHost[solver.nodeIndex(p, k)];
+        return result;
+    }
     result.lifted.resize(P * L);
     for (size_t p = 0; p < P; ++p)
         for (size_t k = 0; k < L; ++k) result.lifted[p * L + k] = vHost[solver.nodeIndex(p, k)];
@@ -380,6 +431,109 @@ MumfordShahResult solveDeviceInBands(const ChannelImage &f, const Grid &grid, co
     }
     for (const std::string &name : names) result.device += (result.device.empty() ? "" : ", ") + name;
     result.devices = workers;
+    recover(grid, result.lifted, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
+    return result;
+}
+
+/// The halo exchange between the bands of one process's devices, each band solved in a thread
+/// of its own (solveDeviceWithHalos): the same exchanges as between MPI ranks
+/// (MumfordShahBandExchange), through shared slots and a barrier instead of messages.
+class BandHalos {
+  public:
+    explicit BandHalos(size_t bands) : barrier_(std::ptrdiff_t(bands)), first_(bands), last_(bands), sums_(bands) {}
+
+    MumfordShahBandExchange link(size_t band, size_t bands, int imageWidth, int imageHeight) {
+        MumfordShahBandExchange exchange;
+        exchange.above = band > 0;
+        exchange.below = band + 1 < bands;
+        exchange.imageWidth = imageWidth;
+        exchange.imageHeight = imageHeight;
+        exchange.exchange = [this, band, above = exchange.above, below = exchange.below](std::vector<double> &edges,
+                                                                                         size_t rowLength) {
+            const auto row = [&](size_t index) { return edges.begin() + std::ptrdiff_t(index * rowLength); };
+            const size_t rows = edges.size() / rowLength;
+            first_[band].assign(row(above ? 1 : 0), row(above ? 2 : 1));
+            last_[band].assign(row(rows - (below ? 2 : 1)), row(rows - (below ? 1 : 0)));
+            barrier_.arrive_and_wait();
+            if (above) std::copy(last_[band - 1].begin(), last_[band - 1].end(), row(0));
+            if (below) std::copy(first_[band + 1].begin(), first_[band + 1].end(), row(rows - 1));
+            barrier_.arrive_and_wait();  // the slots are read before anyone writes them again
+        };
+        exchange.sum = [this, band](double value) {
+            sums_[band] = value;
+            barrier_.arrive_and_wait();
+            double total = 0.0;
+            for (double part : sums_) total += part;  // in band order: the same on every band
+            barrier_.arrive_and_wait();
+            return total;
+        };
+        return exchange;
+    }
+    /// A band that failed leaves the exchanges, so that the others finish instead of waiting.
+    void leave() { barrier_.arrive_and_drop(); }
+
+  private:
+    std::barrier<> barrier_;
+    std::vector<std::vector<double>> first_, last_;
+    std::vector<double> sums_;
+};
+
+/// The image split over the executor's devices in bands of whole rows, one per device, each with
+/// one halo row of its neighbours exchanged every iteration (BandHalos), so that u is the
+/// single-domain device solve's (within float rounding of the residuals' sums), unlike overlapping
+/// bands solved apart. Empty when a band with its halos does not fit its device.
+std::optional<MumfordShahResult> solveDeviceWithHalos(const ChannelImage &f, const Grid &grid,
+                                                      const MumfordShahParameters &parameters,
+                                                      const MumfordShahSettings &settings, Executor &executor,
+                                                      const std::vector<double> &fixedValues) {
+    const size_t H = size_t(grid.height), W = size_t(grid.width), L = grid.labels;
+    const size_t bands = std::min(executor.deviceCount(), H);
+    for (size_t b = 0; b < bands; ++b) {
+        const size_t rows = H * (b + 1) / bands - H * b / bands + (b > 0) + (b + 1 < bands);
+        const DeviceCapabilities &caps = executor.device(b).caps();
+        if (rowsThatFit(caps, W, L, effectiveDeviceLimit(caps, settings)) < rows) return std::nullopt;
+    }
+    requireHostMemory(f, grid, settings);
+    BandHalos halos(bands);
+    std::vector<MumfordShahResult> parts(bands);
+    std::vector<std::exception_ptr> failures(bands);
+    std::vector<std::thread> threads;
+    for (size_t b = 0; b < bands; ++b)
+        threads.emplace_back([&, b] {
+            try {
+                const size_t low = H * b / bands - (b > 0), high = H * (b + 1) / bands + (b + 1 < bands);
+                ChannelImage image{grid.width, int(high - low),
+                                   std::vector<double>(f.values.begin() + std::ptrdiff_t(low * W),
+                                                       f.values.begin() + std::ptrdiff_t(high * W))};
+                std::vector<double> bandFixed;
+                if (!fixedValues.empty())
+                    bandFixed.assign(fixedValues.begin() + std::ptrdiff_t(low * W), fixedValues.begin() + std::ptrdiff_t(high * W));
+                const MumfordShahBandExchange link = halos.link(b, bands, grid.width, grid.height);
+                parts[b] = solveDevice(image, makeGrid(image, L, bandFixed), parameters, settings, executor, b, &link);
+            } catch (...) {
+                failures[b] = std::current_exception();
+                halos.leave();
+            }
+        });
+    for (std::thread &thread : threads) thread.join();
+    for (const std::exception_ptr &failure : failures)
+        if (failure) std::rethrow_exception(failure);
+    MumfordShahResult result;
+    std::vector<std::string> names;
+    for (const MumfordShahResult &part : parts) {
+        result.lifted.insert(result.lifted.end(), part.lifted.begin(), part.lifted.end());
+        result.sweeps += part.sweeps;
+        result.kernelSeconds += part.kernelSeconds;
+        result.deviceBytes = std::max(result.deviceBytes, part.deviceBytes);
+        if (std::find(names.begin(), names.end(), part.device) == names.end()) names.push_back(part.device);
+    }
+    // Every band ran the same iterations and holds the whole image's residuals.
+    result.iterations = parts.front().iterations;
+    result.converged = parts.front().converged;
+    result.residuals = parts.front().residuals;
+    for (const std::string &name : names) result.device += (result.device.empty() ? "" : ", ") + name;
+    result.tiles = bands;
+    result.devices = bands;
     recover(grid, result.lifted, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
     return result;
 }
@@ -478,13 +632,33 @@ MumfordShahResult solveMumfordShah(const ChannelImage &f, const MumfordShahParam
             requireHostMemory(f, grid, settings);
             result = solveDevice(f, grid, parameters, settings, *executor);
         }
+        else if (std::optional<MumfordShahResult> banded;
+                 split && (banded = solveDeviceWithHalos(f, grid, parameters, settings, *executor, fixedValues)))
+            result = std::move(*banded);
         else if (split && settings.tileOverlap < 0)
-            throw InputError("--overlap: splitting over devices needs an overlap >= 0");
+            throw InputError("--overlap: splitting over devices needs an overlap >= 0 where a band with halos does "
+                             "not fit a device");
         else if (settings.tileOverlap >= 0)
             result = solveDeviceInBands(f, grid, parameters, settings, *executor, fixedValues);
         else
             refuseSize(caps, grid, limit);
     }
+    result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return result;
+}
+
+MumfordShahResult solveMumfordShahDeviceBand(const ChannelImage &f, const MumfordShahParameters &parameters,
+                                             const MumfordShahSettings &settings, Executor &executor,
+                                             const MumfordShahBandExchange &band) {
+    parameters.validate();
+    const int own = f.height - (band.above ? 1 : 0) - (band.below ? 1 : 0);
+    if (f.width < 1 || own < 1 || f.values.size() != size_t(f.width) * size_t(f.height))
+        throw InputError("mumford-shah band: " + std::to_string(f.width) + "x" + std::to_string(f.height) +
+                         " with its halos holds no own row");
+    const Grid grid = makeGrid(f, parameters.labels, {});
+    requireHostMemory(f, grid, settings);
+    const Clock::time_point start = Clock::now();
+    MumfordShahResult result = solveDevice(f, grid, parameters, settings, executor, 0, &band);
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return result;
 }

@@ -67,6 +67,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -167,6 +168,27 @@ size_t mumfordShahBytesPerPixel(size_t labels);
 /// increments (3L + L (L + 1)), the lifted result and the output images (L + 4), all double;
 /// device keeps the lifted start and result (2L + 4 doubles) and the float staging (9L).
 size_t mumfordShahHostBytesPerPixel(size_t labels, MumfordShahMethod method);
+
+/// A band of a larger image solved with its neighbours' rows exchanged every iteration (the MPI
+/// ranks of host/mpi/mpi_mumford_shah.h): the band's image holds its own rows plus one halo row
+/// above when `above` and one below when `below`. `exchange(edges, rowLength)` gets
+/// [halo above] first own row [last own row] [halo below] (the last own row only when it is not
+/// the first) and replaces the halo rows with the neighbours' own rows; `sum` adds a value over
+/// all bands (the residuals).
+struct MumfordShahBandExchange {
+    bool above = false, below = false;
+    int imageWidth = 0, imageHeight = 0;  ///< the whole image: the operator's scale, the residuals' count
+    std::function<void(std::vector<double> &edges, size_t rowLength)> exchange;
+    std::function<double(double)> sum;
+};
+
+/// The device method on one band with halo exchange (MumfordShahBandExchange), pixel-major on
+/// the executor's first device: every own pixel sees the values the single-domain device solve
+/// gives it. `lifted` holds the band's own rows only (u and the edges are left to the caller,
+/// who joins the bands); iterations and residuals are the whole image's, sweeps the band's own.
+MumfordShahResult solveMumfordShahDeviceBand(const ChannelImage &f, const MumfordShahParameters &parameters,
+                                             const MumfordShahSettings &settings, Executor &executor,
+                                             const MumfordShahBandExchange &band);
 
 /// Solves one channel. `fixedValues` (empty, or one per pixel: NaN where free) are Dirichlet
 /// pixels whose u is held at that value (tests use them for the ends of 1-D problems).

@@ -2,9 +2,10 @@
 # `tierflow render`, `tierflow mumford-shah` and `tierflow bench` under mpirun against one process, one case per
 # ctest entry:
 #   run_mpi_cli_tests.sh TIERFLOW_BINARY MPIEXEC SOURCE_DIR WORK_DIR CASE
-# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 bench_2 missing_piece. Images must be the
-# one process's bit for bit (PBVR with the same seed, ray casting, global illumination's PNG, Mumford-Shah's cpu solve); a
-# missing piece must end every rank with one error line naming it and a non-zero exit (ctest's
+# CASE: pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3
+# mumford_shah_device_2 bench_2 missing_piece. Images must be the one process's bit for bit (PBVR
+# with the same seed, ray casting, global illumination's PNG, Mumford-Shah's cpu and device
+# solves); bench_2 checks the multidevice report (tools/cli/command_bench_mpi.h); a missing piece must end every rank with one error line naming it and a non-zero exit (ctest's
 # timeout catches a hang). Exit 77: skipped (no VTK Python module to write the .pvtu with).
 set -euo pipefail
 
@@ -116,6 +117,16 @@ PY
   [[ $(grep -c "^tierflow: error:" "$work/stderr") -eq 1 ]] || fail "expected one error line for --suite raycast"
   grep -q "only multidevice runs under mpirun" "$work/stderr" || fail "the refusal does not name the suite"
   [[ ! -e $work/refused/bench.json ]] || fail "a refused run wrote its report"
+}
+# The device method in bands with halos over 2 ranks: the same PNGs as one process's device solve.
+check_mumford_shah_device_2() {
+  local image="$source_dir/data/images/shapes-noisy.png" settings=(--labels 4 --iterations 30 --tolerance 0 --method device)
+  one mumford-shah "$image" -o "$work/one.png" --edges "$work/one-edges.png" "${settings[@]}"
+  ranks 2 mumford-shah "$image" -o "$work/ranks.png" --edges "$work/ranks-edges.png" "${settings[@]}"
+  [[ $status -eq 0 ]] || fail "mpirun -np 2 exited $status"
+  grep -q "2 ranks" "$work/stdout" || fail "rank 0 did not report 2 ranks"
+  cmp -s "$work/one.png" "$work/ranks.png" || fail "u over 2 ranks differs from one process's device solve"
+  cmp -s "$work/one-edges.png" "$work/ranks-edges.png" || fail "the edges over 2 ranks differ from one process's"
 }
 check_missing_piece() {
   make_pieces

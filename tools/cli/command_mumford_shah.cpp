@@ -156,22 +156,26 @@ int writeOutputs(const MumfordShahOptions &options, const ChannelPng &image, con
 
 #ifdef TIERFLOW_HAVE_MPI
 /// Under mpirun (README "Running under MPI"): every rank reads the image and solves its band of
-/// each channel with halos exchanged (host/mpi/mpi_mumford_shah.h, the cpu method); rank 0 writes.
+/// each channel with halos exchanged (host/mpi/mpi_mumford_shah.h, the cpu or the device method on
+/// the rank's first device); rank 0 writes.
 /// A failure anywhere is one line from rank 0 and a quiet non-zero exit elsewhere.
 int mumfordShahOverRanks(MumfordShahOptions &options) {
     Ranks ranks;
     try {
         ChannelPng image;
+        std::unique_ptr<Executor> executor;
         ranks.phase("reading the input", [&] {
             checkOptions(options);
-            if (options.settings.method != MumfordShahMethod::Cpu)
-                throw InputError("--method: only cpu is split over MPI ranks (bands with halo exchange)");
+            if (options.settings.method == MumfordShahMethod::Lagrange)
+                throw InputError("--method: only cpu and device are split over MPI ranks (bands with halo exchange)");
             image = readChannelPng(options.input);
+            if (options.settings.method == MumfordShahMethod::Device)
+                executor = std::make_unique<Executor>(selectDevices(options.device));
         });
         SolvedChannels solved;
         ranks.phase("solving", [&] {
             solved = solveChannels(image, [&](const ChannelImage &f) {
-                return solveMumfordShahOverRanks(ranks, f, options.parameters, options.settings);
+                return solveMumfordShahOverRanks(ranks, f, options.parameters, options.settings, executor.get());
             });
         });
         int status = 0;
