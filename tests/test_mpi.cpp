@@ -214,13 +214,25 @@ std::filesystem::path writePieces(const TetraMesh &mesh, int count, const std::s
     return pvtu;
 }
 
-Scene pieceScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
-    const std::string json = R"({"mesh": ")" + pvtu.string() + R"(",
+/// `mesh` is the scene's "mesh" value as JSON text.
+Scene meshScene(const std::string &mesh, const std::filesystem::path &file, std::vector<std::string> overrides) {
+    const std::string json = R"({"mesh": )" + mesh + R"(,
         "transfer_function": ")" + (dataFolder() / "transfer-functions" / "marschner-lobb.json").string() + R"(",
         "camera": {"eye": [3.2, 2.4, 2.8], "target": [0, 0, 0], "up": [0, 0, 1], "fov_y": 40},
         "image": {"width": 64, "height": 64}, "background": [0, 0, 0, 1],
         "pbvr": {"p_max": 100000, "subpixel_level": 3, "repetitions": 2, "seed": 3}})";
-    return parseScene(json, pvtu, overrides);
+    return parseScene(json, file, overrides);
+}
+
+Scene pieceScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
+    return meshScene("\"" + pvtu.string() + "\"", pvtu, std::move(overrides));
+}
+
+/// The .vtu files `pvtu` names, as a bare list: {"pieces": [...]}.
+Scene pieceListScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
+    std::string list;
+    for (const std::filesystem::path &piece : readPvtuPieces(pvtu)) list += (list.empty() ? "\"" : ", \"") + piece.string() + "\"";
+    return meshScene(R"({"pieces": [)" + list + "]}", pvtu, std::move(overrides));
 }
 
 }  // namespace
@@ -235,6 +247,39 @@ TEST_CASE("mpi: PBVR of a .pvtu, each rank reading its pieces, is one process's 
         CHECK(shares.front().firstItem == 0);
         CHECK(shares.back().endItem == whole.cellCount());
     }
+}
+
+TEST_CASE("mpi: PBVR of a bare list of .vtu pieces, each rank reading its own, is one process's image bit for bit") {
+    const TetraMesh whole = loadSceneMesh(smallScene("pbvr-graded.json", {"mesh.cells=6"}));
+    const std::filesystem::path pvtu = writePieces(whole, 5, "graded-list");
+    const Scene scene = pieceListScene(pvtu, {});
+    REQUIRE(scene.mesh->pieces.size() == 5u);
+    const std::vector<RankShare> shares = checkOverRanks(scene);
+    CHECK(shares.front().firstItem == 0);
+    for (size_t r = 1; r < shares.size(); ++r) CHECK(shares[r].firstItem == shares[r - 1].endItem);
+    CHECK(shares.back().endItem == whole.cellCount());
+    // The list's one-process mesh is the .pvtu's: the same cells in the same order.
+    if (ranks().root()) {
+        const TetraMesh listed = loadSceneMesh(scene), partitioned = loadSceneMesh(pieceScene(pvtu, {}));
+        CHECK(listed.cells == partitioned.cells);
+        CHECK(listed.scalars == partitioned.scalars);
+    }
+    // Each rank reads only its own files: the last piece missing fails on the last rank alone.
+    const std::filesystem::path missing = pvtu.parent_path() / (pvtu.stem().string() + "_4.vtu");
+    ranks().phase("removing a piece", [&] {
+        if (ranks().root()) std::filesystem::remove(missing);
+    });
+    std::string message;
+    try {
+        RankedRenderer renderer(ranks(), testExecutor(), scene, tuningFor(testExecutor().device(0).device()));
+    } catch (const RankFailure &failure) {
+        message = failure.what();
+    }
+    if (ranks().root())
+        CHECK(message == "reading the mesh pieces failed on rank " + std::to_string(ranks().size() - 1) + ": " +
+                             missing.lexically_normal().string() + ": no such file");
+    else
+        CHECK(!message.empty());
 }
 
 TEST_CASE("mpi: a piece that cannot be read stops every rank with one message naming it") {

@@ -479,6 +479,14 @@ TEST_CASE("mesh scenes: sources, the pbvr keys and their defaults" * doctest::ti
     CHECK(file.mesh->file == fs::path("/data/fire.vtk"));
     CHECK(file.mesh->scalar == "T");
 
+    // A bare list of pieces: each resolved against the scene's folder, in order; the file empty.
+    const Scene listed = parseScene(R"({"mesh": {"pieces": ["p0.vtu", "/data/p1.vtk", "sub/p2.vtu"], "scalar": "T"},
+                                        "transfer_function": "tf.json"})",
+                                    sceneFile);
+    CHECK(listed.mesh->pieces == std::vector<fs::path>{"/scenes/demo/p0.vtu", "/data/p1.vtk", "/scenes/demo/sub/p2.vtu"});
+    CHECK(listed.mesh->file.empty());
+    CHECK(listed.mesh->scalar == "T");
+
     const Scene full = parseScene(R"({"mesh": {"procedural": "graded", "cells": 5, "volume_ratio": 50},
         "transfer_function": "tf.json", "camera": {"eye": [0, 0, 5]},
         "pbvr": {"p_max": 2.5e6, "subpixel_level": 2, "repetitions": 3, "generation": "transformed",
@@ -560,6 +568,14 @@ TEST_CASE("mesh scenes reject bad keys, naming the dotted key" * doctest::timeou
     requireRejected(R"({"mesh": {"file": "a.vtu", "cells": 4})" + tf, {"mesh.cells"});
     requireRejected(R"({"mesh": {"file": "a.vtu", "procedural": "box"})" + tf, {"mesh.file", "mesh.procedural"});
     requireRejected(R"({"mesh": {"fil": "a.vtu"})" + tf, {"mesh.fil"});
+    requireRejected(R"({"mesh": {"pieces": []})" + tf, {"mesh.pieces", "non-empty array"});
+    requireRejected(R"({"mesh": {"pieces": "a.vtu"})" + tf, {"mesh.pieces"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu", 3]})" + tf, {"mesh.pieces.1"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu", ""]})" + tf, {"mesh.pieces.1"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu", "b.pvtu"]})" + tf, {"mesh.pieces.1", "b.pvtu"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu"], "file": "b.vtu"})" + tf, {"mesh.file", "mesh.pieces"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu"], "cells": 4})" + tf, {"mesh.cells", "mesh.pieces"});
+    requireRejected(R"({"mesh": {"pieces": ["a.vtu"], "scalar": ""})" + tf, {"mesh.scalar"});
     requireRejected(R"({"mesh": "head.vti")" + tf, {"'mesh'", ".vtu"});
     requireRejected(R"({"mesh": 3)" + tf, {"'mesh'"});
 }

@@ -337,15 +337,36 @@ std::filesystem::path Parameters::path(const std::string &key) const {
     }
     const std::string text = string(key, "");
     if (text.empty()) failValue(key, "a non-empty path");
+    return resolvePath(text, dotted(key));
+}
+
+std::filesystem::path Parameters::resolvePath(const std::string &text, const std::string &dottedKey) const {
     std::filesystem::path path(text);
     if (path.is_relative()) {
         // A path typed on the command line means what it means in the shell's directory.
-        const std::filesystem::path base = document_->overrideOf(dotted(key))
+        const std::filesystem::path base = document_->overrideOf(dottedKey)
                                                ? std::filesystem::current_path()
                                                : std::filesystem::absolute(file()).parent_path();
         path = base / path;
     }
     return path.lexically_normal();
+}
+
+std::vector<std::filesystem::path> Parameters::paths(const std::string &key, const std::string &expected) const {
+    const json *value = find(key);
+    if (!value) {
+        failAfterUnknownKeys("missing required key '" + dotted(key) + "'");
+        return {};
+    }
+    if (!value->is_array() || value->empty()) failValue(key, expected);
+    std::vector<std::filesystem::path> entries;
+    for (size_t i = 0; i < value->size(); ++i) {
+        const std::string entry = key + "." + std::to_string(i);
+        if (!(*value)[i].is_string() || (*value)[i].get<std::string>().empty())
+            fail("'" + dotted(entry) + "' must be a non-empty path, got " + describe((*value)[i]) + overrideNote(entry));
+        entries.push_back(resolvePath((*value)[i].get<std::string>(), dotted(entry)));
+    }
+    return entries;
 }
 
 Parameters Parameters::object(const std::string &key) const {

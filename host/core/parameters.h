@@ -79,6 +79,9 @@ class Parameters {
     /// directory when an override gave it. Required: absent, it is reported by reportUnused and
     /// the path is empty.
     std::filesystem::path path(const std::string &key) const;
+    /// A non-empty array of non-empty paths, each resolved as path() resolves one; `expected`
+    /// describes the array. Required like path().
+    std::vector<std::filesystem::path> paths(const std::string &key, const std::string &expected) const;
 
     /// The nested object at `key` (an error when it is not an object); an empty reader when absent.
     Parameters object(const std::string &key) const;
@@ -107,6 +110,8 @@ class Parameters {
     struct Document;
     Parameters(std::shared_ptr<Document> document, const nlohmann::json *node, std::string path);
     const nlohmann::json *find(const std::string &key) const;
+    /// `text` against the scene file's folder, or the current directory when an override gave `dottedKey`.
+    std::filesystem::path resolvePath(const std::string &text, const std::string &dottedKey) const;
     size_t choiceIndex(const std::string &key, const std::vector<std::string> &names) const;
 
     std::shared_ptr<Document> document_;

@@ -52,8 +52,11 @@ struct RankedRenderer::Impl {
         estimate.rate = double(executor.deviceCount());
         ranks.phase("loading the scene", [&] {
             choice = chooseRenderer(this->scene, this->tuning);
-            if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
-                this->scene.mesh->file.extension() == ".pvtu") {
+            if (this->scene.mesh && !this->scene.mesh->pieces.empty()) {
+                pieces.emplace();  // a bare list of pieces, as a .pvtu names them
+                pieces->files = this->scene.mesh->pieces;
+            } else if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
+                       this->scene.mesh->file.extension() == ".pvtu") {
                 pieces.emplace();
                 pieces->files = readPvtuPieces(this->scene.mesh->file);
             } else if (this->scene.mesh) {
@@ -64,6 +67,11 @@ struct RankedRenderer::Impl {
             transferFunction = loadSceneTransferFunction(this->scene);
         });
         if (pieces) readPieces();
+    }
+
+    /// The .pvtu, or the first of a bare list of pieces.
+    std::string meshName() const {
+        return scene.mesh->pieces.empty() ? scene.mesh->file.string() : scene.mesh->pieces.front().string();
     }
 
     /// Data where it lies: each rank reads only its contiguous run of the .pvtu's pieces (split
@@ -79,15 +87,14 @@ struct RankedRenderer::Impl {
         ranks.phase("reading the mesh pieces", [&] {
             std::vector<TetraMesh> mine;
             for (size_t i = first; i < end; ++i) mine.push_back(readTetraMesh(p.files[i], scene.mesh->scalar));
-            mesh = concatenateMeshes(mine, scene.mesh->file.string() + " pieces " + std::to_string(first) + ".." +
-                                               std::to_string(end));
+            mesh = concatenateMeshes(mine, meshName() + " pieces " + std::to_string(first) + ".." + std::to_string(end));
         });
         const uint64_t before = ranks.sumBefore(mesh.cellCount());
         const std::vector<double> allFirst = ranks.allGather(double(before));
         const double totalCells = ranks.sum(double(mesh.cellCount()));
         ranks.phase("numbering the cells", [&] {
             if (totalCells >= 4294967296.0)
-                throw InputError(scene.mesh->file.string() + ": the pieces hold 2^32 cells or more together");
+                throw InputError(meshName() + ": the pieces hold 2^32 cells or more together");
         });
         for (double f : allFirst) p.firstCell.push_back(size_t(f));
         p.firstCell.push_back(size_t(totalCells));

@@ -50,6 +50,7 @@ struct Shading {
 /// Where the volume comes from: a file (with a raw layout for raw files) or a procedural generator.
 struct VolumeSource {
     std::filesystem::path file;              ///< empty for procedural
+    std::vector<std::filesystem::path> pieces;  ///< "pieces": .vtu / .vtk files of one mesh, in order (file empty)
     std::optional<RawLayout> raw;            ///< "raw": {...} for headerless files
     std::string procedural;                  ///< "marschner-lobb", "sphere", "box", "constant"
     int proceduralSize = 64;                 ///< "size" for procedural volumes (n^3)
@@ -58,6 +59,7 @@ struct VolumeSource {
 /// Where a tetrahedral mesh (for PBVR) comes from: a .vtu / legacy .vtk file or a generator.
 struct MeshSource {
     std::filesystem::path file;              ///< empty for procedural
+    std::vector<std::filesystem::path> pieces;  ///< "pieces": .vtu / .vtk files of one mesh, in order (file empty)
     std::string scalar;                      ///< "scalar": point array to use; empty takes the active scalars
     std::string procedural;                  ///< "box" | "graded"
     int proceduralCells = 16;                ///< "cells": cubes per axis (6 tetrahedra each)

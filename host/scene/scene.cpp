@@ -37,6 +37,9 @@
 //   "mesh"                  instead of "volume": a tetrahedral mesh rendered by PBVR (host/pbvr/pbvr.h). One of:
 //                             "path/to/mesh.vtu"   a .vtu, .pvtu (pieces) or legacy .vtk unstructured grid, active point scalars
 //                             {"file": "path", "scalar": "name"}   "scalar" (optional) picks the point array
+//                             {"pieces": ["a.vtu", "b.vtu", ...], "scalar": "name"}   one mesh in pieces, in
+//                                 order (.vtu or legacy .vtk), as a .pvtu names them; under MPI each rank
+//                                 reads only its own
 //                             {"procedural": "box" | "graded", "cells": n, "volume_ratio": r}
 //                                 n^3 cubes on [-1, 1]^3, 6 tetrahedra each, n an integer in [1, 128], default
 //                                 16; "graded" grows the spacing geometrically from (-1, -1, -1) so the largest
@@ -123,7 +126,7 @@ std::pair<Parameters, bool> readSourceObject(const Parameters &scene, const std:
     const bool hasFile = object.has("file");
     if (hasFile == object.has("procedural"))
         scene.fail("'" + name + "' needs exactly one of '" + name + ".file' and '" + name + ".procedural'" +
-                   scene.overrideNote(name));
+                   (name == "mesh" ? std::string(" (or 'mesh.pieces')") : std::string()) + scene.overrideNote(name));
     return {object, hasFile};
 }
 
@@ -172,6 +175,24 @@ MeshSource readMeshSource(const Parameters &scene) {
     if (scene.isString("mesh")) {
         source.file = scene.path("mesh");
         checkMeshExtension(scene, source.file, "mesh");
+        return source;
+    }
+    if (scene.isObject("mesh") && scene.object("mesh").has("pieces")) {
+        const Parameters mesh = scene.object("mesh");
+        for (const char *key : {"file", "procedural", "cells", "volume_ratio"})
+            if (mesh.has(key))
+                mesh.fail("'mesh." + std::string(key) + "' does not go with 'mesh.pieces'" + mesh.overrideNote(key));
+        source.pieces = mesh.paths("pieces", "a non-empty array of .vtu or .vtk paths");
+        for (size_t i = 0; i < source.pieces.size(); ++i) {
+            const std::string extension = source.pieces[i].extension().string();
+            if (extension != ".vtu" && extension != ".vtk")
+                mesh.fail("'mesh.pieces." + std::to_string(i) + "' must be a .vtu or legacy .vtk unstructured grid, got \"" +
+                          source.pieces[i].filename().string() + "\"" + mesh.overrideNote("pieces." + std::to_string(i)));
+        }
+        if (mesh.has("scalar")) {
+            source.scalar = mesh.string("scalar", "");
+            if (source.scalar.empty()) mesh.failValue("scalar", "a non-empty array name");
+        }
         return source;
     }
     const auto [mesh, hasFile] = readSourceObject(scene, "mesh");
@@ -311,6 +332,13 @@ TetraMesh loadSceneMesh(const Scene &scene) {
     if (!scene.mesh)
         throw InputError(scene.file.string() + ": the scene has no 'mesh'");
     const MeshSource &source = *scene.mesh;
+    if (!source.pieces.empty()) {
+        // In order, as a .pvtu's pieces: a cell's index is the same whether one process or ranks read them.
+        std::vector<TetraMesh> pieces;
+        for (const std::filesystem::path &piece : source.pieces) pieces.push_back(readTetraMesh(piece, source.scalar));
+        return concatenateMeshes(pieces, source.pieces.front().string() + " and " +
+                                             std::to_string(source.pieces.size() - 1) + " more pieces");
+    }
     if (source.procedural.empty())
         return readTetraMesh(source.file, source.scalar);
 

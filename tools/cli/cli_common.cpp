@@ -9,6 +9,7 @@
 #include <system_error>
 
 #include "host/core/input_error.h"
+#include "host/scene/scene.h"
 
 namespace tierflow::cli {
 
@@ -41,6 +42,17 @@ void createParentFolder(const fs::path &file) {
     std::error_code error;
     fs::create_directories(parent, error);
     if (error) throw InputError(file.string() + ": cannot create folder " + parent.string() + ": " + error.message());
+}
+
+std::vector<NamedFile> sceneInputs(const Scene &scene, const std::filesystem::path &sceneFile) {
+    std::vector<NamedFile> inputs{{"the scene", sceneFile},
+                                  {"the scene's 'volume'", scene.volume.file},
+                                  {"the scene's 'mesh'", scene.mesh ? scene.mesh->file : std::filesystem::path()},
+                                  {"the scene's 'transfer_function'", scene.transferFunctionFile}};
+    if (scene.mesh)
+        for (size_t i = 0; i < scene.mesh->pieces.size(); ++i)
+            inputs.push_back({"the scene's 'mesh.pieces." + std::to_string(i) + "'", scene.mesh->pieces[i]});
+    return inputs;
 }
 
 void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs) {

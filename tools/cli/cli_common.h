@@ -15,6 +15,10 @@
 
 #include "host/io/atomic_file.h"
 
+namespace tierflow {
+struct Scene;
+}
+
 namespace tierflow::cli {
 
 constexpr int kExitError = 1;
@@ -57,6 +61,9 @@ struct NamedFile {
 /// fs::equivalent, whatever the spelling) or the same path as another output: the run would
 /// overwrite its own input, or one output would silently replace another. An empty path is unused.
 void refuseOutputsOverInputs(const std::vector<NamedFile> &outputs, const std::vector<NamedFile> &inputs);
+/// A loaded scene's input files, named for refuseOutputsOverInputs: the scene file, its volume,
+/// mesh (or each of its pieces) and transfer function.
+std::vector<NamedFile> sceneInputs(const Scene &scene, const std::filesystem::path &sceneFile);
 /// For every size_t or unsigned option: CLI11 reads "-1" into one as 2^64 - 1 (strtoull wraps),
 /// so the text is checked first. The usage error names the option.
 CLI::Validator nonNegativeCount();

@@ -76,10 +76,7 @@ int render(const RenderOptions &options) {
         loadScene(options.scene, options.sets, options.noCostLimit ? CostLimits::Lifted : CostLimits::Enforced);
     refuseOutputsOverInputs(
         {{"-o", options.output}, {"--shadow-map", options.shadowMap}, {"--stats", options.stats}, {"--trace", options.trace}},
-        {{"the scene", options.scene},
-         {"the scene's 'volume'", scene.volume.file},
-         {"the scene's 'mesh'", scene.mesh ? scene.mesh->file : fs::path()},
-         {"the scene's 'transfer_function'", scene.transferFunctionFile}});
+        sceneInputs(scene, options.scene));
     const bool particles = scene.mesh.has_value();
     const bool global = !particles && scene.globalIllumination;
     if (!options.shadowMap.empty()) {

@@ -37,10 +37,7 @@ int renderOverRanks(const RankedRenderOptions &options) {
                 throw InputError(options.scene.string() + ": scene file not found");
             scene = loadScene(options.scene, options.sets, options.noCostLimit ? CostLimits::Lifted : CostLimits::Enforced);
             refuseOutputsOverInputs({{"-o", options.output}, {"--stats", options.stats}},
-                                    {{"the scene", options.scene},
-                                     {"the scene's 'volume'", scene->volume.file},
-                                     {"the scene's 'mesh'", scene->mesh ? scene->mesh->file : fs::path()},
-                                     {"the scene's 'transfer_function'", scene->transferFunctionFile}});
+                                    sceneInputs(*scene, options.scene));
         });
         ranks.phase("selecting devices", [&] {
             ExecutorOptions executorOptions;
