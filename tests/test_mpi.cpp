@@ -214,13 +214,25 @@ std::filesystem::path writePieces(const TetraMesh &mesh, int count, const std::s
     return pvtu;
 }
 
-Scene pieceScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
-    const std::string json = R"({"mesh": ")" + pvtu.string() + R"(",
+/// `mesh` is the scene's "mesh" value as JSON text.
+Scene meshScene(const std::string &mesh, const std::filesystem::path &file, std::vector<std::string> overrides) {
+    const std::string json = R"({"mesh": )" + mesh + R"(,
         "transfer_function": ")" + (dataFolder() / "transfer-functions" / "marschner-lobb.json").string() + R"(",
         "camera": {"eye": [3.2, 2.4, 2.8], "target": [0, 0, 0], "up": [0, 0, 1], "fov_y": 40},
         "image": {"width": 64, "height": 64}, "background": [0, 0, 0, 1],
         "pbvr": {"p_max": 100000, "subpixel_level": 3, "repetitions": 2, "seed": 3}})";
-    return parseScene(json, pvtu, overrides);
+    return parseScene(json, file, overrides);
+}
+
+Scene pieceScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
+    return meshScene("\"" + pvtu.string() + "\"", pvtu, std::move(overrides));
+}
+
+/// The .vtu files `pvtu` names, as a bare list: {"pieces": [...]}.
+Scene pieceListScene(const std::filesystem::path &pvtu, std::vector<std::string> overrides) {
+    std::string list;
+    for (const std::filesystem::path &piece : readPvtuPieces(pvtu)) list += (list.empty() ? "\"" : ", \"") + piece.string() + "\"";
+    return meshScene(R"({"pieces": [)" + list + "]}", pvtu, std::move(overrides));
 }
 
 }  // namespace
@@ -235,6 +247,39 @@ TEST_CASE("mpi: PBVR of a .pvtu, each rank reading its pieces, is one process's 
         CHECK(shares.front().firstItem == 0);
         CHECK(shares.back().endItem == whole.cellCount());
     }
+}
+
+TEST_CASE("mpi: PBVR of a bare list of .vtu pieces, each rank reading its own, is one process's image bit for bit") {
+    const TetraMesh whole = loadSceneMesh(smallScene("pbvr-graded.json", {"mesh.cells=6"}));
+    const std::filesystem::path pvtu = writePieces(whole, 5, "graded-list");
+    const Scene scene = pieceListScene(pvtu, {});
+    REQUIRE(scene.mesh->pieces.size() == 5u);
+    const std::vector<RankShare> shares = checkOverRanks(scene);
+    CHECK(shares.front().firstItem == 0);
+    for (size_t r = 1; r < shares.size(); ++r) CHECK(shares[r].firstItem == shares[r - 1].endItem);
+    CHECK(shares.back().endItem == whole.cellCount());
+    // The list's one-process mesh is the .pvtu's: the same cells in the same order.
+    if (ranks().root()) {
+        const TetraMesh listed = loadSceneMesh(scene), partitioned = loadSceneMesh(pieceScene(pvtu, {}));
+        CHECK(listed.cells == partitioned.cells);
+        CHECK(listed.scalars == partitioned.scalars);
+    }
+    // Each rank reads only its own files: the last piece missing fails on the last rank alone.
+    const std::filesystem::path missing = pvtu.parent_path() / (pvtu.stem().string() + "_4.vtu");
+    ranks().phase("removing a piece", [&] {
+        if (ranks().root()) std::filesystem::remove(missing);
+    });
+    std::string message;
+    try {
+        RankedRenderer renderer(ranks(), testExecutor(), scene, tuningFor(testExecutor().device(0).device()));
+    } catch (const RankFailure &failure) {
+        message = failure.what();
+    }
+    if (ranks().root())
+        CHECK(message == "reading the mesh pieces failed on rank " + std::to_string(ranks().size() - 1) + ": " +
+                             missing.lexically_normal().string() + ": no such file");
+    else
+        CHECK(!message.empty());
 }
 
 TEST_CASE("mpi: a piece that cannot be read stops every rank with one message naming it") {
@@ -265,6 +310,56 @@ TEST_CASE("mpi: ray casting over ranks is one process's image bit for bit") {
     const Scene scene = smallScene("marschner-lobb.json", {});
     const std::vector<RankShare> shares = checkOverRanks(scene);
     CHECK(shares.back().endItem == 8u);  // 64 rows of 8-pixel tiles
+}
+
+TEST_CASE("mpi: global illumination over ranks is one process's image within 1e-6") {
+    // The issue's tolerance is 1e-6 max abs; each rank renders whole fragments with the kernels
+    // of one process and rank 0 sums the passes as one process does, so in fact the same bits.
+    // Lights: along the view axis (eye -> target), grazing (in the image plane, almost), the
+    // scene's oblique one (diagonal Bresenham steps), and two lights (two sweeps, two cuts).
+    const std::string along = "[-2.5, 3.0, -2.0]", grazing = "[3.0, 2.5, -0.1]", oblique = "[-0.5, 0.6, -0.6]";
+    const std::vector<std::string> lights{"[{\"direction\": " + along + "}]", "[{\"direction\": " + grazing + "}]",
+                                          "[{\"direction\": " + oblique + "}]",
+                                          "[{\"direction\": " + oblique + "}, {\"direction\": " + grazing + ", \"intensity\": 0.5}]"};
+    for (const char *method : {"packages", "sweep"})
+        for (const std::string &light : lights) {
+            CAPTURE(method);
+            CAPTURE(light);
+            // 61 x 47: fragments and parts of unequal length.
+            const Scene scene = loadScene(dataFolder() / "scenes" / "marschner-lobb.json",
+                                          {"image.width=61", "image.height=47", "illumination=global", "scattering=0.2",
+                                           std::string("method=") + method, "lights=" + light});
+            RankedRenderer overRanks(ranks(), testExecutor(), scene, tuningFor(testExecutor().device(0).device()));
+            const RankedFrame first = overRanks.render(std::nullopt);
+            const RankedFrame second = overRanks.render(std::nullopt);  // split by measured rates
+            CHECK(first.ranks.size() == size_t(ranks().size()));
+            // The ranks' units are contiguous and cover the first light's sweep once.
+            CHECK(first.ranks.front().firstItem == 0u);
+            for (size_t r = 1; r < first.ranks.size(); ++r) CHECK(first.ranks[r].firstItem == first.ranks[r - 1].endItem);
+            if (ranks().size() > 1 && std::string(method) == "packages")
+                for (const RankShare &share : first.ranks) CHECK(share.endItem > share.firstItem);  // every rank works
+            if (ranks().root()) {
+                SceneRenderer one(testExecutor(), scene);
+                const RgbaImage reference = one.renderPixels(scene).pixels;
+                CHECK(maxAbsDifference(first.pixels, reference) <= 1e-6);
+                CHECK(maxAbsDifference(second.pixels, reference) <= 1e-6);
+                CHECK(maxAbsDifference(first.pixels, RgbaImage(61, 47)) > 0.01);  // something was drawn
+            }
+        }
+}
+
+TEST_CASE("mpi: pixels gathered to rank 0 by their part") {
+    const int n = ranks().size();
+    RgbaImage image(5, 7);
+    std::vector<uint16_t> pixelPart(image.pixels.size());
+    for (size_t i = 0; i < pixelPart.size(); ++i) pixelPart[i] = uint16_t((i * 7 + i / 3) % size_t(n));
+    for (size_t i = 0; i < pixelPart.size(); ++i)
+        image.pixels[i] = pixelPart[i] == ranks().rank() ? glm::vec4(float(i), float(ranks().rank()), 0.5f, 1.0f)
+                                                         : glm::vec4(-1.0f);
+    ranks().gatherPixels(image, pixelPart);
+    if (ranks().root())
+        for (size_t i = 0; i < pixelPart.size(); ++i)
+            CHECK(image.pixels[i] == glm::vec4(float(i), float(pixelPart[i]), 0.5f, 1.0f));
 }
 
 TEST_CASE("mpi: Mumford-Shah in bands with halo exchange equals the single-domain solve") {
@@ -312,6 +407,43 @@ TEST_CASE("mpi: Mumford-Shah in bands with halo exchange equals the single-domai
             if (ranks().size() > 1 && overlap == 2) CHECK(worst > 1e-6);
         }
         // The image is not trivial: u has the jump between the regions.
+        CHECK(*std::max_element(single.u.values.begin(), single.u.values.end()) -
+                  *std::min_element(single.u.values.begin(), single.u.values.end()) > 0.5);
+    }
+}
+
+TEST_CASE("mpi: Mumford-Shah's device method in bands with halo exchange equals the single-domain device solve") {
+    // The image of the cpu case; the device solve in float, pixel-major, a fixed number of
+    // iterations (tolerance 0: the residuals' sums are grouped by band, which could move the stop).
+    ChannelImage f;
+    f.width = 20;
+    f.height = 23;
+    for (int y = 0; y < f.height; ++y)
+        for (int x = 0; x < f.width; ++x)
+            f.values.push_back(x < 8 ? 0.2 : y < 11 ? 0.85 : 0.3 + 0.02 * double(x));
+    MumfordShahParameters parameters;
+    parameters.labels = 8;
+    MumfordShahSettings settings;
+    settings.method = MumfordShahMethod::Device;
+    settings.layout = DykstraLayout::PixelMajor;
+    settings.maxIterations = 60;
+    settings.tolerance = 0.0;
+    const MumfordShahResult banded = solveMumfordShahOverRanks(ranks(), f, parameters, settings, &testExecutor());
+    CHECK(banded.iterations == 60);
+    if (ranks().root()) {
+        const MumfordShahResult single = solveMumfordShah(f, parameters, settings, &testExecutor());
+        CHECK(banded.residuals.size() == single.residuals.size());
+        CHECK(banded.sweeps == single.sweeps);
+        CHECK(banded.lifted.size() == single.lifted.size());
+        const double lifted = maxAbsDifference(banded.lifted, single.lifted);
+        const double u = maxAbsDifference(banded.u.values, single.u.values);
+        MESSAGE("device bands with halos over " << ranks().size() << " ranks: max |v - v_single| = " << lifted
+                                                << ", max |u - u_single| = " << u);
+        CHECK(lifted <= 1e-6);
+        CHECK(u <= 1e-6);
+        CHECK(banded.edges == single.edges);
+        if (!banded.residuals.empty())
+            CHECK(banded.residuals.back().primal == doctest::Approx(single.residuals.back().primal).epsilon(1e-4));
         CHECK(*std::max_element(single.u.values.begin(), single.u.values.end()) -
                   *std::min_element(single.u.values.begin(), single.u.values.end()) > 0.5);
     }

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "host/core/input_error.h"
+#include "host/illumination/illumination.h"
 #include "host/io/image_io.h"
 #include "host/io/mesh_io.h"
 #include "host/pbvr/pbvr.h"
@@ -31,8 +32,10 @@ struct RankedRenderer::Impl {
     TransferFunction transferFunction;
     std::unique_ptr<PbvrRenderer> pbvr;
     std::unique_ptr<Raycaster> raycaster;
+    std::unique_ptr<GlobalIlluminator> illuminator;
     // This rank's model for the next split: before any frame, its device count as the rate.
     DeviceEstimate estimate;
+    double lastKernelSeconds = 0.0;  // this rank's kernel time in the last frame (measure)
     // A .pvtu scene: `mesh` holds this rank's pieces only, global cells [cellIdBase, + cells).
     struct Pieces {
         std::vector<std::filesystem::path> files;
@@ -49,10 +52,11 @@ struct RankedRenderer::Impl {
         estimate.rate = double(executor.deviceCount());
         ranks.phase("loading the scene", [&] {
             choice = chooseRenderer(this->scene, this->tuning);
-            if (choice.kind == RendererKind::GlobalIllumination)
-                throw InputError("global illumination is not split over MPI ranks yet; render it in one process");
-            if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
-                this->scene.mesh->file.extension() == ".pvtu") {
+            if (this->scene.mesh && !this->scene.mesh->pieces.empty()) {
+                pieces.emplace();  // a bare list of pieces, as a .pvtu names them
+                pieces->files = this->scene.mesh->pieces;
+            } else if (this->scene.mesh && this->scene.mesh->procedural.empty() &&
+                       this->scene.mesh->file.extension() == ".pvtu") {
                 pieces.emplace();
                 pieces->files = readPvtuPieces(this->scene.mesh->file);
             } else if (this->scene.mesh) {
@@ -63,6 +67,11 @@ struct RankedRenderer::Impl {
             transferFunction = loadSceneTransferFunction(this->scene);
         });
         if (pieces) readPieces();
+    }
+
+    /// The .pvtu, or the first of a bare list of pieces.
+    std::string meshName() const {
+        return scene.mesh->pieces.empty() ? scene.mesh->file.string() : scene.mesh->pieces.front().string();
     }
 
     /// Data where it lies: each rank reads only its contiguous run of the .pvtu's pieces (split
@@ -78,15 +87,14 @@ struct RankedRenderer::Impl {
         ranks.phase("reading the mesh pieces", [&] {
             std::vector<TetraMesh> mine;
             for (size_t i = first; i < end; ++i) mine.push_back(readTetraMesh(p.files[i], scene.mesh->scalar));
-            mesh = concatenateMeshes(mine, scene.mesh->file.string() + " pieces " + std::to_string(first) + ".." +
-                                               std::to_string(end));
+            mesh = concatenateMeshes(mine, meshName() + " pieces " + std::to_string(first) + ".." + std::to_string(end));
         });
         const uint64_t before = ranks.sumBefore(mesh.cellCount());
         const std::vector<double> allFirst = ranks.allGather(double(before));
         const double totalCells = ranks.sum(double(mesh.cellCount()));
         ranks.phase("numbering the cells", [&] {
             if (totalCells >= 4294967296.0)
-                throw InputError(scene.mesh->file.string() + ": the pieces hold 2^32 cells or more together");
+                throw InputError(meshName() + ": the pieces hold 2^32 cells or more together");
         });
         for (double f : allFirst) p.firstCell.push_back(size_t(f));
         p.firstCell.push_back(size_t(totalCells));
@@ -110,6 +118,7 @@ struct RankedRenderer::Impl {
     /// After a frame: this rank's measured rate (its share's cost per kernel second) and fixed
     /// cost (its wall time beyond the kernels), the model of the next frame's split.
     void measure(double cost, double seconds, double kernelSeconds) {
+        lastKernelSeconds = kernelSeconds;
         if (cost <= 0.0 || kernelSeconds <= 0.0) return;
         estimate.rate = cost / kernelSeconds;
         estimate.fixedSeconds = std::max(0.0, seconds - kernelSeconds);
@@ -117,6 +126,7 @@ struct RankedRenderer::Impl {
 
     void renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame);
     void renderRaycast(std::optional<PixelEncoding> encoding, RankedFrame &frame);
+    void renderGlobal(std::optional<PixelEncoding> encoding, RankedFrame &frame);
 };
 
 void RankedRenderer::Impl::renderPbvr(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
@@ -235,6 +245,51 @@ void RankedRenderer::Impl::renderRaycast(std::optional<PixelEncoding> encoding, 
         frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0});
 }
 
+// Global illumination: the volume replicated, each light's sweep cut along its fragments
+// (GlobalIlluminator::renderPart), rank r rendering the fragments of its share of the pixels.
+// Fragments never exchange light (cl/illumination.cl), so the cut needs no exchange while the
+// sweep runs, and afterwards each rank sends only its own pixels to rank 0 (Ranks::gatherPixels):
+// the image crosses MPI once per light, the least any split can send. A split across the sweep
+// (bands of scan lines) would instead hand every fragment's shadow array (its depth bins, float4
+// each) to the next rank once per band and serialise the ranks along the sweep.
+void RankedRenderer::Impl::renderGlobal(std::optional<PixelEncoding> encoding, RankedFrame &frame) {
+    RaycastSettings settings = choice.raycast;
+    settings.progress = nullptr;
+    ranks.phase("preparing the global illuminator", [&] {
+        if (!illuminator) illuminator = std::make_unique<GlobalIlluminator>(executor, volume, transferFunction);
+    });
+    // Shares of the pixels, cut per light over its sweep's units by their pixel counts.
+    const std::vector<double> shares = ranks.split(double(settings.width) * settings.height, estimate).shares;
+    const IlluminationPart part{[&](const std::vector<double> &unitPixels) { return cutByShares(unitPixels, shares); },
+                                ranks.rank()};
+    PartialIllumination partial;
+    double seconds = 0.0, kernelSeconds = 0.0;
+    ranks.phase("global illumination", [&] {
+        const auto started = Clock::now();
+        RunReport report;
+        partial = illuminator->renderPart(settings, choice.global, part, &report);
+        kernelSeconds = report.deviceSeconds;
+        seconds = secondsSince(started);
+    });
+    double myPixels = 0.0;
+    for (const std::vector<uint16_t> &pixelPart : partial.pixelPart)
+        myPixels += double(std::count(pixelPart.begin(), pixelPart.end(), uint16_t(ranks.rank())));
+    measure(myPixels / double(partial.passes.size()), seconds, kernelSeconds);
+    for (size_t light = 0; light < partial.passes.size(); ++light)
+        ranks.gatherPixels(partial.passes[light], partial.pixelPart[light]);
+    if (ranks.root()) {
+        // Summed as one process sums the lights' passes, so the same bits.
+        frame.pixels = std::move(partial.passes.front());
+        for (size_t light = 1; light < partial.passes.size(); ++light)
+            addIlluminationPass(frame.pixels, partial.passes[light]);
+        if (encoding) frame.image = encodeImage(frame.pixels, *encoding);
+    }
+    const std::vector<double> allSeconds = ranks.allGather(seconds);
+    const std::vector<size_t> &bounds = partial.unitBounds;
+    for (int r = 0; r < ranks.size(); ++r)
+        frame.ranks.push_back({shares[size_t(r)], bounds[size_t(r)], bounds[size_t(r) + 1], allSeconds[size_t(r)], 0.0});
+}
+
 RankedRenderer::RankedRenderer(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
     : impl_(std::make_unique<Impl>(ranks, executor, scene, std::move(tuning))) {}
 
@@ -248,10 +303,16 @@ RankedFrame RankedRenderer::render(std::optional<PixelEncoding> encoding) {
     frame.choice = impl.choice;
     if (impl.choice.kind == RendererKind::Pbvr)
         impl.renderPbvr(encoding, frame);
+    else if (impl.choice.kind == RendererKind::GlobalIllumination)
+        impl.renderGlobal(encoding, frame);
     else
         impl.renderRaycast(encoding, frame);
+    const std::vector<double> kernelSeconds = impl.ranks.allGather(impl.lastKernelSeconds);
     const std::vector<double> mpiSeconds = impl.ranks.allGather(impl.ranks.mpiSeconds() - mpiBefore);
-    for (size_t r = 0; r < frame.ranks.size(); ++r) frame.ranks[r].mpiSeconds = mpiSeconds[r];
+    for (size_t r = 0; r < frame.ranks.size(); ++r) {
+        frame.ranks[r].mpiSeconds = mpiSeconds[r];
+        frame.ranks[r].kernelSeconds = kernelSeconds[r];
+    }
     frame.frameSeconds = secondsSince(started);
     return frame;
 }

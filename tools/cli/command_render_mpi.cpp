@@ -37,10 +37,7 @@ int renderOverRanks(const RankedRenderOptions &options) {
                 throw InputError(options.scene.string() + ": scene file not found");
             scene = loadScene(options.scene, options.sets, options.noCostLimit ? CostLimits::Lifted : CostLimits::Enforced);
             refuseOutputsOverInputs({{"-o", options.output}, {"--stats", options.stats}},
-                                    {{"the scene", options.scene},
-                                     {"the scene's 'volume'", scene->volume.file},
-                                     {"the scene's 'mesh'", scene->mesh ? scene->mesh->file : fs::path()},
-                                     {"the scene's 'transfer_function'", scene->transferFunctionFile}});
+                                    sceneInputs(*scene, options.scene));
         });
         ranks.phase("selecting devices", [&] {
             ExecutorOptions executorOptions;
@@ -62,7 +59,9 @@ int renderOverRanks(const RankedRenderOptions &options) {
             OutputBatch outputs;
             if (!options.stats.empty()) {
                 nlohmann::json perRank = nlohmann::json::array();
-                const char *items = frame.choice.kind == RendererKind::Pbvr ? "cells" : "package_rows";
+                const char *items = frame.choice.kind == RendererKind::Pbvr                  ? "cells"
+                                    : frame.choice.kind == RendererKind::GlobalIllumination ? "sweep_units"
+                                                                                            : "package_rows";
                 for (size_t r = 0; r < frame.ranks.size(); ++r) {
                     const RankShare &share = frame.ranks[r];
                     perRank.push_back({{"rank", r},
