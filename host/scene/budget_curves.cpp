@@ -53,7 +53,10 @@ double numberIn(const json &object, const char *key, double lo, double hi, const
 QualityLevel levelFromJson(const json &knobs, const fs::path &file, const std::string &where) {
     if (!knobs.is_object()) failIn(file, where + ": expected an object of knobs");
     QualityLevel level;
-    for (const auto &[key, value] : knobs.items()) {
+    for (const auto &item : knobs.items()) {
+        // A named copy, not a structured binding: lambdas may not capture those before C++20's
+        // P1091 (clang 15 refuses).
+        const std::string key = item.key();
         const auto whole = [&](double lo, double hi) {
             const double number = numberIn(knobs, key.c_str(), lo, hi, file, where);
             if (number != std::floor(number)) failIn(file, where + "." + key + ": expected a whole number");
