@@ -79,6 +79,22 @@ if [ "$with_pocl" = 1 ]; then
   for device in /usr/lib/$multiarch/pocl/libpocl-devices-*.so; do copy_with_libraries "$device" "$pocl/lib/$multiarch/pocl/"; done
   rm -f "$out/lib/libpocl.so.2"  # the device drivers' dependency: the ICD's copy, already loaded
   cp -rL /usr/share/pocl "$pocl/share/"
+  # PoCL loads the one kernel library variant its CPU detection names (avx512 with AVX-512F,
+  # avx2 with AVX2, GENERIC where it finds no match). The GPU machines' hosts have AVX2 at least,
+  # and the six older variants (55 MB) would put the packed bundle over the device tool's 64 MiB.
+  for variant in "$pocl"/share/pocl/kernel-*.bc; do
+    case "$variant" in *-GENERIC.bc | *-avx2.bc | *-avx512.bc) ;; *) rm -f "$variant" ;; esac
+  done
+  # ICU's 30 MB data library comes in only through LLVM's libxml2, which LLVM uses for Windows
+  # manifests and PoCL never calls; ICU reads its data only when asked to convert text. A stub
+  # that defines the one symbol the loader resolves keeps the packed bundle under 64 MiB.
+  for icudata in "$out"/lib/libicudata.so.*; do
+    [ -e "$icudata" ] || continue
+    soname=$(basename "$icudata")
+    symbol=$(nm -D --defined-only "$icudata" | awk '/ R icudt/{print $3; exit}')
+    printf 'const char %s[16] = {0};\n' "$symbol" |
+      gcc -shared -fPIC -x c - -o "$icudata" -Wl,-soname,"$soname"
+  done
   copy_with_libraries "$(readlink -f "$(command -v ld)")" "$pocl/bin/ld.real"
   cp -L "$(gcc -print-libgcc-file-name 2>/dev/null || echo /usr/lib/gcc/$multiarch/12/libgcc.a)" "$pocl/link/libgcc.a"
   cp -L /usr/lib/$multiarch/libc_nonshared.a "$pocl/link/"
