@@ -54,6 +54,9 @@ for bench in "$build"/tools/tierflow_bench_*; do
   [ -x "$bench" ] && [ -f "$bench" ] && binaries+=("$bench")
 done
 for test in "$build"/tests/test_*; do
+  # With PoCL on board only the dispatcher's tests: the device tool's 64 MiB hold the working
+  # tree (about 5 MiB) as well as the packed bundle.
+  [ "$with_pocl" = 1 ] && case "$(basename "$test")" in test_dispatcher*) ;; *) continue ;; esac
   [ -x "$test" ] && [ -f "$test" ] && binaries+=("$test")
 done
 for bin in "${binaries[@]}"; do
@@ -80,10 +83,10 @@ if [ "$with_pocl" = 1 ]; then
   rm -f "$out/lib/libpocl.so.2"  # the device drivers' dependency: the ICD's copy, already loaded
   cp -rL /usr/share/pocl "$pocl/share/"
   # PoCL loads the one kernel library variant its CPU detection names (avx512 with AVX-512F,
-  # avx2 with AVX2, GENERIC where it finds no match). The GPU machines' hosts have AVX2 at least,
-  # and the six older variants (55 MB) would put the packed bundle over the device tool's 64 MiB.
+  # avx2 with AVX2). The GPU machines' hosts have AVX2 at least, and the seven other variants
+  # (63 MB) would put the packed bundle over the device tool's 64 MiB.
   for variant in "$pocl"/share/pocl/kernel-*.bc; do
-    case "$variant" in *-GENERIC.bc | *-avx2.bc | *-avx512.bc) ;; *) rm -f "$variant" ;; esac
+    case "$variant" in *-avx2.bc | *-avx512.bc) ;; *) rm -f "$variant" ;; esac
   done
   # ICU's 30 MB data library comes in only through LLVM's libxml2, which LLVM uses for Windows
   # manifests and PoCL never calls; ICU reads its data only when asked to convert text. A stub
