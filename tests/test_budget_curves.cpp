@@ -18,6 +18,7 @@
 
 #include "host/core/input_error.h"
 #include "host/scene/budget_curves.h"
+#include "host/scene/device_tuning.h"
 #include "host/scene/frame_budget.h"
 #include "tests/support.h"
 
@@ -67,7 +68,7 @@ void checkSamePoints(const std::vector<CurvePoint> &a, const std::vector<CurvePo
 
 TEST_CASE("budget curves: written, read back and found by device and key" * doctest::timeout(30)) {
     const fs::path folder = scratchFolder("roundtrip");
-    const fs::path file = folder / BudgetCurveTable::fileNameFor("Some Device 80GB");
+    const fs::path file = folder / tuningFileNameFor("Some Device 80GB");
     CHECK(file.filename() == "some-device-80gb.json");
     BudgetCurveTable::write(file, "Some Device 80GB", "local 96x64 0123", someCurve);
     std::vector<CurvePoint> other = someCurve;

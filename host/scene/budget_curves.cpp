@@ -5,7 +5,6 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
-#include <cctype>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +39,13 @@ json levelToJson(const QualityLevel &level) {
     if (level.repetitions != none.repetitions) knobs["repetitions"] = level.repetitions;
     if (level.subpixelLevel != none.subpixelLevel) knobs["subpixel_level"] = level.subpixelLevel;
     return knobs;
+}
+
+json pointsToJson(const std::vector<CurvePoint> &points) {
+    json list = json::array();
+    for (const CurvePoint &point : points)
+        list.push_back({{"level", levelToJson(point.level)}, {"seconds", point.seconds}, {"rmse", point.rmse}});
+    return list;
 }
 
 /// A number of `object` at `key` within [lo, hi]; `where` names it in messages.
@@ -142,16 +148,6 @@ fs::path BudgetCurveTable::folderFor(const fs::path &tuningLocation) {
     return folder / "budget-curves";
 }
 
-std::string BudgetCurveTable::fileNameFor(const std::string &device) {
-    std::string slug;
-    for (unsigned char c : device) {
-        if (std::isalnum(c)) slug += char(std::tolower(c));
-        else if (!slug.empty() && slug.back() != '-') slug += '-';
-    }
-    while (!slug.empty() && slug.back() == '-') slug.pop_back();
-    return (slug.empty() ? "device" : slug) + ".json";
-}
-
 void BudgetCurveTable::load(const fs::path &folder) {
     std::error_code error;
     if (!fs::is_directory(folder, error)) return;
@@ -179,18 +175,10 @@ void BudgetCurveTable::write(const fs::path &file, const std::string &device, co
     if (fs::exists(file, error)) {
         auto [fileDevice, curves] = parseFile(file);  // a malformed file is an error, not overwritten
         if (fileDevice != device) failIn(file, "holds the curves of '" + fileDevice + "', not of '" + device + "'");
-        for (const auto &[oldKey, oldPoints] : curves) {
-            if (oldKey == key) continue;
-            json kept = json::array();
-            for (const CurvePoint &point : oldPoints)
-                kept.push_back({{"level", levelToJson(point.level)}, {"seconds", point.seconds}, {"rmse", point.rmse}});
-            root["curves"].push_back({{"key", oldKey}, {"points", kept}});
-        }
+        for (const auto &[oldKey, oldPoints] : curves)
+            if (oldKey != key) root["curves"].push_back({{"key", oldKey}, {"points", pointsToJson(oldPoints)}});
     }
-    json written = json::array();
-    for (const CurvePoint &point : points)
-        written.push_back({{"level", levelToJson(point.level)}, {"seconds", point.seconds}, {"rmse", point.rmse}});
-    root["curves"].push_back({{"key", key}, {"points", written}});
+    root["curves"].push_back({{"key", key}, {"points", pointsToJson(points)}});
     fs::create_directories(file.parent_path(), error);
     const fs::path temporary = file.string() + ".tmp" + std::to_string(::getpid());
     {

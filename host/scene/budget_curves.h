@@ -4,7 +4,7 @@
 // chooses from it instead of measuring every level first. `tierflow tune --budget-scene` writes
 // them; `tierflow render --budget` and `tierflow view --budget` read them.
 //
-// Files: <tuning folder>/budget-curves/<device>.json (the tuning folder of
+// Files: <tuning folder>/budget-curves/<device>.json (tuningFileNameFor) (the tuning folder of
 // host/scene/device_tuning.h; beside the file where TIERFLOW_TUNING names one):
 //
 //   {"$comment": "...",
@@ -54,9 +54,6 @@ class BudgetCurveTable {
     /// curves kept), written to a temporary name and renamed; InputError naming the file.
     static void write(const std::filesystem::path &file, const std::string &device, const std::string &key,
                       const std::vector<CurvePoint> &points);
-
-    /// "nvidia-h100-80gb-hbm3.json" for "NVIDIA H100 80GB HBM3".
-    static std::string fileNameFor(const std::string &device);
 
   private:
     std::map<std::pair<std::string, std::string>, Stored> curves_;  // (device, key)

@@ -1,5 +1,6 @@
 #include "host/scene/device_tuning.h"
 
+#include <cctype>
 #include <cstdlib>
 #include <mutex>
 #include <system_error>
@@ -45,6 +46,16 @@ std::vector<TuningKey> allTuningKeys() {
     keys.push_back({kDykstraSweepsPerPackage, dykstra.sweepsPerPackage, 0, 1 << 20,
                     "Dykstra, device methods: sweeps before an unconverged pixel is re-emitted (0: one launch)"});
     return keys;
+}
+
+std::string tuningFileNameFor(const std::string &deviceName) {
+    std::string slug;
+    for (unsigned char c : deviceName) {
+        if (std::isalnum(c)) slug += char(std::tolower(c));
+        else if (!slug.empty() && slug.back() != '-') slug += '-';
+    }
+    while (!slug.empty() && slug.back() == '-') slug.pop_back();
+    return (slug.empty() ? "device" : slug) + ".json";
 }
 
 std::optional<fs::path> tuningTableLocation() {

@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "dispatcher/executor.h"
@@ -37,6 +38,10 @@ std::vector<TuningKey> allTuningKeys();
 /// Where the table is read from (see above); nullopt when none exists. InputError when
 /// TIERFLOW_TUNING names something that does not exist.
 std::optional<std::filesystem::path> tuningTableLocation();
+
+/// The file name of a device's own table entries: "nvidia-h100-80gb-hbm3.json" for
+/// "NVIDIA H100 80GB HBM3" (tierflow tune's table, the budget curves).
+std::string tuningFileNameFor(const std::string &deviceName);
 
 /// Reads a table (file or folder) with all keys registered; InputError naming the file.
 TuningTable loadTuningTable(const std::optional<std::filesystem::path> &location);

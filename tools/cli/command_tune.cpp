@@ -45,24 +45,13 @@ struct TuneOptions {
     std::vector<fs::path> budgetScenes;
 };
 
-/// "NVIDIA H100 80GB HBM3" -> "nvidia-h100-80gb-hbm3"
-std::string fileNameFor(const std::string &deviceName) {
-    std::string slug;
-    for (unsigned char c : deviceName) {
-        if (std::isalnum(c)) slug += char(std::tolower(c));
-        else if (!slug.empty() && slug.back() != '-') slug += '-';
-    }
-    while (!slug.empty() && slug.back() == '-') slug.pop_back();
-    return (slug.empty() ? "device" : slug) + ".json";
-}
-
 /// The file a tune writes by default: beside the table that runs read.
 fs::path defaultOutput(const std::string &deviceName, const fs::path &dataFolder) {
     std::optional<fs::path> location = tuningTableLocation();
     std::error_code error;
     if (location && !fs::is_directory(*location, error)) return *location;  // TIERFLOW_TUNING names one file
     fs::path folder = location ? *location : dataFolder / "tuning";
-    return folder / fileNameFor(deviceName);
+    return folder / tuningFileNameFor(deviceName);
 }
 
 struct Candidate {
@@ -122,7 +111,7 @@ int tuneBudgetCurves(const TuneOptions &options) {
     const fs::path output = !options.output.empty()
                                 ? options.output
                                 : BudgetCurveTable::folderFor(location ? *location : data / "tuning") /
-                                      BudgetCurveTable::fileNameFor(name);
+                                      tuningFileNameFor(name);
     if (lowercase(output.extension().string()) != ".json")
         throw InputError(output.string() + ": budget curves are written as .json");
     for (const fs::path &file : options.budgetScenes) {
