@@ -17,5 +17,6 @@ tierflow_embed_kernels(tierflow_host_kernels
   dykstra_sparse.cl
   mumford_shah.cl
   pbvr.cl
+  pbvr_counts.cl
   pbvr_superimpose.cl
   image_encode.cl)

@@ -15,6 +15,10 @@
 // cuts it into pbvr_flat packages of chunkParticles and emits them, so the host uploads a few
 // spans per frame instead of one record per chunk (25 million records at 4e9 particles).
 // Either way a particle is named by (cell, index within the cell), so the modes agree.
+// pbvr_flat_spans (flat prepared on the device): the frame's first procedure. The device drew
+// the counts and their prefix sum (cl/pbvr_counts.cl); a package names a run of span indices
+// of one repetition, and its work-group emits the pbvr_span packages that start before the
+// repetition's total, which only the device knows.
 // pbvr_cells (off and chunks, budget density, rejection): the frame's first procedure. A package
 // is a range of cells of one repetition; its work-item draws each cell's count on the device
 // (the host's pbvrCellCounts, in integers) and emits one pbvr_particles package per cell with
@@ -67,6 +71,9 @@ typedef struct {
 #endif
 #ifndef TF_PROC_pbvr_flat
 #define TF_PROC_pbvr_flat 0
+#endif
+#ifndef TF_PROC_pbvr_span
+#define TF_PROC_pbvr_span 0
 #endif
 
 // tf_philox4x32_10 comes from cl/philox.cl, which the host prepends.
@@ -279,16 +286,7 @@ __kernel void pbvr_span(TF_PROCEDURE_PARAMS, const uint chunkParticles) {
     }
 }
 
-/// The count of `cell` in `repetition` from its rule (whole, threshold), uploaded once per budget:
-/// floor(p_cell) plus one where the count stream's 24-bit uniform index m has
-/// (m + 1/2) / 2^24 < p_cell - floor(p_cell), which the host turned into m < threshold exactly
-/// (host/pbvr/pbvr.cpp, pbvrCountRules). Rule (0, 0): a skipped or invisible cell.
-inline uint tf_pbvr_cell_count(__global const uint2 *countRules, const uint2 seed, uint cell, uint repetition) {
-    const uint2 rule = countRules[cell];
-    if (rule.y == 0u) return rule.x;
-    const uint4 r = tf_philox4x32_10((uint4)(cell + TF_PBVR_CELL_BASE, repetition, 0xFFFFFFFFu, 0u), seed);  // kPbvrCountStream
-    return rule.x + ((r.x >> 8) < rule.y ? 1u : 0u);
-}
+// tf_pbvr_cell_count comes from cl/pbvr_counts.cl, which the host prepends.
 
 /// One work-item per range of cells: counts its cells' packages, reserves them with one call,
 /// then writes them, and adds the range's particles to the device's 64-bit total (two uints:
@@ -327,5 +325,46 @@ __kernel void pbvr_cells(TF_PROCEDURE_PARAMS, __global const uint2 *countRules, 
             if ((uint)(total >> 32) + carry > 0u) atomic_add(particleTotal + 1, (uint)(total >> 32) + carry);
         }
 #endif
+    }
+}
+
+/// Flat prepared on the device: a run of span indices [firstSpan, firstSpan + spanCount) of one
+/// repetition. Span s starts at particle s * spanStep; those starting at or after the total
+/// (prefix[cellCount], written by pbvr_scan_block_sums) are not emitted, so the host can send
+/// runs for the count rules' upper bound without knowing the drawn total.
+typedef struct {
+    uint firstSpan, spanCount, repetition, unused;
+} PbvrSpanRun;
+
+__kernel void pbvr_flat_spans(TF_PROCEDURE_PARAMS, __global const ulong *prefix, const uint cellCount,
+                              const uint spanStep) {
+    TF_CONTEXT(tf);
+    __local uint scratch[2];
+    TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
+        const PbvrSpanRun run = *(__global const PbvrSpanRun *)tf_package(&tf, i);
+        const ulong total = prefix[cellCount];
+        const ulong first = (ulong)run.firstSpan * spanStep;
+        // Spans of this run that start before the total: ceil((total - first) / spanStep), at most spanCount.
+        const uint spans = total > first ? (uint)min((ulong)run.spanCount, (total - first - 1ul) / spanStep + 1ul) : 0u;
+        // A run past the total reserves nothing (tf_reserve_many takes a count of 0 as a fit)
+        // rather than skipping the reservation, so that no branch leads around its barriers.
+        // A `continue` here, uniform over the group and so legal OpenCL, ran wrongly on PoCL
+        // 3.1: the flat packages came out with the right count and particle sum but a
+        // different set of starts (some written twice, others never), in every run with 8
+        // worker threads and never with 1 (tests/CMakeLists.txt runs the case with 8).
+        uint base;
+        if (!tf_reserve_group(&tf, TF_PROC_pbvr_span, spans, &base, scratch)) {
+            tf_defer_group(&tf, i, scratch);
+            continue;
+        }
+        for (uint k = get_local_id(0); k < spans; k += get_local_size(0)) {
+            const ulong start = first + (ulong)k * spanStep;
+            PbvrFlatPackage span;
+            span.startLo = (uint)start;
+            span.startHi = (uint)(start >> 32);
+            span.count = (uint)min((ulong)spanStep, total - start);
+            span.repetition = run.repetition;
+            *(__global PbvrFlatPackage *)tf_slot(&tf, TF_PROC_pbvr_span, base + k) = span;
+        }
     }
 }

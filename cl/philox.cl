@@ -8,8 +8,12 @@ inline uint4 tf_philox4x32_10(uint4 counter, uint2 key) {
             key.x += 0x9E3779B9u;
             key.y += 0xBB67AE85u;
         }
-        const uint hi0 = mul_hi(0xD2511F53u, counter.x), lo0 = 0xD2511F53u * counter.x;
-        const uint hi1 = mul_hi(0xCD9E8D57u, counter.z), lo1 = 0xCD9E8D57u * counter.z;
+        // The 64-bit product rather than mul_hi: the same bits, and PoCL's CPU device drew the
+        // PBVR counts of 1.17M cells about 2x faster so (mul_hi is not vectorised there); GPUs
+        // compile both to one wide multiply.
+        const ulong p0 = (ulong)0xD2511F53u * counter.x, p1 = (ulong)0xCD9E8D57u * counter.z;
+        const uint hi0 = (uint)(p0 >> 32), lo0 = (uint)p0;
+        const uint hi1 = (uint)(p1 >> 32), lo1 = (uint)p1;
         counter = (uint4)(hi1 ^ counter.y ^ key.x, lo1, hi0 ^ counter.w ^ key.y, lo0);
     }
     return counter;

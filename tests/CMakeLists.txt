@@ -86,6 +86,12 @@ tierflow_add_test(test_tetra_raycast test_tetra_raycast.cpp)
 add_test(NAME pbvr.two_pocl_devices COMMAND test_pbvr "--test-case=pbvr: cells split over two devices*")
 set_tests_properties(pbvr.two_pocl_devices PROPERTIES TIMEOUT 600
                      ENVIRONMENT "POCL_DEVICES=pthread pthread;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
+# Emission on the device with more PoCL worker threads than cores: work-groups of one launch
+# interleave as they would on a GPU, which two threads seldom show (cl/pbvr.cl, pbvr_flat_spans).
+add_test(NAME pbvr.eight_pocl_threads COMMAND test_pbvr
+         "--test-case=flat prepared on the device*,counts and packages drawn on the device*,regrouping and depth-test*")
+set_tests_properties(pbvr.eight_pocl_threads PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "POCL_MAX_PTHREAD_COUNT=8;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
 tierflow_add_test(test_tuning test_tuning.cpp)
 # plot_bench.py needs matplotlib; without it the case reports itself skipped.
 set_tests_properties(cli.bench_plot PROPERTIES SKIP_RETURN_CODE 77)

@@ -14,7 +14,11 @@
 //                                                       subpixel borders and table boundaries)
 //                        mean |pixel difference|        <= 5e-3
 //   off vs chunks vs flat, 64-bit vs two-pass           identical z-buffers
-//   superimposition on the device vs on the host        identical images
+//   superimposition on the device vs on the host        identical images (both depth tests, pre
+//                                                       and post, one and two devices)
+//   flat counts and prefix sums scanned on the device   exact (graded meshes, one cell, empty
+//                                                       cells, sizes off the block, sums > 2^40)
+//   flat prepared on the device vs on the host          identical z-buffers, images and counts
 //   opacity 0 / opacity 1                               exact (background; alpha 1 inside)
 //   homogeneous box coverage vs 1 - exp(-lambda)        0.02 absolute (standard error ~0.006)
 //   classification, parity field                        pre: red exactly 0; post: hit colour within
@@ -51,6 +55,7 @@
 #include "host/pbvr/pbvr_rng.h"
 #include "tierflow/cl/philox.cl.h"
 #include "tierflow/cl/pbvr.cl.h"
+#include "tierflow/cl/pbvr_counts.cl.h"
 #include "support.h"
 
 using namespace tierflow;
@@ -84,6 +89,19 @@ PbvrSettings smallSettings() {
     return settings;
 }
 
+/// Runs `body` for post and pre classification, each with both depth tests, set in `settings`.
+template <typename Body>
+void forClassificationsAndDepthTests(PbvrSettings &settings, Body body) {
+    for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre})
+        for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            CAPTURE(to_string(classification));
+            CAPTURE(int(depthTest));
+            settings.classification = classification;
+            settings.depthTest = depthTest;
+            body();
+        }
+}
+
 /// Mean opacity of the 32 x 32 image's pixels whose centres lie within 10 of its centre
 /// (Chebyshev distance): the face of the slab the coverage tests look through.
 double centralCoverage(const RgbaImage &image) {
@@ -112,7 +130,8 @@ TEST_CASE("the device generator gives the host's streams" * doctest::timeout(20)
     struct Probe {
         cl_uint cell, repetition, particle, index;
     };
-    const std::string probe = std::string(cl_source::philox) + std::string(cl_source::pbvr) + R"(
+    const std::string probe = std::string(cl_source::philox) + std::string(cl_source::pbvr_counts) +
+                              std::string(cl_source::pbvr) + R"(
 __kernel void pbvr_rng_probe(TF_PROCEDURE_PARAMS, const uint2 seed, __global uint4 *out) {
     TF_CONTEXT(tf);
     TF_FOR_EACH_PACKAGE(tf, i) {
@@ -423,10 +442,112 @@ TEST_CASE("counts and packages drawn on the device give the host-prepared z-buff
         }
 }
 
+TEST_CASE("flat counts and prefix sums scanned on the device equal the host's" * doctest::timeout(60)) {
+    // cl/pbvr_counts.cl draws each cell's count from its rule and scans them in 64 bits, blocks
+    // of up to 256 cells and a carry over rounds of 256 block sums; the host draws with
+    // pbvrCellCounts and sums with pbvrCountPrefix. Exact.
+    DeviceContext &device = testExecutor().device(0);
+    PbvrSettings settings = smallSettings();
+    const auto check = [&](const std::vector<double> &expected, uint32_t repetition) {
+        const std::vector<uint64_t> host = pbvrCountPrefix(pbvrCellCounts(expected, settings, repetition));
+        const std::vector<uint64_t> scanned =
+            pbvrDeviceCountPrefix(device, pbvrCountRules(expected), settings.seed, settings.cellIdBase, repetition);
+        REQUIRE(scanned.size() == host.size());
+        size_t differing = 0;
+        for (size_t i = 0; i < host.size(); ++i) differing += scanned[i] != host[i] ? 1 : 0;
+        CHECK(differing == 0);
+        return host.back();
+    };
+    SUBCASE("graded meshes") {
+        for (const glm::ivec3 cubes : {glm::ivec3(5, 4, 3), glm::ivec3(13, 11, 9)}) {
+            const TetraMesh mesh = makeGradedMesh(cubes, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 300.0,
+                                                  [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
+            const std::vector<uint8_t> visible = pbvrVisibleCells(mesh, rampTransferFunction(0.0, 0.9));
+            for (double budget : {777.25, 20000.5, 3.0e6}) {
+                settings.particleBudget = budget;
+                CAPTURE(mesh.cellCount());
+                CAPTURE(budget);
+                for (uint32_t repetition : {0u, 5u}) CHECK(check(pbvrExpectedCounts(mesh, visible, settings), repetition) > 0);
+            }
+        }
+    }
+    SUBCASE("one cell, all cells empty, sizes off the block") {
+        CHECK(check({2.5}, 0) >= 2);
+        CHECK(check({0.0}, 0) == 0);
+        CHECK(check(std::vector<double>(1000, 0.0), 0) == 0);
+        for (size_t cells : {255u, 256u, 257u, 65537u, 70001u}) {  // 65537 and more: two rounds of block sums
+            CAPTURE(cells);
+            std::vector<double> expected(cells);
+            for (size_t c = 0; c < cells; ++c) expected[c] = double(c % 7) + 0.125 * double(c % 5);
+            check(expected, 1);
+        }
+    }
+    SUBCASE("sums far above 2^32: the 64-bit carry") {
+        std::vector<double> expected(600);
+        for (size_t c = 0; c < expected.size(); ++c) expected[c] = c % 3 == 0 ? 4294967294.5 : 3.0e9 + 0.25 * double(c % 4);
+        CHECK(check(expected, 2) > (uint64_t(1) << 40));
+        settings.cellIdBase = 1000;  // a piece of a partitioned mesh keys its streams by global cell
+        check(expected, 2);
+    }
+}
+
+TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit" * doctest::timeout(60)) {
+    // The device draws the counts, scans them and emits the spans (pbvr_flat_spans); the host
+    // path uploads its prefix sum and spans. The same particles: the same z-buffer and image.
+    const TetraMesh mesh = makeGradedMesh({5, 4, 3}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 300.0,
+                                          [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
+    const TransferFunction tf = rampTransferFunction(0.1, 0.9);
+    PbvrRenderer renderer(testExecutor(), mesh, tf);
+    PbvrSettings settings = smallSettings();
+    settings.particleBudget = 20000.5;
+    settings.repetitions = 3;
+    settings.regrouping = PbvrRegrouping::Flat;
+    settings.chunkParticles = 9;
+    settings.spanParticles = 90;  // about 220 spans: runs of 13 per repetition
+    forClassificationsAndDepthTests(settings, [&] {
+            settings.preparation = PbvrPreparation::Host;
+            PbvrStatistics hostStats, deviceStats;
+            RunReport deviceReport;
+            const RgbaImage host = renderer.render(settings, nullptr, &hostStats);
+            const std::vector<uint64_t> hostDepth = renderer.lastDepthBuffer();
+            CHECK(hostStats.preparation == "host");
+            settings.preparation = PbvrPreparation::Device;
+            for (int frame = 0; frame < 2; ++frame) {  // the second frame reuses the scanned prefix sums
+                const RgbaImage device = renderer.render(settings, &deviceReport, &deviceStats);
+                CHECK(renderer.lastDepthBuffer() == hostDepth);
+                CHECK(device.pixels == host.pixels);
+                CHECK(deviceStats.particles == hostStats.particles);
+            }
+            CHECK(deviceStats.preparation == "device");
+            CHECK(deviceStats.particles > 50000);
+            REQUIRE(deviceReport.procedures.size() == 3);
+            CHECK(deviceReport.procedures[0].name == "pbvr_flat_spans");
+            CHECK(deviceReport.procedures[1].name == "pbvr_span");
+            CHECK(deviceReport.procedures[2].name == "pbvr_flat");
+            const size_t passes = deviceStats.atomic64 ? 1 : 2;
+            // The spans that start before each repetition's total, cut into pieces of 9.
+            CHECK(deviceReport.procedures[1].packages >= passes * 3 * (hostStats.particles / 3 / 90));
+            CHECK(deviceReport.procedures[1].packages <= passes * (hostStats.particles / 90 + 3));
+        });
+    SUBCASE("no particle anywhere") {
+        settings.particleBudget = 0.0;
+        settings.preparation = PbvrPreparation::Device;
+        PbvrStatistics stats;
+        const RgbaImage image = renderer.render(settings, nullptr, &stats);
+        CHECK(stats.particles == 0);
+        size_t other = 0;
+        for (const glm::vec4 &pixel : image.pixels) other += pixel != image.pixels.front() ? 1 : 0;
+        CHECK(other == 0);
+        CHECK(image.pixels.front().a == doctest::Approx(1.0));
+        CHECK(image.pixels.front().r == doctest::Approx(0.1));
+    }
+}
+
 TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(30)) {
-    // One device with 64-bit atomics superimposes on the device; the two-pass test and the CPU
-    // function pbvrSuperimpose superimpose on the host. l = 3 makes the weight 1/9 inexact, so
-    // a different order or a fused multiply-add would show.
+    // Both depth tests superimpose on the device (the two-pass buffers combined there first);
+    // the CPU function pbvrSuperimpose of the same z-buffer is the reference. l = 3 makes the
+    // weight 1/9 inexact, so a different order or a fused multiply-add would show. Depth
+    // weighting and late classification superimpose on the host.
     const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 100.0,
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.4 * p.z; });
     const TransferFunction tf = rampTransferFunction(0.2, 0.7);
@@ -436,24 +557,26 @@ TEST_CASE("superimposition on the device gives the host's image bit for bit" * d
     settings.subpixelLevel = 3;
     settings.particleBudget = 8000;  // partial coverage: both background and particles count
     settings.background = {0.3, 0.2, 0.7, 0.6};
-    for (PbvrClassification classification : {PbvrClassification::Post, PbvrClassification::Pre}) {
-        CAPTURE(to_string(classification));
-        settings.classification = classification;
-        settings.repetitions = 1;
-        settings.depthTest = PbvrDepthTest::Auto;
-        PbvrStatistics stats;
-        const RgbaImage image = renderer.render(settings, nullptr, &stats);
-        std::vector<glm::vec4> sum;
-        pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
-        REQUIRE(sum.size() == image.pixels.size());
-        CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
-        settings.repetitions = 3;
-        const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
-        settings.depthTest = PbvrDepthTest::TwoPass32;
-        const RgbaImage twoPass = renderer.render(settings);
-        CHECK(repeated.pixels == twoPass.pixels);
-        if (!stats.atomic64) MESSAGE("no 64-bit atomics: both images were superimposed on the host");
-    }
+    forClassificationsAndDepthTests(settings, [&] {
+            const PbvrDepthTest depthTest = settings.depthTest;
+            settings.repetitions = 1;
+            PbvrStatistics stats;
+            const RgbaImage image = renderer.render(settings, nullptr, &stats);
+            CHECK(stats.superimposition == "device");
+            std::vector<glm::vec4> sum;
+            pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
+            REQUIRE(sum.size() == image.pixels.size());
+            CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+            settings.repetitions = 3;
+            const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
+            settings.depthTest = depthTest == PbvrDepthTest::Auto ? PbvrDepthTest::TwoPass32 : PbvrDepthTest::Auto;
+            CHECK(renderer.render(settings).pixels == repeated.pixels);
+            settings.depthTest = depthTest;
+        });
+    settings.depthWeighting = true;
+    PbvrStatistics stats;
+    renderer.render(settings, nullptr, &stats);
+    CHECK(stats.superimposition == "host");
 }
 
 TEST_CASE("opacity 0 renders the background and opacity 1 a solid silhouette" * doctest::timeout(30)) {
@@ -936,16 +1059,39 @@ TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit f
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.3 * p.y; });
     const TransferFunction tf = rampTransferFunction(0.1, 0.9);
     PbvrRenderer alone(single, mesh, tf), split(pair, mesh, tf);
+    const PbvrTable table = makePbvrTable(mesh, tf, PbvrSettings{}.tableEntries);
     PbvrSettings settings = smallSettings();
     settings.particleBudget = 60000;
-    settings.repetitions = 2;
     settings.spanParticles = 2000;  // flat: about 30 spans, so that tier one can split them
+    settings.preparation = PbvrPreparation::Device;
+    // The other devices' z-buffers are merged into the first device's on it, which superimposes
+    // (post, pre) or hands the merged buffer to the host (late). Against the one device's image,
+    // and, for one repetition, against pbvrSuperimpose of the one device's z-buffer.
+    for (PbvrClassification classification :
+         {PbvrClassification::Post, PbvrClassification::Pre, PbvrClassification::Late})
     for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
         for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+            if (classification != PbvrClassification::Post && regrouping != PbvrRegrouping::Flat) continue;
+            CAPTURE(to_string(classification));
             CAPTURE(to_string(regrouping));
             CAPTURE(int(depthTest));
+            settings.classification = classification;
             settings.regrouping = regrouping;
             settings.depthTest = depthTest;
+            settings.repetitions = 1;
+            {
+                PbvrStatistics stats;
+                const RgbaImage image = split.render(settings, nullptr, &stats);
+                alone.render(settings);
+                std::vector<glm::vec4> sum;
+                pbvrSuperimpose(alone.lastDepthBuffer(), table, settings, sum);
+                CHECK(split.lastDepthBuffer() == alone.lastDepthBuffer());
+                REQUIRE(sum.size() == image.pixels.size());
+                CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+                CHECK(stats.superimposition == (classification == PbvrClassification::Late ? "host" : "device"));
+                CHECK(stats.preparation == "device");
+            }
+            settings.repetitions = 2;
             const RgbaImage expected = alone.render(settings);
             const std::vector<uint64_t> expectedDepth = alone.lastDepthBuffer();
             // Tier one learns the devices' rates from the first frames; every split must agree.

@@ -520,6 +520,9 @@ TEST_CASE("mesh scenes: sources, the pbvr keys and their defaults" * doctest::ti
             parseScene(meshSceneWith("pbvr", std::string(R"({"classification": ")") + mode + "\"}"), sceneFile);
         CHECK(to_string(scene.pbvr.classification) == mode);
     }
+    CHECK(plain.pbvr.preparation == PbvrPreparation::Host);
+    CHECK(parseScene(meshSceneWith("pbvr", R"({"preparation": "device"})"), sceneFile).pbvr.preparation ==
+          PbvrPreparation::Device);
 
     // Overrides reach the pbvr keys, and a new mesh source replaces the old one.
     const Scene overridden = parseScene(meshSceneWith("pbvr", R"({"seed": 3})"), sceneFile,
@@ -547,6 +550,7 @@ TEST_CASE("mesh scenes reject bad keys, naming the dotted key" * doctest::timeou
     requireRejected(meshSceneWith("pbvr", R"({"density": "dense"})"), {"pbvr.density"});
     requireRejected(meshSceneWith("pbvr", R"({"classification": "early"})"), {"pbvr.classification", "early"});
     requireRejected(meshSceneWith("pbvr", R"({"classification": 1})"), {"pbvr.classification"});
+    requireRejected(meshSceneWith("pbvr", R"({"preparation": "gpu"})"), {"pbvr.preparation", "gpu"});
     requireRejected(meshSceneWith("pbvr", R"({"p_max": -1})"), {"pbvr.p_max"});
     requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 0})"), {"pbvr.subpixel_level"});
     requireRejected(meshSceneWith("pbvr", R"({"subpixel_level": 2.5})"), {"pbvr.subpixel_level"});

@@ -19,10 +19,12 @@
 #include "host/core/device_image.h"
 #include "host/core/input_error.h"
 #include "host/io/image_io.h"
+#include "host/pbvr/pbvr_count_scan.h"
 #include "host/pbvr/pbvr_rng.h"
 #include "host/core/cl_vector.h"
 #include "tierflow/cl/philox.cl.h"
 #include "tierflow/cl/pbvr.cl.h"
+#include "tierflow/cl/pbvr_counts.cl.h"
 #include "tierflow/cl/pbvr_superimpose.cl.h"
 
 namespace tierflow {
@@ -240,8 +242,12 @@ std::vector<double> pbvrExpectedCounts(const std::vector<double> &volume, const 
 }
 
 namespace {
-/// cl/pbvr.cl draws from cl/philox.cl, shared with the ray caster.
-std::string pbvrSource() { return std::string(cl_source::philox) + "\n" + std::string(cl_source::pbvr); }
+/// cl/pbvr.cl draws from cl/philox.cl, shared with the ray caster, and counts cells by
+/// cl/pbvr_counts.cl, shared with the flat preparation's scan.
+std::string pbvrSource() {
+    return std::string(cl_source::philox) + "\n" + std::string(cl_source::pbvr_counts) + "\n" +
+           std::string(cl_source::pbvr);
+}
 
 /// floor(p_cell), or the InputError of a cell that would need 2^32 particles or more.
 double wholeCount(size_t cell, double expected) {
@@ -382,6 +388,14 @@ struct PbvrCellRange {
     cl_uint firstCell, cellCount, repetition, unused = 0;
 };
 static_assert(sizeof(PbvrCellRange) == 16);
+
+/// pbvr_flat_spans: a run of span indices of one repetition (flat prepared on the device).
+struct PbvrSpanRun {
+    cl_uint firstSpan, spanCount, repetition, unused = 0;
+};
+static_assert(sizeof(PbvrSpanRun) == 16);
+/// Spans per pbvr_flat_spans package at most: one per work-item of its 64-item group.
+constexpr uint64_t kSpansPerRun = 64;
 /// Cells per pbvr_cells package: 4,600 packages at 1.2M cells, long enough loops that the range
 /// records cost nothing, short enough that a GPU still gets thousands of work-items.
 constexpr cl_uint kCellsPerRange = 256;
@@ -412,6 +426,15 @@ struct DeviceResources {
     // total (two uints, zeroed once per frame: totalFrame).
     Buffer countRules, particleTotal;
     uint64_t countRulesVersion = 0, totalFrame = 0;
+    // Flat prepared on the device: the count scan, its prefix sum and what it was scanned for.
+    PbvrCountScan countScan;
+    Buffer scannedPrefix;
+    uint64_t scannedRulesVersion = 0;
+    uint32_t scannedRepetition = 0;
+    // Several devices: another device's buffer copied in for the min-merge kernels, and the
+    // kernels of cl/pbvr_superimpose.cl that merge and combine on this device.
+    Buffer mergeStaging;
+    Kernel mergeKeys, mergeWords, combinePasses;
 };
 
 /// What one pass passes to the kernel besides the per-device buffers.
@@ -434,6 +457,11 @@ struct PassArguments {
     // Flat: exclusive prefix sum of the counts (cells + 1 entries) and its version.
     const std::vector<cl_ulong> *prefix = nullptr;
     uint64_t prefixVersion = 0;
+    // Flat prepared on the device: the prefix is scanned there for `repetition`; pbvr_flat_spans
+    // starts a span every spanStep particles.
+    bool prefixOnDevice = false;
+    uint32_t repetition = 0;
+    cl_uint spanStep = 0;
 };
 
 /// What the budget mode's counts depend on; with it unchanged, a frame reuses the last frame's
@@ -494,11 +522,11 @@ struct PbvrRenderer::Impl {
     std::vector<std::array<uint32_t, 2>> countRules;
     uint64_t countRulesVersion = 0, frameNumber = 0;
     double expectedTotal = 0.0;
+    uint64_t maxParticles = 0;  // what the count rules can draw at most: sum of floor + (threshold > 0)
     // Device superimposition: the device whose z-buffer lastDepth has not been read from yet.
     DeviceContext *depthPending = nullptr;
-    // Scratch of the readback, kept so that frames do not reallocate subpixel-sized buffers.
+    // Scratch of the merges, kept so that frames do not reallocate subpixel-sized buffers.
     std::vector<uint64_t> part64;
-    std::vector<uint32_t> part32, depthOnly, colourOnly;
     EncodedReadback encoded;  // renderEncoded's conversion on the device
 
     Impl(Executor &executor, const TetraMesh &mesh, const TransferFunction &transferFunction)
@@ -537,12 +565,25 @@ struct PbvrRenderer::Impl {
         expectedTotal = 0.0;
         for (double e : expected) expectedTotal += e;
         countRules.clear();
+        maxParticles = 0;
     }
 
     /// pbvr_cells' arguments: the count rules (uploaded when they changed) and the particle total.
     void bindCells(DeviceContext &device, KernelArgs &args) {
         std::lock_guard lock(mutex);
         DeviceResources &r = resourcesFor(device);
+        uploadCountRules(device, r);
+        if (!r.particleTotal) r.particleTotal = device.createBuffer("pbvr particle total", 2 * sizeof(cl_uint));
+        if (r.totalFrame != frameNumber) {
+            const cl_uint zero = 0;
+            device.fill(r.particleTotal, &zero, sizeof(zero), 0, 2 * sizeof(cl_uint));
+            r.totalFrame = frameNumber;
+        }
+        args.add(r.countRules).add(frame.seed).add(r.particleTotal);
+    }
+
+    /// The count rules on `device`, uploaded when they changed. Called with the mutex held.
+    void uploadCountRules(DeviceContext &device, DeviceResources &r) {
         const size_t ruleBytes = countRules.size() * sizeof(cl_uint2);
         if (!r.countRules || r.countRules.bytes() != std::max<size_t>(ruleBytes, 1)) {
             r.countRules = device.createBuffer("pbvr count rules", ruleBytes, CL_MEM_READ_ONLY);
@@ -552,13 +593,34 @@ struct PbvrRenderer::Impl {
             device.write(r.countRules, countRules.data(), ruleBytes);
             r.countRulesVersion = countRulesVersion;
         }
-        if (!r.particleTotal) r.particleTotal = device.createBuffer("pbvr particle total", 2 * sizeof(cl_uint));
-        if (r.totalFrame != frameNumber) {
-            const cl_uint zero = 0;
-            device.fill(r.particleTotal, &zero, sizeof(zero), 0, 2 * sizeof(cl_uint));
-            r.totalFrame = frameNumber;
+    }
+
+    /// Flat prepared on the device: this repetition's prefix sum on `device`, scanned there on
+    /// first use; the second pass of the two-pass test and later frames of the same budget and
+    /// repetition reuse it (the camera does not enter it). Called with the mutex held.
+    const Buffer &scannedPrefix(DeviceContext &device, DeviceResources &r) {
+        uploadCountRules(device, r);
+        if (!r.scannedPrefix || r.scannedRulesVersion != countRulesVersion || r.scannedRepetition != frame.repetition) {
+            r.countScan.enqueue(device, r.countRules, expected.size(), frame.seed, frame.cellIdBase, frame.repetition,
+                                r.scannedPrefix);
+            r.scannedRulesVersion = countRulesVersion;
+            r.scannedRepetition = frame.repetition;
         }
-        args.add(r.countRules).add(frame.seed).add(r.particleTotal);
+        return r.scannedPrefix;
+    }
+
+    /// pbvr_flat_spans' arguments: the scanned prefix, the cell count and the span step.
+    void bindSpanRuns(DeviceContext &device, KernelArgs &args) {
+        std::lock_guard lock(mutex);
+        DeviceResources &r = resourcesFor(device);
+        args.add(scannedPrefix(device, r)).add(cl_uint(expected.size())).add(frame.spanStep);
+    }
+
+    /// The particles the device's scan drew for this repetition (its prefix sum's last entry).
+    uint64_t scannedTotal(DeviceContext &device) {
+        cl_ulong total = 0;
+        device.read(resources.at(&device).scannedPrefix, &total, sizeof(total), expected.size() * sizeof(cl_ulong));
+        return total;
     }
 
     /// The particles pbvr_cells counted this frame on every device.
@@ -666,7 +728,9 @@ struct PbvrRenderer::Impl {
             r.cellTerms = device.createBuffer("pbvr cell density terms", termBytes, CL_MEM_READ_ONLY);
         if (terms) device.write(r.cellTerms, f.cellTerms->data(), termBytes);
         args.add(r.cellTerms);
-        if (f.flat) {
+        if (f.flat && f.prefixOnDevice) {
+            args.add(scannedPrefix(device, r)).add(cl_uint(expected.size()));
+        } else if (f.flat) {
             const size_t prefixBytes = f.prefix->size() * sizeof(cl_ulong);
             if (!r.prefix || r.prefix.bytes() != prefixBytes) {
                 r.prefix = device.createBuffer("pbvr count prefix", prefixBytes, CL_MEM_READ_ONLY);
@@ -684,11 +748,7 @@ struct PbvrRenderer::Impl {
     void superimposeOnDevice(DeviceContext &device, const PbvrSettings &settings) {
         DeviceResources &r = resources.at(&device);
         const bool pre = settings.classification == PbvrClassification::Pre;
-        Kernel &kernel = r.superimpose[pre ? 1 : 0];
-        if (!kernel)
-            kernel = device.programs().createKernel(
-                cl_source::pbvr_superimpose, BuildOptions().define("TF_PBVR_PRE_CLASSIFICATION", pre).str(),
-                "pbvr_superimpose");
+        Kernel &kernel = superimposeKernel(device, r.superimpose[pre ? 1 : 0], "pbvr_superimpose", pre);
         const int l = settings.subpixelLevel;
         const cl_float4 background{{float(settings.background.r) * float(settings.background.a),
                                     float(settings.background.g) * float(settings.background.a),
@@ -704,11 +764,88 @@ struct PbvrRenderer::Impl {
                                            nullptr, nullptr));
     }
 
+    /// A kernel of cl/pbvr_superimpose.cl on `device`, built into `kernel` on first use.
+    static Kernel &superimposeKernel(DeviceContext &device, Kernel &kernel, const char *name, bool pre = false) {
+        if (!kernel)
+            kernel = device.programs().createKernel(
+                cl_source::pbvr_superimpose, BuildOptions().define("TF_PBVR_PRE_CLASSIFICATION", pre).str(), name);
+        return kernel;
+    }
+
+    /// One work-item per subpixel of the frame.
+    void launchPerSubpixel(DeviceContext &device, const Kernel &kernel) const {
+        const size_t global = (frame.subpixels + 63) / 64 * 64;
+        TF_CHECK_CL(clEnqueueNDRangeKernel(device.queue(), kernel.get(), 1, nullptr, &global, nullptr, 0, nullptr, nullptr));
+    }
+
+    /// Folds `source`'s buffer `from` into `into` on `target` by a min-merge kernel (keys: the
+    /// 64-bit keys, else 32-bit words). Each device has its own context, so the buffer travels
+    /// through host memory; the merge itself, the loop over subpixels, runs on the target.
+    void mergeOnDevice(DeviceContext &target, const Buffer &into, DeviceContext &source, const Buffer &from, bool keys) {
+        DeviceResources &r = resources.at(&target);
+        const size_t bytes = frame.subpixels * (keys ? sizeof(cl_ulong) : sizeof(cl_uint));
+        if (!r.mergeStaging || r.mergeStaging.bytes() < bytes)
+            r.mergeStaging = target.createBuffer("pbvr merge staging", bytes);
+        part64.resize(frame.subpixels);
+        source.read(from, part64.data(), bytes);
+        target.write(r.mergeStaging, part64.data(), bytes);
+        Kernel &kernel = superimposeKernel(target, keys ? r.mergeKeys : r.mergeWords,
+                                           keys ? "pbvr_merge_keys" : "pbvr_merge_words");
+        KernelArgs(kernel.get()).add(into).add(r.mergeStaging).add(cl_uint(frame.subpixels));
+        launchPerSubpixel(target, kernel);
+    }
+
+    /// The two-pass test's depth and colour buffers of `device` as its one-pass z-buffer.
+    void combinePassesOnDevice(DeviceContext &device) {
+        DeviceResources &r = resources.at(&device);
+        if (!r.depthColour || r.depthColour.bytes() != frame.subpixels * sizeof(cl_ulong))
+            r.depthColour = device.createBuffer("pbvr z-buffer", frame.subpixels * sizeof(cl_ulong));
+        Kernel &kernel = superimposeKernel(device, r.combinePasses, "pbvr_combine_passes");
+        KernelArgs(kernel.get()).add(r.depthOnly).add(r.colourOnly).add(r.depthColour).add(cl_uint(frame.subpixels));
+        launchPerSubpixel(device, kernel);
+    }
+
+    /// After a pass that ran on `ran`: the other devices' buffers merged into `target`'s, which
+    /// holds the frame's result (and, after the first of two passes, the winning depth that the
+    /// second pass needs everywhere; the other devices get it from firstPassDepth in bind()).
+    /// A target that took no package this pass starts from an empty buffer.
+    void mergePass(DeviceContext &target, const std::vector<DeviceContext *> &ran, int pass, bool split) {
+        const bool targetRan = std::find(ran.begin(), ran.end(), &target) != ran.end();
+        const uint32_t empty32 = 0xFFFFFFFFu;
+        const uint64_t empty64 = UINT64_MAX;
+        frame.pass = pass;
+        DeviceResources &t = resourcesFor(target);
+        if (pass == 0) {
+            if (!targetRan) target.fill(t.depthColour, &empty64, sizeof(empty64), 0, frame.subpixels * sizeof(cl_ulong));
+            for (DeviceContext *device : ran)
+                if (device != &target) mergeOnDevice(target, t.depthColour, *device, resources.at(device).depthColour, true);
+            return;
+        }
+        if (pass == 1) {
+            if (!targetRan) {
+                target.fill(t.depthOnly, &empty32, sizeof(empty32), 0, frame.subpixels * sizeof(cl_uint));
+                target.fill(t.colourOnly, &empty32, sizeof(empty32), 0, frame.subpixels * sizeof(cl_uint));
+            }
+            for (DeviceContext *device : ran)
+                if (device != &target) mergeOnDevice(target, t.depthOnly, *device, resources.at(device).depthOnly, false);
+            frame.firstPassDevice = &target;
+            frame.firstPassDepth.resize(split ? frame.subpixels : 0);
+            if (split) target.read(t.depthOnly, frame.firstPassDepth.data(), frame.subpixels * sizeof(cl_uint));
+            return;
+        }
+        for (DeviceContext *device : ran)
+            if (device != &target) mergeOnDevice(target, t.colourOnly, *device, resources.at(device).colourOnly, false);
+        combinePassesOnDevice(target);
+    }
+
     /// The graph of one variant and the task that takes its initial packages: pbvr_particles
     /// (off, chunks) or pbvr_span, which emits into pbvr_flat (flat).
-    Task taskFor(int pass, bool flat, bool cellsOnDevice, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
+    /// Prepared on the device, flat starts from pbvr_flat_spans (emitting into pbvr_span), off
+    /// and chunks from pbvr_cells.
+    Task taskFor(int pass, bool flat, bool onDevice, bool transformed, bool calibrated, bool pre, Graph *&graphOut) {
         const char *name = flat ? "pbvr_flat" : "pbvr_particles";
-        const std::string key = std::to_string(pass) + name + std::to_string(int(cellsOnDevice)) +
+        const bool cellsOnDevice = onDevice && !flat, spansOnDevice = onDevice && flat;
+        const std::string key = std::to_string(pass) + name + std::to_string(int(onDevice)) +
                                 std::to_string(int(transformed)) + std::to_string(int(calibrated)) +
                                 std::to_string(int(pre)) + "base" + std::to_string(frame.cellIdBase);
         auto &graph = graphs[key];
@@ -721,11 +858,17 @@ struct PbvrRenderer::Impl {
                                         .str();
         if (!graph) {
             graph = std::make_unique<Graph>();
+            if (spansOnDevice) {
+                Procedure runs("pbvr_flat_spans", pbvrSource(), "pbvr_flat_spans", sizeof(PbvrSpanRun));
+                runs.workGroupPerPackage(kSpansPerRun).buildOptions(options).priority(0).bind(
+                    [this](DeviceContext &device, KernelArgs &args) { bindSpanRuns(device, args); });
+                graph->add(std::move(runs));
+            }
             if (flat) {
                 // 64 work-items per span: two warps' worth of coalesced record stores, and a
                 // size every device takes (PoCL's CPU device included).
                 Procedure span("pbvr_span", pbvrSource(), "pbvr_span", sizeof(PbvrFlatPackage));
-                span.workGroupPerPackage(64).buildOptions(options).priority(0).bind(
+                span.workGroupPerPackage(64).buildOptions(options).priority(spansOnDevice ? 1 : 0).bind(
                     [this](DeviceContext &, KernelArgs &args) { args.add(frame.flatChunk); });
                 graph->add(std::move(span));
             }
@@ -743,12 +886,13 @@ struct PbvrRenderer::Impl {
             // frame is two generations: spans, then all flat packages in one full-size launch.
             // pbvr_cells: the same reason, the first launch of pbvr_particles sized for every
             // package the cells emitted.
-            procedure.workItemPerPackage().buildOptions(options).priority(flat || cellsOnDevice ? 1 : 0).bind(
+            // pbvr_flat_spans: the same again, one level up.
+            procedure.workItemPerPackage().buildOptions(options).priority(spansOnDevice ? 2 : flat || cellsOnDevice ? 1 : 0).bind(
                 [this](DeviceContext &device, KernelArgs &args) { bind(device, args); });
             graph->add(std::move(procedure));
         }
         graphOut = graph.get();
-        return graph->task(flat ? "pbvr_span" : cellsOnDevice ? "pbvr_cells" : name);
+        return graph->task(spansOnDevice ? "pbvr_flat_spans" : flat ? "pbvr_span" : cellsOnDevice ? "pbvr_cells" : name);
     }
 };
 
@@ -780,8 +924,8 @@ const std::vector<uint64_t> &PbvrRenderer::lastDepthBuffer() const {
 }
 
 // Over 150 lines, kept whole on purpose: a frame is one sequence of phases (table, expected counts,
-// per pass and repetition the packages, the event, the readback or device superimposition, the
-// merge) timed one after another into PbvrStatistics by one PhaseClock; the phases share the
+// per pass and repetition the first packages, the event, the merge on the first device, the
+// superimposition there or on the host) timed one after another into PbvrStatistics by one PhaseClock; the phases share the
 // frame's arguments and caches, so pieces cut out would each take most of them as parameters.
 RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, PbvrStatistics *statistics) {
     validate(settings);
@@ -833,76 +977,99 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     std::vector<glm::vec4> sum;
     RunReport total;  // the passes and repetitions ran one after another
     std::vector<uint64_t> &depth = impl.lastDepth;
-    depth.resize(f.subpixels);  // every repetition overwrites all of it
-    // One device and one pass: the z-buffer stays on the device, which superimposes it; only
-    // the image sum is read, and lastDepthBuffer() reads the z-buffer when asked. Depth
-    // weighting and late classification (per-pixel depth ranges, double sums) stay on the host,
-    // as does the merge of several devices or passes.
-    const bool superimposeOnDevice = impl.executor.deviceCount() == 1 && atomic64 && !settings.depthWeighting &&
-                                     settings.classification != PbvrClassification::Late;
+    // The first device holds the frame's z-buffer: the other devices' buffers are merged into
+    // it and the two-pass test's buffers combined there (mergePass), and it superimposes into
+    // its image sum, so only the image comes back; lastDepthBuffer() reads the z-buffer when
+    // asked. Depth weighting and late classification (per-pixel depth ranges, double sums) read
+    // the merged z-buffer and superimpose on the host.
+    const bool superimposeOnDevice = !settings.depthWeighting && settings.classification != PbvrClassification::Late;
+    stats.superimposition = superimposeOnDevice ? "device" : "host";
     impl.depthPending = nullptr;
-    DeviceContext *sumDevice = nullptr;
+    DeviceContext &target = impl.executor.device(0);
+    f.pass = 0;
+    DeviceResources &targetResources = impl.resourcesFor(target);
     if (superimposeOnDevice) {
-        sumDevice = &impl.executor.device(0);
-        f.pass = 0;
-        DeviceResources &r = impl.resourcesFor(*sumDevice);
         const size_t sumBytes = size_t(settings.width) * size_t(settings.height) * sizeof(cl_float4);
-        if (!r.imageSum || r.imageSum.bytes() != sumBytes) r.imageSum = sumDevice->createBuffer("pbvr image sum", sumBytes);
+        if (!targetResources.imageSum || targetResources.imageSum.bytes() != sumBytes)
+            targetResources.imageSum = target.createBuffer("pbvr image sum", sumBytes);
         const float zero = 0.0f;
-        sumDevice->fill(r.imageSum, &zero, sizeof(zero), 0, sumBytes);
+        target.fill(targetResources.imageSum, &zero, sizeof(zero), 0, sumBytes);
     }
-    // Off and chunks with the budget density and rejection: pbvr_cells draws the counts and
-    // emits the packages on the device; the host sends cell ranges and reads the particle total.
-    const bool cellsOnDevice = settings.preparation == PbvrPreparation::Device && !f.flat && !transformed && !calibrated;
-    if (cellsOnDevice && impl.countRules.empty() && !impl.expected.empty()) {
+    depth.resize(f.subpixels);  // the host's copy: read on the host path or by lastDepthBuffer()
+    // With the budget density and rejection the counts are drawn on the device: off and chunks
+    // start from pbvr_cells (cell ranges), flat from the count scan and pbvr_flat_spans (span
+    // runs); the host sends those few records and reads the particle total.
+    const bool prepareOnDevice = settings.preparation == PbvrPreparation::Device && !transformed && !calibrated;
+    const bool cellsOnDevice = prepareOnDevice && !f.flat, spansOnDevice = prepareOnDevice && f.flat;
+    stats.preparation = prepareOnDevice ? "device" : "host";
+    f.prefixOnDevice = spansOnDevice;
+    f.spanStep = cl_uint(spanStep);
+    if (prepareOnDevice && impl.countRules.empty() && !impl.expected.empty()) {
         impl.countRules = pbvrCountRules(impl.expected);
         impl.countRulesVersion = impl.nextVersion++;
+        impl.maxParticles = 0;
+        for (const auto &rule : impl.countRules) impl.maxParticles += uint64_t(rule[0]) + (rule[1] > 0 ? 1 : 0);
     }
+    const uint64_t spanUpperBound = (impl.maxParticles + spanStep - 1) / spanStep;
+    if (spansOnDevice && spanUpperBound >= (uint64_t(1) << 32))
+        throw InputError("pbvr: flat would need " + std::to_string(spanUpperBound) +
+                         " spans, more than 2^32 - 1; raise the span size (spanParticles)");
     ++impl.frameNumber;
     for (int repetition = settings.firstRepetition; repetition < settings.firstRepetition + settings.repetitions;
          ++repetition) {
         static const RepetitionWork noWork;
-        const RepetitionWork &work = cellsOnDevice ? noWork : impl.workFor(settings, uint32_t(repetition), !calibrated);
+        const RepetitionWork &work = prepareOnDevice ? noWork : impl.workFor(settings, uint32_t(repetition), !calibrated);
+        f.repetition = uint32_t(repetition);
         std::vector<PbvrCellRange> ranges;
         if (cellsOnDevice && impl.expectedTotal > 0.0)
             for (size_t first = 0; first < impl.expected.size(); first += kCellsPerRange)
                 ranges.push_back({cl_uint(first), cl_uint(std::min<size_t>(kCellsPerRange, impl.expected.size() - first)),
                                   cl_uint(repetition)});
+        std::vector<PbvrSpanRun> spanRuns;
+        if (spansOnDevice) {
+            // Shorter runs where there are few spans, so that tier one has at least 16 packages
+            // per device to split.
+            const uint64_t perRun = std::clamp<uint64_t>(spanUpperBound / (16 * impl.executor.deviceCount()), 1,
+                                                         kSpansPerRun);
+            for (uint64_t first = 0; first < spanUpperBound; first += perRun)
+                spanRuns.push_back({cl_uint(first), cl_uint(std::min(perRun, spanUpperBound - first)),
+                                    cl_uint(repetition)});
+        }
         // On the device the count is known after the frame; any expected particle may be drawn.
-        const uint64_t particles = cellsOnDevice ? (ranges.empty() ? 0 : 1) : work.particles;
-        const double cost = cellsOnDevice ? impl.expectedTotal : double(particles);
+        const uint64_t particles =
+            cellsOnDevice ? (ranges.empty() ? 0 : 1) : spansOnDevice ? (spanRuns.empty() ? 0 : 1) : work.particles;
+        const double cost = prepareOnDevice ? impl.expectedTotal : double(particles);
         std::vector<PbvrFlatPackage> spans;
-        if (f.flat) {
+        if (f.flat && !spansOnDevice) {
             f.prefix = &work.prefix;
             f.prefixVersion = work.prefixVersion;
             for (uint64_t start = 0; start < particles; start += spanStep)
                 spans.push_back({cl_uint(start), cl_uint(start >> 32), cl_uint(std::min(spanStep, particles - start)),
                                  cl_uint(repetition)});
         }
-        if (!cellsOnDevice) stats.particles += particles;
+        if (!prepareOnDevice) stats.particles += particles;
         clock.lap(stats.phases.counts);
         if (particles == 0) {
-            if (superimposeOnDevice) {
-                const uint64_t empty64 = UINT64_MAX;
-                sumDevice->fill(impl.resources.at(sumDevice).depthColour, &empty64, sizeof(empty64), 0,
-                                f.subpixels * sizeof(cl_ulong));
-            } else {
-                std::fill(depth.begin(), depth.end(), UINT64_MAX);
-            }
+            const uint64_t empty64 = UINT64_MAX;
+            f.pass = 0;
+            target.fill(impl.resourcesFor(target).depthColour, &empty64, sizeof(empty64), 0,
+                        f.subpixels * sizeof(cl_ulong));
         }
         if (particles > 0) {
             for (int pass : atomic64 ? std::vector<int>{0} : std::vector<int>{1, 2}) {
                 f.pass = pass;
                 Graph *graph = nullptr;
-                const Task task = impl.taskFor(pass, f.flat, cellsOnDevice, transformed, calibrated,
+                const Task task = impl.taskFor(pass, f.flat, prepareOnDevice, transformed, calibrated,
                                                settings.classification == PbvrClassification::Pre, graph);
                 // With several devices the event is split (tier one divides the packages by
-                // throughput); each device has its own z-buffer and the host merges them by the
-                // kernel's own rule, the smaller (depth bits, colour) key, so the result is the
-                // one-device buffer bit for bit.
+                // throughput); each device has its own z-buffer, merged into the first device's
+                // by the kernel's own rule, the smaller (depth bits, colour) key, so the result
+                // is the one-device buffer bit for bit.
                 const bool split = impl.executor.deviceCount() > 1;
                 Event event(*graph, "pbvr repetition " + std::to_string(repetition));
-                if (f.flat)
+                if (spansOnDevice)
+                    event.add(task, spanRuns);
+                else if (f.flat)
                     event.add(task, spans);
                 else if (cellsOnDevice)
                     event.add(task, ranges);
@@ -922,63 +1089,20 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
                     DeviceContext *device = &impl.executor.device(record.device);
                     if (std::find(ran.begin(), ran.end(), device) == ran.end()) ran.push_back(device);
                 }
-                if (superimposeOnDevice) {
-                    if (ran.front() != sumDevice) throw std::runtime_error("pbvr: the one device's pass ran elsewhere");
-                } else if (pass == 0) {
-                    // The first device's buffer lands in the result directly; others are merged.
-                    if (ran.size() > 1) impl.part64.resize(f.subpixels);
-                    for (size_t d = 0; d < ran.size(); ++d) {
-                        DeviceResources &r = impl.resources.at(ran[d]);
-                        if (d == 0) {
-                            ran[d]->read(r.depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
-                            continue;
-                        }
-                        ran[d]->read(r.depthColour, impl.part64.data(), f.subpixels * sizeof(uint64_t));
-                        for (size_t i = 0; i < f.subpixels; ++i) depth[i] = std::min(depth[i], impl.part64[i]);
-                    }
-                } else if (pass == 1) {
-                    // The second pass needs the winning depth everywhere: on the one device that
-                    // ran, or, merged, on every device the second pass may use.
-                    f.firstPassDevice = ran.size() == 1 && !split ? ran.front() : nullptr;
-                    f.firstPassDepth.assign(split ? f.subpixels : 0, 0xFFFFFFFFu);
-                    if (split) {
-                        impl.part32.resize(f.subpixels);
-                        for (DeviceContext *device : ran) {
-                            device->read(impl.resources.at(device).depthOnly, impl.part32.data(),
-                                         f.subpixels * sizeof(uint32_t));
-                            for (size_t i = 0; i < f.subpixels; ++i)
-                                f.firstPassDepth[i] = std::min(f.firstPassDepth[i], impl.part32[i]);
-                        }
-                    }
-                } else {
-                    std::vector<uint32_t> &depthOnly = impl.depthOnly, &colourOnly = impl.colourOnly;
-                    if (split) {
-                        depthOnly = f.firstPassDepth;
-                    } else {
-                        depthOnly.resize(f.subpixels);
-                        ran.front()->read(impl.resources.at(ran.front()).depthOnly, depthOnly.data(),
-                                          f.subpixels * sizeof(uint32_t));
-                    }
-                    colourOnly.resize(f.subpixels);
-                    impl.part32.resize(f.subpixels);
-                    for (size_t d = 0; d < ran.size(); ++d) {
-                        std::vector<uint32_t> &target = d == 0 ? colourOnly : impl.part32;
-                        ran[d]->read(impl.resources.at(ran[d]).colourOnly, target.data(), f.subpixels * sizeof(uint32_t));
-                        if (d > 0)
-                            for (size_t i = 0; i < f.subpixels; ++i) colourOnly[i] = std::min(colourOnly[i], target[i]);
-                    }
-                    for (size_t i = 0; i < f.subpixels; ++i)
-                        depth[i] = depthOnly[i] != 0xFFFFFFFFu ? (uint64_t(depthOnly[i]) << 32) | colourOnly[i] : UINT64_MAX;
-                }
+                // The second pass generates the first's particles again: counted once.
+                if (spansOnDevice && pass != 2) stats.particles += impl.scannedTotal(*ran.front());
+                impl.mergePass(target, ran, pass, split);
                 clock.lap(stats.phases.readback);
                 total.append(passReport);
             }
         }
-        clock.lap(stats.phases.readback);
-        if (superimposeOnDevice)
-            impl.superimposeOnDevice(*sumDevice, settings);
-        else
+        if (superimposeOnDevice) {
+            impl.superimposeOnDevice(target, settings);
+        } else {
+            target.read(impl.resources.at(&target).depthColour, depth.data(), f.subpixels * sizeof(uint64_t));
+            clock.lap(stats.phases.readback);
             pbvrSuperimpose(depth, impl.table, settings, sum);
+        }
         clock.lap(stats.phases.superimpose);
         ++stats.repetitions;
         // A budgeted frame: the repetitions run by the deadline are a complete ensemble of fewer
@@ -991,15 +1115,15 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     if (superimposeOnDevice && impl.encoded.wanted) {
         // The mean over the repetitions and the conversion on the device; only the file's
         // pixels come back, and renderEncoded takes them from impl.encoded.
-        impl.encoded.result = impl.encoded.encoder.encode(*sumDevice, impl.resources.at(sumDevice).imageSum, settings.width,
-                                           settings.height, *impl.encoded.wanted, inverse);
-        impl.depthPending = sumDevice;
+        impl.encoded.result = impl.encoded.encoder.encode(target, impl.resources.at(&target).imageSum, settings.width,
+                                                          settings.height, *impl.encoded.wanted, inverse);
+        impl.depthPending = &target;
         clock.lap(stats.phases.superimpose);
     } else {
         if (superimposeOnDevice) {
             sum.resize(size_t(settings.width) * size_t(settings.height));
-            sumDevice->read(impl.resources.at(sumDevice).imageSum, sum.data(), sum.size() * sizeof(glm::vec4));
-            impl.depthPending = sumDevice;
+            target.read(impl.resources.at(&target).imageSum, sum.data(), sum.size() * sizeof(glm::vec4));
+            impl.depthPending = &target;
             clock.lap(stats.phases.superimpose);
         }
         image = RgbaImage(settings.width, settings.height);

@@ -13,28 +13,31 @@
 //     that regenerate the same particles: 32-bit atomic_min on the depth, then atomic_min on the
 //     colour index of the particles whose depth equals the winner's. Both give the same buffer.
 //   - superimposition: each pixel averages its l x l subpixels, an empty one as the background;
-//     R repetitions (different random streams) are averaged in float. With one device and 64-bit
-//     atomics it runs on the device (cl/pbvr_superimpose.cl, the host's float operations in the
-//     host's order), so only the image comes back; depth weighting, late classification and
-//     the merges of several devices or passes superimpose on the host (pbvrSuperimpose).
+//     R repetitions (different random streams) are averaged in float. It runs on the first device
+//     (cl/pbvr_superimpose.cl, the host's float operations in the host's order), so only the
+//     image comes back; depth weighting and late classification (per-pixel depth ranges, double
+//     sums) read the merged z-buffer and superimpose on the host (pbvrSuperimpose).
 // Regrouping: `Off` is one work-item per cell looping over all its particles; `Chunks` lets a
 // package do at most `chunkParticles` particles and re-emit the rest of its cell, so each
 // generation runs short, even loops; `Flat` numbers the particles of all cells through a prefix
-// sum of the counts and gives each work-item `chunkParticles` consecutive ones. The host uploads
-// the prefix sum and a few spans of `spanParticles`; a first procedure (pbvr_span) cuts them on
-// the device into the flat packages. All three give the same image for the same seed.
-// Off and chunks with the budget density and rejection draw the per-cell counts on the device:
-// a first procedure (pbvr_cells) takes ranges of cells and emits one pbvr_particles package per
-// cell with particles (cells emit particle packages, the thesis' work-package form), so the host
-// keeps per budget only each cell's integer count rule (pbvrCountRules) and uploads it once.
+// sum of the counts and gives each work-item `chunkParticles` consecutive ones, in spans of
+// `spanParticles` that a procedure (pbvr_span) cuts on the device into the flat packages. All
+// three give the same image for the same seed.
+// With the budget density and rejection the per-cell counts are drawn on the device
+// (PbvrPreparation::Device), so the host keeps per budget only each cell's integer count rule
+// (pbvrCountRules) and uploads it once: off and chunks start from pbvr_cells, which takes ranges
+// of cells and emits one pbvr_particles package per cell with particles (cells emit particle
+// packages, the thesis' work-package form); flat scans the counts into their prefix sum on the
+// device (cl/pbvr_counts.cl) and starts from pbvr_flat_spans, which emits the spans. Otherwise
+// the host draws the counts and uploads the packages, or the prefix sum and the spans.
 // Per frame the renderer reuses what the camera does not change: cell volumes (per mesh), the
 // budget mode's expected and per-cell counts, packages and prefix sums (while budget, skip
 // threshold, seed and generation stay), and on each device the table and prefix sum uploads.
 // Several devices: each repetition's packages are split over the executor's devices by tier one,
-// each device projecting into its own z-buffer; the host merges them subpixel by subpixel by the
-// same smaller-key rule (nearest, ties to the smaller colour key), so the image is the one-device
-// image bit for bit. The two-pass test merges the depths after the first pass and gives every
-// device the merged buffer for the second.
+// each device projecting into its own z-buffer; the others' buffers are copied to the first
+// device and merged there by a kernel of the same smaller-key rule (nearest, ties to the smaller
+// colour key), so the image is the one-device image bit for bit. The two-pass test merges the
+// depths after the first pass and gives every device the merged buffer for the second.
 
 #include <array>
 #include <chrono>
@@ -91,11 +94,13 @@ enum class PbvrDensity { Budget, Calibrated };
 enum class PbvrClassification { Post, Pre, Late };
 std::string_view to_string(PbvrClassification classification);
 
-/// Who draws the per-cell counts and makes the particle packages of regrouping off and chunks
-/// with the budget density and rejection. Device: a first procedure (pbvr_cells) draws them and
-/// emits the packages, so a frame uploads a few cell ranges; the host keeps only each cell's
-/// count rule per budget (pbvrCountRules). Host: the host draws and uploads one package per cell,
-/// the reference the device path is tested against; flat, transformed and calibrated always do.
+/// Who draws the per-cell counts and makes the first packages with the budget density and
+/// rejection. Device: pbvr_cells draws them and emits the packages (off, chunks), or the count
+/// scan and pbvr_flat_spans make the prefix sum and the spans (flat), so a frame uploads a few
+/// cell ranges or span runs; the host keeps only each cell's count rule per budget
+/// (pbvrCountRules). Host: the host draws and uploads one package per cell, or the prefix sum
+/// and the spans, the reference the device path is tested against; transformed generation and
+/// the calibrated density always do.
 enum class PbvrPreparation { Device, Host };
 
 /// How the z-buffer resolves concurrent writes. Auto takes 64-bit atomics where every device
@@ -193,6 +198,13 @@ std::vector<uint32_t> pbvrCellCounts(const std::vector<double> &expected, const 
 /// The same InputError as pbvrCellCounts for a cell that would need 2^32 particles.
 std::vector<std::array<uint32_t, 2>> pbvrCountRules(const std::vector<double> &expected);
 
+class DeviceContext;
+/// The flat preparation on `device` (host/pbvr/pbvr_count_scan.h): the counts of `rules` drawn
+/// there and their exclusive 64-bit prefix sum (cells + 1 entries), read back; for tests, which
+/// compare it with pbvrCountPrefix(pbvrCellCounts(...)).
+std::vector<uint64_t> pbvrDeviceCountPrefix(DeviceContext &device, const std::vector<std::array<uint32_t, 2>> &rules,
+                                            uint64_t seed, uint32_t cellIdBase, uint32_t repetition);
+
 /// Calibrated density per cell: the expected count rho_max V (0 for cells behind the eye or
 /// without opacity) and the kernel's (-ln(1 - alpha_max), z_ref). z_ref is at least 1e-3 of the
 /// eye's distance to the mesh centre, so a cell through the eye plane stays finite.
@@ -259,7 +271,7 @@ void pbvrSuperimpose(const std::vector<uint64_t> &depthBuffer, const PbvrTable &
 struct PbvrHostPhases {
     double counts = 0.0;       ///< expected and per-cell counts, packages, prefix sums, spans
     double dispatch = 0.0;     ///< Executor::run: uploads, launches and the kernels themselves
-    double readback = 0.0;     ///< z-buffer reads and the merges of several devices or passes
+    double readback = 0.0;     ///< the merges of several devices or passes, z-buffer reads
     double superimpose = 0.0;  ///< subpixel averages into the image
 };
 
@@ -269,6 +281,11 @@ struct PbvrStatistics {
     uint64_t particles = 0;        ///< generated (before rejection), all repetitions
     uint64_t cellsSkipped = 0;     ///< per repetition
     bool atomic64 = false;         ///< which depth test ran
+    /// Where the counts and first packages were made ("device": pbvr_cells, or the count scan
+    /// and pbvr_flat_spans of flat; "host": packages or prefix sum uploaded) and where the
+    /// z-buffers were merged and superimposed ("device", or "host" for depth weighting and late
+    /// classification, whose merged z-buffer the host reads).
+    std::string_view preparation = "host", superimposition = "host";
     double seconds = 0.0;
     PbvrHostPhases phases;
 };

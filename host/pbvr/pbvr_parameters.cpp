@@ -12,6 +12,7 @@
 //   "classification"   "post" (interpolate the scalar, then classify) | "pre" (classify the
 //                      vertices, interpolate colour and opacity) | "late" (classify each pixel's
 //                      mean subpixel scalar)
+//   "preparation"      "host" | "device" (counts and first packages drawn on the device)
 // The defaults are PbvrSettings' (host/pbvr/pbvr.h).
 
 #include "host/pbvr/pbvr.h"
@@ -44,6 +45,8 @@ void readPbvrParameters(const Parameters &pbvr, PbvrSettings &settings) {
                                           {{"pre", PbvrClassification::Pre},
                                            {"post", PbvrClassification::Post},
                                            {"late", PbvrClassification::Late}});
+    settings.preparation = pbvr.choice("preparation", settings.preparation,
+                                       {{"host", PbvrPreparation::Host}, {"device", PbvrPreparation::Device}});
 }
 
 }  // namespace tierflow

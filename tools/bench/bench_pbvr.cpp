@@ -7,7 +7,8 @@
 //                       [--span-particles N] [--repeats N] [--width W] [--subpixel-level L] [--thesis]
 //                       [--csv FILE] [--json FILE]
 //
-// regrouping  per grid and budget p_max, for off, chunks (K) and flat (K): the median frame time
+// regrouping  per grid and budget p_max, for off, chunks (K) and flat (K), flat once more with its
+//             counts, prefix sum and spans made on the device (device-prepared): the median frame time
 //             and kernel time (profiling events) over N repeats after one warm-up; the mean host
 //             time outside Executor::run (counts, packages, z-buffer readback, superimposition)
 //             and the time inside it (uploads, launches, kernels); generations and packages; the
@@ -37,6 +38,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -173,13 +175,19 @@ struct FrameResult {
     RgbaImage image;
 };
 
-FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsigned repeats) {
+/// `progressive`: each call renders the next repetition (firstRepetition advancing from
+/// `settings.firstRepetition`, as a progressively refined view does), so its counts are new every
+/// frame and what differs is where they are prepared.
+FrameResult timeFrame(PbvrRenderer &renderer, const PbvrSettings &settings, unsigned repeats,
+                      bool progressive = false) {
     FrameResult result;
     unsigned calls = 0;
     result.timing = timeRepeated(repeats, [&] {
         RunReport report;
         PbvrStatistics stats;
-        result.image = renderer.render(settings, &report, &stats);
+        PbvrSettings frameSettings = settings;
+        if (progressive) frameSettings.firstRepetition += int(calls);
+        result.image = renderer.render(frameSettings, &report, &stats);
         result.generations = report.generations;
         result.packages = report.packagesRun();
         result.particles = stats.particles;
@@ -277,7 +285,10 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
         table.notes.push_back("ms_per_frame: median wall time of a frame; kernel_ms: median kernel time (profiling "
                               "events); host_ms: mean host time outside Executor::run (counts, packages, z-buffer "
                               "readback, superimposition); dispatch_ms: mean time inside Executor::run (uploads, "
-                              "launches, kernels); counts_ms, readback_ms, superimpose_ms: the parts of host_ms (superimpose_ms "
+                              "launches, kernels); mode: off, chunks and flat prepared on the host (counts, "
+                              "prefix sum and spans uploaded), flat device-prepared (counts, prefix sum and spans "
+                              "made on the device), and both progressive (a new repetition per frame, so new counts; same_image "
+                              "compares the two progressive rows); counts_ms, readback_ms, superimpose_ms: the parts of host_ms (superimpose_ms "
                               "holds the image read after a device superimposition); item_max, item_mean: particles per work-item of the first "
                               "generation; warp_divergence: their max / mean over 32 consecutive packages, averaged");
         const unsigned k = options.chunkSizes.empty() ? 256u : options.chunkSizes.front();
@@ -301,32 +312,57 @@ void regroupingSuite(Executor &executor, const PbvrBenchOptions &options, std::v
             table.notes.push_back(cellNote.str());
             RgbaImage offImage;
             double offSeconds = 0.0, offKernelSeconds = 0.0;
-            for (PbvrRegrouping mode : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat}) {
+            // Flat twice: its counts, prefix sum and spans made on the host (uploaded), then on
+            // the device (the count scan and pbvr_flat_spans, host/pbvr/pbvr.h PbvrPreparation);
+            // then both again with a new repetition per frame (progressive), whose counts the
+            // renderer cannot reuse from the frame before.
+            struct Variant {
+                PbvrRegrouping mode;
+                PbvrPreparation preparation;
+                bool progressive;
+            };
+            const Variant variants[] = {{PbvrRegrouping::Off, PbvrPreparation::Host, false},
+                                        {PbvrRegrouping::Chunks, PbvrPreparation::Host, false},
+                                        {PbvrRegrouping::Flat, PbvrPreparation::Host, false},
+                                        {PbvrRegrouping::Flat, PbvrPreparation::Device, false},
+                                        {PbvrRegrouping::Flat, PbvrPreparation::Host, true},
+                                        {PbvrRegrouping::Flat, PbvrPreparation::Device, true}};
+            RgbaImage progressiveImage;
+            for (const auto &[mode, preparation, progressive] : variants) {
                 settings.regrouping = mode;
+                settings.preparation = preparation;
                 settings.chunkParticles = k;
-                const FrameResult frame = timeFrame(renderer, settings, options.repeats);
+                // Progressive frames start past the repetitions the other rows cached.
+                settings.firstRepetition = progressive ? 1000 : 0;
+                const FrameResult frame = timeFrame(renderer, settings, options.repeats, progressive);
                 if (mode == PbvrRegrouping::Off) {
                     offImage = frame.image;
                     offSeconds = frame.timing.wallSeconds;
                     offKernelSeconds = frame.timing.deviceSeconds;
                 }
+                const std::string name = modeName(mode, k) +
+                                         (preparation == PbvrPreparation::Device ? " device-prepared" : "") +
+                                         (progressive ? " progressive" : "");
+                // Progressive frames end on another repetition than off's: compared with each other.
+                if (progressive && preparation == PbvrPreparation::Host) progressiveImage = frame.image;
+                const RgbaImage &sameAs = progressive ? progressiveImage : offImage;
                 addFrame(frames, "PBVR " + grid.name + " (" + std::to_string(mesh.cellCount()) + " cells)",
-                         modeName(mode, k), "particles", budget, frame.timing.wallSeconds, frame.timing.deviceSeconds,
+                         name, "particles", budget, frame.timing.wallSeconds, frame.timing.deviceSeconds,
                          frame.timing.executorMode);
                 const PbvrHostPhases &phases = frame.phases;
                 const PackageBalance balance = packageBalance(counts, mode, k);
-                table.row({budget, modeName(mode, k), frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
+                table.row({budget, name, frame.timing.wallSeconds * 1e3, frame.timing.deviceSeconds * 1e3,
                            (phases.counts + phases.readback + phases.superimpose) * 1e3, phases.counts * 1e3,
                            phases.readback * 1e3, phases.superimpose * 1e3, phases.dispatch * 1e3,
                            int64_t(frame.generations), int64_t(frame.packages), int64_t(frame.particles),
                            int64_t(balance.maxParticles), balance.meanParticles, balance.divergence,
                            offSeconds / frame.timing.wallSeconds,
                            frame.timing.deviceSeconds > 0.0 ? offKernelSeconds / frame.timing.deviceSeconds : 0.0,
-                           std::string(frame.image.pixels == offImage.pixels ? "yes" : "NO")});
+                           std::string(frame.image.pixels == sameAs.pixels ? "yes" : "NO")});
                 std::fprintf(stderr,
                              "  %s p_max %.3g %s: frame %.1f ms, kernels %.2f ms; host phases: counts %.2f, "
                              "dispatch %.2f, readback %.2f, superimpose %.2f ms\n",
-                             grid.name.c_str(), budget, modeName(mode, k).c_str(), frame.timing.wallSeconds * 1e3,
+                             grid.name.c_str(), budget, name.c_str(), frame.timing.wallSeconds * 1e3,
                              frame.timing.deviceSeconds * 1e3, phases.counts * 1e3, phases.dispatch * 1e3,
                              phases.readback * 1e3, phases.superimpose * 1e3);
             }

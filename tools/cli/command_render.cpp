@@ -179,6 +179,8 @@ int render(const RenderOptions &options) {
                 {"particles_generated", pbvrStatistics.particles},
                 {"cells_skipped_per_repetition", pbvrStatistics.cellsSkipped},
                 {"depth_test", pbvrStatistics.atomic64 ? "atomic64" : "two-pass32"},
+                {"preparation", std::string(pbvrStatistics.preparation)},
+                {"superimposition", std::string(pbvrStatistics.superimposition)},
                 {"regrouping", std::string(to_string(pbvrSettings.regrouping))},
                 {"generation", std::string(to_string(pbvrSettings.generation))},
                 {"classification", std::string(to_string(pbvrSettings.classification))},
