@@ -113,6 +113,12 @@ if(TIERFLOW_MPI)
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe $<TARGET_FILE:test_mpi>)
     set_tests_properties(mpi.ranks_${ranks} PROPERTIES TIMEOUT 300 ENVIRONMENT "${TIERFLOW_MPI_ENVIRONMENT}")
   endforeach()
+  # Two PoCL devices per rank: Mumford-Shah's rank bands split again over each rank's devices.
+  add_test(NAME mpi.ranks_2_two_devices
+           COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} 2 --oversubscribe $<TARGET_FILE:test_mpi>
+                   "--test-case=mpi: Mumford-Shah's device method*")
+  set_tests_properties(mpi.ranks_2_two_devices PROPERTIES TIMEOUT 300
+                       ENVIRONMENT "${TIERFLOW_MPI_ENVIRONMENT};POCL_DEVICES=pthread pthread")
   # tierflow render under mpirun against one process (tests/mpi/run_mpi_cli_tests.sh); the
   # missing piece's timeout is what a hang would run into.
   foreach(mpi_case pbvr_2 pbvr_3 raycast_2 raycast_3 global_2 global_3 pvtu_3 mumford_shah_3 mumford_shah_device_2 bench_2 missing_piece)

@@ -430,14 +430,22 @@ TEST_CASE("mpi: Mumford-Shah's device method in bands with halo exchange equals 
     settings.tolerance = 0.0;
     const MumfordShahResult banded = solveMumfordShahOverRanks(ranks(), f, parameters, settings, &testExecutor());
     CHECK(banded.iterations == 60);
+    // With several devices (ctest's mpi.ranks_2_two_devices) each rank's band is split again,
+    // one band per device, exchanging halos among them and with the other ranks.
+    const size_t ownRows = size_t(f.height) * size_t(ranks().rank() + 1) / size_t(ranks().size()) -
+                           size_t(f.height) * size_t(ranks().rank()) / size_t(ranks().size());
+    CHECK(banded.devices == std::min(testExecutor().deviceCount(), ownRows));
     if (ranks().root()) {
-        const MumfordShahResult single = solveMumfordShah(f, parameters, settings, &testExecutor());
+        MumfordShahSettings oneDevice = settings;
+        oneDevice.splitAcrossDevices = false;
+        const MumfordShahResult single = solveMumfordShah(f, parameters, oneDevice, &testExecutor());
         CHECK(banded.residuals.size() == single.residuals.size());
         CHECK(banded.sweeps == single.sweeps);
         CHECK(banded.lifted.size() == single.lifted.size());
         const double lifted = maxAbsDifference(banded.lifted, single.lifted);
         const double u = maxAbsDifference(banded.u.values, single.u.values);
-        MESSAGE("device bands with halos over " << ranks().size() << " ranks: max |v - v_single| = " << lifted
+        MESSAGE("device bands with halos over " << ranks().size() << " ranks of " << banded.devices
+                                                << " device(s): max |v - v_single| = " << lifted
                                                 << ", max |u - u_single| = " << u);
         CHECK(lifted <= 1e-6);
         CHECK(u <= 1e-6);

@@ -7,9 +7,9 @@
 // above), and on residual iterations the primal change. So every pixel sees exactly the values of
 // the single-domain solve, unlike the device method's overlapping bands (solved independently and
 // cut, an approximation near the cuts); the residuals are summed over the ranks (MPI_Allreduce).
-// The cpu method (double on the host) or the device method (float, pixel-major, on the rank's
-// first device, the halo rows read back and written between its launches) in each band; rank 0
-// recovers u and the edges.
+// The cpu method (double on the host) or the device method (float, pixel-major, the halo rows
+// read back and written between its launches; over the rank's devices in bands of their own,
+// with the same exchange among them) in each band; rank 0 recovers u and the edges.
 
 #include "host/mpi/mpi_ranks.h"
 #include "host/mumford_shah/mumford_shah.h"

@@ -51,7 +51,14 @@ Ranks::Ranks() {
     int initialised = 0;
     MPI_Initialized(&initialised);
     if (initialised) throw std::logic_error("Ranks: MPI is initialised already (one Ranks per process)");
-    check(MPI_Init(nullptr, nullptr), "MPI_Init");
+    // Funneled: the solvers run device bands in threads of their own, but only the thread
+    // that made the Ranks calls MPI (host/mumford_shah/mumford_shah.cpp, BandHalos).
+    int provided = MPI_THREAD_SINGLE;
+    check(MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided), "MPI_Init_thread");
+    if (provided < MPI_THREAD_FUNNELED) {
+        MPI_Finalize();
+        throw std::runtime_error("MPI: the library does not allow threads beside the one that calls it (MPI_THREAD_FUNNELED)");
+    }
     // Errors come back as codes (turned into exceptions above) instead of aborting the job.
     MPI_Comm_set_errhandler(MPI_COMM_WORLD, MPI_ERRORS_RETURN);
     MPI_Comm_rank(MPI_COMM_WORLD, &rank_);

@@ -437,35 +437,54 @@ MumfordShahResult solveDeviceInBands(const ChannelImage &f, const Grid &grid, co
 
 /// The halo exchange between the bands of one process's devices, each band solved in a thread
 /// of its own (solveDeviceWithHalos): the same exchanges as between MPI ranks
-/// (MumfordShahBandExchange), through shared slots and a barrier instead of messages.
+/// (MumfordShahBandExchange), through shared slots and a barrier instead of messages. With an
+/// `outer` exchange (the process is itself a band of a larger image, one MPI rank of several)
+/// the first band's thread also trades the process's first and last own rows with the
+/// neighbouring processes and adds the sums over them; it is the caller's thread, so MPI is
+/// called from one thread only.
 class BandHalos {
   public:
-    explicit BandHalos(size_t bands) : barrier_(std::ptrdiff_t(bands)), first_(bands), last_(bands), sums_(bands) {}
+    BandHalos(size_t bands, const MumfordShahBandExchange *outer, bool outerOneOwnRow)
+        : barrier_(std::ptrdiff_t(bands)), first_(bands), last_(bands), sums_(bands), outer_(outer),
+          outerOneOwnRow_(outerOneOwnRow) {}
 
     MumfordShahBandExchange link(size_t band, size_t bands, int imageWidth, int imageHeight) {
         MumfordShahBandExchange exchange;
-        exchange.above = band > 0;
-        exchange.below = band + 1 < bands;
+        exchange.above = band > 0 || (outer_ && outer_->above);
+        exchange.below = band + 1 < bands || (outer_ && outer_->below);
         exchange.imageWidth = imageWidth;
         exchange.imageHeight = imageHeight;
-        exchange.exchange = [this, band, above = exchange.above, below = exchange.below](std::vector<double> &edges,
-                                                                                         size_t rowLength) {
+        exchange.exchange = [this, band, bands, above = exchange.above, below = exchange.below](
+                                std::vector<double> &edges, size_t rowLength) {
             const auto row = [&](size_t index) { return edges.begin() + std::ptrdiff_t(index * rowLength); };
             const size_t rows = edges.size() / rowLength;
             first_[band].assign(row(above ? 1 : 0), row(above ? 2 : 1));
             last_[band].assign(row(rows - (below ? 2 : 1)), row(rows - (below ? 1 : 0)));
             barrier_.arrive_and_wait();
-            if (above) std::copy(last_[band - 1].begin(), last_[band - 1].end(), row(0));
-            if (below) std::copy(first_[band + 1].begin(), first_[band + 1].end(), row(rows - 1));
+            if (outer_) {
+                if (band == 0) exchangeOuter(bands, rowLength);
+                barrier_.arrive_and_wait();  // the outer halos are in before anyone copies them
+            }
+            if (band > 0)
+                std::copy(last_[band - 1].begin(), last_[band - 1].end(), row(0));
+            else if (above)
+                std::copy(outerAbove_.begin(), outerAbove_.end(), row(0));
+            if (band + 1 < bands)
+                std::copy(first_[band + 1].begin(), first_[band + 1].end(), row(rows - 1));
+            else if (below)
+                std::copy(outerBelow_.begin(), outerBelow_.end(), row(rows - 1));
             barrier_.arrive_and_wait();  // the slots are read before anyone writes them again
         };
         exchange.sum = [this, band](double value) {
             sums_[band] = value;
             barrier_.arrive_and_wait();
-            double total = 0.0;
-            for (double part : sums_) total += part;  // in band order: the same on every band
+            if (band == 0) {
+                double total = 0.0;
+                for (double part : sums_) total += part;  // in band order
+                total_ = outer_ ? outer_->sum(total) : total;
+            }
             barrier_.arrive_and_wait();
-            return total;
+            return total_;  // written again only after the next sum's first barrier
         };
         return exchange;
     }
@@ -473,48 +492,77 @@ class BandHalos {
     void leave() { barrier_.arrive_and_drop(); }
 
   private:
+    /// The process's first own row (band 0's) and last (the last band's) to the neighbouring
+    /// processes, in MumfordShahBandExchange's layout; their rows come back as outerAbove_ and
+    /// outerBelow_.
+    void exchangeOuter(size_t bands, size_t rowLength) {
+        std::vector<double> edges(outer_->above ? rowLength : 0);
+        edges.insert(edges.end(), first_[0].begin(), first_[0].end());
+        if (!outerOneOwnRow_) edges.insert(edges.end(), last_[bands - 1].begin(), last_[bands - 1].end());
+        if (outer_->below) edges.resize(edges.size() + rowLength);
+        outer_->exchange(edges, rowLength);
+        if (outer_->above) outerAbove_.assign(edges.begin(), edges.begin() + std::ptrdiff_t(rowLength));
+        if (outer_->below) outerBelow_.assign(edges.end() - std::ptrdiff_t(rowLength), edges.end());
+    }
+
     std::barrier<> barrier_;
     std::vector<std::vector<double>> first_, last_;
     std::vector<double> sums_;
+    double total_ = 0.0;
+    const MumfordShahBandExchange *outer_;
+    bool outerOneOwnRow_;
+    std::vector<double> outerAbove_, outerBelow_;
 };
 
 /// The image split over the executor's devices in bands of whole rows, one per device, each with
 /// one halo row of its neighbours exchanged every iteration (BandHalos), so that u is the
 /// single-domain device solve's (within float rounding of the residuals' sums), unlike overlapping
 /// bands solved apart. Empty when a band with its halos does not fit its device.
+/// With `outer`, `f` is one band of a larger image (MumfordShahBandExchange: its halo rows
+/// included) and the result holds the lifted v of its own rows only, as solveDevice's band
+/// result does: the caller joins the bands and recovers u.
 std::optional<MumfordShahResult> solveDeviceWithHalos(const ChannelImage &f, const Grid &grid,
                                                       const MumfordShahParameters &parameters,
                                                       const MumfordShahSettings &settings, Executor &executor,
-                                                      const std::vector<double> &fixedValues) {
+                                                      const std::vector<double> &fixedValues,
+                                                      const MumfordShahBandExchange *outer = nullptr) {
     const size_t H = size_t(grid.height), W = size_t(grid.width), L = grid.labels;
-    const size_t bands = std::min(executor.deviceCount(), H);
+    // Own rows [ownFirst, ownFirst + own) of f's rows; the rest are the outer halos.
+    const size_t ownFirst = outer && outer->above ? 1 : 0, own = H - ownFirst - (outer && outer->below ? 1 : 0);
+    const size_t bands = std::min(executor.deviceCount(), own);
+    const auto hasAbove = [&](size_t b) { return b > 0 || (outer && outer->above); };
+    const auto hasBelow = [&](size_t b) { return b + 1 < bands || (outer && outer->below); };
+    const auto storedLow = [&](size_t b) { return ownFirst + own * b / bands - (hasAbove(b) ? 1 : 0); };
+    const auto storedHigh = [&](size_t b) { return ownFirst + own * (b + 1) / bands + (hasBelow(b) ? 1 : 0); };
     for (size_t b = 0; b < bands; ++b) {
-        const size_t rows = H * (b + 1) / bands - H * b / bands + (b > 0) + (b + 1 < bands);
         const DeviceCapabilities &caps = executor.device(b).caps();
-        if (rowsThatFit(caps, W, L, effectiveDeviceLimit(caps, settings)) < rows) return std::nullopt;
+        if (rowsThatFit(caps, W, L, effectiveDeviceLimit(caps, settings)) < storedHigh(b) - storedLow(b)) return std::nullopt;
     }
     requireHostMemory(f, grid, settings);
-    BandHalos halos(bands);
+    const int imageWidth = outer ? outer->imageWidth : grid.width, imageHeight = outer ? outer->imageHeight : grid.height;
+    BandHalos halos(bands, outer, own == 1);
     std::vector<MumfordShahResult> parts(bands);
     std::vector<std::exception_ptr> failures(bands);
+    const auto solveBand = [&](size_t b) {
+        try {
+            const size_t low = storedLow(b), high = storedHigh(b);
+            ChannelImage image{grid.width, int(high - low),
+                               std::vector<double>(f.values.begin() + std::ptrdiff_t(low * W),
+                                                   f.values.begin() + std::ptrdiff_t(high * W))};
+            std::vector<double> bandFixed;
+            if (!fixedValues.empty())
+                bandFixed.assign(fixedValues.begin() + std::ptrdiff_t(low * W), fixedValues.begin() + std::ptrdiff_t(high * W));
+            const MumfordShahBandExchange link = halos.link(b, bands, imageWidth, imageHeight);
+            parts[b] = solveDevice(image, makeGrid(image, L, bandFixed), parameters, settings, executor, b, &link);
+        } catch (...) {
+            failures[b] = std::current_exception();
+            halos.leave();
+        }
+    };
+    // Band 0 on this thread: with an outer exchange it is the one that calls MPI.
     std::vector<std::thread> threads;
-    for (size_t b = 0; b < bands; ++b)
-        threads.emplace_back([&, b] {
-            try {
-                const size_t low = H * b / bands - (b > 0), high = H * (b + 1) / bands + (b + 1 < bands);
-                ChannelImage image{grid.width, int(high - low),
-                                   std::vector<double>(f.values.begin() + std::ptrdiff_t(low * W),
-                                                       f.values.begin() + std::ptrdiff_t(high * W))};
-                std::vector<double> bandFixed;
-                if (!fixedValues.empty())
-                    bandFixed.assign(fixedValues.begin() + std::ptrdiff_t(low * W), fixedValues.begin() + std::ptrdiff_t(high * W));
-                const MumfordShahBandExchange link = halos.link(b, bands, grid.width, grid.height);
-                parts[b] = solveDevice(image, makeGrid(image, L, bandFixed), parameters, settings, executor, b, &link);
-            } catch (...) {
-                failures[b] = std::current_exception();
-                halos.leave();
-            }
-        });
+    for (size_t b = 1; b < bands; ++b) threads.emplace_back(solveBand, b);
+    solveBand(0);
     for (std::thread &thread : threads) thread.join();
     for (const std::exception_ptr &failure : failures)
         if (failure) std::rethrow_exception(failure);
@@ -534,7 +582,7 @@ std::optional<MumfordShahResult> solveDeviceWithHalos(const ChannelImage &f, con
     for (const std::string &name : names) result.device += (result.device.empty() ? "" : ", ") + name;
     result.tiles = bands;
     result.devices = bands;
-    recover(grid, result.lifted, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
+    if (!outer) recover(grid, result.lifted, jumpThreshold(parameters, grid.width, grid.height), settings.recovery, result);
     return result;
 }
 
@@ -658,7 +706,13 @@ MumfordShahResult solveMumfordShahDeviceBand(const ChannelImage &f, const Mumfor
     const Grid grid = makeGrid(f, parameters.labels, {});
     requireHostMemory(f, grid, settings);
     const Clock::time_point start = Clock::now();
-    MumfordShahResult result = solveDevice(f, grid, parameters, settings, executor, 0, &band);
+    // Several devices: the band in bands of its own, one per device, the outer halos traded by
+    // the first (solveDeviceWithHalos); one device, or bands that do not fit: the whole band on
+    // the first device.
+    std::optional<MumfordShahResult> split;
+    if (settings.splitAcrossDevices && executor.deviceCount() > 1 && own > 1)
+        split = solveDeviceWithHalos(f, grid, parameters, settings, executor, {}, &band);
+    MumfordShahResult result = split ? std::move(*split) : solveDevice(f, grid, parameters, settings, executor, 0, &band);
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     return result;
 }

@@ -182,8 +182,10 @@ struct MumfordShahBandExchange {
     std::function<double(double)> sum;
 };
 
-/// The device method on one band with halo exchange (MumfordShahBandExchange), pixel-major on
-/// the executor's first device: every own pixel sees the values the single-domain device solve
+/// The device method on one band with halo exchange (MumfordShahBandExchange), pixel-major: on
+/// the executor's first device, or, with several devices (settings.splitAcrossDevices), in bands
+/// of its own rows one per device, exchanging halos among them and, through the calling thread,
+/// with `band`'s neighbours. Every own pixel sees the values the single-domain device solve
 /// gives it. `lifted` holds the band's own rows only (u and the edges are left to the caller,
 /// who joins the bands); iterations and residuals are the whole image's, sweeps the band's own.
 MumfordShahResult solveMumfordShahDeviceBand(const ChannelImage &f, const MumfordShahParameters &parameters,
