@@ -5,6 +5,9 @@
 // scene needs, so a variant compiles only what it uses):
 //   TF_SAMPLE_IMAGE       1: the volume is an image3d_t sampled with hardware trilinear
 //                         filtering; 0: a float buffer with manual trilinear interpolation.
+//   TF_SAMPLES_UNORM16    1: the volume holds 16-bit codes (host/raycast/volume_samples.h): the
+//                         samplers interpolate codes and cl/raycast.cl's rc_sample turns them back
+//                         into scalars with one multiply-add; 0: float scalars.
 //   TF_SHADING            1: Blinn-Phong local illumination from the gradient; 0: emission-absorption only.
 //   TF_LIGHT_COUNT        directional lights in the light table; 0 means a headlight along the ray.
 //   TF_EARLY_TERMINATION  1: stop a ray once its opacity reaches the threshold argument.
@@ -29,6 +32,9 @@
 
 #ifndef TF_SAMPLE_IMAGE
 #define TF_SAMPLE_IMAGE 0
+#endif
+#ifndef TF_SAMPLES_UNORM16
+#define TF_SAMPLES_UNORM16 0
 #endif
 #ifndef TF_SHADING
 #define TF_SHADING 1
@@ -130,13 +136,30 @@ inline tf_cell tf_cell_at(int4 dims, float3 v) {
     return cell;
 }
 
-/// Trilinear interpolation in a float buffer (x fastest) at voxel coordinates `v`, clamped to
-/// the edge (tf_cell_at).
-inline float tf_sample_buffer(__global const float *volume, int4 dims, float3 v) {
+#if TF_SAMPLES_UNORM16
+/// A voxel of the buffer: a 16-bit code, value = decode.x + code * decode.y after interpolation.
+typedef ushort tf_voxel_t;
+/// The code of a NaN voxel (kMissingSample in host/raycast/volume_samples.h): it reads as NaN, so
+/// that every interpolant touching it is NaN, as with float voxels.
+#define TF_MISSING_CODE 65535
+inline float tf_voxel(__global const ushort *volume, size_t i) {
+    ushort code = volume[i];
+    return code == TF_MISSING_CODE ? NAN : (float)code;
+}
+#else
+typedef float tf_voxel_t;
+inline float tf_voxel(__global const float *volume, size_t i) { return volume[i]; }
+#endif
+
+/// Trilinear interpolation in a buffer of voxels (x fastest) at voxel coordinates `v`, clamped to
+/// the edge (tf_cell_at); with TF_SAMPLES_UNORM16 the result is an interpolated code.
+inline float tf_sample_buffer(__global const tf_voxel_t *volume, int4 dims, float3 v) {
     tf_cell cell = tf_cell_at(dims, v);
     float3 f = cell.f;
-    float c000 = volume[cell.c[0]], c100 = volume[cell.c[1]], c010 = volume[cell.c[2]], c110 = volume[cell.c[3]];
-    float c001 = volume[cell.c[4]], c101 = volume[cell.c[5]], c011 = volume[cell.c[6]], c111 = volume[cell.c[7]];
+    float c000 = tf_voxel(volume, cell.c[0]), c100 = tf_voxel(volume, cell.c[1]);
+    float c010 = tf_voxel(volume, cell.c[2]), c110 = tf_voxel(volume, cell.c[3]);
+    float c001 = tf_voxel(volume, cell.c[4]), c101 = tf_voxel(volume, cell.c[5]);
+    float c011 = tf_voxel(volume, cell.c[6]), c111 = tf_voxel(volume, cell.c[7]);
     // a + (b - a) * f rather than mix(): mix() may be a native approximation, and the host
     // reference spells out the same expression.
     float c00 = c000 + (c100 - c000) * f.x, c10 = c010 + (c110 - c010) * f.x;
@@ -147,7 +170,8 @@ inline float tf_sample_buffer(__global const float *volume, int4 dims, float3 v)
 
 /// The same through the texture unit: with unnormalised coordinates a texel centre is at +0.5,
 /// and CLK_ADDRESS_CLAMP_TO_EDGE with linear filtering is the clamped trilinear interpolation
-/// above (up to the hardware's reduced-precision weights on GPUs).
+/// above (up to the hardware's reduced-precision weights on GPUs). A CL_UNORM_INT16 image
+/// (TF_SAMPLES_UNORM16) returns code / 65535, which rc_sample's decode scale accounts for.
 inline float tf_sample_image(__read_only image3d_t volume, float3 v) {
     const sampler_t linearClamp = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
     return read_imagef(volume, linearClamp, (float4)(v.x + 0.5f, v.y + 0.5f, v.z + 0.5f, 0.0f)).x;

@@ -35,11 +35,19 @@
 
 #if TF_SAMPLE_IMAGE
 #define RC_VOLUME_PARAM __read_only image3d_t
-#define rc_sample(volume, scene, v) tf_sample_image(volume, v)
+#define rc_sample_raw(volume, scene, v) tf_sample_image(volume, v)
 #else
-#define RC_VOLUME_PARAM __global const float *
-#define rc_sample(volume, scene, v) tf_sample_buffer(volume, (scene)->dims, v)
+#define RC_VOLUME_PARAM __global const tf_voxel_t *
+#define rc_sample_raw(volume, scene, v) tf_sample_buffer(volume, (scene)->dims, v)
 #endif
+// 16-bit samples (TF_SAMPLES_UNORM16): the interpolated code back to a scalar, one multiply and
+// one add (sampleDecode; contraction is off, so the host's decode rounds the same way).
+#if TF_SAMPLES_UNORM16
+#define rc_decode(scene, code) ((scene)->decode.x + (code) * (scene)->decode.y)
+#else
+#define rc_decode(scene, value) (value)
+#endif
+#define rc_sample(volume, scene, v) rc_decode(scene, rc_sample_raw(volume, scene, v))
 
 // Host layout: RaycastTilePackage and RaycastRayPackage in host/raycast/raycaster.cpp (static_asserts).
 typedef struct {
@@ -70,6 +78,7 @@ typedef struct {
 //   jitterSeed                      the scene's seed as a Philox key (TF_JITTER)
 //   gradients, gradientScale        per voxel the central differences in 16 bits (w = 1: none),
 //                                   and the world gradient of 32767 per axis (TF_CACHED_GRADIENT)
+//   sampleDecode                    TF_SAMPLES_UNORM16: scalar = x + interpolated code * y
 #define RC_SCENE_PARAMS                                                                          \
     __global float4 *output, const uint width, const uint height, const float4 eye,             \
         const float4 topLeft, const float4 pixelDx, const float4 pixelDy, const float4 boxMin,   \
@@ -79,7 +88,7 @@ typedef struct {
         const float opacityRatio, const float earlyTermination, const float4 background,         \
         const float4 shading, __global const float4 *lights, __global const uchar *occupancy,       \
         const int4 blockCounts, const uint2 jitterSeed, __global const short4 *gradients,           \
-        const float4 gradientScale
+        const float4 gradientScale, const float2 sampleDecode
 
 // Everything but the volume (an image cannot be a struct member), so helpers take two arguments.
 typedef struct {
@@ -95,6 +104,7 @@ typedef struct {
     uint2 seed;
     __global const short4 *gradients;
     float3 gradientScale;
+    float2 decode;
 } rc_scene;
 
 #define RC_SCENE(scene)                                                                          \
@@ -122,7 +132,8 @@ typedef struct {
     scene.blocks = blockCounts;                                                                  \
     scene.seed = jitterSeed;                                                                     \
     scene.gradients = gradients;                                                                 \
-    scene.gradientScale = tf_xyz(gradientScale)
+    scene.gradientScale = tf_xyz(gradientScale);                                                 \
+    scene.decode = sampleDecode
 
 /// Thesis eq. 3.1: the unit direction from the eye through the pixel's centre on the view plane.
 inline float3 rc_ray_direction(const rc_scene *scene, uint x, uint y) {
@@ -401,6 +412,21 @@ inline float4 rc_over_background(const rc_scene *scene, float4 rgba) {
 
 /// data[index] per lane. OpenCL C has no gather; a loop of scalar loads through private arrays,
 /// which the compiler unrolls into loads and inserts.
+#if TF_SAMPLES_UNORM16
+/// The same for 16-bit codes: the lanes' codes gathered, then converted as one vector (a
+/// conversion per lane made the 16-bit march slower than the float one on PoCL), the missing
+/// code as NaN (tf_voxel's rule).
+#define ushortP RC_XCAT(ushort, TF_PACKET)
+#define shortP RC_XCAT(short, TF_PACKET)
+inline floatP rc_gather(__global const ushort *data, uintP index) {
+    uint indices[TF_PACKET];
+    ushort codes[TF_PACKET];
+    vstoreP(index, 0, indices);
+    for (int lane = 0; lane < TF_PACKET; ++lane) codes[lane] = data[indices[lane]];
+    ushortP packed = vloadP(0, codes);
+    return select(convert_floatP(packed), (floatP)(NAN), convert_intP(packed == (ushort)TF_MISSING_CODE));
+}
+#else
 inline floatP rc_gather(__global const float *data, uintP index) {
     uint indices[TF_PACKET];
     float values[TF_PACKET];
@@ -408,6 +434,7 @@ inline floatP rc_gather(__global const float *data, uintP index) {
     for (int lane = 0; lane < TF_PACKET; ++lane) values[lane] = data[indices[lane]];
     return vloadP(0, values);
 }
+#endif
 
 /// A packet of points in voxel coordinates.
 typedef struct {
@@ -455,16 +482,16 @@ inline floatP rc_trilinear(const floatP *c, const rc_cells *cells) {
     return c0 + (c1 - c0) * cells->fz;
 }
 
-inline floatP rc_sample_packet(__global const float *volume, int4 dims, rc_points p) {
-    rc_cells cells = rc_cells_at(dims, p);
+inline floatP rc_sample_packet(__global const tf_voxel_t *volume, const rc_scene *scene, rc_points p) {
+    rc_cells cells = rc_cells_at(scene->dims, p);
     floatP c[8];
     for (int corner = 0; corner < 8; ++corner) c[corner] = rc_gather(volume, cells.c[corner]);
-    return rc_trilinear(c, &cells);
+    return rc_decode(scene, rc_trilinear(c, &cells));
 }
 
 #if TF_SHADING
 /// The shading gradient per lane, rc_surface_normal's; `valid` clears lanes without one.
-inline rc_points rc_gradient_packet(__global const float *volume, const rc_scene *scene, rc_points p, intP *valid) {
+inline rc_points rc_gradient_packet(__global const tf_voxel_t *volume, const rc_scene *scene, rc_points p, intP *valid) {
     rc_points g;
 #if TF_CACHED_GRADIENT
     rc_cells cells = rc_cells_at(scene->dims, p);
@@ -496,15 +523,15 @@ inline rc_points rc_gradient_packet(__global const float *volume, const rc_scene
     rc_points a = p, b = p;
     a.x = p.x + 1.0f;
     b.x = p.x - 1.0f;
-    g.x = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.x);
+    g.x = (rc_sample_packet(volume, scene, a) - rc_sample_packet(volume, scene, b)) / (2.0f * scene->spacing.x);
     a = p, b = p;
     a.y = p.y + 1.0f;
     b.y = p.y - 1.0f;
-    g.y = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.y);
+    g.y = (rc_sample_packet(volume, scene, a) - rc_sample_packet(volume, scene, b)) / (2.0f * scene->spacing.y);
     a = p, b = p;
     a.z = p.z + 1.0f;
     b.z = p.z - 1.0f;
-    g.z = (rc_sample_packet(volume, scene->dims, a) - rc_sample_packet(volume, scene->dims, b)) / (2.0f * scene->spacing.z);
+    g.z = (rc_sample_packet(volume, scene, a) - rc_sample_packet(volume, scene, b)) / (2.0f * scene->spacing.z);
 #endif
     return g;
 }
@@ -630,7 +657,7 @@ __kernel void raycast_packets(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, const uint t
             }
 #endif
             if (any(sampled)) {
-                floatP s = rc_sample_packet(volume, scene.dims, v);
+                floatP s = rc_sample_packet(volume, &scene, v);
                 sampled &= !isnan(s);
                 s = select((floatP)(scene.tableLo), s, sampled);  // no lookup of a NaN
                 // tf_lookup_table per lane.

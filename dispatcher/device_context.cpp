@@ -58,14 +58,14 @@ Buffer DeviceContext::createBuffer(const std::string &name, size_t bytes, cl_mem
 }
 
 Image DeviceContext::createImage3D(const std::string &name, size_t width, size_t height, size_t depth,
-                                   const float *hostData) {
+                                   const void *hostData, cl_channel_type channelType) {
     const auto &limit = device_.caps.image3dMax;
     if (!device_.caps.images)
         throw DeviceMemoryError("image '" + name + "': " + device_.caps.name + " has no image support");
     if (width > limit[0] || height > limit[1] || depth > limit[2])
         throw DeviceMemoryError("image '" + name + "' of " + std::to_string(width) + "x" + std::to_string(height) +
                                 "x" + std::to_string(depth) + " exceeds the 3D image limit of " + device_.caps.name);
-    cl_image_format format{CL_R, CL_FLOAT};
+    cl_image_format format{CL_R, channelType};
     cl_image_desc desc{};
     desc.image_type = CL_MEM_OBJECT_IMAGE3D;
     desc.image_width = width;
@@ -73,8 +73,8 @@ Image DeviceContext::createImage3D(const std::string &name, size_t width, size_t
     desc.image_depth = depth;
     cl_int status = CL_SUCCESS;
     cl_mem_flags flags = CL_MEM_READ_ONLY | (hostData ? CL_MEM_COPY_HOST_PTR : 0);
-    MemObject mem(clCreateImage(context_.get(), flags, &format, &desc, const_cast<float *>(hostData), &status));
-    size_t bytes = width * height * depth * sizeof(float);
+    MemObject mem(clCreateImage(context_.get(), flags, &format, &desc, const_cast<void *>(hostData), &status));
+    size_t bytes = width * height * depth * (channelType == CL_UNORM_INT16 ? sizeof(cl_ushort) : sizeof(cl_float));
     if (status == CL_MEM_OBJECT_ALLOCATION_FAILURE || status == CL_OUT_OF_RESOURCES ||
         status == CL_OUT_OF_HOST_MEMORY)
         throw DeviceMemoryError("image '" + name + "' (" + mebibytes(bytes) + ") could not be allocated on " +

@@ -38,9 +38,10 @@ class DeviceContext {
     /// A buffer of `bytes` (at least 1), optionally initialised from `hostData`.
     Buffer createBuffer(const std::string &name, size_t bytes, cl_mem_flags flags = CL_MEM_READ_WRITE,
                         const void *hostData = nullptr);
-    /// A 3D image of one float channel (CL_R, CL_FLOAT) from host data, x fastest.
+    /// A 3D image of one channel (CL_R) from host data, x fastest: CL_FLOAT from floats, or
+    /// CL_UNORM_INT16 from 16-bit codes (read back as code / 65535).
     Image createImage3D(const std::string &name, size_t width, size_t height, size_t depth,
-                        const float *hostData);
+                        const void *hostData, cl_channel_type channelType = CL_FLOAT);
 
     void write(const Buffer &buffer, const void *data, size_t bytes, size_t offset = 0);
     void read(const Buffer &buffer, void *data, size_t bytes, size_t offset = 0);

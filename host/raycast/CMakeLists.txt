@@ -4,6 +4,7 @@ target_sources(tierflow_lib PRIVATE
   raycast_reference.cpp
   empty_space.cpp
   gradient_cache.cpp
+  volume_samples.cpp
   raycast_setup.cpp
   raycaster.cpp
   scene_arguments.cpp)

@@ -15,15 +15,19 @@ glm::ivec3 blockCounts(const std::array<int, 3> &dims) {
     return counts;
 }
 
-BlockRanges blockRanges(const Volume &volume) {
+namespace {
+
+/// The min-max of every block over a grid of `dims` whose voxel i (x fastest) is valueAt(i).
+template <typename ValueAt>
+BlockRanges rangesOf(const std::array<int, 3> &dims, ValueAt valueAt) {
     BlockRanges ranges;
-    ranges.counts = blockCounts(volume.dims);
+    ranges.counts = blockCounts(dims);
     const size_t blocks = size_t(ranges.counts.x) * ranges.counts.y * ranges.counts.z;
     ranges.lo.assign(blocks, std::numeric_limits<float>::infinity());
     ranges.hi.assign(blocks, -std::numeric_limits<float>::infinity());
     // Each block reads its (kBlockVoxels + 1)^3 voxels directly: 1.4 reads per voxel, once per
     // volume, simpler than a separable pass.
-    auto last = [&](int axis, int block) { return std::min((block + 1) * kBlockVoxels, volume.dims[axis] - 1); };
+    auto last = [&](int axis, int block) { return std::min((block + 1) * kBlockVoxels, dims[axis] - 1); };
     size_t index = 0;
     for (int bz = 0; bz < ranges.counts.z; ++bz)
         for (int by = 0; by < ranges.counts.y; ++by)
@@ -32,7 +36,7 @@ BlockRanges blockRanges(const Volume &volume) {
                 for (int z = bz * kBlockVoxels; z <= last(2, bz); ++z)
                     for (int y = by * kBlockVoxels; y <= last(1, by); ++y)
                         for (int x = bx * kBlockVoxels; x <= last(0, bx); ++x) {
-                            const float value = volume.at(x, y, z);
+                            const float value = valueAt((size_t(z) * dims[1] + y) * dims[0] + x);
                             if (std::isnan(value)) continue;
                             lo = std::min(lo, value);
                             hi = std::max(hi, value);
@@ -41,6 +45,20 @@ BlockRanges blockRanges(const Volume &volume) {
                 ranges.hi[index] = hi;
             }
     return ranges;
+}
+
+}  // namespace
+
+BlockRanges blockRanges(const Volume &volume) {
+    return rangesOf(volume.dims, [&](size_t i) { return volume.values[i]; });
+}
+
+BlockRanges blockRanges(const std::array<int, 3> &dims, const Unorm16Samples &samples) {
+    const float missing = std::numeric_limits<float>::quiet_NaN();
+    return rangesOf(dims, [&](size_t i) {
+        const uint16_t code = samples.codes[i];
+        return code == kMissingSample ? missing : samples.decode(code);
+    });
 }
 
 std::vector<uint8_t> classifyBlocks(const BlockRanges &ranges, const std::vector<glm::vec4> &table,

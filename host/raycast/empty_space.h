@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "host/core/volume.h"
+#include "host/raycast/volume_samples.h"
 
 namespace tierflow::raycast_detail {
 
@@ -38,6 +39,9 @@ struct BlockRanges {
 glm::ivec3 blockCounts(const std::array<int, 3> &dims);
 /// The min-max of every block (once per volume).
 BlockRanges blockRanges(const Volume &volume);
+/// The same over 16-bit samples, in decoded values: a decoded interpolant of codes lies between
+/// its corners' decoded values (the decode is monotonic), so the ranges stay exact.
+BlockRanges blockRanges(const std::array<int, 3> &dims, const Unorm16Samples &samples);
 /// 1 for a block some sample of which can be visible under `table`, 0 for an empty one.
 std::vector<uint8_t> classifyBlocks(const BlockRanges &ranges, const std::vector<glm::vec4> &table,
                                     const std::array<double, 2> &tableRange);

@@ -18,6 +18,8 @@
 //   "gradients"          "per_sample" | "cached": the shading gradient per sample or once per volume.
 //   "opacity_correction" "per_sample" | "table": the step's opacity correction per sample or baked
 //                        into the transfer-function table once per frame.
+//   "samples"            "float" | "unorm16" | "auto": the volume on the devices as float or
+//                        16-bit samples; auto: 16 bits where exact (host/raycast/volume_samples.h).
 // The defaults are RaycastSettings', Shading's and DirectionalLight's (host/raycast/raycaster.h).
 
 #include "host/raycast/raycaster.h"
@@ -81,6 +83,9 @@ void readRaycastParameters(const Parameters &scene, RaycastSettings &settings) {
     settings.seed = scene.count("seed", settings.seed, "an integer in [0, 2^53]");
     settings.gradients = scene.choice("gradients", settings.gradients,
                                       {{"per_sample", GradientMode::PerSample}, {"cached", GradientMode::Cached}});
+    settings.samples = scene.choice("samples", settings.samples,
+                                    {{"float", SampleFormat::Float}, {"unorm16", SampleFormat::Unorm16},
+                                     {"auto", SampleFormat::Auto}});
     settings.opacityCorrection =
         scene.choice("opacity_correction", settings.opacityCorrection,
                      {{"per_sample", OpacityCorrection::PerSample}, {"table", OpacityCorrection::Table}});

@@ -24,6 +24,7 @@
 #include "host/core/camera.h"
 #include "host/core/transfer_function.h"
 #include "host/io/volume_io.h"
+#include "host/raycast/volume_samples.h"
 
 namespace tierflow {
 
@@ -103,6 +104,10 @@ struct RaycastSettings {
     /// Auto: a 3D image with hardware filtering on GPUs that support images, a buffer with
     /// manual trilinear interpolation elsewhere (PoCL samples images seven times slower).
     VolumeSampling sampling = VolumeSampling::Auto;
+    /// The volume on the devices as float samples or as 16-bit codes over its range, half the
+    /// bytes (host/raycast/volume_samples.h: exact for integer data of at most 16 bits, within
+    /// half a code step otherwise); Auto takes 16 bits where they are exact.
+    SampleFormat samples = SampleFormat::Float;
     /// Rays step over blocks of voxels the transfer function makes transparent; the image is the
     /// same (host/raycast/empty_space.h says why exactly). Off only to measure what it saves.
     bool emptySpaceSkipping = true;

@@ -19,12 +19,21 @@ BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferF
                                [](float value) { return std::isnan(value); });
     blocks = blockRanges(this->volume);
     occupancy = classifyBlocks(blocks, table, tableRange);
+    exactIn16Bits = samplesAreExactIn16Bits(this->volume);
+}
+
+void BakedVolume::prepareSamples16() {
+    if (samples16) return;
+    samples16 = quantiseSamples(volume);
+    blocks16 = blockRanges(volume.dims, *samples16);
+    occupancy16 = classifyBlocks(blocks16, table, tableRange);
 }
 
 void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunction) {
     transferFunction = newTransferFunction;
     table = bakeTable(volume, transferFunction, tableRange);
     occupancy = classifyBlocks(blocks, table, tableRange);
+    if (samples16) occupancy16 = classifyBlocks(blocks16, table, tableRange);
     ++tableVersion;
 }
 
@@ -64,6 +73,21 @@ void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const Raycast
     scene.cachedGradients = settings.gradients == GradientMode::Cached && settings.shading.enabled;
     if (scene.cachedGradients && !baked.gradients) baked.gradients = computeGradientCache(volume);
     if (scene.cachedGradients) scene.gradientScale = float4Of(glm::dvec3(baked.gradients->scale));
+    const SampleFormat samples =
+        settings.samples == SampleFormat::Auto ? (baked.exactIn16Bits ? SampleFormat::Unorm16 : SampleFormat::Float)
+                                               : settings.samples;
+    scene.unorm16 = samples == SampleFormat::Unorm16;
+    scene.sampleDecode = cl_float2{{0.0f, 1.0f}};
+    if (scene.unorm16) {
+        // A hardware filter cannot keep the NaN code out of its interpolation.
+        if (sampleImage && baked.volumeHasNaN)
+            throw InputError("samples: \"unorm16\" with image sampling needs a volume without NaN voxels (" +
+                             volume.source + " has some); use \"float\" or buffer sampling");
+        baked.prepareSamples16();
+        // An image returns code / 65535 (CL_UNORM_INT16), a buffer the code.
+        const float codeScale = sampleImage ? 65535.0f : 1.0f;
+        scene.sampleDecode = cl_float2{{baked.samples16->lo, baked.samples16->step * codeScale}};
+    }
 }
 
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination) {
@@ -75,6 +99,7 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
         .define("TF_SKIP_EMPTY", scene.skipEmptySpace)
         .define("TF_CACHED_GRADIENT", scene.cachedGradients)
         .define("TF_OPACITY_TABLE", scene.opacityTable)
+        .define("TF_SAMPLES_UNORM16", scene.unorm16)
         .define("TF_BLOCK_VOXELS", kBlockVoxels);
     return options;
 }
@@ -82,24 +107,36 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
 void VolumeUploads::prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene) {
     const Volume &volume = baked.volume;
     const std::vector<glm::vec4> &tableEntries = baked.table;
-    if (scene.sampleImage && !volumeImage)
-        volumeImage = device.createImage3D("volume " + volume.source, size_t(volume.dims[0]), size_t(volume.dims[1]),
-                                           size_t(volume.dims[2]), volume.values.data());
-    if (!scene.sampleImage && !volumeBuffer)
+    const size_t nx = size_t(volume.dims[0]), ny = size_t(volume.dims[1]), nz = size_t(volume.dims[2]);
+    if (!scene.unorm16 && scene.sampleImage && !volumeImage)
+        volumeImage = device.createImage3D("volume " + volume.source, nx, ny, nz, volume.values.data());
+    if (!scene.unorm16 && !scene.sampleImage && !volumeBuffer)
         volumeBuffer = device.createBuffer("volume " + volume.source, volume.values.size() * sizeof(float),
                                            CL_MEM_READ_ONLY, volume.values.data());
+    if (scene.unorm16) {
+        const std::vector<uint16_t> &codes = baked.samples16->codes;
+        if (scene.sampleImage && !volumeImage16)
+            volumeImage16 = device.createImage3D("volume " + volume.source + " (16 bits)", nx, ny, nz, codes.data(),
+                                                 CL_UNORM_INT16);
+        if (!scene.sampleImage && !volumeBuffer16)
+            volumeBuffer16 = device.createBuffer("volume " + volume.source + " (16 bits)", codes.size() * sizeof(uint16_t),
+                                                 CL_MEM_READ_ONLY, codes.data());
+    }
+    const std::vector<uint8_t> &blockOccupancy = scene.unorm16 ? baked.occupancy16 : baked.occupancy;
     const size_t tableBytes = tableEntries.size() * sizeof(glm::vec4);
     if (!table || table.bytes() != tableBytes) {
         table = device.createBuffer("transfer-function table", tableBytes, CL_MEM_READ_ONLY);
         tableVersion = 0;
     }
-    if (!occupancy || occupancy.bytes() != baked.occupancy.size()) {
-        occupancy = device.createBuffer("block occupancy", baked.occupancy.size(), CL_MEM_READ_ONLY);
+    if (!occupancy || occupancy.bytes() != blockOccupancy.size() || occupancyUnorm16 != scene.unorm16) {
+        if (!occupancy || occupancy.bytes() != blockOccupancy.size())
+            occupancy = device.createBuffer("block occupancy", blockOccupancy.size(), CL_MEM_READ_ONLY);
+        occupancyUnorm16 = scene.unorm16;
         tableVersion = 0;
     }
     if (tableVersion != baked.tableVersion) {
         device.write(table, tableEntries.data(), tableBytes);
-        device.write(occupancy, baked.occupancy.data(), baked.occupancy.size());
+        device.write(occupancy, blockOccupancy.data(), blockOccupancy.size());
         tableVersion = baked.tableVersion;
     }
     if (scene.cachedGradients && baked.gradients &&
@@ -137,15 +174,15 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(scene.eye).add(scene.topLeft).add(scene.pixelDx).add(scene.pixelDy);
     args.add(scene.boxMin).add(scene.boxMax).add(scene.origin).add(scene.spacing).add(scene.dims);
     if (scene.sampleImage)
-        args.add(uploads.volumeImage);
+        args.add(scene.unorm16 ? uploads.volumeImage16 : uploads.volumeImage);
     else
-        args.add(uploads.volumeBuffer);
+        args.add(scene.unorm16 ? uploads.volumeBuffer16 : uploads.volumeBuffer);
     const float tableLo = float(tableRange[0]), scale = float(tableScale(tableEntries, tableRange));
     args.add(scene.opacityTable ? uploads.correctedTable : uploads.table).add(cl_uint(tableEntries.size())).add(tableLo).add(scale);
     args.add(scene.step).add(scene.opacityRatio).add(earlyTermination);
     args.add(scene.background).add(scene.shading).add(uploads.lights);
     args.add(uploads.occupancy).add(scene.blockCounts).add(scene.jitterSeed);
-    args.add(uploads.gradients).add(scene.gradientScale);
+    args.add(uploads.gradients).add(scene.gradientScale).add(scene.sampleDecode);
 }
 
 bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {

@@ -39,10 +39,19 @@ struct BakedVolume {
     std::vector<uint8_t> occupancy;
     /// Gradients once per volume, computed by the first frame that asks for them.
     std::optional<GradientCache> gradients;
+    /// SampleFormat::Auto's answer, once per volume (samplesAreExactIn16Bits).
+    bool exactIn16Bits = false;
+    /// 16-bit samples, made by the first frame that asks for them, with their own block ranges
+    /// (decoded values) and occupancy (re-classified with the table, as `occupancy` is).
+    std::optional<Unorm16Samples> samples16;
+    BlockRanges blocks16;
+    std::vector<uint8_t> occupancy16;
 
     BakedVolume(const Volume &volume, const TransferFunction &transferFunction);
     /// Re-bakes the table for a new transfer function; the volume's uploads stay.
     void setTransferFunction(const TransferFunction &transferFunction);
+    /// Makes samples16, blocks16 and occupancy16 unless they are there.
+    void prepareSamples16();
 };
 
 /// RC_SCENE_PARAMS in host form (the output buffer, volume and table come from VolumeUploads).
@@ -62,6 +71,10 @@ struct SceneArguments {
     /// OpacityCorrection::Table: the kernels read a copy of the table whose opacities are
     /// corrected for opacityRatio (VolumeUploads::correctedTable). The local ray caster only.
     bool opacityTable = false;
+    /// RaycastSettings::samples resolved: the volume as 16-bit codes (TF_SAMPLES_UNORM16), decoded
+    /// as sampleDecode.x + interpolated code * sampleDecode.y ((0, 1) and unused for float).
+    bool unorm16 = false;
+    cl_float2 sampleDecode{{0.0f, 1.0f}};
 };
 
 /// Fills `scene` for a frame (computing the volume's gradient cache when the settings first ask
@@ -69,7 +82,7 @@ struct SceneArguments {
 void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage);
 
 /// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT,
-/// TF_EARLY_TERMINATION, TF_SKIP_EMPTY and TF_CACHED_GRADIENT. The global illuminator passes earlyTermination false (it never stops a
+/// TF_EARLY_TERMINATION, TF_SKIP_EMPTY, TF_CACHED_GRADIENT and TF_SAMPLES_UNORM16. The global illuminator passes earlyTermination false (it never stops a
 /// ray early, see addSceneArguments).
 BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &settings, bool earlyTermination);
 
@@ -78,6 +91,9 @@ BuildOptions sceneDefines(const SceneArguments &scene, const RaycastSettings &se
 struct VolumeUploads {
     Buffer volumeBuffer;
     Image volumeImage;
+    Buffer volumeBuffer16;     ///< SceneArguments::unorm16: the codes
+    Image volumeImage16;       ///< the same as a CL_UNORM_INT16 image
+    bool occupancyUnorm16 = false;  ///< whether `occupancy` holds BakedVolume::occupancy16
     Buffer table;
     uint64_t tableVersion = 0;  ///< the BakedVolume::tableVersion `table` and `occupancy` hold
     Buffer occupancy;           ///< one byte per block
@@ -93,7 +109,7 @@ struct VolumeUploads {
     void prepare(DeviceContext &device, const BakedVolume &baked, const SceneArguments &scene);
 };
 
-/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `gradientScale`, in their order.
+/// Adds the arguments of RC_SCENE_PARAMS, from `output` to `sampleDecode`, in their order.
 void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArguments &scene,
                        const VolumeUploads &uploads, const std::vector<glm::vec4> &tableEntries,
                        const std::array<double, 2> &tableRange, float earlyTermination);

@@ -4,7 +4,9 @@
 
 #include "tools/bench/bench_raycast.h"
 
+#include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <stdexcept>
 
@@ -30,6 +32,56 @@ double rmse(const RgbaImage &a, const RgbaImage &b) {
 double psnr(double rmse) {
     return rmse > 0.0 ? 20.0 * std::log10(1.0 / rmse) : std::numeric_limits<double>::infinity();
 }
+
+namespace {
+
+/// Issue 17: the volume as float or as 16-bit samples (RaycastSettings::samples) on the scene as
+/// tuned for the device, at two image sizes. Frames alternate between the two formats in one
+/// process, so that a drifting load reaches both alike; the RMSE is against renderReference at the
+/// same settings (double precision, same step and jitter), which isolates the error of the
+/// samples' format and the float arithmetic from the quadrature's.
+Table samplesTable(Raycaster &raycaster, const Scene &scene, const Volume &volume,
+                   const TransferFunction &transferFunction, const Device &device, const SuiteOptions &options,
+                   unsigned repeats) {
+    Table table{"samples",
+                "Float against 16-bit samples, tiles, " + options.volumeScene.filename().string() + ", step " +
+                    std::to_string(scene.raycast.stepVoxels).substr(0, 4) + ", as tuned",
+                {"width", "samples", "ms_per_frame", "device_ms", "rmse_vs_double", "psnr_db", "load_1min"},
+                {},
+                {"median of " + std::to_string(repeats) + " frames per format after a warm-up frame each, the "
+                 "formats alternating frame by frame; rmse_vs_double: premultiplied RGBA against "
+                 "renderReference at the same settings; load_1min: the host's load average before the row's frames"}};
+    const std::vector<int> sizes = options.quick ? std::vector<int>{64, 128} : std::vector<int>{512, 1024};
+    const std::vector<SampleFormat> formats{SampleFormat::Float, SampleFormat::Unorm16};
+    for (int size : sizes) {
+        RaycastSettings settings = chooseRenderer(scene, tuningFor(device)).raycast;
+        settings.width = settings.height = size;
+        const RgbaImage reference = renderReference(volume, transferFunction, settings);
+        double load = 0.0;
+        getloadavg(&load, 1);
+        std::vector<std::vector<double>> wall(formats.size()), kernels(formats.size());
+        std::vector<RgbaImage> images(formats.size());
+        for (unsigned r = 0; r <= repeats; ++r)  // r = 0: each format's warm-up (kernel build, uploads)
+            for (size_t f = 0; f < formats.size(); ++f) {
+                settings.samples = formats[f];
+                RunReport report;
+                const auto start = std::chrono::steady_clock::now();
+                images[f] = raycaster.render(settings, &report);
+                const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+                if (r == 0) continue;
+                wall[f].push_back(seconds);
+                kernels[f].push_back(report.deviceSeconds);
+            }
+        for (size_t f = 0; f < formats.size(); ++f) {
+            const double error = rmse(images[f], reference);
+            table.row({int64_t(size), std::string(formats[f] == SampleFormat::Float ? "float" : "unorm16"),
+                       median(wall[f]) * 1e3, median(kernels[f]) * 1e3, error, psnr(error), load});
+        }
+    }
+    return table;
+}
+
+}  // namespace
 
 SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
     SuiteResult result;
@@ -137,7 +189,8 @@ SuiteResult runRaycastSuite(const Device &device, const SuiteOptions &options) {
         variants.row({std::string("on"), std::string("on"), std::string("cached"), timing.wallSeconds * 1e3,
                       timing.deviceSeconds * 1e3, error, psnr(error)});
     }
-    result.tables = {std::move(layouts), std::move(accuracy), std::move(variants), std::move(frames)};
+    Table samples = samplesTable(raycaster, scene, volume, transferFunction, device, options, repeats);
+    result.tables = {std::move(layouts), std::move(accuracy), std::move(variants), std::move(samples), std::move(frames)};
     return result;
 }
 
