@@ -218,6 +218,24 @@ TEST_CASE("samples: integer data, the 16-bit image equals the float image within
         MESSAGE("shaded, gradients " << int(gradients) << ": max abs difference " << difference);
         CHECK(difference <= kShadedTolerance);
     }
+    SUBCASE("sampled from a CL_UNORM_INT16 image") {
+        const DeviceCapabilities &caps = testExecutor().device(0).caps();
+        if (!caps.images || caps.type == DeviceType::Gpu) {
+            // GPUs filter with 8-bit weights, at a precision this bound does not cover.
+            MESSAGE("skipped: " << caps.name << " has no image support or filters in fixed point");
+            return;
+        }
+        // code / 65535 rounds once more and the decode scales it back: within delta still.
+        settings.layout = PackageLayout::Tiles;
+        settings.shading.enabled = false;
+        settings.sampling = VolumeSampling::Image;
+        const RgbaImage floats = raycaster.render(withSamples(settings, SampleFormat::Float));
+        const RgbaImage codes = raycaster.render(withSamples(settings, SampleFormat::Unorm16));
+        const double difference = maxAbsDifference(codes, floats);
+        MESSAGE("image sampling: max abs difference " << difference);
+        CHECK(difference <= bound);
+        CHECK(codes.at(20, 16).a > 0.1f);
+    }
 }
 
 TEST_CASE("samples: non-integer data, the 16-bit image within the quantisation's bound" * doctest::timeout(300)) {
@@ -300,6 +318,12 @@ TEST_CASE("samples: NaN voxels stay empty and a constant volume renders as the f
         CHECK(codes.at(16, 16).a == 0.0f);  // the centre ray runs inside the NaN column
         CHECK(maxAbsDifference(codes, floats) <= kShadedTolerance);
     }
+    // A hardware filter would interpolate the NaN code as a value: one clear line instead.
+    settings.sampling = VolumeSampling::Image;
+    settings.samples = SampleFormat::Unorm16;
+    if (testExecutor().device(0).caps().images)
+        CHECK_THROWS_WITH_AS(raycaster.render(settings), doctest::Contains("samples: \"unorm16\" with image sampling"),
+                             InputError);
 }
 
 TEST_CASE("samples: the global illuminator with 16-bit samples, integer data" * doctest::timeout(300)) {
