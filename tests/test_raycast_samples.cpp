@@ -111,7 +111,7 @@ TEST_CASE("samples: integer data take step 1 and decode exactly, NaN takes the r
     }
 }
 
-TEST_CASE("samples: other data spread over the codes, within half a step; a constant volume takes step 0") {
+TEST_CASE("samples: other data spread over the codes, within half a step, and a constant volume takes step 0") {
     const Volume volume = marschnerLobb(17);
     const Unorm16Samples samples = quantiseSamples(volume);
     const std::array<float, 2> range = volume.range();
