@@ -543,40 +543,52 @@ TEST_CASE("flat prepared on the device gives the host-prepared image bit for bit
     }
 }
 
-TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(30)) {
+TEST_CASE("superimposition on the device gives the host's image bit for bit" * doctest::timeout(60)) {
     // Both depth tests superimpose on the device (the two-pass buffers combined there first);
     // the CPU function pbvrSuperimpose of the same z-buffer is the reference. l = 3 makes the
     // weight 1/9 inexact, so a different order or a fused multiply-add would show. Depth
-    // weighting and late classification superimpose on the host.
+    // weighting (zeta's quotient) and late classification (double sums of zeta and indices) too,
+    // on a device with fp64; without it they superimpose on the host.
     const TetraMesh mesh = makeGradedMesh({4, 4, 4}, {-0.5, -0.5, -0.5}, {0.5, 0.5, 0.5}, 100.0,
                                           [](glm::dvec3 p) { return 0.5 + p.x - 0.4 * p.z; });
     const TransferFunction tf = rampTransferFunction(0.2, 0.7);
     PbvrRenderer renderer(testExecutor(), mesh, tf);
     const PbvrTable table = makePbvrTable(mesh, tf, PbvrSettings{}.tableEntries);
+    const bool fp64 = testExecutor().device(0).caps().fp64;
     PbvrSettings settings = smallSettings();
     settings.subpixelLevel = 3;
     settings.particleBudget = 8000;  // partial coverage: both background and particles count
     settings.background = {0.3, 0.2, 0.7, 0.6};
-    forClassificationsAndDepthTests(settings, [&] {
-            const PbvrDepthTest depthTest = settings.depthTest;
-            settings.repetitions = 1;
-            PbvrStatistics stats;
-            const RgbaImage image = renderer.render(settings, nullptr, &stats);
-            CHECK(stats.superimposition == "device");
-            std::vector<glm::vec4> sum;
-            pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
-            REQUIRE(sum.size() == image.pixels.size());
-            CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
-            settings.repetitions = 3;
-            const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
-            settings.depthTest = depthTest == PbvrDepthTest::Auto ? PbvrDepthTest::TwoPass32 : PbvrDepthTest::Auto;
-            CHECK(renderer.render(settings).pixels == repeated.pixels);
-            settings.depthTest = depthTest;
-        });
-    settings.depthWeighting = true;
-    PbvrStatistics stats;
-    renderer.render(settings, nullptr, &stats);
-    CHECK(stats.superimposition == "host");
+    for (bool weighting : {false, true})
+        for (PbvrClassification classification :
+             {PbvrClassification::Post, PbvrClassification::Pre, PbvrClassification::Late})
+            for (PbvrDepthTest depthTest : {PbvrDepthTest::Auto, PbvrDepthTest::TwoPass32}) {
+                CAPTURE(weighting);
+                CAPTURE(to_string(classification));
+                CAPTURE(int(depthTest));
+                settings.depthWeighting = weighting;
+                settings.classification = classification;
+                settings.depthTest = depthTest;
+                const bool plain = !weighting && classification != PbvrClassification::Late;
+                settings.repetitions = 1;
+                PbvrStatistics stats;
+                const RgbaImage image = renderer.render(settings, nullptr, &stats);
+                CHECK(stats.superimposition == (plain || fp64 ? "device" : "host"));
+                std::vector<glm::vec4> sum;
+                pbvrSuperimpose(renderer.lastDepthBuffer(), table, settings, sum);
+                REQUIRE(sum.size() == image.pixels.size());
+                CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
+                // Weighting must have weighed something: a pixel with several depths.
+                if (weighting) CHECK(image.pixels != renderer.render([&] {
+                    PbvrSettings unweighted = settings;
+                    unweighted.depthWeighting = false;
+                    return unweighted;
+                }()).pixels);
+                settings.repetitions = 3;
+                const RgbaImage repeated = renderer.render(settings, nullptr, &stats);
+                settings.depthTest = depthTest == PbvrDepthTest::Auto ? PbvrDepthTest::TwoPass32 : PbvrDepthTest::Auto;
+                CHECK(renderer.render(settings).pixels == repeated.pixels);
+            }
 }
 
 TEST_CASE("opacity 0 renders the background and opacity 1 a solid silhouette" * doctest::timeout(30)) {
@@ -1065,8 +1077,8 @@ TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit f
     settings.spanParticles = 2000;  // flat: about 30 spans, so that tier one can split them
     settings.preparation = PbvrPreparation::Device;
     // The other devices' z-buffers are merged into the first device's on it, which superimposes
-    // (post, pre) or hands the merged buffer to the host (late). Against the one device's image,
-    // and, for one repetition, against pbvrSuperimpose of the one device's z-buffer.
+    // (late too where it has fp64, else it hands the merged buffer to the host). Against the one
+    // device's image, and, for one repetition, against pbvrSuperimpose of the one device's z-buffer.
     for (PbvrClassification classification :
          {PbvrClassification::Post, PbvrClassification::Pre, PbvrClassification::Late})
     for (PbvrRegrouping regrouping : {PbvrRegrouping::Off, PbvrRegrouping::Chunks, PbvrRegrouping::Flat})
@@ -1088,7 +1100,8 @@ TEST_CASE("pbvr: cells split over two devices give the one-device z-buffer bit f
                 CHECK(split.lastDepthBuffer() == alone.lastDepthBuffer());
                 REQUIRE(sum.size() == image.pixels.size());
                 CHECK(std::equal(sum.begin(), sum.end(), image.pixels.begin()));
-                CHECK(stats.superimposition == (classification == PbvrClassification::Late ? "host" : "device"));
+                CHECK(stats.superimposition ==
+                      (classification == PbvrClassification::Late && !devices[0].caps.fp64 ? "host" : "device"));
                 CHECK(stats.preparation == "device");
             }
             settings.repetitions = 2;

@@ -421,7 +421,7 @@ struct DeviceResources {
     Buffer depthColour, depthOnly, colourOnly, dummy, prefix, cellTerms;
     uint64_t tableVersion = 0, prefixVersion = 0;
     Buffer imageSum;                 // device superimposition: the repetitions' sum per pixel
-    Kernel superimpose[2];           // by TF_PBVR_PRE_CLASSIFICATION
+    Kernel superimpose[6];           // by classification (post, pre, late) x depth weighting
     // Device preparation: the count rules (version countRulesVersion) and the frame's particle
     // total (two uints, zeroed once per frame: totalFrame).
     Buffer countRules, particleTotal;
@@ -747,15 +747,19 @@ struct PbvrRenderer::Impl {
     /// Adds the superimposed z-buffer of `device` to its image sum (cl/pbvr_superimpose.cl).
     void superimposeOnDevice(DeviceContext &device, const PbvrSettings &settings) {
         DeviceResources &r = resources.at(&device);
-        const bool pre = settings.classification == PbvrClassification::Pre;
-        Kernel &kernel = superimposeKernel(device, r.superimpose[pre ? 1 : 0], "pbvr_superimpose", pre);
+        static_assert(int(PbvrClassification::Post) == 0 && int(PbvrClassification::Pre) == 1 &&
+                      int(PbvrClassification::Late) == 2, "TF_PBVR_CLASSIFICATION's values");
+        const int classification = int(settings.classification), weighting = settings.depthWeighting ? 1 : 0;
+        Kernel &kernel = superimposeKernel(device, r.superimpose[2 * classification + weighting], "pbvr_superimpose",
+                                           classification, weighting);
         const int l = settings.subpixelLevel;
         const cl_float4 background{{float(settings.background.r) * float(settings.background.a),
                                     float(settings.background.g) * float(settings.background.a),
                                     float(settings.background.b) * float(settings.background.a),
                                     float(settings.background.a)}};
         KernelArgs(kernel.get())
-            .add(r.depthColour).add(r.table).add(cl_uint(settings.width)).add(cl_uint(settings.height))
+            .add(r.depthColour).add(r.table).add(cl_uint(table.entries.size()))
+            .add(cl_uint(settings.width)).add(cl_uint(settings.height))
             .add(cl_uint(l)).add(background).add(1.0f / float(l * l)).add(1.0f / 1023.0f).add(r.imageSum);
         const size_t local[2] = {8, 8};
         const size_t global[2] = {(size_t(settings.width) + 7) / 8 * 8, (size_t(settings.height) + 7) / 8 * 8};
@@ -764,11 +768,17 @@ struct PbvrRenderer::Impl {
                                            nullptr, nullptr));
     }
 
-    /// A kernel of cl/pbvr_superimpose.cl on `device`, built into `kernel` on first use.
-    static Kernel &superimposeKernel(DeviceContext &device, Kernel &kernel, const char *name, bool pre = false) {
+    /// A kernel of cl/pbvr_superimpose.cl on `device`, built into `kernel` on first use, for the
+    /// classification (PbvrClassification's order: post, pre, late) and depth weighting.
+    static Kernel &superimposeKernel(DeviceContext &device, Kernel &kernel, const char *name, int classification = 0,
+                                     int weighting = 0) {
         if (!kernel)
-            kernel = device.programs().createKernel(
-                cl_source::pbvr_superimpose, BuildOptions().define("TF_PBVR_PRE_CLASSIFICATION", pre).str(), name);
+            kernel = device.programs().createKernel(cl_source::pbvr_superimpose,
+                                                    BuildOptions()
+                                                        .define("TF_PBVR_CLASSIFICATION", classification)
+                                                        .define("TF_PBVR_DEPTH_WEIGHTING", weighting)
+                                                        .str(),
+                                                    name);
         return kernel;
     }
 
@@ -980,12 +990,14 @@ RgbaImage PbvrRenderer::render(const PbvrSettings &settings, RunReport *report, 
     // The first device holds the frame's z-buffer: the other devices' buffers are merged into
     // it and the two-pass test's buffers combined there (mergePass), and it superimposes into
     // its image sum, so only the image comes back; lastDepthBuffer() reads the z-buffer when
-    // asked. Depth weighting and late classification (per-pixel depth ranges, double sums) read
-    // the merged z-buffer and superimpose on the host.
-    const bool superimposeOnDevice = !settings.depthWeighting && settings.classification != PbvrClassification::Late;
+    // asked. Depth weighting and late classification keep the host's double sums and quotients
+    // (cl/pbvr_superimpose.cl): on a device without fp64 they read the merged z-buffer and
+    // superimpose on the host.
+    DeviceContext &target = impl.executor.device(0);
+    const bool superimposeOnDevice =
+        (!settings.depthWeighting && settings.classification != PbvrClassification::Late) || target.caps().fp64;
     stats.superimposition = superimposeOnDevice ? "device" : "host";
     impl.depthPending = nullptr;
-    DeviceContext &target = impl.executor.device(0);
     f.pass = 0;
     DeviceResources &targetResources = impl.resourcesFor(target);
     if (superimposeOnDevice) {

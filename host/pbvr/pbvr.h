@@ -14,9 +14,10 @@
 //     colour index of the particles whose depth equals the winner's. Both give the same buffer.
 //   - superimposition: each pixel averages its l x l subpixels, an empty one as the background;
 //     R repetitions (different random streams) are averaged in float. It runs on the first device
-//     (cl/pbvr_superimpose.cl, the host's float operations in the host's order), so only the
-//     image comes back; depth weighting and late classification (per-pixel depth ranges, double
-//     sums) read the merged z-buffer and superimpose on the host (pbvrSuperimpose).
+//     (cl/pbvr_superimpose.cl, the host's float operations in the host's order, and depth
+//     weighting's and late classification's double sums and quotients as the host's), so only
+//     the image comes back; a device without fp64 hands those two the merged z-buffer, which
+//     the host superimposes (pbvrSuperimpose).
 // Regrouping: `Off` is one work-item per cell looping over all its particles; `Chunks` lets a
 // package do at most `chunkParticles` particles and re-emit the rest of its cell, so each
 // generation runs short, even loops; `Flat` numbers the particles of all cells through a prefix
@@ -284,7 +285,7 @@ struct PbvrStatistics {
     /// Where the counts and first packages were made ("device": pbvr_cells, or the count scan
     /// and pbvr_flat_spans of flat; "host": packages or prefix sum uploaded) and where the
     /// z-buffers were merged and superimposed ("device", or "host" for depth weighting and late
-    /// classification, whose merged z-buffer the host reads).
+    /// classification on a device without fp64, whose merged z-buffer the host reads).
     std::string_view preparation = "host", superimposition = "host";
     double seconds = 0.0;
     PbvrHostPhases phases;
