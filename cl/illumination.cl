@@ -365,6 +365,102 @@ inline void il_reduce(__local float4 *partial, int lane) {
     }
 }
 
+/// The bins [*first, *last] where the ray `direction` may be inside the box (il_sample_at's test),
+/// widened by two bins against rounding; *first > *last when it misses the box. A bin outside
+/// samples nothing, so skipping it leaves every sum bit for bit the same (il_written and il_over
+/// with an empty sample return their input).
+inline void il_box_bins(const rc_scene *scene, const il_geometry *g, float3 direction, float cosView, int *first,
+                        int *last) {
+    float tNear = 0.0f, tFar = INFINITY;
+    const float origin[3] = {scene->eye.x, scene->eye.y, scene->eye.z};
+    const float dir[3] = {direction.x, direction.y, direction.z};
+    const float lo[3] = {scene->boxMin.x, scene->boxMin.y, scene->boxMin.z};
+    const float hi[3] = {scene->boxMax.x, scene->boxMax.y, scene->boxMax.z};
+    for (int a = 0; a < 3; ++a) {
+        if (dir[a] == 0.0f) {  // parallel to the slab: inside it for every t, or never
+            if (origin[a] < lo[a] || origin[a] > hi[a]) tFar = -1.0f;
+            continue;
+        }
+        const float t0 = (lo[a] - origin[a]) / dir[a], t1 = (hi[a] - origin[a]) / dir[a];
+        tNear = fmax(tNear, fmin(t0, t1));
+        tFar = fmin(tFar, fmax(t0, t1));
+    }
+    const int bins = g->fragments.z;
+    if (!(tNear <= tFar)) {
+        *first = bins;
+        *last = -1;
+        return;
+    }
+    // z_k = zNear + (k + 0.5) dz at t = z_k / cosView.
+    const float kNear = (tNear * cosView - g->depth.x) / g->depth.y - 0.5f;
+    const float kFar = (tFar * cosView - g->depth.x) / g->depth.y - 0.5f;
+    *first = kNear > 0.0f ? (int)floor(kNear) - 2 : 0;
+    *last = kFar < (float)bins ? (int)ceil(kFar) + 2 : bins - 1;
+}
+
+/// One step of one group marched by one work-item: its members' rays walked bin by bin in light
+/// order, the shadow array written and the pixels composited sequentially. The sweep's work-item,
+/// and the packages' with TF_ILLUMINATION_GROUP_SIZE 1 (CPU drivers, where the group-parallel
+/// form's barriers and local scans cost more than they share; host/illumination/illumination.h).
+inline void il_march(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_geometry *g, __global float4 *shadow,
+                     __global float4 *output, uint width, int group, int step) {
+    const int bins = g->fragments.z;
+    const int order = il_light_order(g);
+    il_members members;
+    il_members_at(scene, g, group, step, &members);
+    if (members.count == 0) return;
+    const bool upstream = il_group_in_image(g, group, step - 1);
+    __global const float4 *previous = il_array(shadow, g, step - 1, group);
+    __global float4 *current = il_array(shadow, g, step, group);
+    const float rate = g->rate[step];
+    float4 accumulated[TF_ILLUMINATION_MERGE_FRAGMENTS], carry[TF_ILLUMINATION_MERGE_FRAGMENTS];
+    int boxFirst[TF_ILLUMINATION_MERGE_FRAGMENTS], boxLast[TF_ILLUMINATION_MERGE_FRAGMENTS];
+    for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
+        accumulated[m] = carry[m] = (float4)(0.0f);
+        il_box_bins(scene, g, members.direction[m], members.cosView[m], &boxFirst[m], &boxLast[m]);
+    }
+#if TF_ILLUMINATION_MERGE_DEPTH != 1
+    float4 binSum = (float4)(0.0f);
+    int binCount = 0;
+#endif
+    for (int j = 0; j < bins; ++j) {
+        const int k = order > 0 ? j : bins - 1 - j;
+        const il_inflow inflow = il_inflow_at(g, previous, upstream, rate, k);
+        float4 merged = (float4)(0.0f);
+        for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
+            if (!members.inImage[m]) continue;
+            const float4 light = inflow.keep * carry[m] + inflow.fromPrevious;
+            if (k < boxFirst[m] || k > boxLast[m]) {  // outside the box: light passes, nothing composites
+                carry[m] = light;
+                merged += light;
+                continue;
+            }
+            const il_sample sample = il_sample_at(volume, scene, g, members.direction[m], members.cosView[m], k, inflow.path);
+            carry[m] = il_written(light, sample.light);
+            merged += carry[m];
+            const float4 layer = il_layer(volume, scene, g, members.direction[m], &sample, light);
+            accumulated[m] = order > 0 ? il_over(accumulated[m], layer) : il_over(layer, accumulated[m]);
+        }
+#if TF_ILLUMINATION_MERGE_FRAGMENTS != 1
+        merged /= (float)members.count;
+#endif
+#if TF_ILLUMINATION_MERGE_DEPTH == 1
+        current[k] = merged;
+#else
+        binSum += merged;
+        ++binCount;
+        if (k % TF_ILLUMINATION_MERGE_DEPTH == (order > 0 ? TF_ILLUMINATION_MERGE_DEPTH - 1 : 0) || j == bins - 1) {
+            current[k / TF_ILLUMINATION_MERGE_DEPTH] = binSum / (float)binCount;
+            binSum = (float4)(0.0f);
+            binCount = 0;
+        }
+#endif
+    }
+    for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m)
+        if (members.inImage[m])
+            output[(size_t)members.y[m] * width + members.x[m]] = il_pass_pixel(scene, g, accumulated[m]);
+}
+
 #ifdef TF_PROC_illumination_packages
 __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS, const uint pixelsPerPackage) {
     TF_CONTEXT(tf);
@@ -395,6 +491,10 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
             tf_defer_group(&tf, i, scratch);
             continue;
         }
+#if TF_ILLUMINATION_GROUP_SIZE == 1
+        for (int step = (int)package.step; step <= last; ++step)
+            il_march(volume, &scene, &g, shadow, output, width, group, step);
+#else
         for (int step = (int)package.step; step <= last; ++step) {
             il_members members;
             il_members_at(&scene, &g, group, step, &members);
@@ -485,6 +585,7 @@ __kernel void illumination_packages(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PAR
             // This step's array is the next step's input, read by other work-items.
             barrier(CLK_GLOBAL_MEM_FENCE);
         }
+#endif
         if (emit && lane == 0) {
             IlluminationPackage next = {package.group, (uint)end, 0u, 0u};
             *(__global IlluminationPackage *)tf_slot(&tf, TF_PROC_illumination_packages, slot) = next;
@@ -499,8 +600,6 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
     RC_SCENE(scene);
     IL_GEOMETRY(g);
     __local uint scratch[2];
-    const int bins = g.fragments.z;
-    const int order = il_light_order(&g);
     TF_FOR_EACH_GROUP_PACKAGE(tf, i) {
         IlluminationLinePackage package = *(__global const IlluminationLinePackage *)tf_package(&tf, i);
         const int step = (int)package.step;
@@ -511,54 +610,7 @@ __kernel void illumination_sweep(TF_PROCEDURE_PARAMS, RC_SCENE_PARAMS, IL_PARAMS
             continue;
         }
         const int group = (int)(package.chunk * get_local_size(0) + get_local_id(0));
-        il_members members;
-        members.count = 0;
-        if (group < g.pass.w) il_members_at(&scene, &g, group, step, &members);
-        if (members.count > 0) {
-            const bool upstream = il_group_in_image(&g, group, step - 1);
-            __global const float4 *previous = il_array(shadow, &g, step - 1, group);
-            __global float4 *current = il_array(shadow, &g, step, group);
-            const float rate = g.rate[step];
-            float4 accumulated[TF_ILLUMINATION_MERGE_FRAGMENTS], carry[TF_ILLUMINATION_MERGE_FRAGMENTS];
-            for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) accumulated[m] = carry[m] = (float4)(0.0f);
-#if TF_ILLUMINATION_MERGE_DEPTH != 1
-            float4 binSum = (float4)(0.0f);
-            int binCount = 0;
-#endif
-            for (int j = 0; j < bins; ++j) {
-                const int k = order > 0 ? j : bins - 1 - j;
-                const il_inflow inflow = il_inflow_at(&g, previous, upstream, rate, k);
-                float4 merged = (float4)(0.0f);
-                for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m) {
-                    if (!members.inImage[m]) continue;
-                    const il_sample sample =
-                        il_sample_at(volume, &scene, &g, members.direction[m], members.cosView[m], k, inflow.path);
-                    const float4 light = inflow.keep * carry[m] + inflow.fromPrevious;
-                    carry[m] = il_written(light, sample.light);
-                    merged += carry[m];
-                    const float4 layer = il_layer(volume, &scene, &g, members.direction[m], &sample, light);
-                    accumulated[m] = order > 0 ? il_over(accumulated[m], layer) : il_over(layer, accumulated[m]);
-                }
-#if TF_ILLUMINATION_MERGE_FRAGMENTS != 1
-                merged /= (float)members.count;
-#endif
-#if TF_ILLUMINATION_MERGE_DEPTH == 1
-                current[k] = merged;
-#else
-                binSum += merged;
-                ++binCount;
-                if (k % TF_ILLUMINATION_MERGE_DEPTH == (order > 0 ? TF_ILLUMINATION_MERGE_DEPTH - 1 : 0) ||
-                    j == bins - 1) {
-                    current[k / TF_ILLUMINATION_MERGE_DEPTH] = binSum / (float)binCount;
-                    binSum = (float4)(0.0f);
-                    binCount = 0;
-                }
-#endif
-            }
-            for (int m = 0; m < TF_ILLUMINATION_MERGE_FRAGMENTS; ++m)
-                if (members.inImage[m])
-                    output[(size_t)members.y[m] * width + members.x[m]] = il_pass_pixel(&scene, &g, accumulated[m]);
-        }
+        if (group < g.pass.w) il_march(volume, &scene, &g, shadow, output, width, group, step);
         if (emit && get_local_id(0) == 0) {
             IlluminationLinePackage next = {package.chunk, (uint)step + 1u, 0u, 0u};
             *(__global IlluminationLinePackage *)tf_slot(&tf, TF_PROC_illumination_sweep, slot) = next;

@@ -11,6 +11,7 @@
 //   kernel vs renderGlobalReference            2e-3 absolute (float vs double, measured below 2e-5),
 //                                              volumes sampled from buffers (float weights); from
 //                                              3D images 2e-2 on GPUs (8-bit weights; H100: 6.6e-3)
+//   group size 1 vs sweep                      0 (the same code, il_march)
 //   packages vs sweep                          1e-4 absolute (same per-bin arithmetic; the
 //                                              compositing sum is a radix-8 reduction in one, a
 //                                              chain in the other; measured below 1e-6)
@@ -449,6 +450,60 @@ TEST_CASE("illumination: packages and sweep give the same image" * doctest::time
     GlobalIlluminationSettings wide = method(IlluminationMethod::Packages);
     wide.groupSize = 128;
     CHECK(maxAbsDifference(illuminator.render(settings, wide), packages) <= 1e-4);
+}
+
+TEST_CASE("illumination: one work-item per package (group size 1) gives the sweep's image bit for bit" *
+          doctest::timeout(300)) {
+    // Group size 1 marches each package's rays with the sweep's own code (cl/illumination.cl's
+    // il_march, which both call), so the images are equal exactly, for every merge setting, both
+    // light orders and a camera inside the volume; against the group-parallel form (radix-8
+    // compositing) 1e-4 as packages vs sweep above, and against the reference 2e-3. The
+    // Marschner-Lobb volume is not empty at its box's faces, so a box clip (il_box_bins) that
+    // dropped a sample would show against the group form, which does not clip.
+    const Volume volume = marschnerLobb(24);
+    const TransferFunction tf = marschnerLobbTransferFunction();
+    GlobalIlluminator illuminator(testExecutor(), volume, tf);
+    RaycastSettings oblique = shadedSettings(24);
+    RaycastSettings alongAxis = shadedSettings(20);
+    alongAxis.lights.resize(1);
+    alongAxis.lights[0].direction = -glm::normalize(alongAxis.camera.target - alongAxis.camera.eye);  // towards the eye
+    RaycastSettings inside = shadedSettings(20);
+    inside.camera.eye = glm::dvec3(0.2, 0.1, 0.3);
+    inside.camera.fovYDegrees = 60.0;
+    struct Setting {
+        int fragments, samples;
+    };
+    for (const RaycastSettings *settings : {&oblique, &alongAxis, &inside})
+        for (Setting setting : {Setting{1, 1}, Setting{2, 2}, Setting{4, 1}, Setting{1, 8}}) {
+            CAPTURE(settings->width);
+            CAPTURE(setting.fragments);
+            CAPTURE(setting.samples);
+            GlobalIlluminationSettings global = method(IlluminationMethod::Packages, 3);
+            global.fragmentsPerArray = setting.fragments;
+            global.samplesPerBin = setting.samples;
+            global.scattering = 0.25;
+            const RgbaImage grouped = illuminator.render(*settings, global);
+            global.groupSize = 1;
+            const RgbaImage single = illuminator.render(*settings, global);
+            global.pixelsPerPackage = 64;
+            const RgbaImage singleLong = illuminator.render(*settings, global);
+            global.method = IlluminationMethod::Sweep;
+            const RgbaImage sweep = illuminator.render(*settings, global);
+            REQUIRE(allFinite(single));
+            const double toGrouped = maxAbsDifference(single, grouped);
+            const double toReference = maxAbsDifference(single, renderGlobalReference(volume, tf, *settings, global));
+            MESSAGE("group size 1: vs sweep " << maxAbsDifference(single, sweep) << ", vs group size 64 " << toGrouped
+                                              << ", vs reference " << toReference);
+            CHECK(maxAbsDifference(single, sweep) == 0.0);
+            CHECK(maxAbsDifference(singleLong, single) == 0.0);
+            CHECK(toGrouped <= 1e-4);
+            CHECK(toReference <= 2e-3);
+        }
+    GlobalIlluminationSettings bad;
+    for (int groupSize : {0, 2, 16, 48, 2048}) {
+        bad.groupSize = groupSize;
+        CHECK_THROWS_AS(illuminator.render(oblique, bad), InputError);
+    }
 }
 
 TEST_CASE("illumination: one light costs one sweep, each further light one more" * doctest::timeout(120)) {

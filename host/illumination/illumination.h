@@ -10,8 +10,8 @@
 // Two methods give the same image (up to the order of the float compositing sums):
 //  - packages: one work package per scan-line fragment, a work-group of groupSize (n * 32)
 //    work-items samples one ray in parallel and composites with an order-preserving parallel
-//    reduction; the package advances pixelsPerPackage pixels of its fragment, then re-emits
-//    itself (thesis Algorithm 3);
+//    reduction (or, groupSize 1, one work-item marches it as the sweep does); the package
+//    advances pixelsPerPackage pixels of its fragment, then re-emits itself (thesis Algorithm 3);
 //  - sweep: the baseline, one generation (launch) per scan-line advance, one work-item per
 //    pixel of the scan line marching its whole ray.
 
@@ -38,7 +38,11 @@ struct GlobalIlluminationSettings {
     IlluminationMethod method = IlluminationMethod::Packages;
     /// packages: pixels a package advances along its fragment before it re-emits itself.
     int pixelsPerPackage = 8;
-    /// packages: work-items per package, a power of two, multiple of 32 (thesis: n * 32).
+    /// packages: work-items per package, a power of two, multiple of 32 (thesis: n * 32), sharing
+    /// each ray's bins; or 1: one work-item marches the package's rays bin by bin, as the sweep's
+    /// do (the CPU form: PoCL runs a group's work-items as loops between barriers, so the shared
+    /// form pays its barriers and local-memory scans without the parallelism; the tuning table's
+    /// CPU entry, data/tuning/default.json). The same image within rounding (sequential compositing).
     int groupSize = 64;
     /// Share of the shadow buffer's accumulated colour that reaches a sample as coloured
     /// (forward-scattered) light, in [0, 1]; 0 is pure shadowing.

@@ -27,8 +27,10 @@ int ShadowGeometry::lastStep(int group) const {
 void validate(const GlobalIlluminationSettings &global) {
     if (global.pixelsPerPackage < 1)
         throw InputError("pixels_per_package: " + std::to_string(global.pixelsPerPackage) + " must be >= 1");
-    if (global.groupSize < 32 || global.groupSize > 1024 || (global.groupSize & (global.groupSize - 1)) != 0)
-        throw InputError("group size: " + std::to_string(global.groupSize) + " must be a power of two in [32, 1024]");
+    // 1: one work-item marches each package's rays (the CPU form, cl/illumination.cl's il_march).
+    if (global.groupSize != 1 &&
+        (global.groupSize < 32 || global.groupSize > 1024 || (global.groupSize & (global.groupSize - 1)) != 0))
+        throw InputError("group size: " + std::to_string(global.groupSize) + " must be 1 or a power of two in [32, 1024]");
     if (!(global.scattering >= 0.0 && global.scattering <= 1.0))
         throw InputError("scattering: " + std::to_string(global.scattering) + " is not in [0, 1]");
     const int fragments = global.fragmentsPerArray, samples = global.samplesPerBin;

@@ -25,10 +25,11 @@ std::vector<TuningKey> allTuningKeys() {
     std::vector<TuningKey> keys = dispatcherTuningKeys();
     keys.push_back({kIlluminationPixelsPerPackage, global.pixelsPerPackage, 1, 16384,
                     "global illumination, packages: pixels a package advances before it re-emits itself"});
-    // The kernel needs a power of two and a multiple of 32 (one reduction lane per warp); the range
-    // check here is the coarse one, the renderer rejects the rest.
-    keys.push_back({kIlluminationGroupSize, global.groupSize, 32, 1024,
-                    "global illumination, packages: work-items per package (power of two, multiple of 32)"});
+    // The kernel needs 1 or a power of two and a multiple of 32 (one reduction lane per warp); the
+    // range check here is the coarse one, the renderer rejects the rest.
+    keys.push_back({kIlluminationGroupSize, global.groupSize, 1, 1024,
+                    "global illumination, packages: work-items per package (power of two, multiple of 32; 1: "
+                    "one work-item marches the package's rays, the CPU form)"});
     keys.push_back({kRaycastTileSize, raycast.tileSize, 1, 32, "ray caster, tiles: tile edge in pixels"});
     keys.push_back({kRaycastSamplesPerPackage, raycast.samplesPerPackage, 1, 1 << 20,
                     "ray caster, rays: samples a ray package takes before it re-emits itself"});

@@ -255,8 +255,8 @@ int tune(const TuneOptions &options) {
             global.pixelsPerPackage = int(pixels.best);
             results.push_back(pixels);
             results.push_back(measure(tuning_keys::kIlluminationGroupSize, giWorkload,
-                                      limitToDevice(options.quick ? std::vector<int64_t>{32, 64}
-                                                                  : std::vector<int64_t>{32, 64, 128, 256}),
+                                      limitToDevice(options.quick ? std::vector<int64_t>{1, 64}
+                                                                  : std::vector<int64_t>{1, 32, 64, 128, 256}),
                                       [&](int64_t value) {
                                           GlobalIlluminationSettings candidate = global;
                                           candidate.groupSize = int(value);
