@@ -227,7 +227,7 @@ typedef struct {
     float path;
 } il_inflow;
 
-inline il_inflow il_inflow_at(const il_geometry *g, __global const float4 *previous, bool upstream, float rate, int k) {
+__attribute__((always_inline)) inline il_inflow il_inflow_at(const il_geometry *g, __global const float4 *previous, bool upstream, float rate, int k) {
     const float z = il_depth(g, k);
     const float lightDepth = fabs(g->depth.z);
     const float reach = z * lightDepth, budget = g->depth.y * rate;
@@ -283,7 +283,7 @@ typedef struct {
     float3 v;      // voxel position
 } il_sample;
 
-inline il_sample il_sample_at(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_geometry *g, float3 direction,
+__attribute__((always_inline)) inline il_sample il_sample_at(RC_VOLUME_PARAM volume, const rc_scene *scene, const il_geometry *g, float3 direction,
                               float cosView, int k, float path) {
     il_sample sample;
     sample.alpha = 0.0f;
