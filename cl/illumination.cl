@@ -107,7 +107,8 @@
 // content casts shadows.
 //
 // Feature defines (each with a default so the file compiles alone):
-//   TF_ILLUMINATION_GROUP_SIZE        work-items per package of illumination_packages, a power of two.
+//   TF_ILLUMINATION_GROUP_SIZE        work-items per package of illumination_packages, a power of two;
+//                                     1: the work-item marches the package's rays (il_march, the CPU form).
 //   TF_ILLUMINATION_MERGE_FRAGMENTS   adjacent fragments sharing one package and shadow array (1, 2, 4).
 //   TF_ILLUMINATION_MERGE_DEPTH       ray samples per stored shadow bin (1, 2, 4, 8).
 
