@@ -56,6 +56,7 @@
 #include "host/raycast/raycaster.h"
 #include "host/core/transfer_function.h"
 #include "host/io/volume_io.h"
+#include "host/scene/device_tuning.h"
 #include "tools/bench/bench_report.h"
 #include "tools/cli/cli_common.h"
 
@@ -74,7 +75,7 @@ struct IlluminationBenchOptions {
     unsigned repeats = 3;
     double step = 0.5;
     int pixelsPerPackage = 8;
-    int groupSize = GlobalIlluminationSettings().groupSize;
+    int groupSize = 0;  ///< 0: the device's tuned value (1 on CPU drivers, 64 by default)
     std::vector<double> light{0.0, -1.0, 0.0};
     std::string suite = "sizes";
     bool quick = false;
@@ -299,7 +300,8 @@ int runIlluminationBenchmark(int argc, char **argv) {
     app.add_option("--repeats", options.repeats, "timed frames per cell after the warm-up (default 3)");
     app.add_option("--step", options.step, "sampling step in voxels (default 0.5)");
     app.add_option("--pixels-per-package", options.pixelsPerPackage, "packages method (default 8)");
-    app.add_option("--group-size", options.groupSize, "packages method: work-items per package (default 64)");
+    app.add_option("--group-size", options.groupSize,
+                   "packages method: work-items per package, 1 or a power of two >= 32 (default: the device's tuning table)");
     app.add_option("--light", options.light, "light direction x,y,z (default 0,-1,0: from above)")
         ->delimiter(',')
         ->expected(3);
@@ -324,14 +326,16 @@ int runIlluminationBenchmark(int argc, char **argv) {
         const Dataset dataset = loadDataset(options);
         Executor executor(selectDevices(options.device));
         const Metadata metadata = collectMetadata(executor.device(0).device(), options.quick);
+        if (options.groupSize == 0)
+            options.groupSize = int(tuningFor(executor.device(0).device()).getInt(tuning_keys::kIlluminationGroupSize));
         GlobalIlluminator illuminator(executor, dataset.volume, dataset.transferFunction);
         const RaycastSettings settings = benchSettings(dataset.volume, options);
         std::printf("global illumination benchmark on %s (%s, %s build)\nvolume: %s (%dx%dx%d), step %.3g voxels, "
-                    "pixels per package %d, light (%.2f, %.2f, %.2f)\n",
+                    "pixels per package %d, group size %d, light (%.2f, %.2f, %.2f)\n",
                     metadata.device.c_str(), metadata.driver.c_str(), metadata.buildType.c_str(),
                     dataset.volume.source.c_str(), dataset.volume.dims[0], dataset.volume.dims[1],
-                    dataset.volume.dims[2], options.step, options.pixelsPerPackage, settings.lights[0].direction.x,
-                    settings.lights[0].direction.y, settings.lights[0].direction.z);
+                    dataset.volume.dims[2], options.step, options.pixelsPerPackage, options.groupSize,
+                    settings.lights[0].direction.x, settings.lights[0].direction.y, settings.lights[0].direction.z);
         std::vector<Table> tables;
         Table frames = framesTable("Global illumination, warm frames over the square image size, " + dataset.name);
         if (options.suite == "sizes" || options.suite == "all")
