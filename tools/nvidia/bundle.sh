@@ -27,6 +27,8 @@
 #                           BENCH_SUITES=dispatcher,illumination; BENCH_QUICK=1 for the CI-sized
 #                           form; TUNE=1 also runs `tierflow tune`), with results under $OUT
 #                           (or .gpu/results): bench/ holds the CSV and JSON per suite
+#   .gpu/run-targets        the round's GPU targets in order of need, each step timed out and
+#                           none started after $DEADLINE s (default 460), for one device call
 # On a normal NVIDIA system none of this is needed: the driver installs its ICD file.
 set -euo pipefail
 top=$(cd "$(dirname "$0")/../.." && pwd)
@@ -200,7 +202,51 @@ for entry in "${benches[@]}"; do
   (cd "$here" && eval "./run $name $args") 2>&1 | tee -a "$results/bench-$name.txt"
 done
 ALL
-chmod +x "$out/run" "$out/run-all"
+cat > "$out/run-targets" <<'TARGETS'
+#!/usr/bin/env bash
+# The round's GPU targets (issues 15 to 18) in one device call, in order of need: each step has
+# its own timeout and none starts after $DEADLINE seconds (default 460: the device tool allows
+# 600 a call, and what a step leaves under $OUT comes back even when the call is cut).
+set -u
+here=$(cd "$(dirname "$0")" && pwd)
+results=${OUT:-$here/results}
+mkdir -p "$results"
+export TIERFLOW_DEVICE=${TIERFLOW_DEVICE:-gpu} TIERFLOW_DATA="$here/data"
+start=$(date +%s)
+deadline=${DEADLINE:-460}
+step() {  # step NAME LIMIT_SECONDS BINARY ARGS...
+  local name=$1 limit=$2; shift 2
+  local left=$((deadline - ($(date +%s) - start)))
+  if [ "$left" -le 10 ]; then echo "$name: skipped (deadline)" | tee -a "$results/summary.txt"; return; fi
+  [ "$limit" -gt "$left" ] && limit=$left
+  local began=$(date +%s)
+  (cd "$here" && timeout "$limit" ./run "$@") > "$results/$name.txt" 2>&1
+  echo "$name: rc=$? $(( $(date +%s) - began )) s" | tee -a "$results/summary.txt"
+}
+nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$results/gpu.txt" 2>&1
+step devices 30 tierflow devices
+# Issue 15: a dependent chain of tiny generations, both executor modes.
+step bench_dispatcher 60 tierflow_bench_dispatcher --generations 5000 --repeats 5
+# Issues 15 and 17: warm frames against kernels for every algorithm, the ray caster's layouts
+# and samples, the budget ladders.
+step bench 240 tierflow bench --suite dispatcher,raycast,budget,illumination,pbvr --out "$results/bench"
+# Issue 15: PBVR on the 1.2M-cell graded grid at 2e8 and 4e9 particles, 512^2, l = 3.
+step pbvr_thesis 100 tierflow_bench_pbvr --thesis --mesh graded-1.2M=graded:58 --particles 2e8,4e9 \
+  --suite regrouping --repeats 2 --csv "$results/pbvr-thesis.csv"
+# Issue 16: interactive frames within 33 ms.
+step gi_budget 40 tierflow render data/scenes/mri-head-global.json -o "$results/gi-budget.png" \
+  --set image.width=1024 --set image.height=1024 --budget 33ms --stats "$results/gi-budget.json"
+step pbvr_budget 40 tierflow render data/scenes/pbvr-graded.json -o "$results/pbvr-budget.png" \
+  --set mesh.cells=58 --set pbvr.p_max=2e8 --budget 33ms --no-cost-limit --stats "$results/pbvr-budget.json"
+step test_dispatcher_resident 40 test_dispatcher_resident
+step test_dispatcher_emission 40 test_dispatcher_emission
+step limits 30 tierflow_bench_limits --csv "$results/limits.csv"
+# Issue 18: the GPU and PoCL's CPU device together (a bundle made with --with-pocl).
+step mixed 60 tierflow_bench_multidevice --sets "gpu;cpu;gpu,cpu" --frames 5
+step tune 90 tierflow tune -o "$results/tuning.json"
+cat "$results/summary.txt"
+TARGETS
+chmod +x "$out/run" "$out/run-all" "$out/run-targets"
 du -sh "$out" | awk '{print "bundle.sh: " $2 " holds " $1 " (the device tool carries at most 64 MiB)"}'
 if [ "$pack" = 1 ]; then
   mkdir -p "$top/.gpu-pack"
