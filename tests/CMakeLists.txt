@@ -88,10 +88,14 @@ add_test(NAME pbvr.two_pocl_devices COMMAND test_pbvr "--test-case=pbvr: cells s
 set_tests_properties(pbvr.two_pocl_devices PROPERTIES TIMEOUT 600
                      ENVIRONMENT "POCL_DEVICES=pthread pthread;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
 # Emission on the device with more PoCL worker threads than cores: work-groups of one launch
-# interleave as they would on a GPU, which two threads seldom show (cl/pbvr.cl, pbvr_flat_spans).
+# interleave as they would on a GPU, which two threads seldom show (cl/pbvr.cl, pbvr_flat_spans:
+# PoCL 3.1 ran a group's barriers wrongly after a uniform `continue`). The global illuminator's
+# group form has barriers behind uniform branches too.
 add_test(NAME pbvr.eight_pocl_threads COMMAND test_pbvr
          "--test-case=flat prepared on the device*,counts and packages drawn on the device*,regrouping and depth-test*")
-set_tests_properties(pbvr.eight_pocl_threads PROPERTIES TIMEOUT 600
+add_test(NAME illumination.eight_pocl_threads COMMAND test_illumination
+         "--test-case=illumination: one work-item per package*,illumination: merged fragments and coarser*")
+set_tests_properties(pbvr.eight_pocl_threads illumination.eight_pocl_threads PROPERTIES TIMEOUT 600
                      ENVIRONMENT "POCL_MAX_PTHREAD_COUNT=8;TIERFLOW_DATA=${PROJECT_SOURCE_DIR}/data")
 tierflow_add_test(test_tuning test_tuning.cpp)
 # plot_bench.py needs matplotlib; without it the case reports itself skipped.
