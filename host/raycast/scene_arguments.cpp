@@ -19,7 +19,6 @@ BakedVolume::BakedVolume(const Volume &volume, const TransferFunction &transferF
                                [](float value) { return std::isnan(value); });
     blocks = blockRanges(this->volume);
     occupancy = classifyBlocks(blocks, table, tableRange);
-    exactIn16Bits = samplesAreExactIn16Bits(this->volume);
 }
 
 void BakedVolume::prepareSamples16() {
@@ -73,9 +72,9 @@ void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const Raycast
     scene.cachedGradients = settings.gradients == GradientMode::Cached && settings.shading.enabled;
     if (scene.cachedGradients && !baked.gradients) baked.gradients = computeGradientCache(volume);
     if (scene.cachedGradients) scene.gradientScale = float4Of(glm::dvec3(baked.gradients->scale));
-    const SampleFormat samples =
-        settings.samples == SampleFormat::Auto ? (baked.exactIn16Bits ? SampleFormat::Unorm16 : SampleFormat::Float)
-                                               : settings.samples;
+    if (settings.samples == SampleFormat::Auto && !baked.autoSampleFormat)
+        baked.autoSampleFormat = resolveSampleFormat(SampleFormat::Auto, volume);
+    const SampleFormat samples = settings.samples == SampleFormat::Auto ? *baked.autoSampleFormat : settings.samples;
     scene.unorm16 = samples == SampleFormat::Unorm16;
     scene.sampleDecode = cl_float2{{0.0f, 1.0f}};
     if (scene.unorm16) {

@@ -39,8 +39,9 @@ struct BakedVolume {
     std::vector<uint8_t> occupancy;
     /// Gradients once per volume, computed by the first frame that asks for them.
     std::optional<GradientCache> gradients;
-    /// SampleFormat::Auto's answer, once per volume (samplesAreExactIn16Bits).
-    bool exactIn16Bits = false;
+    /// SampleFormat::Auto's answer (resolveSampleFormat), found by the first frame that asks:
+    /// a pass over every voxel that a scene of float samples never pays.
+    std::optional<SampleFormat> autoSampleFormat;
     /// 16-bit samples, made by the first frame that asks for them, with their own block ranges
     /// (decoded values) and occupancy (re-classified with the table, as `occupancy` is).
     std::optional<Unorm16Samples> samples16;

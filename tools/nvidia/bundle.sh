@@ -244,7 +244,6 @@ step limits 30 tierflow_bench_limits --csv "$results/limits.csv"
 # Issue 18: the GPU and PoCL's CPU device together (a bundle made with --with-pocl).
 step mixed 60 tierflow_bench_multidevice --sets "gpu;cpu;gpu,cpu" --frames 5
 step tune 90 tierflow tune -o "$results/tuning.json"
-cat "$results/summary.txt"
 TARGETS
 chmod +x "$out/run" "$out/run-all" "$out/run-targets"
 du -sh "$out" | awk '{print "bundle.sh: " $2 " holds " $1 " (the device tool carries at most 64 MiB)"}'
