@@ -285,8 +285,11 @@ step devices 30 ./run tierflow devices
 # Issue 15: a dependent chain of tiny generations, both executor modes.
 step bench_dispatcher 60 ./run tierflow_bench_dispatcher --generations 5000 --repeats 5
 # Issues 15 and 17: warm frames against kernels for every algorithm, the ray caster's layouts
-# and samples, the budget ladders.
-step bench 240 ./run tierflow bench --suite dispatcher,raycast,budget,illumination,pbvr --out "$results/bench"
+# and samples, the budget ladders; one process a suite, so that a suite cut by its timeout
+# costs only its own results.
+for suite in dispatcher illumination pbvr raycast budget; do
+  step "suite_$suite" 90 ./run tierflow bench --suite "$suite" --out "$results/bench-$suite"
+done
 # Issue 15: PBVR on the 1.2M-cell graded grid at 2e8 and 4e9 particles, 512^2, l = 3.
 step pbvr_thesis 100 ./run tierflow_bench_pbvr --thesis --mesh graded-1.2M=graded:58 --particles 2e8,4e9 \
   --suite regrouping --repeats 2 --csv "$results/pbvr-thesis.csv"
