@@ -84,6 +84,24 @@ Image DeviceContext::createImage3D(const std::string &name, size_t width, size_t
     return Image(std::move(mem), width, height, depth, name);
 }
 
+bool DeviceContext::readsImage3D(cl_channel_type channelType) {
+    for (const auto &[type, reads] : image3dTypes_)
+        if (type == channelType) return reads;
+    bool reads = false;
+    cl_uint count = 0;
+    if (device_.caps.images &&
+        clGetSupportedImageFormats(context_.get(), CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE3D, 0, nullptr, &count) ==
+            CL_SUCCESS) {
+        std::vector<cl_image_format> formats(count);
+        if (count > 0 && clGetSupportedImageFormats(context_.get(), CL_MEM_READ_ONLY, CL_MEM_OBJECT_IMAGE3D, count,
+                                                    formats.data(), nullptr) == CL_SUCCESS)
+            for (const cl_image_format &format : formats)
+                reads = reads || (format.image_channel_order == CL_R && format.image_channel_data_type == channelType);
+    }
+    image3dTypes_.emplace_back(channelType, reads);
+    return reads;
+}
+
 void DeviceContext::write(const Buffer &buffer, const void *data, size_t bytes, size_t offset) {
     if (bytes == 0) return;
     TF_CHECK_CL(clEnqueueWriteBuffer(queue_.get(), buffer.get(), CL_TRUE, offset, bytes, data, 0, nullptr, nullptr));

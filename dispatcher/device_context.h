@@ -6,6 +6,8 @@
 #include <CL/cl.h>
 
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "dispatcher/cl_handle.h"
 #include "dispatcher/device.h"
@@ -42,6 +44,9 @@ class DeviceContext {
     /// CL_UNORM_INT16 from 16-bit codes (read back as code / 65535).
     Image createImage3D(const std::string &name, size_t width, size_t height, size_t depth,
                         const void *hostData, cl_channel_type channelType = CL_FLOAT);
+    /// Whether the device reads one-channel (CL_R) 3D images of `channelType`: OpenCL 1.2 requires
+    /// only RGBA and BGRA formats, so CL_R must be asked for. Asked once per type.
+    bool readsImage3D(cl_channel_type channelType);
 
     void write(const Buffer &buffer, const void *data, size_t bytes, size_t offset = 0);
     void read(const Buffer &buffer, void *data, size_t bytes, size_t offset = 0);
@@ -58,6 +63,7 @@ class DeviceContext {
     CommandQueue queue_;
     ProgramCache programs_;
     size_t allocatedBytes_ = 0;
+    std::vector<std::pair<cl_channel_type, bool>> image3dTypes_;  ///< readsImage3D's answers
 };
 
 }  // namespace tierflow

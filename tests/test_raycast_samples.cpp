@@ -220,7 +220,7 @@ TEST_CASE("samples: integer data, the 16-bit image equals the float image within
     }
     SUBCASE("sampled from a CL_UNORM_INT16 image") {
         const DeviceCapabilities &caps = testExecutor().device(0).caps();
-        if (!caps.images || caps.type == DeviceType::Gpu) {
+        if (!caps.images || caps.type == DeviceType::Gpu || !testExecutor().device(0).readsImage3D(CL_UNORM_INT16)) {
             // GPUs filter with 8-bit weights, at a precision this bound does not cover.
             MESSAGE("skipped: " << caps.name << " has no image support or filters in fixed point");
             return;
@@ -236,6 +236,22 @@ TEST_CASE("samples: integer data, the 16-bit image equals the float image within
         CHECK(difference <= bound);
         CHECK(codes.at(20, 16).a > 0.1f);
     }
+}
+
+TEST_CASE("samples: the 3D image formats a device reads are asked of it, not assumed" * doctest::timeout(60)) {
+    DeviceContext &device = testExecutor().device(0);
+    if (!device.caps().images) {
+        CHECK_FALSE(device.readsImage3D(CL_FLOAT));
+        return;
+    }
+    // The float volumes' format, read on every device of the suite that has images.
+    CHECK(device.readsImage3D(CL_FLOAT));
+    // CL_UNORM_SHORT_565 is defined for CL_RGB only: no device offers it with CL_R.
+    CHECK_FALSE(device.readsImage3D(CL_UNORM_SHORT_565));
+    const bool unorm16 = device.readsImage3D(CL_UNORM_INT16);
+    CHECK(device.readsImage3D(CL_UNORM_INT16) == unorm16);  // asked once, answered alike
+    const std::string answer = unorm16 ? " reads" : " does not read";
+    MESSAGE(device.caps().name << answer << " CL_R / CL_UNORM_INT16 3D images");
 }
 
 TEST_CASE("samples: non-integer data, the 16-bit image within the quantisation's bound" * doctest::timeout(300)) {

@@ -36,7 +36,8 @@ void BakedVolume::setTransferFunction(const TransferFunction &newTransferFunctio
     ++tableVersion;
 }
 
-void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage) {
+void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings,
+                        ImageSampling sampling) {
     const Volume &volume = baked.volume;
     const TransferFunction &transferFunction = baked.transferFunction;
     const ViewPlane plane = makeViewPlane(settings.camera, settings.width, settings.height);
@@ -63,7 +64,6 @@ void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const Raycast
         scene.lights.push_back(float4Of(light[0]));
         scene.lights.push_back(float4Of(light[1]));
     }
-    scene.sampleImage = sampleImage;
     const glm::ivec3 counts = blockCounts(volume.dims);
     scene.blockCounts = cl_int4{{counts.x, counts.y, counts.z, kBlockVoxels}};
     scene.skipEmptySpace = settings.emptySpaceSkipping;
@@ -76,6 +76,14 @@ void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const Raycast
         baked.autoSampleFormat = resolveSampleFormat(SampleFormat::Auto, volume);
     const SampleFormat samples = settings.samples == SampleFormat::Auto ? *baked.autoSampleFormat : settings.samples;
     scene.unorm16 = samples == SampleFormat::Unorm16;
+    bool sampleImage = sampling.images;
+    if (scene.unorm16 && sampleImage && !sampling.unorm16Images) {
+        if (settings.sampling == VolumeSampling::Image)
+            throw InputError("samples: \"unorm16\" with image sampling needs 16-bit 3D images (CL_R, "
+                             "CL_UNORM_INT16), which a selected device does not read; use \"float\" or buffer sampling");
+        sampleImage = false;
+    }
+    scene.sampleImage = sampleImage;
     scene.sampleDecode = cl_float2{{0.0f, 1.0f}};
     if (scene.unorm16) {
         // A hardware filter cannot keep the NaN code out of its interpolation.
@@ -184,28 +192,31 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
     args.add(uploads.gradients).add(scene.gradientScale).add(scene.sampleDecode);
 }
 
-bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {
-    bool allImages = true;
+ImageSampling sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling) {
+    bool allImages = true, allUnorm16 = true;
     bool allGpuImages = !volumeHasNaN && volume.dims[0] > 1 && volume.dims[1] > 1 && volume.dims[2] > 1;
     for (size_t d = 0; d < executor.deviceCount(); ++d) {
-        const DeviceCapabilities &caps = executor.device(d).caps();
+        DeviceContext &device = executor.device(d);
+        const DeviceCapabilities &caps = device.caps();
         const bool images = caps.images && volume.dims[0] <= int(caps.image3dMax[0]) &&
-                            volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]);
+                            volume.dims[1] <= int(caps.image3dMax[1]) && volume.dims[2] <= int(caps.image3dMax[2]) &&
+                            device.readsImage3D(CL_FLOAT);
         allImages = allImages && images;
+        allUnorm16 = allUnorm16 && images && device.readsImage3D(CL_UNORM_INT16);
         allGpuImages = allGpuImages && images && caps.type == DeviceType::Gpu;
     }
     switch (sampling) {
     case VolumeSampling::Buffer:
-        return false;
+        return {};
     case VolumeSampling::Image:
         if (!allImages)
             throw InputError("sampling: 3D images were requested but a selected device has no image support "
-                             "or the volume exceeds its 3D image size");
-        return true;
+                             "(CL_R, CL_FLOAT) or the volume exceeds its 3D image size");
+        return {true, allUnorm16};
     case VolumeSampling::Auto:
         break;
     }
-    return allGpuImages;
+    return {allGpuImages, allGpuImages && allUnorm16};
 }
 
 }  // namespace tierflow::raycast_detail

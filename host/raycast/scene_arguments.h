@@ -78,9 +78,17 @@ struct SceneArguments {
     cl_float2 sampleDecode{{0.0f, 1.0f}};
 };
 
+/// What the selected devices can sample the volume from, as sampleWithImages() decides.
+struct ImageSampling {
+    bool images = false;         ///< 3D images (CL_R, CL_FLOAT) on every device
+    bool unorm16Images = false;  ///< and CL_R, CL_UNORM_INT16 images too, for 16-bit samples
+};
+
 /// Fills `scene` for a frame (computing the volume's gradient cache when the settings first ask
-/// for it); `sampleImage` comes from sampleWithImages().
-void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings, bool sampleImage);
+/// for it). 16-bit samples fall back to buffers where a device samples float images but cannot
+/// read 16-bit ones, unless the settings insist on images (then an InputError).
+void fillSceneArguments(SceneArguments &scene, BakedVolume &baked, const RaycastSettings &settings,
+                        ImageSampling sampling);
 
 /// cl/common.cl's feature defines for this scene: TF_SAMPLE_IMAGE, TF_SHADING, TF_LIGHT_COUNT,
 /// TF_EARLY_TERMINATION, TF_SKIP_EMPTY, TF_CACHED_GRADIENT and TF_SAMPLES_UNORM16. The global illuminator passes earlyTermination false (it never stops a
@@ -120,6 +128,7 @@ void addSceneArguments(KernelArgs &args, const Buffer &output, const SceneArgume
 /// when every device is a GPU with image support and the volume suits the hardware filter: no
 /// NaN voxels (a filtered NaN is implementation-defined, where the model says any sample
 /// touching one is empty) and no single-layer axis (some drivers reject 3D images of depth 1).
-bool sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling);
+/// Image support is what each device reports for the formats used, asked of its context.
+ImageSampling sampleWithImages(Executor &executor, const Volume &volume, bool volumeHasNaN, VolumeSampling sampling);
 
 }  // namespace tierflow::raycast_detail
