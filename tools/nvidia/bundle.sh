@@ -328,6 +328,9 @@ fi
 [ -d "$here/pocl" ] && step mixed 60 ./run tierflow_bench_multidevice --sets "gpu;cpu;gpu,cpu" --frames 5
 step tune 90 ./run tierflow tune -o "$results/tuning.json"
 step bench_dykstra 60 ./run tierflow bench --suite dykstra --out "$results/bench-dykstra"
+# The dispatcher's other tests on the GPU, if time is left.
+step test_dispatcher 60 ./run test_dispatcher
+step test_dispatcher_errors 60 ./run test_dispatcher_errors
 TARGETS
 cat > "$out/ship-results" <<'SHIP'
 #!/usr/bin/env bash
