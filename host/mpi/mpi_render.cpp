@@ -19,6 +19,18 @@ using Clock = std::chrono::steady_clock;
 
 double secondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
+/// A mesh written in pieces and how they are split over the ranks. At namespace scope rather
+/// than nested in Impl: clang 15 cannot tell whether a nested struct with default member
+/// initializers is default-constructible (std::optional::emplace) before Impl is complete.
+struct MeshPieces {
+    std::vector<std::filesystem::path> files;
+    std::vector<double> shares;     // the split of the pieces over the ranks
+    std::vector<size_t> firstCell;  // per rank, and the total at the end
+    uint32_t cellIdBase = 0;
+    double gridVolume = 0.0;
+    std::array<double, 2> scalarRange{};
+};
+
 }  // namespace
 
 struct RankedRenderer::Impl {
@@ -37,15 +49,7 @@ struct RankedRenderer::Impl {
     DeviceEstimate estimate;
     double lastKernelSeconds = 0.0;  // this rank's kernel time in the last frame (measure)
     // A .pvtu scene: `mesh` holds this rank's pieces only, global cells [cellIdBase, + cells).
-    struct Pieces {
-        std::vector<std::filesystem::path> files;
-        std::vector<double> shares;  // the split of the pieces over the ranks
-        std::vector<size_t> firstCell;  // per rank, and the total at the end
-        uint32_t cellIdBase = 0;
-        double gridVolume = 0.0;
-        std::array<double, 2> scalarRange{};
-    };
-    std::optional<Pieces> pieces;
+    std::optional<MeshPieces> pieces;
 
     Impl(Ranks &ranks, Executor &executor, const Scene &scene, DeviceTuning tuning)
         : ranks(ranks), executor(executor), scene(scene), tuning(std::move(tuning)) {
@@ -78,7 +82,7 @@ struct RankedRenderer::Impl {
     /// by the ranks' estimates), then learns where its cells lie in the whole mesh, the whole
     /// grid's volume (summed in cell order, as one process sums it) and scalar range.
     void readPieces() {
-        Pieces &p = *pieces;
+        MeshPieces &p = *pieces;
         p.shares = ranks.split(double(p.files.size()), estimate).shares;
         const std::vector<size_t> counts = apportion(p.files.size(), p.shares);
         size_t first = 0;
