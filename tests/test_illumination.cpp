@@ -175,6 +175,19 @@ GlobalIlluminationSettings method(IlluminationMethod which, int pixelsPerPackage
     return global;
 }
 
+/// Fragment merging and bin sampling as the merge cases sweep them: the packages method, 3 pixels
+/// a package, some scattering.
+struct MergeSetting {
+    int fragments, samples;
+};
+GlobalIlluminationSettings mergedPackages(MergeSetting setting) {
+    GlobalIlluminationSettings global = method(IlluminationMethod::Packages, 3);
+    global.fragmentsPerArray = setting.fragments;
+    global.samplesPerBin = setting.samples;
+    global.scattering = 0.25;
+    return global;
+}
+
 /// A shaded scene with structure everywhere: Marschner-Lobb with two lights.
 RaycastSettings shadedSettings(int size) {
     RaycastSettings settings;
@@ -470,18 +483,12 @@ TEST_CASE("illumination: one work-item per package (group size 1) gives the swee
     RaycastSettings inside = shadedSettings(20);
     inside.camera.eye = glm::dvec3(0.2, 0.1, 0.3);
     inside.camera.fovYDegrees = 60.0;
-    struct Setting {
-        int fragments, samples;
-    };
     for (const RaycastSettings *settings : {&oblique, &alongAxis, &inside})
-        for (Setting setting : {Setting{1, 1}, Setting{2, 2}, Setting{4, 1}, Setting{1, 8}}) {
+        for (MergeSetting setting : {MergeSetting{1, 1}, MergeSetting{2, 2}, MergeSetting{4, 1}, MergeSetting{1, 8}}) {
             CAPTURE(settings->width);
             CAPTURE(setting.fragments);
             CAPTURE(setting.samples);
-            GlobalIlluminationSettings global = method(IlluminationMethod::Packages, 3);
-            global.fragmentsPerArray = setting.fragments;
-            global.samplesPerBin = setting.samples;
-            global.scattering = 0.25;
+            GlobalIlluminationSettings global = mergedPackages(setting);
             const RgbaImage grouped = illuminator.render(*settings, global);
             global.groupSize = 1;
             const RgbaImage single = illuminator.render(*settings, global);
@@ -731,17 +738,12 @@ TEST_CASE("illumination: merged fragments and coarser shadow arrays follow the r
     GlobalIlluminator illuminator(testExecutor(), volume, tf);
     const RaycastSettings settings = shadedSettings(24);
     const RgbaImage standard = illuminator.render(settings, method(IlluminationMethod::Packages));
-    struct Setting {
-        int fragments, samples;
-    };
     SUBCASE("each setting") {
-        for (Setting setting : {Setting{2, 1}, Setting{4, 1}, Setting{1, 2}, Setting{1, 8}, Setting{2, 2}}) {
+        for (MergeSetting setting :
+             {MergeSetting{2, 1}, MergeSetting{4, 1}, MergeSetting{1, 2}, MergeSetting{1, 8}, MergeSetting{2, 2}}) {
             CAPTURE(setting.fragments);
             CAPTURE(setting.samples);
-            GlobalIlluminationSettings global = method(IlluminationMethod::Packages, 3);
-            global.fragmentsPerArray = setting.fragments;
-            global.samplesPerBin = setting.samples;
-            global.scattering = 0.25;
+            GlobalIlluminationSettings global = mergedPackages(setting);
             const RgbaImage reference = renderGlobalReference(volume, tf, settings, global);
             RunReport packagesReport;
             const RgbaImage packages = illuminator.render(settings, global, &packagesReport);

@@ -132,10 +132,11 @@ if [ "$with_mpi" = 1 ]; then
   components=/usr/lib/$multiarch/openmpi/lib/openmpi3 pmix=/usr/lib/$multiarch/pmix2
   [ -f "$orterun" ] && [ -d "$components" ] && [ -d "$pmix/lib/pmix" ] ||
     { echo "bundle.sh: --with-mpi needs Debian's OpenMPI (apt-get install openmpi-bin libopenmpi-dev)" >&2; exit 2; }
-  # OpenMPI finds its components and help texts under OPAL_PREFIX, PMIx under PMIX_INSTALL_PREFIX,
-  # each at the path relative to its prefix that Debian installs it at (ompi_info --path all).
+  # OpenMPI finds its components and help texts under OPAL_PREFIX, at the paths relative to its
+  # prefix that Debian installs them at (ompi_info --path all). PMIx takes its plugins from the
+  # folder its MCA parameter names (PMIX_INSTALL_PREFIX did not move them: checked with strace).
   mpi=$out/openmpi
-  mkdir -p "$mpi/bin" "$mpi/lib/$multiarch/openmpi/lib/openmpi3" "$mpi/share" "$mpi/pmix2/lib/pmix" "$mpi/pmix2/share"
+  mkdir -p "$mpi/bin" "$mpi/lib/$multiarch/openmpi/lib/openmpi3" "$mpi/share" "$mpi/pmix2/lib/pmix"
   copy_with_libraries "$orterun" "$mpi/bin/orterun"
   for component in "$components"/*.so; do
     case "$(basename "$component")" in *ucx* | *ofi* | *openib* | *psm* | *netlink* | *java*) continue ;; esac
@@ -143,14 +144,11 @@ if [ "$with_mpi" = 1 ]; then
   done
   for component in "$pmix"/lib/pmix/*.so; do copy_with_libraries "$component" "$mpi/pmix2/lib/pmix/"; done
   cp -rL /usr/share/openmpi "$mpi/share/"
-  cp -rL "$pmix"/share/* "$mpi/pmix2/share/"
   cat > "$out/mpirun" <<'MPIRUN'
 #!/usr/bin/env bash
 # The bundled OpenMPI launcher, ranks on this host only: .gpu/mpirun -np N .gpu/run NAME ARGS...
 here=$(cd "$(dirname "$0")" && pwd)
-# OpenMPI's components under OPAL_PREFIX; PMIx's (optional on one host) under its own prefix.
-export OPAL_PREFIX="$here/openmpi" PMIX_INSTALL_PREFIX="$here/openmpi/pmix2"
-export PMIX_MCA_mca_base_component_path="$here/openmpi/pmix2/lib/pmix"
+export OPAL_PREFIX="$here/openmpi" PMIX_MCA_mca_base_component_path="$here/openmpi/pmix2/lib/pmix"
 # As the CI's ctest entries: shared memory, oversubscription allowed, no binding (each rank's
 # OpenCL runtime places its own threads), root allowed (the lent machines run commands as root).
 export OMPI_MCA_btl=self,vader OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_hwloc_base_binding_policy=none
